@@ -1,0 +1,42 @@
+"""The ``halfcar-gym`` command line: one module per subcommand in this package.
+
+Each module ``halfcar_gym/cli/<name>.py`` defines ``register(subparsers)`` which adds its
+parser and sets ``func`` (called with the parsed arguments; returns the exit code).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every subcommand module found in this package."""
+    parser = argparse.ArgumentParser(
+        prog="halfcar-gym",
+        description="Nonlinear half car with MR dampers on a random road (SI units throughout).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for mod in sorted(m.name for m in pkgutil.iter_modules(__path__)):
+        importlib.import_module(f"{__name__}.{mod}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``halfcar-gym`` script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as exc:     # bad input: one clear line, no traceback
+        print(f"halfcar-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

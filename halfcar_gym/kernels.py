@@ -1,0 +1,269 @@
+"""Compiled kernels: the nonlinear half car's right-hand side and its RK4 integrator.
+
+One implementation serves a single vehicle (N = 1), a batch of N vehicles (vector env,
+Monte-Carlo) and both models of the paper:
+
+* ``SEMI_ACTIVE``: Eqs. (4)-(13), two modified Bouc-Wen MR dampers, actions are currents [A];
+* ``ACTIVE``: Eqs. (21)-(24), passive dampers C_f, C_r plus actuators, actions are forces [N].
+
+State vector (12 entries, SI units; the last four are the MR dampers' internal states and stay
+zero in the active model)::
+
+    0 y_c  [m]      1 dy_c   [m/s]     2 theta [rad]   3 dtheta [rad/s]
+    4 y_f  [m]      5 dy_f   [m/s]     6 y_r   [m]     7 dy_r   [m/s]
+    8 y_1f [m]      9 z_1f   [m]      10 y_1r  [m]    11 z_1r   [m]
+
+The road is a per-vehicle grid ``road[n, i]`` of elevations spaced ``V dt`` apart, so that the
+front wheel is at grid point ``i0 + j`` at the start of sub-step ``j``.  Between grid points the
+profile is linear; the rear wheel reads the same profile ``lag = (a + b) / (V dt)`` grid units
+behind, so it sees the front's input delayed by exactly ``t_w = (a + b) / V``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import MRDamperParams, VehicleParams
+
+SEMI_ACTIVE = 0
+ACTIVE = 1
+N_STATES = 12
+N_METRICS = 8
+
+# Layout of the packed parameter vector.
+_VEHICLE_FIELDS = ("sprung_mass", "pitch_inertia", "unsprung_mass_front", "unsprung_mass_rear",
+                   "spring_front", "spring_rear", "damping_front", "damping_rear",
+                   "tire_front", "tire_rear", "a", "b")
+_DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_b",
+                  "beta", "gamma", "a_bw", "n")
+_DF = len(_VEHICLE_FIELDS)          # offset of the front damper block
+_DR = _DF + len(_DAMPER_FIELDS)     # offset of the rear damper block
+N_PARAMS = _DR + len(_DAMPER_FIELDS)
+
+
+def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperParams) -> np.ndarray:
+    """The parameters as the float64 vector the kernels read."""
+    vals = [getattr(vehicle, f) for f in _VEHICLE_FIELDS]
+    vals += [getattr(front, f) for f in _DAMPER_FIELDS]
+    vals += [getattr(rear, f) for f in _DAMPER_FIELDS]
+    return np.asarray(vals, dtype=np.float64)
+
+
+@njit(cache=True, inline="always")
+def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n):
+    """Modified Bouc-Wen damper between a body point (yb, vb) and a wheel (yw, vw).
+
+    Eqs. (8)-(13): the internal node y1 is tied to the wheel by C1, K1 and the Bouc-Wen
+    element and to the body by C2; K2 spans the damper.  Returns the force on the body [N]
+    (positive upward) and the rates dy1/dt, dz/dt.
+    """
+    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) / (c1 + c2)   # Eqs. (10)-(11)
+    v = dy1 - vw
+    if n == 1.0:
+        az = abs(z)
+        dz = -gamma * abs(v) * z - beta * v * az + a_bw * v               # Eqs. (12)-(13)
+    else:
+        azn = abs(z) ** n
+        dz = -gamma * abs(v) * math.copysign(azn, z) - beta * v * azn + a_bw * v
+    force = k2 * (yw - yb) + c2 * (dy1 - vb)                               # Eqs. (8)-(9)
+    return force, dy1, dz
+
+
+@njit(cache=True, inline="always")
+def _rhs(x, hf, hr, p, kind, cof, dx):
+    """dx/dt of the half car; returns the control forces (front, rear) on the body [N].
+
+    ``cof`` holds the current-dependent damper coefficients (semi-active: alpha, C1, C2 for
+    front then rear) or the actuator forces (active: cof[0], cof[3]).
+    """
+    m, inertia, mf, mr = p[0], p[1], p[2], p[3]
+    kf, kr, cf, cr, ktf, ktr, a, b = p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]
+    yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    ybf = yc + a * th
+    vbf = vc + a * om
+    ybr = yc - b * th
+    vbr = vc - b * om
+    if kind == SEMI_ACTIVE:
+        uf, dy1f, dzf = mr_damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0],
+                                  cof[1], cof[2], p[_DF + 8], p[_DF + 9], p[_DF + 10], p[_DF + 11])
+        ur, dy1r, dzr = mr_damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3],
+                                  cof[4], cof[5], p[_DR + 8], p[_DR + 9], p[_DR + 10], p[_DR + 11])
+        sf = -kf * (ybf - yf) + uf
+        sr = -kr * (ybr - yr) + ur
+    else:
+        uf = cof[0]
+        ur = cof[3]
+        dy1f = 0.0
+        dzf = 0.0
+        dy1r = 0.0
+        dzr = 0.0
+        sf = -kf * (ybf - yf) - cf * (vbf - vf) + uf                       # Eqs. (21)-(24)
+        sr = -kr * (ybr - yr) - cr * (vbr - vr) + ur
+    dx[0] = vc
+    dx[1] = (sf + sr) / m                                                  # Eqs. (4), (21)
+    dx[2] = om
+    dx[3] = (a * sf - b * sr) / inertia                                    # Eqs. (5), (22)
+    dx[4] = vf
+    dx[5] = (-ktf * (yf - hf) - sf) / mf                                   # Eqs. (6), (23)
+    dx[6] = vr
+    dx[7] = (-ktr * (yr - hr) - sr) / mr                                   # Eqs. (7), (24)
+    dx[8] = dy1f
+    dx[9] = dzf
+    dx[10] = dy1r
+    dx[11] = dzr
+    return uf, ur
+
+
+@njit(cache=True, inline="always")
+def _metrics(x, dx, hf, hr, uf, ur, p, out):
+    """The eight METRIC_NAMES values of a state (see metrics.py)."""
+    a, b = p[10], p[11]
+    out[0] = dx[1]
+    out[1] = dx[3]
+    out[2] = x[0] + a * x[2] - x[4]
+    out[3] = x[0] - b * x[2] - x[6]
+    out[4] = x[4] - hf
+    out[5] = x[6] - hr
+    out[6] = uf
+    out[7] = ur
+
+
+@njit(cache=True, inline="always")
+def _coefficients(p, kind, cur_f, cur_r, cof):
+    """Damper coefficients at the effective currents, or the actuator forces."""
+    if kind == SEMI_ACTIVE:
+        cof[0] = p[_DF + 2] + p[_DF + 3] * cur_f
+        cof[1] = p[_DF + 4] + p[_DF + 5] * cur_f
+        cof[2] = p[_DF + 6] + p[_DF + 7] * cur_f
+        cof[3] = p[_DR + 2] + p[_DR + 3] * cur_r
+        cof[4] = p[_DR + 4] + p[_DR + 5] * cur_r
+        cof[5] = p[_DR + 6] + p[_DR + 7] * cur_r
+    else:
+        cof[0] = cur_f
+        cof[3] = cur_r
+
+
+@njit(cache=True, inline="always")
+def _road_at(row, i, frac):
+    """Profile at grid position i + frac (0 <= frac < 1), linear between points."""
+    return row[i] + frac * (row[i + 1] - row[i])
+
+
+@njit(cache=True)
+def advance(x, cur, act, p, kind, road, i0, lag, n_sub, dt, lag_coef, sumsq, last, diverged,
+            state_bound):
+    """Integrate N vehicles over ``n_sub`` RK4 sub-steps of ``dt`` seconds, in place.
+
+    x (N, 12) states; cur (N, 2) effective currents, relaxed toward the commanded actions
+    ``act`` (N, 2) by ``cur += lag_coef * (act - cur)`` at each sub-step (lag_coef = 1: no lag;
+    for the active model cur is the applied force); road (N, M) profile grids, front wheel at
+    grid point i0 + j at sub-step j; lag (N,) rear offset in grid units.  ``sumsq`` (N, 8) gains
+    the squared metrics at every sub-step start; ``last`` (N, 8) receives the metrics of the
+    final state.  A vehicle whose state leaves |x| < state_bound or turns non-finite is flagged
+    in ``diverged`` and no longer integrated.
+    """
+    n_veh = x.shape[0]
+    k1 = np.empty(N_STATES)
+    k2 = np.empty(N_STATES)
+    k3 = np.empty(N_STATES)
+    k4 = np.empty(N_STATES)
+    xs = np.empty(N_STATES)
+    cof = np.zeros(6)
+    met = np.empty(N_METRICS)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for n in range(n_veh):
+        if diverged[n]:
+            continue
+        row = road[n]
+        lg = lag[n]
+        nl = int(math.floor(lg))
+        fr = lg - nl
+        xn = x[n]
+        for j in range(n_sub):
+            cur[n, 0] += lag_coef[0] * (act[n, 0] - cur[n, 0])
+            cur[n, 1] += lag_coef[1] * (act[n, 1] - cur[n, 1])
+            _coefficients(p, kind, cur[n, 0], cur[n, 1], cof)
+            i = i0 + j
+            hf0 = row[i]
+            hf1 = row[i + 1]
+            hfm = 0.5 * (hf0 + hf1)
+            # rear position i - lg lies between grid points i - nl - 1 and i - nl
+            hr0 = _road_at(row, i - nl - 1, 1.0 - fr)
+            hr1 = _road_at(row, i - nl, 1.0 - fr)
+            hrm = 0.5 * (hr0 + hr1)
+            uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
+            _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
+            for q in range(N_METRICS):
+                sumsq[n, q] += met[q] * met[q]
+            for q in range(N_STATES):
+                xs[q] = xn[q] + half * k1[q]
+            _rhs(xs, hfm, hrm, p, kind, cof, k2)
+            for q in range(N_STATES):
+                xs[q] = xn[q] + half * k2[q]
+            _rhs(xs, hfm, hrm, p, kind, cof, k3)
+            for q in range(N_STATES):
+                xs[q] = xn[q] + dt * k3[q]
+            _rhs(xs, hf1, hr1, p, kind, cof, k4)
+            for q in range(N_STATES):
+                xn[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+        ok = True
+        for q in range(N_STATES):
+            if not abs(xn[q]) < state_bound:   # also catches NaN
+                ok = False
+        if not ok:
+            diverged[n] = True
+            for q in range(N_METRICS):
+                last[n, q] = np.nan
+            continue
+        i = i0 + n_sub
+        hf = row[i]
+        hr = _road_at(row, i - nl - 1, 1.0 - fr)
+        uf, ur = _rhs(xn, hf, hr, p, kind, cof, k1)
+        _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
+
+
+@njit(cache=True)
+def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
+    """dx/dt of one vehicle at fixed road heights and currents (or forces); for tests."""
+    cof = np.zeros(6)
+    _coefficients(p, kind, cur_f, cur_r, cof)
+    return _rhs(x, hf, hr, p, kind, cof, dx)
+
+
+@njit(cache=True)
+def damper_response(elong, dt, current, p, side):
+    """Force of one MR damper driven by an imposed elongation history, RK4.
+
+    ``elong`` (T,) damper elongation (body end minus wheel end) [m] sampled every ``dt`` [s],
+    linear in between; ``side`` 0 = front damper block, 1 = rear.  The wheel end is held
+    fixed.  Returns the force resisting elongation (tension positive) [N] at each sample.
+    """
+    o = _DF if side == 0 else _DR
+    k1, k2, beta, gamma, a_bw, n = p[o], p[o + 1], p[o + 8], p[o + 9], p[o + 10], p[o + 11]
+    alpha = p[o + 2] + p[o + 3] * current
+    c1 = p[o + 4] + p[o + 5] * current
+    c2 = p[o + 6] + p[o + 7] * current
+    nt = elong.shape[0]
+    force = np.empty(nt)
+    y1 = 0.0
+    z = 0.0
+    for k in range(nt):
+        e0 = elong[k]
+        e1 = elong[k + 1] if k + 1 < nt else 2.0 * elong[k] - elong[k - 1]
+        ve = (e1 - e0) / dt          # elongation rate, constant over the interval
+        em = 0.5 * (e0 + e1)
+        f, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+        force[k] = -f
+        _, d2, dz2 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d1, z + 0.5 * dt * dz1,
+                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+        _, d3, dz3 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d2, z + 0.5 * dt * dz2,
+                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+        _, d4, dz4 = mr_damper(e1, ve, 0.0, 0.0, y1 + dt * d3, z + dt * dz3,
+                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+        y1 += dt / 6.0 * (d1 + 2.0 * (d2 + d3) + d4)
+        z += dt / 6.0 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
+    return force
