@@ -157,7 +157,7 @@ class RoadParams(_Validated):
     variance: float = _spec(3e-4, 0.0, strict=False, doc="sigma^2, profile variance [m^2]")
 
     @classmethod
-    def iso8608(cls, road_class: str, alpha_r: float = 0.45) -> "RoadParams":
+    def iso8608(cls, road_class: str, alpha_r: float = 0.45) -> RoadParams:
         """The road of an ISO 8608 class 'A' (smooth) to 'H' (very rough).
 
         ISO 8608 gives the one-sided displacement PSD ``G_d(n) = G_d(n0) (n / n0)^-2``.  The

@@ -1,0 +1,121 @@
+"""Monte-Carlo estimation of stationary rms responses of the nonlinear half car (section 7).
+
+Independent road realisations are simulated as one batch (one car per realisation) by the
+compiled kernel; each realisation gives one mean-square estimate per metric after a start-up
+transient, and the confidence interval comes from the spread across realisations, which are
+independent by construction (one ``SeedSequence`` child per realisation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from .metrics import METRIC_NAMES, performance_index
+from .params import MRDamperParams, RoadParams, VehicleParams, check_real
+from .simulator import HalfCarBatch
+
+__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci"]
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """Stationary statistics from ``realizations`` independent roads.
+
+    rms: pooled rms of each metric [SI]; ci95: half-width of its 95 % confidence interval;
+    per_realization: (R, 8) rms of each realisation (METRIC_NAMES order); J: Eq. (26) with
+    the paper's weights, from the pooled rms.
+    """
+
+    speed: float
+    current_front: float
+    current_rear: float
+    duration: float
+    transient: float
+    realizations: int
+    rms: dict[str, float]
+    ci95: dict[str, float]
+    per_realization: np.ndarray = field(repr=False)
+    J: float = math.nan
+    diverged: int = 0
+
+
+def rms_with_ci(mean_squares: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """Pooled rms and the half-width of its confidence interval from (R, K) mean squares.
+
+    The mean of R i.i.d. mean-square estimates has standard error s / sqrt(R) (Student t for
+    small R); the rms is its square root, so by the delta method its half-width is
+    t * s / (2 sqrt(R) rms).
+    """
+    ms = np.asarray(mean_squares, dtype=float)
+    r = ms.shape[0]
+    mean = ms.mean(axis=0)
+    rms = np.sqrt(mean)
+    if r < 2:
+        return rms, np.full_like(rms, np.inf)
+    t = stats.t.ppf(0.5 + level / 2.0, r - 1)
+    se = ms.std(axis=0, ddof=1) / math.sqrt(r)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        half = np.where(rms > 0, t * se / (2.0 * rms), 0.0)
+    return rms, half
+
+
+def simulate_rms(speed: float, current_front: float, current_rear: float, *, duration: float = 100.0,
+                 transient: float = 30.0, realizations: int = 20, seed: int = 0,
+                 vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
+                 damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
+                 dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
+                 progress: bool = False) -> MonteCarloResult:
+    """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
+
+    ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
+    slow internal mode, about (C1 + C2) / K1 = 4-6 s, needs a transient of several of those.
+    Currents outside [0, current_max] are rejected here (the environments clip instead).
+    """
+    speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
+    duration = check_real("duration", duration, 0.0, strict_low=True)
+    transient = check_real("transient", transient, 0.0)
+    if int(realizations) < 1:
+        raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
+    batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
+                         damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
+                         road_source=road_source)
+    if batch.kind == 0:
+        check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
+        check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
+    batch.reset(speed, rngs)
+    act = np.array([current_front, current_rear], dtype=float)
+    n_trans = int(round(transient / dt))
+    n_rec = int(round(duration / dt))
+    chunk = 20_000
+    total = np.zeros((batch.n, len(METRIC_NAMES)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_trans + n_rec, unit="step", unit_scale=True, desc=f"V={speed:g} m/s")
+    done = 0
+    while done < n_trans + n_rec:
+        m = min(chunk, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
+        s = batch.run(act, m)
+        if done >= n_trans:
+            total += s
+        done += m
+        if bar is not None:
+            bar.update(m)
+    if bar is not None:
+        bar.close()
+    ok = ~batch.diverged
+    if not ok.any():
+        raise FloatingPointError("every realisation diverged; reduce dt")
+    ms = total[ok] / n_rec
+    rms, half = rms_with_ci(ms)
+    rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
+    return MonteCarloResult(
+        speed=speed, current_front=float(current_front), current_rear=float(current_rear),
+        duration=duration, transient=transient, realizations=int(ok.sum()), rms=rms_d,
+        ci95=dict(zip(METRIC_NAMES, map(float, half))), per_realization=np.sqrt(ms),
+        J=performance_index(rms_d), diverged=int((~ok).sum()))

@@ -1,0 +1,245 @@
+"""N nonlinear half cars, each on its own random road, advanced by the compiled kernel.
+
+:class:`HalfCarBatch` is the one front-end of :func:`halfcar_gym.kernels.advance`: the single
+environment uses it with N = 1, the vector environment and the Monte-Carlo analysis with N > 1.
+It owns the road grids (spacing V dt, so the front wheel meets one grid point per sub-step),
+the vehicle states, the applied currents (or forces) and the bookkeeping of divergence.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
+from .road import ROAD_SOURCES
+
+__all__ = ["HalfCarBatch", "StepResult", "static_equilibrium", "MODELS"]
+
+MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outputs of :meth:`HalfCarBatch.step` (arrays are reused by the next call: copy to keep).
+
+    mean_square (N, 8): mean of each squared metric over the step's sub-steps;
+    last (N, 8): the metrics at the end of the step (NaN for a diverged car);
+    clipped (N,): the action was outside its range and was clipped;
+    diverged (N,): the car's state blew up (it is no longer integrated).
+    """
+
+    mean_square: np.ndarray
+    last: np.ndarray
+    clipped: np.ndarray
+    diverged: np.ndarray
+
+
+def static_equilibrium(vehicle: VehicleParams, k2_front: float, k2_rear: float,
+                       h_front: float, h_rear: float) -> np.ndarray:
+    """Static [y_c, theta, y_f, y_r] on road heights h_front, h_rear [m].
+
+    Springs K_f + K2_f and K_r + K2_r act across the suspensions (K2 is the MR damper's
+    spring, 0 for the active model); dampers carry no static force.
+    """
+    v = vehicle
+    tf = np.array([1.0, v.a, -1.0, 0.0])
+    tr = np.array([1.0, -v.b, 0.0, -1.0])
+    k = (v.spring_front + k2_front) * np.outer(tf, tf) + (v.spring_rear + k2_rear) * np.outer(tr, tr)
+    k[2, 2] += v.tire_front
+    k[3, 3] += v.tire_rear
+    f = np.array([0.0, 0.0, v.tire_front * h_front, v.tire_rear * h_rear])
+    return np.linalg.solve(k, f)
+
+
+class HalfCarBatch:
+    """N half cars of one model on independent roads.
+
+    Parameters
+    ----------
+    n : number of cars.
+    model : "semi-active" (Eqs. 4-13, actions are currents [A]) or "active" (Eqs. 21-24,
+        actions are actuator forces [N]).
+    vehicle, damper_front, damper_rear, road : parameters (paper defaults).
+    dt : integration sub-step [s]; RK4, 0.5 ms by default.
+    substeps : sub-steps per control step (control period = substeps * dt).
+    min_speed : slowest speed that will be used [m s^-1]; sizes the road buffers.
+    max_lookahead : farthest preview distance ahead of the front wheel that will be read [m].
+    road_source : name of the road generator in ``road.ROAD_SOURCES`` ("ou": exact AR(1)).
+    state_bound : a state entry beyond this magnitude counts as a numerical blow-up.
+    """
+
+    def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
+                 damper_front: MRDamperParams | None = None, damper_rear: MRDamperParams | None = None,
+                 road: RoadParams | None = None, dt: float = 5e-4, substeps: int = 10,
+                 min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
+                 state_bound: float = 100.0):
+        if model not in MODELS:
+            raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
+        if int(n) < 1:
+            raise ParameterError(f"n must be a positive integer, got {n!r}")
+        if int(substeps) < 1:
+            raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
+        if road_source not in ROAD_SOURCES:
+            raise ParameterError(f"road_source must be one of {sorted(ROAD_SOURCES)}, got {road_source!r}")
+        self.n = int(n)
+        self._source_cls = ROAD_SOURCES[road_source]
+        self.model = model
+        self.kind = MODELS[model]
+        self.vehicle = vehicle or VehicleParams()
+        self.damper_front = damper_front or MRDamperParams()
+        self.damper_rear = damper_rear or MRDamperParams()
+        self.road = road or RoadParams()
+        self.dt = check_real("dt", dt, 0.0, 0.01, strict_low=True)
+        self.substeps = int(substeps)
+        self.min_speed = check_real("min_speed", min_speed, 0.0, strict_low=True)
+        self.max_lookahead = check_real("max_lookahead", max_lookahead, 0.0)
+        self.state_bound = float(state_bound)
+        self.params = kernels.pack_params(self.vehicle, self.damper_front, self.damper_rear)
+        if self.kind == kernels.SEMI_ACTIVE:
+            self.action_low = np.zeros(2)
+            self.action_high = np.array([self.damper_front.current_max, self.damper_rear.current_max])
+            taus = (self.damper_front.current_time_constant, self.damper_rear.current_time_constant)
+            self._lag_coef = np.array([1.0 if t == 0 else -math.expm1(-self.dt / t) for t in taus])
+        else:
+            self.action_low = np.full(2, -np.inf)
+            self.action_high = np.full(2, np.inf)
+            self._lag_coef = np.ones(2)
+        # road buffer: history for the rear wheel, the look-ahead, and a chunk to fill
+        dx_min = self.min_speed * self.dt
+        self._hist = int(math.ceil(self.vehicle.wheelbase / dx_min)) + 2
+        self._ahead = int(math.ceil(self.max_lookahead / dx_min)) + 2
+        self._chunk = max(4096, 4 * self.substeps)
+        self._size = self._hist + self._ahead + self._chunk + self.substeps
+        n = self.n
+        self.state = np.zeros((n, kernels.N_STATES))
+        self.applied = np.zeros((n, 2))
+        self.speeds = np.full(n, np.nan)
+        self.time = np.zeros(n)
+        self._road = np.zeros((n, self._size))
+        self._lag = np.zeros(n)
+        self._i0 = self._hist
+        self._filled = 0
+        self._sources: list = [None] * n
+        self._act = np.zeros((n, 2))
+        self._sumsq = np.zeros((n, kernels.N_METRICS))
+        self._ms = np.zeros((n, kernels.N_METRICS))
+        self._last = np.full((n, kernels.N_METRICS), np.nan)
+        self._clipped = np.zeros(n, dtype=bool)
+        self.diverged = np.zeros(n, dtype=bool)
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, speeds: float | Sequence[float] | np.ndarray, rngs: Sequence[np.random.Generator],
+              mask: np.ndarray | None = None) -> None:
+        """Start cars (all, or those where ``mask``) on new roads drawn from ``rngs[i]``.
+
+        Each car starts in static equilibrium on the road under its wheels, currents (or
+        forces) zero.  ``speeds`` [m s^-1] may be a scalar or one per car.
+        """
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        sp = np.broadcast_to(np.asarray(speeds, dtype=float), (self.n,)) if np.ndim(speeds) == 0 \
+            else np.asarray(speeds, dtype=float)
+        if sp.shape != (self.n,):
+            raise ParameterError(f"speeds must be a scalar or have shape ({self.n},), got {sp.shape}")
+        if len(rngs) != self.n:
+            raise ParameterError(f"rngs must hold one Generator per car ({self.n}), got {len(rngs)}")
+        if self._filled == 0:
+            self._filled = self._size
+            self._i0 = self._hist
+        for i in idx:
+            v = check_real("speed", sp[i], self.min_speed, 1000.0)
+            src = self._source_cls(self.road, v * self.dt)
+            src.start(rngs[i])
+            self._sources[i] = src
+            self._road[i, : self._filled] = src.take(self._filled)
+            self._lag[i] = self.vehicle.wheelbase / (v * self.dt)
+            self.speeds[i] = v
+            self.time[i] = 0.0
+            hf, hr = self.wheel_road(i)
+            k2f = self.damper_front.k2 if self.kind == kernels.SEMI_ACTIVE else 0.0
+            k2r = self.damper_rear.k2 if self.kind == kernels.SEMI_ACTIVE else 0.0
+            q = static_equilibrium(self.vehicle, k2f, k2r, hf, hr)
+            s = self.state[i]
+            s[:] = 0.0
+            s[0], s[2], s[4], s[6] = q
+            s[8], s[10] = q[2], q[3]          # damper nodes at the wheels, z = 0
+            self.applied[i] = 0.0
+            self.diverged[i] = False
+            self._last[i] = np.nan
+
+    def _ensure(self, n_ahead: int) -> None:
+        """Shift and refill the road buffers so that n_ahead points lie ahead of the front."""
+        if self._i0 + n_ahead < self._filled:
+            return
+        keep_from = self._i0 - self._hist
+        kept = self._filled - keep_from
+        self._road[:, :kept] = self._road[:, keep_from: self._filled]
+        for i, src in enumerate(self._sources):
+            if src is not None:
+                self._road[i, kept:] = src.take(self._size - kept)
+        self._i0 -= keep_from
+        self._filled = self._size
+
+    # ------------------------------------------------------------------ stepping
+    def _check_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions, dtype=float)
+        if a.shape != (self.n, 2):
+            a = np.broadcast_to(a, (self.n, 2)) if a.size in (1, 2) else a
+        if a.shape != (self.n, 2):
+            raise ValueError(f"actions must have shape ({self.n}, 2), got {np.shape(actions)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite; got NaN or infinite values")
+        np.clip(a, self.action_low, self.action_high, out=self._act)
+        np.any(self._act != a, axis=1, out=self._clipped)
+        return self._act
+
+    def run(self, actions, n_sub: int) -> np.ndarray:
+        """Advance ``n_sub`` sub-steps at constant actions; returns the summed squared metrics (N, 8)."""
+        if self._filled == 0:
+            raise RuntimeError("call reset() before stepping")
+        act = self._check_actions(actions)
+        self._sumsq[:] = 0.0
+        done = 0
+        while done < n_sub:
+            m = min(n_sub - done, self._chunk)
+            self._ensure(m + 1 + self._ahead)
+            kernels.advance(self.state, self.applied, act, self.params, self.kind, self._road,
+                            self._i0, self._lag, m, self.dt, self._lag_coef, self._sumsq,
+                            self._last, self.diverged, self.state_bound)
+            self._i0 += m
+            done += m
+        self.time += n_sub * self.dt
+        return self._sumsq
+
+    def step(self, actions) -> StepResult:
+        """One control step (``substeps`` sub-steps) at the given actions (N, 2)."""
+        self.run(actions, self.substeps)
+        np.multiply(self._sumsq, 1.0 / self.substeps, out=self._ms)
+        return StepResult(self._ms, self._last, self._clipped, self.diverged)
+
+    # ------------------------------------------------------------------ road access
+    def wheel_road(self, i: int) -> tuple[float, float]:
+        """Road heights under the front and rear wheels of car ``i`` now [m]."""
+        row = self._road[i]
+        pos = self._i0 - self._lag[i]
+        k = int(math.floor(pos))
+        return float(row[self._i0]), float(row[k] + (pos - k) * (row[k + 1] - row[k]))
+
+    def road_ahead(self, distances: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Road heights at ``distances`` [m] (P,) ahead of each front wheel: (N, P) [m]."""
+        d = np.asarray(distances, dtype=float)
+        if d.size and (d.min() < 0 or d.max() > self.max_lookahead + 1e-12):
+            raise ValueError(f"distances must lie in [0, max_lookahead={self.max_lookahead}] m")
+        pos = self._i0 + d[None, :] / (self.speeds[:, None] * self.dt)
+        k = np.floor(pos).astype(np.intp)
+        rows = np.arange(self.n)[:, None]
+        lo = self._road[rows, k]
+        res = lo + (pos - k) * (self._road[rows, k + 1] - lo)
+        if out is not None:
+            out[...] = res
+            return out
+        return res
