@@ -16,7 +16,7 @@ from scipy import stats
 
 from .metrics import METRIC_NAMES, performance_index
 from .params import MRDamperParams, RoadParams, VehicleParams, check_real
-from .simulator import HalfCarBatch
+from .simulator import HalfCarBatch, SimulationDiverged
 
 __all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci"]
 
@@ -110,7 +110,8 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
         bar.close()
     ok = ~batch.diverged
     if not ok.any():
-        raise FloatingPointError("every realisation diverged; reduce dt")
+        raise SimulationDiverged(f"all {batch.n} realisations diverged at speed {speed} m/s with "
+                                 f"dt = {dt} s; use a smaller integration step (0.5 ms is accurate)")
     ms = total[ok] / n_rec
     rms, half = rms_with_ci(ms)
     rms_d = dict(zip(METRIC_NAMES, map(float, rms)))

@@ -18,9 +18,13 @@ from . import kernels
 from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from .road import ROAD_SOURCES
 
-__all__ = ["HalfCarBatch", "StepResult", "static_equilibrium", "MODELS"]
+__all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS"]
 
 MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
+
+
+class SimulationDiverged(RuntimeError):
+    """The numerical solution blew up (state non-finite or beyond the state bound)."""
 
 
 @dataclass(frozen=True)
@@ -147,15 +151,16 @@ class HalfCarBatch:
             raise ParameterError(f"speeds must be a scalar or have shape ({self.n},), got {sp.shape}")
         if len(rngs) != self.n:
             raise ParameterError(f"rngs must hold one Generator per car ({self.n}), got {len(rngs)}")
-        if self._filled == 0:
+        if mask is None or self._filled == 0:
             self._filled = self._size
             self._i0 = self._hist
+        start = self._i0 - self._hist     # a car's road depends on its seed only, not on i0
         for i in idx:
             v = check_real("speed", sp[i], self.min_speed, 1000.0)
             src = self._source_cls(self.road, v * self.dt)
             src.start(rngs[i])
             self._sources[i] = src
-            self._road[i, : self._filled] = src.take(self._filled)
+            self._road[i, start: self._filled] = src.take(self._filled - start)
             self._lag[i] = self.vehicle.wheelbase / (v * self.dt)
             self.speeds[i] = v
             self.time[i] = 0.0
@@ -183,6 +188,16 @@ class HalfCarBatch:
                 self._road[i, kept:] = src.take(self._size - kept)
         self._i0 -= keep_from
         self._filled = self._size
+
+    def set_state(self, i: int, state) -> None:
+        """Overwrite car ``i``'s 12 states (order of ``kernels``) [SI]; must be finite."""
+        x = np.asarray(state, dtype=float)
+        if x.shape != (kernels.N_STATES,):
+            raise ValueError(f"state must have shape ({kernels.N_STATES},), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("state must be finite; got NaN or infinite values")
+        self.state[i] = x
+        self.diverged[i] = False
 
     # ------------------------------------------------------------------ stepping
     def _check_actions(self, actions) -> np.ndarray:

@@ -1,0 +1,108 @@
+"""The compiled half-car kernel against independent facts (statics, rest, RK4 order, batching)."""
+
+import numpy as np
+import pytest
+
+from halfcar_gym import kernels
+from halfcar_gym.params import MRDamperParams, VehicleParams
+
+VEH = VehicleParams()
+P = kernels.pack_params(VEH, MRDamperParams(), MRDamperParams())
+
+
+def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10):
+    """Advance states ``x`` (N, 12) in place; returns (sumsq, last, diverged)."""
+    n = x.shape[0]
+    lag = np.full(n, 5.0) if lag is None else np.asarray(lag, dtype=float)
+    sumsq = np.zeros((n, 8))
+    last = np.zeros((n, 8))
+    div = np.zeros(n, dtype=bool)
+    kernels.advance(x, np.zeros((n, 2)), np.asarray(act, dtype=float), P, kind, road, i0, lag, n_sub,
+                    dt, np.ones(2), sumsq, last, div, 1e3)
+    return sumsq, last, div
+
+
+@pytest.mark.parametrize("kind, act", [(kernels.SEMI_ACTIVE, [[1.5, 0.7]]), (kernels.ACTIVE, [[0.0, 0.0]])])
+def test_zero_road_keeps_car_at_rest(kind, act):
+    x = np.zeros((1, 12))
+    sumsq, last, div = run(kind, x, act, np.zeros((1, 3000)), 2000)
+    assert not div[0]
+    assert np.all(x == 0.0) and np.all(sumsq == 0.0) and np.all(last == 0.0)
+
+
+def test_constant_offsets_semi_active_static_position():
+    """Without gravity every spring relaxes: the body rests on the two road heights.
+
+    Body equilibrium F_f + F_r = 0 and a F_f - b F_r = 0 force both corner forces to zero, so
+    strokes and tyre deflections vanish; y_c = (b h_f + a h_r) / (a + b), theta = (h_f - h_r) / (a + b).
+    """
+    hf, hr = 0.02, -0.01
+    # the rear wheel reads grid points 10 .. 10 + n_sub (all hr), the front i0 onward (all hf)
+    split, lag, n_sub = 125_000, 130_000, 120_000
+    road = np.full((1, lag + 10 + n_sub + 10), hf)
+    road[0, :split] = hr
+    x = np.zeros((1, 12))
+    _, last, div = run(kernels.SEMI_ACTIVE, x, [[0.5, 1.0]], road, n_sub, lag=[lag], i0=lag + 10)
+    assert not div[0]
+    wb = VEH.wheelbase
+    np.testing.assert_allclose(x[0, [0, 2, 4, 6]], [(VEH.b * hf + VEH.a * hr) / wb, (hf - hr) / wb, hf, hr],
+                               atol=1e-7)
+    np.testing.assert_allclose(last[0, 2:], 0.0, atol=1e-6 * 1e3)   # strokes, tyres [m]; forces [N]
+
+
+def test_constant_actuator_force_static_deflection():
+    """Active model, constant forces U: each corner's spring carries U, stroke = U / K, tyres relaxed."""
+    uf, ur, h = 600.0, -300.0, 0.01
+    x = np.zeros((1, 12))
+    _, last, div = run(kernels.ACTIVE, x, [[uf, ur]], np.full((1, 250_000), h), 240_000)
+    assert not div[0]
+    np.testing.assert_allclose(last[0, 2:4], [uf / VEH.spring_front, ur / VEH.spring_rear], rtol=1e-7)
+    np.testing.assert_allclose(x[0, [4, 6]], h, atol=1e-10)
+    np.testing.assert_allclose(last[0, :2], 0.0, atol=1e-8)
+
+
+def free_vibration(kind, dt, act, t_end=2.0):
+    x = np.zeros((1, 12))
+    x[0, 0], x[0, 3], x[0, 5] = 0.01, 0.05, 0.2
+    n = int(round(t_end / dt))
+    run(kind, x, act, np.zeros((1, n + 20)), n, dt=dt)
+    return x[0]
+
+
+def test_rk4_fourth_order_on_the_smooth_active_model():
+    ref = free_vibration(kernels.ACTIVE, 1e-3 / 64, [[50.0, -20.0]])
+    err = [np.abs(free_vibration(kernels.ACTIVE, 1e-3 / 2**k, [[50.0, -20.0]]) - ref).max() for k in range(4)]
+    order = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    assert np.all((order > 3.7) & (order < 4.3)), order
+
+
+def test_rk4_converges_on_the_mr_model():
+    """The Bouc-Wen |v| kinks where the damper reverses, so the observed order is below 4."""
+    dts = 5e-4 / 2.0 ** np.arange(5)
+    ref = free_vibration(kernels.SEMI_ACTIVE, 5e-4 / 256, [[0.7, 0.3]])
+    err = np.array([np.abs(free_vibration(kernels.SEMI_ACTIVE, dt, [[0.7, 0.3]]) - ref).max() for dt in dts])
+    slope = np.polyfit(np.log(dts), np.log(err), 1)[0]
+    assert slope > 2.0, (slope, err)
+    assert err[0] < 1e-6            # 0.5 ms: micrometres on a 1 cm initial displacement
+
+
+def test_batch_equals_single_exactly():
+    rng = np.random.default_rng(3)
+    n, n_sub = 5, 400
+    road = rng.normal(scale=0.01, size=(n, 1000))
+    act = rng.uniform(0, 1.5, size=(n, 2))
+    lag = rng.uniform(50, 300, size=n)
+    x0 = rng.normal(scale=1e-3, size=(n, 12))
+    xb = x0.copy()
+    sb, lb, _ = run(kernels.SEMI_ACTIVE, xb, act, road, n_sub, lag=lag, i0=400)
+    for i in range(n):
+        xi = x0[i:i + 1].copy()
+        si, li, _ = run(kernels.SEMI_ACTIVE, xi, act[i:i + 1], road[i:i + 1], n_sub, lag=lag[i:i + 1], i0=400)
+        assert np.array_equal(xi[0], xb[i]) and np.array_equal(si[0], sb[i]) and np.array_equal(li[0], lb[i])
+
+
+def test_blow_up_is_flagged_not_returned_as_nan():
+    x = np.zeros((1, 12))
+    x[0, 5] = 1.0
+    _, last, div = run(kernels.SEMI_ACTIVE, x, [[1.5, 1.5]], np.zeros((1, 200)), 100, dt=0.01)
+    assert div[0] and np.all(np.isnan(last))
