@@ -28,6 +28,10 @@ from numba import njit
 
 from .params import MRDamperParams, VehicleParams
 
+# IEEE-safe fast-math subset: fused multiply-add and reciprocal, NaN/inf semantics kept
+# (the divergence check relies on NaN comparisons).
+_FAST = {"contract", "arcp", "nsz"}
+
 SEMI_ACTIVE = 0
 ACTIVE = 1
 N_STATES = 12
@@ -52,7 +56,7 @@ def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperPar
     return np.asarray(vals, dtype=np.float64)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n):
     """Modified Bouc-Wen damper between a body point (yb, vb) and a wheel (yw, vw).
 
@@ -72,7 +76,7 @@ def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n
     return force, dy1, dz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _rhs(x, hf, hr, p, kind, cof, dx):
     """dx/dt of the half car; returns the control forces (front, rear) on the body [N].
 
@@ -117,7 +121,7 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
     return uf, ur
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _metrics(x, dx, hf, hr, uf, ur, p, out):
     """The eight METRIC_NAMES values of a state (see metrics.py)."""
     a, b = p[10], p[11]
@@ -131,7 +135,7 @@ def _metrics(x, dx, hf, hr, uf, ur, p, out):
     out[7] = ur
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _coefficients(p, kind, cur_f, cur_r, cof):
     """Damper coefficients at the effective currents, or the actuator forces."""
     if kind == SEMI_ACTIVE:
@@ -146,26 +150,43 @@ def _coefficients(p, kind, cur_f, cur_r, cof):
         cof[3] = cur_r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _road_at(row, i, frac):
     """Profile at grid position i + frac (0 <= frac < 1), linear between points."""
     return row[i] + frac * (row[i + 1] - row[i])
 
 
-@njit(cache=True)
-def advance(x, cur, act, p, kind, road, i0, lag, n_sub, dt, lag_coef, sumsq, last, diverged,
-            state_bound):
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, lag, n_sub, dt,
+            lag_coef, mean_sq, last, diverged, state_bound):
     """Integrate N vehicles over ``n_sub`` RK4 sub-steps of ``dt`` seconds, in place.
 
-    x (N, 12) states; cur (N, 2) effective currents, relaxed toward the commanded actions
-    ``act`` (N, 2) by ``cur += lag_coef * (act - cur)`` at each sub-step (lag_coef = 1: no lag;
-    for the active model cur is the applied force); road (N, M) profile grids, front wheel at
-    grid point i0 + j at sub-step j; lag (N,) rear offset in grid units.  ``sumsq`` (N, 8) gains
-    the squared metrics at every sub-step start; ``last`` (N, 8) receives the metrics of the
-    final state.  A vehicle whose state leaves |x| < state_bound or turns non-finite is flagged
-    in ``diverged`` and no longer integrated.
+    ``act_in`` (N, 2) commanded currents [A] (or forces [N]) are checked and clipped to
+    [act_low, act_high] into ``act``, with ``clipped`` (N,) flagging the changed rows; if any
+    is non-finite nothing is integrated and False is returned.  x (N, 12) states; cur (N, 2)
+    effective currents, relaxed toward ``act`` by ``cur += lag_coef * (act - cur)`` at each
+    sub-step (lag_coef = 1: no lag; for the active model cur is the applied force); road (N, M)
+    profile grids, front wheel at grid point i0 + j at sub-step j; lag (N,) rear offset in grid
+    units.  ``mean_sq`` (N, 8) receives the mean over the sub-step starts of each squared
+    metric; ``last`` (N, 8) the metrics of the final state.  A vehicle whose state leaves
+    |x| < state_bound or turns non-finite is flagged in ``diverged`` and no longer integrated.
     """
     n_veh = x.shape[0]
+    for n in range(n_veh):
+        for k in range(2):
+            a = act_in[n, k]
+            if not math.isfinite(a):
+                return False
+    for n in range(n_veh):
+        clipped[n] = False
+        for k in range(2):
+            a = act_in[n, k]
+            c = min(max(a, act_low[k]), act_high[k])
+            act[n, k] = c
+            if c != a:
+                clipped[n] = True
+    sumsq = mean_sq
+    sumsq[:] = 0.0
     k1 = np.empty(N_STATES)
     k2 = np.empty(N_STATES)
     k3 = np.empty(N_STATES)
@@ -224,9 +245,14 @@ def advance(x, cur, act, p, kind, road, i0, lag, n_sub, dt, lag_coef, sumsq, las
         hr = _road_at(row, i - nl - 1, 1.0 - fr)
         uf, ur = _rhs(xn, hf, hr, p, kind, cof, k1)
         _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
+    inv = 1.0 / n_sub
+    for n in range(n_veh):
+        for q in range(N_METRICS):
+            mean_sq[n, q] *= inv
+    return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
     """dx/dt of one vehicle at fixed road heights and currents (or forces); for tests."""
     cof = np.zeros(6)
@@ -234,7 +260,7 @@ def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
     return _rhs(x, hf, hr, p, kind, cof, dx)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def damper_response(elong, dt, current, p, side):
     """Force of one MR damper driven by an imposed elongation history, RK4.
 

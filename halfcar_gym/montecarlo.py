@@ -100,9 +100,9 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     done = 0
     while done < n_trans + n_rec:
         m = min(chunk, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
-        s = batch.run(act, m)
+        ms = batch.run(act, m)
         if done >= n_trans:
-            total += s
+            total += ms * m
         done += m
         if bar is not None:
             bar.update(m)

@@ -29,7 +29,7 @@ class SimulationDiverged(RuntimeError):
 
 @dataclass(frozen=True)
 class StepResult:
-    """Outputs of :meth:`HalfCarBatch.step` (arrays are reused by the next call: copy to keep).
+    """Outputs of :meth:`HalfCarBatch.step`: views of arrays that the next step overwrites.
 
     mean_square (N, 8): mean of each squared metric over the step's sub-steps;
     last (N, 8): the metrics at the end of the step (NaN for a diverged car);
@@ -123,18 +123,20 @@ class HalfCarBatch:
         self.state = np.zeros((n, kernels.N_STATES))
         self.applied = np.zeros((n, 2))
         self.speeds = np.full(n, np.nan)
-        self.time = np.zeros(n)
         self._road = np.zeros((n, self._size))
         self._lag = np.zeros(n)
         self._i0 = self._hist
         self._filled = 0
         self._sources: list = [None] * n
         self._act = np.zeros((n, 2))
-        self._sumsq = np.zeros((n, kernels.N_METRICS))
         self._ms = np.zeros((n, kernels.N_METRICS))
         self._last = np.full((n, kernels.N_METRICS), np.nan)
+        self._acc = np.zeros((n, kernels.N_METRICS))
         self._clipped = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
+        self._sub_count = 0
+        self._start = np.zeros(n, dtype=np.int64)
+        self._result = StepResult(self._ms, self._last, self._clipped, self.diverged)
 
     # ------------------------------------------------------------------ set-up
     def reset(self, speeds: float | Sequence[float] | np.ndarray, rngs: Sequence[np.random.Generator],
@@ -163,7 +165,7 @@ class HalfCarBatch:
             self._road[i, start: self._filled] = src.take(self._filled - start)
             self._lag[i] = self.vehicle.wheelbase / (v * self.dt)
             self.speeds[i] = v
-            self.time[i] = 0.0
+            self._start[i] = self._sub_count
             hf, hr = self.wheel_road(i)
             k2f = self.damper_front.k2 if self.kind == kernels.SEMI_ACTIVE else 0.0
             k2r = self.damper_rear.k2 if self.kind == kernels.SEMI_ACTIVE else 0.0
@@ -200,41 +202,55 @@ class HalfCarBatch:
         self.diverged[i] = False
 
     # ------------------------------------------------------------------ stepping
-    def _check_actions(self, actions) -> np.ndarray:
-        a = np.asarray(actions, dtype=float)
-        if a.shape != (self.n, 2):
-            a = np.broadcast_to(a, (self.n, 2)) if a.size in (1, 2) else a
-        if a.shape != (self.n, 2):
-            raise ValueError(f"actions must have shape ({self.n}, 2), got {np.shape(actions)}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions must be finite; got NaN or infinite values")
-        np.clip(a, self.action_low, self.action_high, out=self._act)
-        np.any(self._act != a, axis=1, out=self._clipped)
-        return self._act
-
     def run(self, actions, n_sub: int) -> np.ndarray:
-        """Advance ``n_sub`` sub-steps at constant actions; returns the summed squared metrics (N, 8)."""
+        """Advance ``n_sub`` sub-steps at constant actions (N, 2) or (2,).
+
+        Returns the mean over the sub-steps of each squared metric (N, 8), a reused array.
+        Non-finite actions raise ValueError; out-of-range ones are clipped (``clipped``).
+        """
         if self._filled == 0:
             raise RuntimeError("call reset() before stepping")
-        act = self._check_actions(actions)
-        self._sumsq[:] = 0.0
+        a = actions if type(actions) is np.ndarray and actions.shape == self._act.shape \
+            else self._as_actions(actions)
         done = 0
         while done < n_sub:
             m = min(n_sub - done, self._chunk)
-            self._ensure(m + 1 + self._ahead)
-            kernels.advance(self.state, self.applied, act, self.params, self.kind, self._road,
-                            self._i0, self._lag, m, self.dt, self._lag_coef, self._sumsq,
-                            self._last, self.diverged, self.state_bound)
+            if self._i0 + m + 1 + self._ahead >= self._filled:
+                self._ensure(m + 1 + self._ahead)
+            ok = kernels.advance(self.state, self.applied, a, self.action_low, self.action_high,
+                                 self._act, self._clipped, self.params, self.kind, self._road, self._i0,
+                                 self._lag, m, self.dt, self._lag_coef, self._ms, self._last,
+                                 self.diverged, self.state_bound)
+            if not ok:
+                raise ValueError("actions must be finite; got NaN or infinite values")
+            if done:
+                self._acc += self._ms * m
+            elif m < n_sub:
+                np.multiply(self._ms, m, out=self._acc)
             self._i0 += m
             done += m
-        self.time += n_sub * self.dt
-        return self._sumsq
+        self._sub_count += n_sub
+        if n_sub > m:
+            np.multiply(self._acc, 1.0 / n_sub, out=self._ms)
+        return self._ms
+
+    def _as_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions, dtype=float)
+        if a.shape != (self.n, 2) and a.shape in ((2,), (1, 2), ()):
+            a = np.broadcast_to(a, (self.n, 2))
+        if a.shape != (self.n, 2):
+            raise ValueError(f"actions must have shape ({self.n}, 2), got {np.shape(actions)}")
+        return a
 
     def step(self, actions) -> StepResult:
         """One control step (``substeps`` sub-steps) at the given actions (N, 2)."""
         self.run(actions, self.substeps)
-        np.multiply(self._sumsq, 1.0 / self.substeps, out=self._ms)
-        return StepResult(self._ms, self._last, self._clipped, self.diverged)
+        return self._result
+
+    @property
+    def time(self) -> np.ndarray:
+        """Time since each car's reset [s]."""
+        return (self._sub_count - self._start) * self.dt
 
     # ------------------------------------------------------------------ road access
     def wheel_road(self, i: int) -> tuple[float, float]:

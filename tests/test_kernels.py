@@ -11,23 +11,25 @@ P = kernels.pack_params(VEH, MRDamperParams(), MRDamperParams())
 
 
 def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10):
-    """Advance states ``x`` (N, 12) in place; returns (sumsq, last, diverged)."""
+    """Advance states ``x`` (N, 12) in place; returns (mean_sq, last, diverged)."""
     n = x.shape[0]
     lag = np.full(n, 5.0) if lag is None else np.asarray(lag, dtype=float)
-    sumsq = np.zeros((n, 8))
+    mean_sq = np.zeros((n, 8))
     last = np.zeros((n, 8))
     div = np.zeros(n, dtype=bool)
-    kernels.advance(x, np.zeros((n, 2)), np.asarray(act, dtype=float), P, kind, road, i0, lag, n_sub,
-                    dt, np.ones(2), sumsq, last, div, 1e3)
-    return sumsq, last, div
+    big = np.full(2, np.inf)
+    assert kernels.advance(x, np.zeros((n, 2)), np.asarray(act, dtype=float), -big, big, np.zeros((n, 2)),
+                           np.zeros(n, dtype=bool), P, kind, road, i0, lag, n_sub, dt, np.ones(2), mean_sq,
+                           last, div, 1e3)
+    return mean_sq, last, div
 
 
 @pytest.mark.parametrize("kind, act", [(kernels.SEMI_ACTIVE, [[1.5, 0.7]]), (kernels.ACTIVE, [[0.0, 0.0]])])
 def test_zero_road_keeps_car_at_rest(kind, act):
     x = np.zeros((1, 12))
-    sumsq, last, div = run(kind, x, act, np.zeros((1, 3000)), 2000)
+    mean_sq, last, div = run(kind, x, act, np.zeros((1, 3000)), 2000)
     assert not div[0]
-    assert np.all(x == 0.0) and np.all(sumsq == 0.0) and np.all(last == 0.0)
+    assert np.all(x == 0.0) and np.all(mean_sq == 0.0) and np.all(last == 0.0)
 
 
 def test_constant_offsets_semi_active_static_position():

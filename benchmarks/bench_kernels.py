@@ -1,0 +1,102 @@
+"""Speed of the compiled half-car kernel, as ratios to gymnasium's Pendulum-v1 step.
+
+Measured in one process, one core: one control step (10 RK4 sub-steps of 0.5 ms) of one car,
+through the raw kernel and through HalfCarBatch.step; batch throughput in vehicle-sub-steps
+per second at N = 256, kernel alone and with road generation.  Usage:
+``python benchmarks/bench_kernels.py [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from halfcar_gym import kernels
+from halfcar_gym.params import MRDamperParams, VehicleParams
+from halfcar_gym.simulator import HalfCarBatch
+
+
+def best_of(fn, repeats: int, inner: int) -> float:
+    """Best mean time per call [s] over ``repeats`` runs of ``inner`` calls."""
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        best = min(best, (time.perf_counter() - t) / inner)
+    return best
+
+
+def pendulum_step() -> float:
+    env = gym.make("Pendulum-v1")
+    env.reset(seed=0)
+    a = np.zeros(1, dtype=np.float32)
+
+    def step():
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return best_of(step, 5, 20_000)
+
+
+def kernel_args(n: int, n_sub: int):
+    p = kernels.pack_params(VehicleParams(), MRDamperParams(), MRDamperParams())
+    road = np.random.default_rng(0).normal(scale=0.01, size=(n, 2000 + n_sub))
+    return (np.zeros((n, 12)), np.zeros((n, 2)), np.full((n, 2), 0.5), np.zeros(2), np.full(2, 1.5),
+            np.zeros((n, 2)), np.zeros(n, dtype=bool), p, kernels.SEMI_ACTIVE, road, 1000,
+            np.full(n, 563.0), n_sub, 5e-4, np.ones(2), np.zeros((n, 8)), np.zeros((n, 8)),
+            np.zeros(n, dtype=bool), 1e3)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+
+    one = kernel_args(1, 10)
+    kernels.advance(*one)
+    t_kernel = best_of(lambda: kernels.advance(*one), 5, 20_000)
+
+    car = HalfCarBatch(1, min_speed=10.0)
+    car.reset(10.0, [np.random.default_rng(0)])
+    act = np.array([[0.5, 0.5]])
+    t_batch1 = best_of(lambda: car.step(act), 5, 20_000)
+
+    n, n_sub = 256, 2000
+    many = kernel_args(n, n_sub)
+    kernels.advance(*many)
+    t_many = best_of(lambda: kernels.advance(*many), 3, 3)
+    fleet = HalfCarBatch(n, min_speed=10.0)
+    fleet.reset(10.0, [np.random.default_rng(i) for i in range(n)])
+    t_fleet = best_of(lambda: fleet.run(0.5, n_sub), 3, 3)
+
+    t_pend = pendulum_step()
+    res = {
+        "pendulum_step_us": t_pend * 1e6,
+        "kernel_control_step_us": t_kernel * 1e6,
+        "batch1_control_step_us": t_batch1 * 1e6,
+        "kernel_control_step_over_pendulum": t_kernel / t_pend,
+        "batch1_control_step_over_pendulum": t_batch1 / t_pend,
+        "kernel_vehicle_substeps_per_s": n * n_sub / t_many,
+        "batch_with_road_vehicle_substeps_per_s": n * n_sub / t_fleet,
+    }
+    if args.json:
+        print(json.dumps(res))
+        return
+    print(f"gym.make('Pendulum-v1') step           {res['pendulum_step_us']:8.2f} us")
+    print(f"one control step (10 sub-steps), kernel {res['kernel_control_step_us']:8.2f} us "
+          f"({res['kernel_control_step_over_pendulum']:.2f} x Pendulum)")
+    print(f"one control step, HalfCarBatch.step      {res['batch1_control_step_us']:8.2f} us "
+          f"({res['batch1_control_step_over_pendulum']:.2f} x Pendulum)")
+    print(f"batch N=256, kernel                     {res['kernel_vehicle_substeps_per_s']:.3g} "
+          "vehicle-sub-steps/s")
+    print(f"batch N=256, with road generation       {res['batch_with_road_vehicle_substeps_per_s']:.3g} "
+          "vehicle-sub-steps/s")
+
+
+if __name__ == "__main__":
+    main()
