@@ -45,7 +45,8 @@ _DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_
                   "beta", "gamma", "a_bw", "n")
 _DF = len(_VEHICLE_FIELDS)          # offset of the front damper block
 _DR = _DF + len(_DAMPER_FIELDS)     # offset of the rear damper block
-N_PARAMS = _DR + len(_DAMPER_FIELDS)
+_INV = _DR + len(_DAMPER_FIELDS)    # offset of 1/M, 1/I, 1/m_f, 1/m_r
+N_PARAMS = _INV + 4
 
 
 def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperParams) -> np.ndarray:
@@ -53,18 +54,20 @@ def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperPar
     vals = [getattr(vehicle, f) for f in _VEHICLE_FIELDS]
     vals += [getattr(front, f) for f in _DAMPER_FIELDS]
     vals += [getattr(rear, f) for f in _DAMPER_FIELDS]
+    vals += [1.0 / vehicle.sprung_mass, 1.0 / vehicle.pitch_inertia,
+             1.0 / vehicle.unsprung_mass_front, 1.0 / vehicle.unsprung_mass_rear]
     return np.asarray(vals, dtype=np.float64)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n):
+def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, inv_c12, beta, gamma, a_bw, n):
     """Modified Bouc-Wen damper between a body point (yb, vb) and a wheel (yw, vw).
 
     Eqs. (8)-(13): the internal node y1 is tied to the wheel by C1, K1 and the Bouc-Wen
-    element and to the body by C2; K2 spans the damper.  Returns the force on the body [N]
-    (positive upward) and the rates dy1/dt, dz/dt.
+    element and to the body by C2; K2 spans the damper; inv_c12 = 1 / (C1 + C2).  Returns
+    the force on the body [N] (positive upward) and the rates dy1/dt, dz/dt.
     """
-    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) / (c1 + c2)   # Eqs. (10)-(11)
+    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) * inv_c12     # Eqs. (10)-(11)
     v = dy1 - vw
     if n == 1.0:
         az = abs(z)
@@ -81,9 +84,10 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
     """dx/dt of the half car; returns the control forces (front, rear) on the body [N].
 
     ``cof`` holds the current-dependent damper coefficients (semi-active: alpha, C1, C2 for
-    front then rear) or the actuator forces (active: cof[0], cof[3]).
+    front then rear, then 1/(C1 + C2) front and rear) or the actuator forces (active: cof[0],
+    cof[3]).
     """
-    m, inertia, mf, mr = p[0], p[1], p[2], p[3]
+    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
     kf, kr, cf, cr, ktf, ktr, a, b = p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]
     yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
     ybf = yc + a * th
@@ -91,10 +95,10 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
     ybr = yc - b * th
     vbr = vc - b * om
     if kind == SEMI_ACTIVE:
-        uf, dy1f, dzf = mr_damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0],
-                                  cof[1], cof[2], p[_DF + 8], p[_DF + 9], p[_DF + 10], p[_DF + 11])
-        ur, dy1r, dzr = mr_damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3],
-                                  cof[4], cof[5], p[_DR + 8], p[_DR + 9], p[_DR + 10], p[_DR + 11])
+        uf, dy1f, dzf = mr_damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1],
+                                  cof[2], cof[6], p[_DF + 8], p[_DF + 9], p[_DF + 10], p[_DF + 11])
+        ur, dy1r, dzr = mr_damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4],
+                                  cof[5], cof[7], p[_DR + 8], p[_DR + 9], p[_DR + 10], p[_DR + 11])
         sf = -kf * (ybf - yf) + uf
         sr = -kr * (ybr - yr) + ur
     else:
@@ -107,13 +111,13 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
         sf = -kf * (ybf - yf) - cf * (vbf - vf) + uf                       # Eqs. (21)-(24)
         sr = -kr * (ybr - yr) - cr * (vbr - vr) + ur
     dx[0] = vc
-    dx[1] = (sf + sr) / m                                                  # Eqs. (4), (21)
+    dx[1] = (sf + sr) * im                                                 # Eqs. (4), (21)
     dx[2] = om
-    dx[3] = (a * sf - b * sr) / inertia                                    # Eqs. (5), (22)
+    dx[3] = (a * sf - b * sr) * iinertia                                   # Eqs. (5), (22)
     dx[4] = vf
-    dx[5] = (-ktf * (yf - hf) - sf) / mf                                   # Eqs. (6), (23)
+    dx[5] = (-ktf * (yf - hf) - sf) * imf                                  # Eqs. (6), (23)
     dx[6] = vr
-    dx[7] = (-ktr * (yr - hr) - sr) / mr                                   # Eqs. (7), (24)
+    dx[7] = (-ktr * (yr - hr) - sr) * imr                                  # Eqs. (7), (24)
     dx[8] = dy1f
     dx[9] = dzf
     dx[10] = dy1r
@@ -145,6 +149,8 @@ def _coefficients(p, kind, cur_f, cur_r, cof):
         cof[3] = p[_DR + 2] + p[_DR + 3] * cur_r
         cof[4] = p[_DR + 4] + p[_DR + 5] * cur_r
         cof[5] = p[_DR + 6] + p[_DR + 7] * cur_r
+        cof[6] = 1.0 / (cof[1] + cof[2])
+        cof[7] = 1.0 / (cof[4] + cof[5])
     else:
         cof[0] = cur_f
         cof[3] = cur_r
@@ -192,7 +198,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     k3 = np.empty(N_STATES)
     k4 = np.empty(N_STATES)
     xs = np.empty(N_STATES)
-    cof = np.zeros(6)
+    cof = np.zeros(8)
     met = np.empty(N_METRICS)
     half = 0.5 * dt
     sixth = dt / 6.0
@@ -255,7 +261,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
     """dx/dt of one vehicle at fixed road heights and currents (or forces); for tests."""
-    cof = np.zeros(6)
+    cof = np.zeros(8)
     _coefficients(p, kind, cur_f, cur_r, cof)
     return _rhs(x, hf, hr, p, kind, cof, dx)
 
@@ -273,6 +279,7 @@ def damper_response(elong, dt, current, p, side):
     alpha = p[o + 2] + p[o + 3] * current
     c1 = p[o + 4] + p[o + 5] * current
     c2 = p[o + 6] + p[o + 7] * current
+    ic = 1.0 / (c1 + c2)
     nt = elong.shape[0]
     force = np.empty(nt)
     y1 = 0.0
@@ -282,14 +289,14 @@ def damper_response(elong, dt, current, p, side):
         e1 = elong[k + 1] if k + 1 < nt else 2.0 * elong[k] - elong[k - 1]
         ve = (e1 - e0) / dt          # elongation rate, constant over the interval
         em = 0.5 * (e0 + e1)
-        f, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+        f, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         force[k] = -f
         _, d2, dz2 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d1, z + 0.5 * dt * dz1,
-                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         _, d3, dz3 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d2, z + 0.5 * dt * dz2,
-                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         _, d4, dz4 = mr_damper(e1, ve, 0.0, 0.0, y1 + dt * d3, z + dt * dz3,
-                               k1, k2, alpha, c1, c2, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         y1 += dt / 6.0 * (d1 + 2.0 * (d2 + d3) + d4)
         z += dt / 6.0 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
     return force
