@@ -274,3 +274,16 @@ class HalfCarBatch:
             out[...] = res
             return out
         return res
+
+    # ------------------------------------------------------------------ compiled readers
+    # Added for halfcar_gym.envs, whose compiled observation reads the preview and the wheel
+    # inputs in one call per step (road_ahead costs about 10 us per call for N = 1).
+    def road_buffer(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """``(grid, i0, lag)``: the road profiles (N, M) [m], spaced ``speeds * dt`` apart.
+
+        The front wheel of every car is at grid point ``i0``, the rear wheel ``lag[i]`` grid
+        points behind it (linear between points), as the kernel reads them; ``max_lookahead``
+        metres ahead of the front and ``wheelbase`` behind it are valid.  The arrays are the
+        live buffers (read them, never write), valid until the next step or reset.
+        """
+        return self._road, self._i0, self._lag
