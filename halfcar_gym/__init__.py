@@ -1,0 +1,37 @@
+"""halfcar-gym: nonlinear half car with MR dampers on a random road, as Gymnasium environments.
+
+Importing the package registers the environments (string entry points: nothing heavy is
+imported until ``gymnasium.make``):
+
+* ``halfcar_gym/HalfCarMR-v0``: semi-active car, two MR damper currents as actions;
+* ``halfcar_gym/HalfCarActive-v0``: active car, two actuator forces as actions.
+
+Both have a native vector environment for ``gymnasium.make_vec(...,
+vectorization_mode="vector_entry_point")``.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+__version__ = "0.1.0"
+
+#: Episode length of the registered environments: 2000 control steps of 5 ms = 10 s.
+MAX_EPISODE_STEPS = 2000
+
+_ENVS = {
+    "halfcar_gym/HalfCarMR-v0": ("halfcar_mr:HalfCarMREnv", "vector:HalfCarMRVectorEnv"),
+    "halfcar_gym/HalfCarActive-v0": ("halfcar_active:HalfCarActiveEnv", "vector:HalfCarActiveVectorEnv"),
+}
+
+for _id, (_single, _vector) in _ENVS.items():
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point=f"halfcar_gym.envs.{_single}",
+            vector_entry_point=f"halfcar_gym.envs.{_vector}",
+            # truncation is handled by the TimeLimit wrapper (single) / the vector env itself
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
+
+ENV_IDS: tuple[str, ...] = tuple(_ENVS)

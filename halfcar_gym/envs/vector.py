@@ -1,0 +1,195 @@
+"""Native vector environments: N half cars advanced by one call of the batch kernel per step.
+
+``gymnasium.make_vec("halfcar_gym/HalfCarMR-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds :class:`HalfCarMRVectorEnv` (and likewise for ``HalfCarActive-v0``).  Sub-environment
+``i`` behaves exactly as a single environment reset with the same seed: the observation,
+reward, termination and info code is the single environment's (:class:`.base.HalfCarCore`),
+each car draws from its own generator, and ``reset(seed=s)`` seeds car ``i`` with ``s + i`` as
+``gymnasium.vector.SyncVectorEnv`` does.  Autoreset follows Gymnasium's default
+``AutoresetMode.NEXT_STEP``: the step after a car's episode ended resets that car (its action
+is ignored) and returns its first observation with reward 0, ``terminated = truncated = False``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import error, logger, spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..metrics import METRIC_NAMES
+from .base import EnvArgumentError, EnvConfig, HalfCarCore, build_config
+
+__all__ = ["HalfCarVectorEnv", "HalfCarMRVectorEnv", "HalfCarActiveVectorEnv"]
+
+
+class HalfCarVectorEnv(VectorEnv):
+    """N cars of one configuration (see :class:`HalfCarMRVectorEnv`)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, config: EnvConfig, num_envs: int = 1, max_episode_steps: int | None = 2000,
+                 render_mode: str | None = None):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise EnvArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise EnvArgumentError(f"max_episode_steps must be None or a positive integer, "
+                                   f"got {max_episode_steps!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise EnvArgumentError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                                   f"got {render_mode!r}")
+        self.config = config
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / config.control_period))}
+        n = self.num_envs
+        self._core = HalfCarCore(config, n, render=render_mode is not None)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.single_observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.reward_weights = dict(zip(METRIC_NAMES, config.weights))
+        self._key = config.applied_key
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+        self._renderer = None
+
+    # -------------------------------------------------------------- gymnasium API
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset all cars (or those in ``options["reset_mask"]``).
+
+        ``seed``: None (continue each car's generator), an int s (car i gets s + i) or one seed
+        (or None) per car.
+        """
+        n = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"the only option is 'reset_mask', got {sorted(options)}")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with at "
+                                 f"least one True, got {mask!r}")
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got length {len(seeds)}")
+        rows = self._all if mask is None else mask
+        for i in np.flatnonzero(rows):
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+        self._core.reset(self._rngs, None if mask is None else mask)
+        self._steps[rows] = 0
+        self._autoreset[rows] = False
+        core = self._core
+        return core.obs.copy(), {self._key: core.applied.copy(), f"_{self._key}": rows.copy()}
+
+    def step(self, actions):
+        core = self._core
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        done = self._autoreset
+        resetting = bool(done.any())
+        if resetting:                       # actions of cars being reset are not used
+            a = a.copy()
+            a[done] = 0.0
+        core.set_actions(a)
+        core.step()
+        self._steps += 1
+        reward = core.reward.copy()
+        terminated = core.terminated.copy()
+        truncated = (self._steps >= self.max_episode_steps) if self.max_episode_steps is not None \
+            else np.zeros(self.num_envs, dtype=bool)
+        if resetting:
+            core.reset(self._rngs, done)
+            self._steps[done] = 0
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+        stepped = ~done
+        terms = core.terms.T.copy()
+        info: dict[str, Any] = {
+            self._key: core.applied.copy(), f"_{self._key}": self._all.copy(),
+            "action_clipped": core.clipped & stepped, "_action_clipped": stepped,
+            "diverged": core.diverged & stepped, "_diverged": stepped,
+        }
+        for q, name in enumerate(METRIC_NAMES):
+            info[name] = terms[q]
+            info[f"_{name}"] = stepped
+        self._autoreset = terminated | truncated
+        return core.obs.copy(), reward, terminated, truncated, info
+
+    def render(self):
+        """A tuple of one RGB side view (H, W, 3) per car ("rgb_array" mode)."""
+        if self.render_mode is None:
+            logger.warn("You are calling render method without specifying any render mode. You can "
+                        "specify the render_mode at initialization, e.g. gym.make_vec(id, num_envs=2, "
+                        'vectorization_mode="vector_entry_point", render_mode="rgb_array")')
+            return None
+        if not self._core._ready:
+            raise error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            from .render import HalfCarRenderer
+            self._renderer = HalfCarRenderer("rgb_array", self.metadata["render_fps"])
+        return tuple(self._renderer.draw(self._core.scene(i)) for i in range(self.num_envs))
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -------------------------------------------------------------- access
+    @property
+    def batch(self):
+        """The :class:`halfcar_gym.simulator.HalfCarBatch` of the N cars."""
+        return self._core.batch
+
+    @property
+    def speeds(self) -> np.ndarray:
+        """Speeds of the current episodes [m s^-1] (N,)."""
+        return self._core.speeds.copy()
+
+
+class HalfCarMRVectorEnv(HalfCarVectorEnv):
+    """``num_envs`` copies of ``HalfCarMR-v0`` stepped together (see the module docstring).
+
+    :param num_envs: number of cars N.
+    :param max_episode_steps: truncation length (2000 by default; None: never truncate).
+    :param render_mode: None or ``"rgb_array"`` (one frame per car).
+    :param env_kwargs: the keyword arguments of :class:`.halfcar_mr.HalfCarMREnv`.
+    """
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = 2000,
+                 render_mode: str | None = None, **env_kwargs):
+        super().__init__(build_config("semi-active", **env_kwargs), num_envs, max_episode_steps,
+                         render_mode)
+
+
+class HalfCarActiveVectorEnv(HalfCarVectorEnv):
+    """``num_envs`` copies of ``HalfCarActive-v0`` stepped together (see the module docstring).
+
+    :param num_envs: number of cars N.
+    :param max_episode_steps: truncation length (2000 by default; None: never truncate).
+    :param render_mode: None or ``"rgb_array"`` (one frame per car).
+    :param env_kwargs: the keyword arguments of :class:`.halfcar_active.HalfCarActiveEnv`.
+    """
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = 2000,
+                 render_mode: str | None = None, **env_kwargs):
+        env_kwargs.setdefault("force_max", 2000.0)
+        super().__init__(build_config("active", **env_kwargs), num_envs, max_episode_steps, render_mode)
