@@ -166,7 +166,7 @@ def plot_loops(result: HysteresisLoops, path) -> None:
         ax.set_ylabel("damper force [N]")
         ax.grid(True, alpha=0.3)
         ax.axhline(0.0, color="k", lw=0.5)
-    axes[1].legend(title="current", loc="center", fontsize=9)
+    axes[1].legend(title="current", loc="center left", bbox_to_anchor=(0.12, 0.5), fontsize=9)
     fig.suptitle(f"MR damper (modified Bouc-Wen, Eqs. 8-13): \u00b1{1e3 * result.amplitude:g} mm at "
                  f"{result.frequency:g} Hz, {(result.time.size - 1) // result.steps_per_cycle} cycles")
     fig.savefig(path, dpi=110)
