@@ -256,9 +256,12 @@ class HalfCarBatch:
     def wheel_road(self, i: int) -> tuple[float, float]:
         """Road heights under the front and rear wheels of car ``i`` now [m]."""
         row = self._road[i]
-        pos = self._i0 - self._lag[i]
-        k = int(math.floor(pos))
-        return float(row[self._i0]), float(row[k] + (pos - k) * (row[k + 1] - row[k]))
+        # as the kernel reads it: the fraction comes from lag alone, so the result does not
+        # depend on where i0 is in the buffer (a partial reset gives bitwise the same start)
+        lg = self._lag[i]
+        nl = math.floor(lg)
+        k = self._i0 - nl - 1
+        return float(row[self._i0]), float(row[k] + (1.0 - (lg - nl)) * (row[k + 1] - row[k]))
 
     def road_ahead(self, distances: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Road heights at ``distances`` [m] (P,) ahead of each front wheel: (N, P) [m]."""
