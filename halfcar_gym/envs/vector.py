@@ -75,6 +75,8 @@ class HalfCarVectorEnv(VectorEnv):
         if options:
             raise ValueError(f"the only option is 'reset_mask', got {sorted(options)}")
         if mask is not None:
+            if not self._core._ready:
+                raise error.ResetNeeded("reset all cars (without reset_mask) before a partial reset")
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with at "
@@ -191,5 +193,4 @@ class HalfCarActiveVectorEnv(HalfCarVectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = 2000,
                  render_mode: str | None = None, **env_kwargs):
-        env_kwargs.setdefault("force_max", 2000.0)
         super().__init__(build_config("active", **env_kwargs), num_envs, max_episode_steps, render_mode)

@@ -1,0 +1,139 @@
+"""The native vector environments as a stable-baselines3 ``VecEnv`` (needs the ``[rl]`` extra).
+
+stable-baselines3 resets a finished sub-environment within the same step and returns its
+final observation in ``info["terminal_observation"]``, with ``info["TimeLimit.truncated"]``;
+:class:`HalfCarSB3VecEnv` does that with a partial reset of the native vector env, so that it
+behaves step for step like ``DummyVecEnv([lambda: gym.make(env_id)] * N)`` seeded alike, while
+all N cars are advanced by one kernel call.
+
+>>> from halfcar_gym.envs.sb3 import make_sb3_vec_env
+>>> venv = make_sb3_vec_env("halfcar_gym/HalfCarMR-v0", num_envs=8, seed=0)
+>>> obs = venv.reset()
+>>> obs.shape
+(8, 23)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+try:
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as exc:   # pragma: no cover - depends on the installation
+    from gymnasium.error import DependencyNotInstalled
+    raise DependencyNotInstalled(
+        'stable-baselines3 is not installed, run `pip install "halfcar-gym[rl]"`') from exc
+
+from ..metrics import METRIC_NAMES
+from .vector import HalfCarVectorEnv
+
+__all__ = ["HalfCarSB3VecEnv", "make_sb3_vec_env"]
+
+
+class HalfCarSB3VecEnv(VecEnv):
+    """A :class:`halfcar_gym.envs.vector.HalfCarVectorEnv` behind stable-baselines3's VecEnv API.
+
+    :param venv: the native vector environment (e.g. from ``gymnasium.make_vec(...,
+        vectorization_mode="vector_entry_point")``).
+    """
+
+    def __init__(self, venv: HalfCarVectorEnv):
+        base = getattr(venv, "unwrapped", venv)
+        if not isinstance(base, HalfCarVectorEnv):
+            raise TypeError(f"venv must be a HalfCarVectorEnv (from gymnasium.make_vec(..., "
+                            f"vectorization_mode='vector_entry_point')), got {type(venv).__name__}")
+        self.venv = base
+        self._actions: np.ndarray | None = None
+        super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
+        self._key = base.config.applied_key
+
+    # -------------------------------------------------------------- VecEnv API
+    def reset(self) -> np.ndarray:
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        options = [o for o in self._options if o]
+        if options:
+            raise ValueError(f"HalfCar environments take no reset options, got {options}")
+        obs, info = self.venv.reset(seed=seeds)
+        applied = info[self._key]
+        self.reset_infos = [{self._key: applied[i]} for i in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("call step_async(actions) before step_wait()")
+        obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        self._actions = None
+        done = terminated | truncated
+        time_limit = (truncated & ~terminated).tolist()
+        clipped = info["action_clipped"].tolist()
+        diverged = info["diverged"].tolist()
+        terms = np.stack([info[name] for name in METRIC_NAMES], axis=1).tolist()
+        applied = info[self._key]
+        infos: list[dict[str, Any]] = []
+        for i in range(self.num_envs):
+            d = {self._key: applied[i], "action_clipped": clipped[i], "diverged": diverged[i]}
+            d.update(zip(METRIC_NAMES, terms[i]))
+            d["TimeLimit.truncated"] = time_limit[i]
+            infos.append(d)
+        if done.any():
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = obs[i].copy()
+            new_obs, reset_info = self.venv.reset(options={"reset_mask": done})
+            obs[done] = new_obs[done]
+            for i in np.flatnonzero(done):
+                self.reset_infos[i] = {self._key: reset_info[self._key][i]}
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        value = getattr(self.venv, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        if len(self._indices(indices)) != self.num_envs:
+            raise ValueError("the cars share one configuration: set attributes on all of them")
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        return list(self.venv.render())
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return list(indices)
+
+
+def make_sb3_vec_env(env_id: str = "halfcar_gym/HalfCarMR-v0", num_envs: int = 8,
+                     seed: int | None = None, **kwargs) -> HalfCarSB3VecEnv:
+    """A stable-baselines3 VecEnv of ``num_envs`` cars of ``env_id`` (keyword arguments as for
+    ``gymnasium.make``, plus ``max_episode_steps``); ``seed`` seeds car i with seed + i."""
+    import gymnasium as gym
+
+    import halfcar_gym  # noqa: F401  (registers the ids)
+
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    env = HalfCarSB3VecEnv(venv)
+    if seed is not None:
+        env.seed(seed)
+    return env
