@@ -18,7 +18,7 @@ from .metrics import METRIC_NAMES, performance_index
 from .params import MRDamperParams, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
 
-__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci"]
+__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci"]
 
 
 @dataclass(frozen=True)
@@ -43,23 +43,27 @@ class MonteCarloResult:
     diverged: int = 0
 
 
+def mean_with_ci(samples: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of (R, K) i.i.d. samples and the half-width t * s / sqrt(R) of its interval."""
+    x = np.asarray(samples, dtype=float)
+    r = x.shape[0]
+    mean = x.mean(axis=0)
+    if r < 2:
+        return mean, np.full_like(mean, np.inf)
+    t = stats.t.ppf(0.5 + level / 2.0, r - 1)
+    return mean, t * x.std(axis=0, ddof=1) / math.sqrt(r)
+
+
 def rms_with_ci(mean_squares: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
     """Pooled rms and the half-width of its confidence interval from (R, K) mean squares.
 
-    The mean of R i.i.d. mean-square estimates has standard error s / sqrt(R) (Student t for
-    small R); the rms is its square root, so by the delta method its half-width is
-    t * s / (2 sqrt(R) rms).
+    The mean of R i.i.d. mean-square estimates has half-width t s / sqrt(R) (Student t); the
+    rms is its square root, so by the delta method its half-width is that over 2 rms.
     """
-    ms = np.asarray(mean_squares, dtype=float)
-    r = ms.shape[0]
-    mean = ms.mean(axis=0)
+    mean, half_ms = mean_with_ci(mean_squares, level)
     rms = np.sqrt(mean)
-    if r < 2:
-        return rms, np.full_like(rms, np.inf)
-    t = stats.t.ppf(0.5 + level / 2.0, r - 1)
-    se = ms.std(axis=0, ddof=1) / math.sqrt(r)
     with np.errstate(divide="ignore", invalid="ignore"):
-        half = np.where(rms > 0, t * se / (2.0 * rms), 0.0)
+        half = np.where(rms > 0, half_ms / (2.0 * rms), 0.0)
     return rms, half
 
 

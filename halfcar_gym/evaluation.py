@@ -1,0 +1,96 @@
+"""Evaluate any policy on identical random roads: stationary rms, J and confidence intervals.
+
+A *policy* is anything with ``predict(observation, state=None, episode_start=None,
+deterministic=True) -> (actions, state)`` on batched observations (stable-baselines3's
+convention; the baselines and the learned agents both have it) and optionally ``reset()``.
+
+Common random numbers: realisation k at speed index s is seeded by
+``SeedSequence([seed, s, k])``, the same for every policy, so differences between policies are
+not masked by road-to-road scatter.  The realisations run as one native vector environment
+(one kernel call per control step); each contributes one mean square per metric after the
+start-up transient, and the confidence intervals come from their spread.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .metrics import METRIC_NAMES, performance_index, weight_vector
+from .montecarlo import mean_with_ci, rms_with_ci
+from .params import check_real
+
+__all__ = ["EvalResult", "evaluate", "road_seeds"]
+
+_UNIT_WEIGHTS = {k: 1.0 for k in METRIC_NAMES}   # info terms are then the plain mean squares
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """rms [SI] and 95 % half-widths of every metric, J of Eq. (26) with the paper's weights."""
+
+    speed: float
+    realizations: int
+    duration: float
+    transient: float
+    rms: dict[str, float]
+    ci95: dict[str, float]
+    J: float
+    J_ci95: float
+    diverged: int
+    per_realization: np.ndarray = field(repr=False)   # (R, 8) mean squares
+
+
+def road_seeds(seed: int, speed_index: int, realizations: int) -> list[int]:
+    """The environment seeds of the realisations at one speed (common to every policy)."""
+    return [int(np.random.SeedSequence([seed, speed_index, k]).generate_state(1)[0])
+            for k in range(realizations)]
+
+
+def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
+             env_kwargs: dict[str, Any] | None = None, realizations: int = 10, duration: float = 20.0,
+             transient: float = 2.0, seed: int = 0, speed_index: int = 0) -> EvalResult:
+    """Run ``policy`` on ``realizations`` roads at ``speed`` [m/s] for transient + duration [s]."""
+    speed = check_real("speed", speed, 0.0, strict_low=True)
+    duration = check_real("duration", duration, 0.0, strict_low=True)
+    transient = check_real("transient", transient, 0.0)
+    if int(realizations) < 1:
+        raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
+    kw = dict(env_kwargs or {})
+    kw.pop("speed_range", None)
+    kw.update(speed=speed, reward_weights=_UNIT_WEIGHTS)
+    period = kw.get("control_period", 0.005)
+    n_trans = int(round(transient / period))
+    n_rec = int(round(duration / period))
+    env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
+                       max_episode_steps=n_trans + n_rec + 1, **kw)
+    try:
+        obs, _ = env.reset(seed=road_seeds(seed, speed_index, int(realizations)))
+        if hasattr(policy, "reset"):
+            policy.reset()
+        acc = np.zeros((env.num_envs, len(METRIC_NAMES)))
+        bad = np.zeros(env.num_envs, dtype=bool)
+        state, start = None, np.ones(env.num_envs, dtype=bool)
+        for t in range(n_trans + n_rec):
+            act, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            start[:] = False
+            obs, _, term, _, info = env.step(act)
+            bad |= info["diverged"] | term
+            if t >= n_trans:
+                acc += np.column_stack([info[k] for k in METRIC_NAMES])
+    finally:
+        env.close()
+    ok = ~bad
+    if not ok.any():
+        raise RuntimeError(f"every realisation ended early (diverged or terminated) at {speed} m/s")
+    ms = acc[ok] / n_rec
+    rms, half = rms_with_ci(ms)
+    rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
+    _, j_half = mean_with_ci(ms @ weight_vector())      # J is linear in the mean squares
+    return EvalResult(speed=speed, realizations=int(ok.sum()), duration=duration, transient=transient,
+                      rms=rms_d, ci95=dict(zip(METRIC_NAMES, map(float, half))),
+                      J=performance_index(rms_d), J_ci95=float(j_half), diverged=int(bad.sum()),
+                      per_realization=ms)
