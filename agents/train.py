@@ -1,0 +1,192 @@
+"""Train stable-baselines3 agents on the half-car environments from small JSON configurations.
+
+A configuration (see ``agents/configs/``) names the algorithm (sac, td3, ppo), the environment
+and its options, the number of parallel cars, the budget, the seed, network and algorithm
+hyper-parameters, the held-out evaluation (speeds, road realisations, seed, period) and the
+checkpoint period.  Training writes into ``out/``:
+
+* ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
+* ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
+* ``tb/`` TensorBoard logs; ``learning_curve.csv`` (time steps, wall time, held-out J).
+
+Observations are normalised by a running mean and variance (``VecNormalize``, rewards left as
+they are); the held-out evaluation runs the current policy with frozen statistics on fixed road
+seeds (:func:`halfcar_gym.evaluation.evaluate`), so the curve is comparable across runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGOS = ("sac", "td3", "ppo")
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def load_config(config: str | os.PathLike | dict) -> dict[str, Any]:
+    """A configuration from a dict, a JSON path, or the name of a shipped config."""
+    if isinstance(config, dict):
+        cfg = dict(config)
+    else:
+        path = Path(config)
+        if not path.suffix:
+            path = CONFIG_DIR / f"{config}.json"
+        if not path.exists():
+            names = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+            raise ValueError(f"config {config!r} not found; shipped configs: {names}")
+        cfg = json.loads(path.read_text())
+    if cfg.get("algo") not in ALGOS:
+        raise ValueError(f"config 'algo' must be one of {ALGOS}, got {cfg.get('algo')!r}")
+    return cfg
+
+
+def _algo_class(name: str):
+    from stable_baselines3 import PPO, SAC, TD3
+    return {"sac": SAC, "td3": TD3, "ppo": PPO}[name]
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def save_normalization(venv, path: Path) -> None:
+    """Observation statistics of a VecNormalize as JSON (written atomically)."""
+    rms = venv.obs_rms
+    _write_atomic(path, json.dumps({"mean": rms.mean.tolist(), "var": rms.var.tolist(),
+                                    "count": float(rms.count), "clip_obs": float(venv.clip_obs),
+                                    "epsilon": float(venv.epsilon)}))
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """Where the policy was written, how long training took [s], and the held-out curve."""
+
+    out: Path
+    timesteps: int
+    wall_time: float
+    curve: list[dict[str, float]]
+
+
+def _make_venv(cfg: dict[str, Any], seed: int):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from halfcar_gym.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(cfg["env_id"], num_envs=int(cfg.get("n_envs", 1)), seed=seed,
+                            **cfg.get("env_kwargs", {}))
+    return VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=cfg["hyperparams"].get(
+        "gamma", 0.99))
+
+
+def held_out_J(model, venv_norm, cfg: dict[str, Any]) -> float:
+    """Mean over the evaluation speeds of J on the held-out roads, statistics frozen."""
+    from halfcar_gym.evaluation import evaluate
+
+    from . import LearnedPolicy
+
+    ev = cfg["eval"]
+    policy = LearnedPolicy(model, venv_norm.obs_rms.mean, venv_norm.obs_rms.var, venv_norm.clip_obs,
+                           venv_norm.epsilon)
+    js = [evaluate(policy, v, env_id=cfg["env_id"], env_kwargs=cfg.get("env_kwargs", {}),
+                   realizations=int(ev["realizations"]), duration=float(ev["duration"]),
+                   transient=float(ev["transient"]), seed=int(ev["seed"]), speed_index=i).J
+          for i, v in enumerate(ev["speeds"])]
+    return float(np.mean(js))
+
+
+def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
+          progress: bool = True, seed: int | None = None) -> TrainResult:
+    """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    cfg = load_config(config)
+    seed = int(cfg.get("seed", 0) if seed is None else seed)
+    total = int(cfg["timesteps"] if timesteps is None else timesteps)
+    if total < 1:
+        raise ValueError(f"timesteps must be a positive integer, got {total}")
+    out = Path(out)
+    ckpt = out / "checkpoints"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "config.json", json.dumps(cfg, indent=2))
+    torch.set_num_threads(1)
+    algo = _algo_class(cfg["algo"])
+    venv = _make_venv(cfg, seed)
+    curve_path = out / "learning_curve.csv"
+    curve: list[dict[str, float]] = []
+    state_path = ckpt / "state.json"
+    if resume and state_path.exists():
+        from stable_baselines3.common.vec_env import VecNormalize
+        state = json.loads(state_path.read_text())
+        venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv.venv)
+        model = algo.load(ckpt / "model.zip", env=venv, device="cpu")
+        if (ckpt / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        if curve_path.exists():
+            with curve_path.open() as f:
+                curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        wall0 = float(state["wall_time"])
+    else:
+        model = algo("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
+                     tensorboard_log=str(out / "tb"), policy_kwargs=cfg.get("policy_kwargs"),
+                     **cfg.get("hyperparams", {}))
+        wall0 = 0.0
+    ev = cfg.get("eval", {})
+    every = int(ev.get("every", 0))
+    ck_every = int(cfg.get("checkpoint_every", 0))
+    t_start = time.perf_counter()
+
+    def checkpoint() -> None:
+        model.save(ckpt / "model.zip.tmp")
+        os.replace(ckpt / "model.zip.tmp.zip" if (ckpt / "model.zip.tmp.zip").exists()
+                   else ckpt / "model.zip.tmp", ckpt / "model.zip")
+        venv.save(str(ckpt / "vecnormalize.pkl.tmp"))
+        os.replace(ckpt / "vecnormalize.pkl.tmp", ckpt / "vecnormalize.pkl")
+        if hasattr(model, "save_replay_buffer"):
+            model.save_replay_buffer(ckpt / "replay_buffer.tmp.pkl")
+            os.replace(ckpt / "replay_buffer.tmp.pkl", ckpt / "replay_buffer.pkl")
+        _write_atomic(state_path, json.dumps({"timesteps": int(model.num_timesteps),
+                                              "wall_time": wall0 + time.perf_counter() - t_start}))
+
+    def record() -> None:
+        j = held_out_J(model, venv, cfg)
+        curve.append({"timesteps": float(model.num_timesteps),
+                      "wall_time": wall0 + time.perf_counter() - t_start, "J": j})
+        if getattr(model, "_logger", None) is not None:      # set once learning has started
+            model.logger.record("eval/held_out_J", j)
+        lines = ["timesteps,wall_time,J"] + [f"{int(c['timesteps'])},{c['wall_time']:.1f},{c['J']:.6g}"
+                                              for c in curve]
+        _write_atomic(curve_path, "\n".join(lines) + "\n")
+
+    class Periodic(BaseCallback):
+        def _on_step(self) -> bool:
+            n, k = self.num_timesteps, self.training_env.num_envs
+            if every and n // every != (n - k) // every:
+                record()
+            if ck_every and n // ck_every != (n - k) // ck_every:
+                checkpoint()
+            return True
+
+    if every and not curve:
+        record()                               # the untrained policy: the curve's first point
+    remaining = max(total - int(model.num_timesteps), 0)
+    if remaining:
+        model.learn(remaining, callback=Periodic(), progress_bar=progress,
+                    reset_num_timesteps=not resume, tb_log_name=cfg.get("name", cfg["algo"]))
+    if every and (not curve or curve[-1]["timesteps"] < model.num_timesteps):
+        record()
+    checkpoint()
+    model.save(out / "model.zip")
+    save_normalization(venv, out / "normalization.json")
+    wall = wall0 + time.perf_counter() - t_start
+    venv.close()
+    return TrainResult(out=out, timesteps=int(model.num_timesteps), wall_time=wall, curve=curve)

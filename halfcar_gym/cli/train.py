@@ -1,0 +1,51 @@
+"""``halfcar-gym train``: train a stable-baselines3 agent (needs the ``[rl]`` extra)."""
+
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train an RL agent (SAC, TD3, PPO) on HalfCarMR-v0",
+                       description="Train a stable-baselines3 agent from a shipped configuration "
+                                   "(agents/configs/<algo>-preview.json or <algo>-nopreview.json) "
+                                   "or a JSON file, with held-out evaluation, TensorBoard logs and "
+                                   "checkpoints; --resume continues an interrupted run.")
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac", help="algorithm (default sac)")
+    p.add_argument("--config", help="JSON configuration file (overrides --algo)")
+    p.add_argument("--preview-distance", type=float, default=None,
+                   help="road preview ahead of the front wheel [m]; 0 disables (default: config's)")
+    p.add_argument("--timesteps", type=int, default=None, help="environment steps (default: config's)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: config's)")
+    p.add_argument("--out", default=None, help="output folder (default runs/<name>)")
+    p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    try:
+        from agents.train import load_config, train
+    except ImportError as exc:      # pragma: no cover - depends on the installation
+        raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
+    cfg = load_config(args.config or f"{args.algo}-preview")
+    if args.preview_distance is not None:
+        if args.preview_distance < 0:
+            raise ValueError(f"preview-distance must be >= 0 m, got {args.preview_distance}")
+        kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
+        if args.preview_distance == 0:
+            kw["preview_points"] = 0
+        cfg = dict(cfg, env_kwargs=kw, name=f"{cfg['algo']}-" + ("nopreview" if args.preview_distance == 0
+                                                                else f"preview{args.preview_distance:g}m"))
+    out = args.out or f"runs/{cfg.get('name', cfg['algo'])}"
+    res = train(cfg, out, timesteps=args.timesteps, resume=args.resume, seed=args.seed,
+                progress=not args.json)
+    summary = {"out": str(res.out), "timesteps": res.timesteps, "wall_time_s": res.wall_time,
+               "learning_curve": res.curve}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"trained {res.timesteps} steps in {res.wall_time:.0f} s -> {res.out}")
+        for c in res.curve:
+            print(f"  {int(c['timesteps']):>9d} steps  {c['wall_time']:7.0f} s  held-out J = {c['J']:.4g}")
+    return 0
