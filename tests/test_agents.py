@@ -1,0 +1,84 @@
+"""Learned agents: smoke training, reproducibility, loading with the saved normalisation."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents import LearnedPolicy, load  # noqa: E402
+from agents.train import load_config, train  # noqa: E402
+
+pytestmark = pytest.mark.rl
+
+OFF_POLICY = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "train_freq": 1,
+              "gradient_steps": 1}
+SMALL = {
+    "sac": OFF_POLICY,
+    "td3": OFF_POLICY,
+    "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+}
+
+
+def small_config(algo):
+    cfg = load_config(f"{algo}-preview")
+    cfg.update(n_envs=2, hyperparams=SMALL[algo], policy_kwargs={"net_arch": [16, 16]}, checkpoint_every=200,
+               eval={"speeds": [10.0], "realizations": 2, "duration": 0.5, "transient": 0.1, "seed": 7,
+                     "every": 200})
+    return cfg
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_smoke_training_writes_a_loadable_policy(algo, tmp_path):
+    res = train(small_config(algo), tmp_path, timesteps=400, progress=False)
+    assert res.timesteps >= 400
+    assert (tmp_path / "model.zip").exists() and (tmp_path / "learning_curve.csv").exists()
+    assert all(np.isfinite(c["J"]) for c in res.curve) and res.curve[0]["timesteps"] == 0
+    pol = load(str(tmp_path))
+    obs = np.random.default_rng(0).normal(size=(3, pol.model.observation_space.shape[0])).astype(np.float32)
+    a1, _ = pol.predict(obs)
+    a2, _ = pol.predict(obs)
+    np.testing.assert_array_equal(a1, a2)
+    assert a1.shape == (3, 2) and np.all(np.abs(a1) <= 1.0)
+
+
+def test_same_seed_same_training_and_first_evaluation(tmp_path):
+    cfg = small_config("sac")
+    a = train(cfg, tmp_path / "a", timesteps=300, progress=False)
+    b = train(cfg, tmp_path / "b", timesteps=300, progress=False)
+    assert [c["J"] for c in a.curve] == [c["J"] for c in b.curve]
+    c = train(cfg, tmp_path / "c", timesteps=300, progress=False, seed=1)
+    assert c.curve[0]["J"] != a.curve[0]["J"]          # another seed: another initial network
+
+
+def test_normalisation_statistics_are_restored_on_load(tmp_path):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from halfcar_gym.envs.sb3 import make_sb3_vec_env
+
+    cfg = small_config("sac")
+    train(cfg, tmp_path, timesteps=300, progress=False)
+    pol = load(str(tmp_path))
+    venv = VecNormalize.load(str(tmp_path / "checkpoints" / "vecnormalize.pkl"),
+                             make_sb3_vec_env(cfg["env_id"], num_envs=2, **cfg["env_kwargs"]))
+    obs = np.random.default_rng(1).normal(size=(4, venv.observation_space.shape[0]))
+    np.testing.assert_allclose(pol.normalize(obs), venv.normalize_obs(obs).astype(np.float32), rtol=1e-6)
+    saved = json.loads((tmp_path / "normalization.json").read_text())
+    assert np.any(np.asarray(saved["var"]) != 1.0)          # statistics were learnt, not defaults
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path):
+    cfg = small_config("sac")
+    train(cfg, tmp_path, timesteps=200, progress=False)
+    res = train(cfg, tmp_path, timesteps=400, progress=False, resume=True)
+    assert res.timesteps == 400
+    assert [int(c["timesteps"]) for c in res.curve] == [0, 200, 400]
+
+
+def test_unknown_config_is_a_clear_error():
+    with pytest.raises(ValueError, match="shipped configs"):
+        load_config("nope")
+    with pytest.raises(ValueError, match="no trained policy"):
+        load("nope")
+    assert isinstance(LearnedPolicy, type)
