@@ -27,7 +27,7 @@ from numba import njit
 
 from .. import kernels
 from ..metrics import METRIC_NAMES, PAPER_WEIGHTS
-from ..params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
+from ..params import MRDamperParams, ParameterError, RoadParams, VehicleParams
 from ..simulator import HalfCarBatch
 
 __all__ = [
@@ -109,10 +109,15 @@ class EnvConfig:
 
 
 def _real(name: str, value: Any, low: float, high: float, unit: str, *, strict_low: bool = False) -> float:
+    """``value`` as a float in the range, else EnvArgumentError naming ``name`` and the range."""
+    allowed = f"{'(' if strict_low else '['}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
     try:
-        return check_real(f"{name} [{unit}]" if unit else name, value, low, high, strict_low=strict_low)
-    except ParameterError as exc:
-        raise EnvArgumentError(str(exc)) from None
+        v = float(value)
+    except (TypeError, ValueError):
+        raise EnvArgumentError(f"{name} must be a real number in {allowed}, got {value!r}") from None
+    if not (math.isfinite(v) and (v > low if strict_low else v >= low) and v <= high):
+        raise EnvArgumentError(f"{name} must lie in {allowed}, got {value!r}")
+    return v
 
 
 def _speed_bounds(speed, speed_range) -> tuple[float, float]:
@@ -268,12 +273,13 @@ def passive_mean_squares(model: str, speed: float, vehicle: VehicleParams, dampe
                          damper_rear: MRDamperParams, road: RoadParams, sub_step: float) -> tuple[float, ...]:
     """Mean squares of the eight metrics of the passive car (0 A, or 0 N) at ``speed``.
 
-    A short fixed-seed Monte-Carlo estimate (8 roads x 20 s after a 10 s transient; about 5 %
-    standard error on each rms), cached per configuration: it only scales the reward terms.
+    A short fixed-seed Monte-Carlo estimate (16 roads x 30 s after a 10 s transient; about 5 %
+    standard error on each mean square), cached per configuration: it only scales the reward
+    terms.
     """
     from ..montecarlo import simulate_rms
 
-    res = simulate_rms(speed, 0.0, 0.0, duration=20.0, transient=10.0, realizations=8, seed=0,
+    res = simulate_rms(speed, 0.0, 0.0, duration=30.0, transient=10.0, realizations=16, seed=0,
                        vehicle=vehicle, damper_front=damper_front, damper_rear=damper_rear,
                        road=road, dt=sub_step, model=model)
     return tuple(res.rms[k] ** 2 for k in METRIC_NAMES)

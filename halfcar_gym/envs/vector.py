@@ -125,6 +125,8 @@ class HalfCarVectorEnv(VectorEnv):
             truncated[done] = False
         stepped = ~done
         terms = core.terms.T.copy()
+        if resetting:                       # no step entries for cars that were reset
+            terms[:, done] = 0.0
         info: dict[str, Any] = {
             self._key: core.applied.copy(), f"_{self._key}": self._all.copy(),
             "action_clipped": core.clipped & stepped, "_action_clipped": stepped,

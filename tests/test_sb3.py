@@ -1,0 +1,73 @@
+"""stable-baselines3: its env checker, and the VecEnv adapter against SB3's DummyVecEnv."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+from stable_baselines3.common.env_checker import check_env  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize  # noqa: E402
+
+import halfcar_gym  # noqa: E402
+from halfcar_gym.envs.sb3 import HalfCarSB3VecEnv, make_sb3_vec_env  # noqa: E402
+
+pytestmark = pytest.mark.rl
+
+MR = "halfcar_gym/HalfCarMR-v0"
+VARIANTS = ({}, {"observation": "full", "speed_range": (5.0, 20.0), "preview_distance": 0.0})
+
+
+@pytest.mark.parametrize("env_id", halfcar_gym.ENV_IDS)
+@pytest.mark.parametrize("kwargs", VARIANTS, ids=["default", "full-range-nopreview"])
+def test_sb3_check_env_without_warnings(env_id, kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make(env_id, **kwargs), warn=True)
+
+
+@pytest.mark.parametrize("env_id", halfcar_gym.ENV_IDS)
+def test_adapter_equals_dummy_vec_env(env_id):
+    """Step for step, bitwise, across episode ends (terminal_observation, TimeLimit.truncated)."""
+    n = 4
+    kw = {"max_episode_steps": 30, "speed_range": (5.0, 20.0), "stroke_limit": 0.012, "road_class": "E"}
+    ours = make_sb3_vec_env(env_id, n, seed=5, **kw)
+    ref = DummyVecEnv([lambda: gym.make(env_id, **kw) for _ in range(n)])
+    ref.seed(5)
+    np.testing.assert_array_equal(ours.reset(), ref.reset())
+    for a, b in zip(ours.reset_infos, ref.reset_infos):
+        assert a.keys() == b.keys()
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(100):
+        act = rng.uniform(-1.2, 1.2, size=(n, 2)).astype(np.float32)
+        o1, r1, d1, i1 = ours.step(act)
+        o2, r2, d2, i2 = ref.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        assert r1.dtype == r2.dtype
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a.keys() == b.keys()
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        ends += int(d1.sum())
+    assert ends > n
+
+
+def test_adapter_rejects_other_vector_envs():
+    with pytest.raises(TypeError, match="HalfCarVectorEnv"):
+        HalfCarSB3VecEnv(gym.make_vec(MR, num_envs=2, vectorization_mode="sync"))
+
+
+def test_ppo_learns_a_few_steps_on_the_adapter():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    venv = VecNormalize(VecMonitor(make_sb3_vec_env(MR, 4, seed=0, max_episode_steps=50)))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=256)
+    mean, std = evaluate_policy(model, venv, n_eval_episodes=4)
+    assert np.isfinite(mean) and mean < 0
+    venv.close()
