@@ -157,3 +157,30 @@ def test_bad_input_names_the_field_and_range(kwargs, field):
 def test_flat_road_gives_zero_response():
     r = equivalent_linearization(10.0, 0.5, 0.5, road=RoadParams(variance=0.0))
     assert r.converged and all(v == 0.0 for v in r.rms.values())
+
+
+def test_analyze_cli_json(capsys):
+    import json
+
+    from halfcar_gym.cli import main
+
+    assert main(["analyze", "--speed", "5", "--speed", "12", "--current-front", "1.5",
+                 "--current-rear", "0.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [o["speed"] for o in out] == [5.0, 12.0]
+    ref = equivalent_linearization(12.0, 1.5, 0.5)
+    assert set(out[1]) == {"speed", "rms", "J", "iterations"}
+    assert set(out[1]["rms"]) == set(METRIC_NAMES)
+    assert out[1]["J"] == pytest.approx(ref.J, rel=1e-6)
+    assert out[1]["rms"]["force_rear"] == pytest.approx(ref.rms["force_rear"], rel=1e-6)
+    assert all(1 <= o["iterations"] <= 15 for o in out)
+
+
+def test_analyze_cli_table_and_bad_input(capsys):
+    from halfcar_gym.cli import main
+
+    assert main(["analyze", "--speed", "10"]) == 0
+    text = capsys.readouterr().out
+    assert all(k in text for k in METRIC_NAMES) and "iterations" in text
+    assert main(["analyze", "--speed", "10", "--current-rear", "1.7"]) == 2
+    assert "current_rear must lie in [0.0, 1.5]" in capsys.readouterr().err

@@ -1,0 +1,43 @@
+"""``halfcar-gym analyze``: stationary rms of the MR half car by equivalent linearization."""
+
+from __future__ import annotations
+
+import json
+
+from ..metrics import METRIC_NAMES, METRIC_UNITS
+
+
+def register(sub) -> None:
+    p = sub.add_parser("analyze", help="equivalent-linearization rms responses at constant currents",
+                       description="Stationary rms of every response of the semi-active half car on "
+                                   "the random road, by equivalent linearization of the MR dampers "
+                                   "(paper section 4, Eqs. 14-20) with the exact covariance of the "
+                                   "delayed rear input; J is Eq. (26) with the paper's weights "
+                                   "(SI units).")
+    p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
+                   help="vehicle speed [m/s] (> 0); repeat for several speeds")
+    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
+    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON list, one object per speed: speed, rms, J, iterations")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..linearization import linearization_sweep
+
+    results = linearization_sweep(args.speed, args.current_front, args.current_rear)
+    if args.json:
+        print(json.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
+                          for r in results]))
+        return 0
+    print(f"Equivalent-linear MR half car, currents {args.current_front:g} / {args.current_rear:g} A")
+    head = f"{'metric':<14}{'unit':<9}" + "".join(f"{f'V={r.speed:g} m/s':>14}" for r in results)
+    print(head)
+    for k in METRIC_NAMES:
+        print(f"{k:<14}{METRIC_UNITS[k]:<9}" + "".join(f"{r.rms[k]:>14.5g}" for r in results))
+    print(f"{'J (Eq. 26)':<14}{'':<9}" + "".join(f"{r.J:>14.5g}" for r in results))
+    print(f"{'iterations':<14}{'':<9}" + "".join(f"{r.iterations:>14d}" for r in results))
+    if not all(r.converged for r in results):
+        print("warning: the linearization did not converge at some speed (see above)")
+    return 0
