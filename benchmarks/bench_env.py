@@ -58,10 +58,10 @@ def vector_stepper(env_id: str, n: int):
     return lambda: venv.step(act)
 
 
-def sb3_stepper(env_id: str, n: int):
+def sb3_stepper(env_id: str, n: int, info_keys=None):
     from halfcar_gym.envs.sb3 import make_sb3_vec_env
 
-    venv = make_sb3_vec_env(env_id, n, seed=0)
+    venv = make_sb3_vec_env(env_id, n, seed=0, info_keys=info_keys)
     venv.reset()
     act = np.random.default_rng(0).uniform(-1, 1, size=(n, 2)).astype(np.float32)
     venv.step(act)
@@ -89,12 +89,16 @@ def main() -> None:
         t_act = min(t_act, best_of(active, 1, 20_000))
 
     n = args.num_envs
-    t_vec = best_of(vector_stepper(MR, n), args.repeats, 200)
-    t_vec_act = best_of(vector_stepper(ACTIVE, n), args.repeats, 200)
+    # a block of steps spans whole road-buffer refills (one per 410 steps of 10 sub-steps),
+    # so that the cost of generating the road is included fairly
+    block = 820
+    t_vec = best_of(vector_stepper(MR, n), args.repeats, block)
+    t_vec_act = best_of(vector_stepper(ACTIVE, n), args.repeats, block)
     try:
-        t_sb3 = best_of(sb3_stepper(MR, n), args.repeats, 100)
+        t_sb3 = best_of(sb3_stepper(MR, n), args.repeats, block)
+        t_sb3_lean = best_of(sb3_stepper(MR, n, info_keys=()), args.repeats, block)
     except ImportError:
-        t_sb3 = float("nan")
+        t_sb3 = t_sb3_lean = float("nan")
 
     res = {
         "version": halfcar_gym.__version__,
@@ -108,6 +112,7 @@ def main() -> None:
         "mr_vector_env_steps_per_s": n / t_vec,
         "active_vector_env_steps_per_s": n / t_vec_act,
         "mr_sb3_adapter_env_steps_per_s": n / t_sb3,
+        "mr_sb3_adapter_lean_info_env_steps_per_s": n / t_sb3_lean,
     }
     if args.json:
         print(json.dumps(res))
@@ -120,7 +125,8 @@ def main() -> None:
     print(f"vector env HalfCarMR, N = {n}          {res['mr_vector_env_steps_per_s']:.3g} env-steps/s "
           "(target >= 5e5)")
     print(f"vector env HalfCarActive, N = {n}      {res['active_vector_env_steps_per_s']:.3g} env-steps/s")
-    print(f"SB3 adapter HalfCarMR, N = {n}         {res['mr_sb3_adapter_env_steps_per_s']:.3g} env-steps/s")
+    print(f"SB3 adapter HalfCarMR, N = {n}         {res['mr_sb3_adapter_env_steps_per_s']:.3g} env-steps/s "
+          f"(info_keys=(): {res['mr_sb3_adapter_lean_info_env_steps_per_s']:.3g})")
 
 
 if __name__ == "__main__":

@@ -293,7 +293,7 @@ def test_measured_strokes_and_rates_from_the_state():
 def test_body_accelerations_are_the_derivatives_of_the_observed_rates():
     """Central differences of heave and pitch rates at a 0.5 ms control period."""
     dt = 0.0005
-    env = gym.make(MR, control_period=dt, max_episode_steps=None)
+    env = gym.make(MR, control_period=dt, max_episode_steps=2001)
     env.reset(seed=3)
     obs = np.array([env.step(np.array([0.3, -0.2], dtype=np.float32))[0] for _ in range(2000)], float)
     for acc, rate in ((6, 4), (7, 5)):
@@ -324,8 +324,7 @@ def test_wheel_accelerations_obey_newton_at_the_wheels():
 @pytest.mark.parametrize("speed, distance, points", [(10.0, 2.0, 4), (7.0, 2.1, 6), (20.0, 5.0, 10)])
 def test_preview_is_the_road_the_front_wheel_meets_d_over_v_later(speed, distance, points):
     period = 0.005
-    env = gym.make(MR, speed=speed, preview_distance=distance, preview_points=points,
-                   max_episode_steps=None)
+    env = gym.make(MR, speed=speed, preview_distance=distance, preview_points=points)
     obs, _ = env.reset(seed=21)
     car = env.unwrapped.batch
     d = distance * np.arange(1, points + 1) / points

@@ -56,6 +56,24 @@ def test_adapter_equals_dummy_vec_env(env_id):
     assert ends > n
 
 
+def test_module_example():
+    import doctest
+
+    import halfcar_gym.envs.sb3 as mod
+    assert doctest.testmod(mod).failed == 0
+
+
+def test_adapter_info_keys():
+    venv = make_sb3_vec_env(MR, 3, seed=0, info_keys=("diverged",), max_episode_steps=2)
+    venv.reset()
+    _, _, done, infos = venv.step(np.zeros((3, 2), dtype=np.float32))
+    assert [set(i) for i in infos] == [{"diverged", "TimeLimit.truncated"}] * 3
+    _, _, done, infos = venv.step(np.zeros((3, 2), dtype=np.float32))
+    assert done.all() and all(i["TimeLimit.truncated"] and "terminal_observation" in i for i in infos)
+    with pytest.raises(ValueError, match="info_keys"):
+        make_sb3_vec_env(MR, 2, info_keys=("speed",))
+
+
 def test_adapter_rejects_other_vector_envs():
     with pytest.raises(TypeError, match="HalfCarVectorEnv"):
         HalfCarSB3VecEnv(gym.make_vec(MR, num_envs=2, vectorization_mode="sync"))

@@ -38,9 +38,13 @@ class HalfCarSB3VecEnv(VecEnv):
 
     :param venv: the native vector environment (e.g. from ``gymnasium.make_vec(...,
         vectorization_mode="vector_entry_point")``).
+    :param info_keys: the keys of the single environment's step info to copy into each car's
+        info dict (default: all of them, as ``DummyVecEnv`` would).  Building N dicts per step
+        costs about 1 us per car and key set; ``info_keys=()`` keeps only
+        ``"TimeLimit.truncated"`` and ``"terminal_observation"``, which stable-baselines3 uses.
     """
 
-    def __init__(self, venv: HalfCarVectorEnv):
+    def __init__(self, venv: HalfCarVectorEnv, info_keys: Sequence[str] | None = None):
         base = getattr(venv, "unwrapped", venv)
         if not isinstance(base, HalfCarVectorEnv):
             raise TypeError(f"venv must be a HalfCarVectorEnv (from gymnasium.make_vec(..., "
@@ -49,6 +53,13 @@ class HalfCarSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._key = base.config.applied_key
+        all_keys = (self._key, "action_clipped", "diverged", *METRIC_NAMES)
+        keys = all_keys if info_keys is None else tuple(info_keys)
+        unknown = set(keys) - set(all_keys)
+        if unknown:
+            raise ValueError(f"info_keys must be among {all_keys}, got unknown {sorted(unknown)}")
+        self._info_keys = keys
+        self._keys_out = (*keys, "TimeLimit.truncated")
 
     # -------------------------------------------------------------- VecEnv API
     def reset(self) -> np.ndarray:
@@ -72,17 +83,9 @@ class HalfCarSB3VecEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         self._actions = None
         done = terminated | truncated
-        time_limit = (truncated & ~terminated).tolist()
-        clipped = info["action_clipped"].tolist()
-        diverged = info["diverged"].tolist()
-        terms = np.stack([info[name] for name in METRIC_NAMES], axis=1).tolist()
-        applied = info[self._key]
-        infos: list[dict[str, Any]] = []
-        for i in range(self.num_envs):
-            d = {self._key: applied[i], "action_clipped": clipped[i], "diverged": diverged[i]}
-            d.update(zip(METRIC_NAMES, terms[i]))
-            d["TimeLimit.truncated"] = time_limit[i]
-            infos.append(d)
+        cols = [list(info[k]) if k == self._key else info[k].tolist() for k in self._info_keys]
+        cols.append((truncated & ~terminated).tolist())
+        infos: list[dict[str, Any]] = [dict(zip(self._keys_out, vals)) for vals in zip(*cols)]
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
@@ -125,15 +128,17 @@ class HalfCarSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str = "halfcar_gym/HalfCarMR-v0", num_envs: int = 8,
-                     seed: int | None = None, **kwargs) -> HalfCarSB3VecEnv:
+                     seed: int | None = None, info_keys: Sequence[str] | None = None,
+                     **kwargs) -> HalfCarSB3VecEnv:
     """A stable-baselines3 VecEnv of ``num_envs`` cars of ``env_id`` (keyword arguments as for
-    ``gymnasium.make``, plus ``max_episode_steps``); ``seed`` seeds car i with seed + i."""
+    ``gymnasium.make``, plus ``max_episode_steps``); ``seed`` seeds car i with seed + i;
+    ``info_keys`` as in :class:`HalfCarSB3VecEnv`."""
     import gymnasium as gym
 
     import halfcar_gym  # noqa: F401  (registers the ids)
 
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
-    env = HalfCarSB3VecEnv(venv)
+    env = HalfCarSB3VecEnv(venv, info_keys=info_keys)
     if seed is not None:
         env.seed(seed)
     return env
