@@ -78,24 +78,39 @@ def check_stable(F: np.ndarray, margin: float = 0.0) -> np.ndarray:
     return lam
 
 
-def _propagate(F: np.ndarray, lam: np.ndarray, vec: np.ndarray | None, t: float,
-               x0: np.ndarray) -> np.ndarray:
-    """expm(F t) @ x0, from the eigendecomposition when it is well conditioned.
+_MAX_MODAL_COND = 1e6      # largest eigenvector condition number for the modal solution
 
-    With very fast modes, scipy's scaling-and-squaring expm runs through subnormal numbers and
-    becomes a thousand times slower; V exp(Lambda t) V^-1 x0 has no such problem.
+
+def _modal_solution(lam, vec, d1, d2, intensity, delay):
+    """P from the eigendecomposition F = V diag(lam) V^-1, or None if V is ill conditioned.
+
+    In modal coordinates the equation decouples: with b = V^-1 D and R~ = V^-1 R V^-H,
+    P~_ij = -Q R~_ij / (lam_i + conj(lam_j)) and P = V P~ V^H; V^-1 expm(F t) D1 = e^(lam t) b1.
+    (Scipy's scaling-and-squaring expm also slows down a thousandfold on the subnormal numbers
+    that very fast modes produce; the modal form has no such problem.)
     """
-    if vec is not None and np.linalg.cond(vec) < 1e6:
-        c = np.linalg.solve(vec, x0.astype(complex))
-        return (vec @ (np.exp(lam * t) * c)).real
-    return linalg.expm(F * t) @ x0
+    try:
+        vinv = np.linalg.inv(vec)
+    except np.linalg.LinAlgError:
+        return None
+    if np.linalg.norm(vec, 1) * np.linalg.norm(vinv, 1) > _MAX_MODAL_COND:
+        return None
+    b1 = vinv @ d1
+    b2 = vinv @ d2
+    pb1 = np.exp(lam * delay) * b1 if delay > 0 else b1
+    r = np.outer(b1, b1.conj()) + np.outer(b2, b2.conj()) + np.outer(pb1, b2.conj())
+    r += np.outer(b2, pb1.conj())
+    pm = (-intensity) * r / (lam[:, None] + lam.conj()[None, :])
+    return (vec @ pm @ vec.conj().T).real
 
 
 def delayed_lyapunov(F: np.ndarray, D1: np.ndarray, D2: np.ndarray, intensity: float, delay: float,
-                     *, check: bool = True) -> np.ndarray:
+                     *, check: bool = True, method: str = "auto") -> np.ndarray:
     """Exact stationary covariance with the delayed second input (see the module docstring).
 
     F (n, n) stable; D1, D2 (n,) input vectors; intensity Q of w [unit^2 s^-1]; delay t_w [s].
+    ``method``: "modal" (eigendecomposition), "schur" (scipy's Bartels-Stewart solver and
+    ``expm``) or "auto" (modal unless the eigenvectors are ill conditioned).
     Raises UnstableSystemError (a ValueError) if F is not asymptotically stable.
     """
     F = np.asarray(F, dtype=float)
@@ -103,12 +118,20 @@ def delayed_lyapunov(F: np.ndarray, D1: np.ndarray, D2: np.ndarray, intensity: f
     d2 = np.asarray(D2, dtype=float).ravel()
     if delay < 0 or not math.isfinite(delay):
         raise ValueError(f"delay must be a finite non-negative time [s], got {delay}")
+    if method not in ("auto", "modal", "schur"):
+        raise ValueError(f"method must be 'auto', 'modal' or 'schur', got {method!r}")
     if not np.all(np.isfinite(F)):
         raise UnstableSystemError("system matrix F has non-finite entries")
     lam, vec = np.linalg.eig(F)
     if check:
         _check_eigenvalues(lam)
-    phid1 = _propagate(F, lam, vec, delay, d1) if delay > 0 else d1
+    if method != "schur":
+        p = _modal_solution(lam, vec, d1, d2, intensity, delay)
+        if p is not None:
+            return 0.5 * (p + p.T)
+        if method == "modal":
+            raise np.linalg.LinAlgError("F has ill-conditioned eigenvectors; use method='schur'")
+    phid1 = linalg.expm(F * delay) @ d1 if delay > 0 else d1
     cross = np.outer(phid1, d2)
     rhs = np.outer(d1, d1) + np.outer(d2, d2) + cross + cross.T
     p = linalg.solve_continuous_lyapunov(F, -intensity * rhs)

@@ -146,3 +146,15 @@ def test_stationary_response_and_index():
     assert res.J == pytest.approx(performance_index(res.rms))
     act = cv.stationary_response(linear.active_model(10.0))
     assert math.isfinite(act.J) and "combined_front" in act.rms
+
+
+@pytest.mark.parametrize("speed", [0.5, 6.0, 30.0])
+def test_modal_and_bartels_stewart_solutions_agree(speed):
+    """The eigendecomposition route and scipy's Schur solver with expm give the same P."""
+    for model in (linear.active_model(speed), _semi(speed, 1.5, 0.5)):
+        args = (model.F, model.D1, model.D2, model.noise_intensity, model.delay)
+        a = cv.delayed_lyapunov(*args, method="modal")
+        b = cv.delayed_lyapunov(*args, method="schur")
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max())
+    with pytest.raises(ValueError, match="method"):
+        cv.delayed_lyapunov(*args, method="magic")
