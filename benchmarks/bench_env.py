@@ -7,7 +7,8 @@
   in env-steps per second (target >= 5e5), and the stable-baselines3 adapter at N = 256.
 
 The environments run in one thread (the compiled kernels are not parallel).  Each figure is the
-best of several repeats (the least disturbed by other processes).  Usage:
+best of several repeats, timed both by this process's CPU time (the cost on one core, robust
+to other processes sharing the machine) and by the wall clock.  Usage:
 ``python benchmarks/bench_env.py [--json] [--repeats R] [--num-envs N] [--pin-core K]``.
 """
 
@@ -27,15 +28,20 @@ MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"
 
 
-def best_of(fn, repeats: int, inner: int) -> float:
-    """Best mean time per call [s] over ``repeats`` runs of ``inner`` calls."""
-    best = np.inf
+def best_of(fn, repeats: int, inner: int) -> tuple[float, float]:
+    """Best mean (wall-clock, CPU) time per call [s] over ``repeats`` runs of ``inner`` calls.
+
+    The CPU time of this process is what the code costs on one core; the wall-clock time is
+    the same on an idle machine and longer when other processes compete for the core.
+    """
+    wall = cpu = np.inf
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for _ in range(inner):
             fn()
-        best = min(best, (time.perf_counter() - t) / inner)
-    return best
+        wall = min(wall, (time.perf_counter() - t) / inner)
+        cpu = min(cpu, (time.process_time() - c) / inner)
+    return wall, cpu
 
 
 def single_stepper(env_id: str, action: np.ndarray):
@@ -82,51 +88,53 @@ def main() -> None:
     pendulum = single_stepper("Pendulum-v1", np.zeros(1, dtype=np.float32))
     mr = single_stepper(MR, np.array([0.2, -0.4], dtype=np.float32))
     active = single_stepper(ACTIVE, np.array([0.2, -0.4], dtype=np.float32))
-    t_pend = t_mr = t_act = np.inf
+    single = {"pendulum": [np.inf, np.inf], "mr": [np.inf, np.inf], "active": [np.inf, np.inf]}
     for _ in range(args.repeats):                 # interleaved: same conditions for each
-        t_pend = min(t_pend, best_of(pendulum, 1, 20_000))
-        t_mr = min(t_mr, best_of(mr, 1, 20_000))
-        t_act = min(t_act, best_of(active, 1, 20_000))
+        for name, fn in (("pendulum", pendulum), ("mr", mr), ("active", active)):
+            w, c = best_of(fn, 1, 20_000)
+            single[name] = [min(single[name][0], w), min(single[name][1], c)]
 
     n = args.num_envs
     # a block of steps spans whole road-buffer refills (one per 410 steps of 10 sub-steps),
     # so that the cost of generating the road is included fairly
     block = 820
-    t_vec = best_of(vector_stepper(MR, n), args.repeats, block)
-    t_vec_act = best_of(vector_stepper(ACTIVE, n), args.repeats, block)
+    vec = {"mr_vector": best_of(vector_stepper(MR, n), args.repeats, block),
+           "active_vector": best_of(vector_stepper(ACTIVE, n), args.repeats, block)}
     try:
-        t_sb3 = best_of(sb3_stepper(MR, n), args.repeats, block)
-        t_sb3_lean = best_of(sb3_stepper(MR, n, info_keys=()), args.repeats, block)
+        vec["mr_sb3_adapter"] = best_of(sb3_stepper(MR, n), args.repeats, block)
+        vec["mr_sb3_adapter_lean_info"] = best_of(sb3_stepper(MR, n, info_keys=()), args.repeats, block)
     except ImportError:
-        t_sb3 = t_sb3_lean = float("nan")
+        pass
 
-    res = {
-        "version": halfcar_gym.__version__,
-        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-        "pendulum_make_step_us": t_pend * 1e6,
-        "mr_make_step_us": t_mr * 1e6,
-        "active_make_step_us": t_act * 1e6,
-        "mr_step_over_pendulum": t_mr / t_pend,
-        "active_step_over_pendulum": t_act / t_pend,
-        "num_envs": n,
-        "mr_vector_env_steps_per_s": n / t_vec,
-        "active_vector_env_steps_per_s": n / t_vec_act,
-        "mr_sb3_adapter_env_steps_per_s": n / t_sb3,
-        "mr_sb3_adapter_lean_info_env_steps_per_s": n / t_sb3_lean,
-    }
+    res: dict = {"version": halfcar_gym.__version__,
+                 "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+                 "num_envs": n}
+    for clock, k in (("cpu", 1), ("wall", 0)):
+        res[f"pendulum_make_step_us_{clock}"] = single["pendulum"][k] * 1e6
+        for name in ("mr", "active"):
+            res[f"{name}_make_step_us_{clock}"] = single[name][k] * 1e6
+            res[f"{name}_step_over_pendulum_{clock}"] = single[name][k] / single["pendulum"][k]
+        for name, t in vec.items():
+            res[f"{name}_env_steps_per_s_{clock}"] = n / t[k]
     if args.json:
         print(json.dumps(res))
         return
-    print(f"gym.make('Pendulum-v1') step            {res['pendulum_make_step_us']:8.2f} us")
-    print(f"gym.make('{MR}') step    {res['mr_make_step_us']:8.2f} us  "
-          f"({res['mr_step_over_pendulum']:.2f} x Pendulum; target <= 1.5)")
-    print(f"gym.make('{ACTIVE}') step {res['active_make_step_us']:8.2f} us  "
-          f"({res['active_step_over_pendulum']:.2f} x Pendulum)")
-    print(f"vector env HalfCarMR, N = {n}          {res['mr_vector_env_steps_per_s']:.3g} env-steps/s "
+    print(f"load average {res['load_average_1min']}; figures per CPU-second of this process "
+          "(wall-clock in brackets)")
+
+    def both(key, fmt):
+        return f"{format(res[key + '_cpu'], fmt)} ({format(res[key + '_wall'], fmt)})"
+    print(f"gym.make('Pendulum-v1') step          {both('pendulum_make_step_us', '6.2f')} us")
+    print(f"gym.make HalfCarMR-v0 step            {both('mr_make_step_us', '6.2f')} us, "
+          f"{both('mr_step_over_pendulum', '.2f')} x Pendulum (target <= 1.5)")
+    print(f"gym.make HalfCarActive-v0 step        {both('active_make_step_us', '6.2f')} us, "
+          f"{both('active_step_over_pendulum', '.2f')} x Pendulum")
+    print(f"vector HalfCarMR-v0, N = {n}          {both('mr_vector_env_steps_per_s', '.3g')} env-steps/s "
           "(target >= 5e5)")
-    print(f"vector env HalfCarActive, N = {n}      {res['active_vector_env_steps_per_s']:.3g} env-steps/s")
-    print(f"SB3 adapter HalfCarMR, N = {n}         {res['mr_sb3_adapter_env_steps_per_s']:.3g} env-steps/s "
-          f"(info_keys=(): {res['mr_sb3_adapter_lean_info_env_steps_per_s']:.3g})")
+    print(f"vector HalfCarActive-v0, N = {n}      {both('active_vector_env_steps_per_s', '.3g')} env-steps/s")
+    if "mr_sb3_adapter" in vec:
+        print(f"SB3 adapter HalfCarMR-v0, N = {n}     {both('mr_sb3_adapter_env_steps_per_s', '.3g')} "
+              f"env-steps/s; info_keys=(): {both('mr_sb3_adapter_lean_info_env_steps_per_s', '.3g')}")
 
 
 if __name__ == "__main__":
