@@ -521,6 +521,14 @@ def test_rgb_array_frame_shows_car_and_preview(env_id):
     env.close()
 
 
+def test_rendering_does_not_change_the_episode():
+    """The renderer stores more road ahead; the road met and the trajectory are the same."""
+    plain, drawn = gym.make(MR, speed=4.0), gym.make(MR, speed=4.0, render_mode="rgb_array")
+    a, b = rollout(plain, 9, 900), rollout(drawn, 9, 900)      # spans several road refills
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
 def test_human_render_runs_headless():
     env = gym.make(MR, render_mode="human")
     env.reset(seed=0)

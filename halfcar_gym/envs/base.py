@@ -14,6 +14,7 @@ helpers, so that a control step costs one call of the batch kernel plus two smal
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping, Sequence
@@ -31,6 +32,7 @@ from ..params import MRDamperParams, ParameterError, RoadParams, VehicleParams
 from ..simulator import HalfCarBatch
 
 __all__ = [
+    "EnvArgumentError",
     "EnvConfig",
     "ObsEntry",
     "HalfCarCore",
@@ -234,12 +236,7 @@ def build_config(model: str, *, speed: float | None = None,
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
                        force_max=fmax, divergence_penalty=penalty)
     weights, name = _weights(reward_weights, config)
-    return _replace(config, weights=weights, weights_name=name)
-
-
-def _replace(config: EnvConfig, **changes) -> EnvConfig:
-    import dataclasses
-    return dataclasses.replace(config, **changes)
+    return dataclasses.replace(config, weights=weights, weights_name=name)
 
 
 def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]:
@@ -250,8 +247,15 @@ def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]
             ms = passive_mean_squares(config.model, config.reference_speed, config.vehicle,
                                       config.damper_front, config.damper_rear, config.road,
                                       config.sub_step)
-            # the active model's passive (0 N) actuator force is zero: scale by the force bound
-            ref = [m if m > 0 else config.force_max ** 2 for m in ms]
+            ref = []
+            for name, m in zip(METRIC_NAMES, ms):
+                if m > 0:
+                    ref.append(m)
+                elif config.model == "active" and name.startswith("force_"):
+                    ref.append(config.force_max ** 2)    # the passive car's actuator force is 0
+                else:
+                    raise EnvArgumentError(f"reward_weights='normalized' needs a passive response: "
+                                           f"the mean square of {name} is {m} on this road")
             return tuple(1.0 / r for r in ref), "normalized"
         raise EnvArgumentError(f"reward_weights must be 'paper', 'normalized' or a mapping of "
                                f"{METRIC_NAMES} to weights >= 0, got {reward_weights!r}")
