@@ -108,3 +108,40 @@ def test_blow_up_is_flagged_not_returned_as_nan():
     x[0, 5] = 1.0
     _, last, div = run(kernels.SEMI_ACTIVE, x, [[1.5, 1.5]], np.zeros((1, 200)), 100, dt=0.01)
     assert div[0] and np.all(np.isnan(last))
+
+
+@pytest.mark.parametrize("freq_hz", [1.0, 4.0, 10.0])
+def test_tiny_excitation_matches_linear_frequency_response(freq_hz):
+    """At micrometre road amplitude the Bouc-Wen element stays pre-yield, dz/dt = A_bw v
+    (C_h = -A_bw, K_h = 0), so the nonlinear car must follow the linear model's frequency
+    response, derived independently in ``halfcar_gym.linear``, with the rear input delayed by t_w.
+    """
+    from halfcar_gym.linear import semi_active_model
+
+    speed, cur, amp, dt, n_sub = 10.0, (0.5, 1.0), 1e-6, 5e-4, 10
+    lin = semi_active_model(speed, *cur)
+    w = 2 * np.pi * freq_hz
+    tw = VEH.wheelbase / speed
+    lag = tw / dt
+    t_end, t_fit = 8.0, 2.0                       # slowest linear mode decays as exp(-3.4 t)
+    n_steps = int(round(t_end / (n_sub * dt)))
+    i0 = int(np.ceil(lag)) + 2
+    grid_t = (np.arange(i0 + n_steps * n_sub + 2) - i0) * dt
+    road = (amp * np.sin(w * grid_t))[None, :]
+    x = np.zeros((1, 12))
+    out = []
+    for k in range(n_steps):
+        _, last, div = run(kernels.SEMI_ACTIVE, x, [cur], road, n_sub, lag=[lag], i0=i0 + k * n_sub)
+        out.append(last[0].copy())
+    assert not div[0]
+    t = (np.arange(n_steps) + 1) * n_sub * dt
+    keep = t > t_end - t_fit
+    basis = np.column_stack([np.sin(w * t[keep]), np.cos(w * t[keep])])
+    coef, *_ = np.linalg.lstsq(basis, np.array(out)[keep], rcond=None)
+    measured = coef[0] + 1j * coef[1]             # y(t) = Im(Y e^{jwt}) for h_f = amp sin(wt)
+    nv = 12
+    h = amp * np.array([1.0, np.exp(-1j * w * tw)])
+    xv = np.linalg.solve(1j * w * np.eye(nv) - lin.F[:nv, :nv], lin.F[:nv, nv:] @ h)
+    expected = lin.C[:, :nv] @ xv + lin.C[:, nv:] @ h
+    for q in range(8):
+        np.testing.assert_allclose(measured[q], expected[q], rtol=2e-3)
