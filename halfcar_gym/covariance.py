@@ -1,13 +1,14 @@
 """Stationary second moments of a linear half-car model under the delayed rear road input.
 
 For ``dx/dt = F x + D1 w(t) + D2 w(t - t_w)`` with ``E[w(t) w(s)] = Q delta(t - s)`` and F stable
-(Eq. 20 / 25; Appendix A, Eq. A.13 as corrected in the project notes), the zero-lag covariance
-P solves exactly
+(Eq. 20 / 25; Appendix A, Eq. A.13 with phi(t, t - t_w) = expm(F t_w)), the zero-lag
+covariance P solves exactly
 
     F P + P F' + Q (D1 D1' + D2 D2') + Q (Phi D1 D2' + D2 D1' Phi') = 0,   Phi = expm(F t_w).
 
 The same statistics follow from the response spectrum of Eq. (41): with
-``H(w) = (j w I - F)^-1`` and the rear input's factor ``exp(-j w t_w)``,
+``H(w) = (j w I - F)^-1`` and the rear input's factor ``exp(-j w t_w)`` (the "phi" printed in
+Eq. (41) is this factor, not a state-transition matrix),
 
     S_x(w) = S_ww H (D1 + D2 e^{-j w t_w}) (D1 + D2 e^{-j w t_w})^* H^*,   S_ww = Q / (2 pi),
 

@@ -3,7 +3,7 @@
 For zero-mean jointly Gaussian v = dy_1 - dy_wheel and z, the Bouc-Wen law with n = 1,
 ``dz/dt = -gamma |v| z - beta v |z| + A v`` (Eqs. 12-13), is replaced by
 ``dz/dt = -C_h v - K_h z`` (Eqs. 14-15) with the mean-square optimal coefficients (Eqs. 16-19 as
-corrected in the project notes: sigma are standard deviations, the square roots restored)::
+corrected: the printed formulas lost their square roots; sigma are standard deviations)::
 
     C_h = sqrt(2/pi) (gamma E[v z] / sigma_v + beta sigma_z) - A
     K_h = sqrt(2/pi) (gamma sigma_v + beta E[v z] / sigma_z)

@@ -27,7 +27,8 @@ from .params import MRDamperParams, RoadParams, VehicleParams
 __all__ = ["ComparisonRow", "Verification", "compare", "format_table", "plot_comparison",
            "ACCEPTANCE"]
 
-#: The acceptance bands of the project's issue: relative error of the linearization.
+#: Acceptance bands for the linearization's relative error (the Gaussian closure's own error
+#: reaches about 7 % for strokes, tyres and accelerations and about 9 % for the forces).
 ACCEPTANCE: dict[str, float] = {k: (0.12 if k.startswith("force") else 0.08) for k in METRIC_NAMES}
 
 

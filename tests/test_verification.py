@@ -1,6 +1,6 @@
 """Equivalent linearization against Monte-Carlo simulation of the nonlinear model.
 
-Acceptance (issue 3): strokes, tyre deflections and accelerations within 8 %, damper forces
+Acceptance: strokes, tyre deflections and accelerations within 8 %, damper forces
 within 12 % at 5, 10, 20 m/s and 0 / 1.5 A.  The Monte-Carlo estimate has its own sampling
 error, so each check allows the 95 % confidence half-width on top of the band.  The start-up
 transient (40 s) covers about six time constants of the damper's slow mode, (C1 + C2) / K1 =
