@@ -1,0 +1,723 @@
+"""H-infinity active suspension with limited state feedback and road preview (paper section 5).
+
+Design on the active model of :func:`halfcar_gym.linear.active_model` (8 vehicle states plus the
+road states h_f, h_r; inputs: actuator forces [N]):
+
+* **Performance index** (26)-(27): the output ``z = C_yu x + D_yu u`` stacks the eight metrics
+  of :data:`halfcar_gym.metrics.METRIC_NAMES` scaled by ``sqrt(rho_i)``, so that
+  ``J = E[z' z]``; ``A = C_yu' C_yu``, ``B = D_yu' D_yu`` and the cross weight
+  ``N = C_yu' D_yu``.  J2 is the pitch *acceleration* and its row divides by I (notes).
+* **State feedback** from the Riccati equation (32),
+  ``S (F - G B^-1 N') + (F - G B^-1 N')' S - S (G B^-1 G' - Gamma^-2 D D') S
+  + A - N B^-1 N' = 0`` with ``D = [D1, D2]``; gain ``C_a = B^-1 (N' + G' S)`` (Eq. 31).
+  ``Gamma_min`` is found by bisection (smallest bound with a stabilising solution S >= 0);
+  the design uses ``Gamma = margin * Gamma_min`` (margin 1.1 by default).  As Gamma grows the
+  design becomes the LQ regulator.
+* **Preview feedforward** in the corrected form of the notes (the printed
+  ``C_b = -B^-1 N'`` is a misprint): ``u_ff = -B^-1 G' r(t)``,
+  ``r(t) = int_0^tp exp(Ac' s) S D1 w(t+s) ds + int_0^T2 exp(Ac' s) S D2 w(t+s-t_w) ds``,
+  ``tp = P_D / V`` and ``T2 = tp + t_w`` (the rear's wheelbase preview; ``rear_preview=False``
+  gives ``T2 = tp``).  w is not observed pointwise; the integrals are Stieltjes integrals of
+  the previewed road, ``w ds = dh + alpha_r V h ds = dh + alpha_r h dd`` (d: distance along the
+  road), evaluated exactly for a road that is linear between the samples.  The rear's road
+  is the front's road delayed by t_w, so both terms act on one vector of road samples at
+  distances ``d`` relative to the front wheel: the front term on ``0 <= d <= P_D``, the rear
+  term on ``-(a+b) <= d <= P_D``.
+* **Adjoint matrix Ac**: by default the paper's Eq. (30), the closed loop ``Ac = F - G C_a``
+  (``adjoint="closed-loop"``); ``adjoint="worst-case"`` uses the game's adjoint
+  ``F - G C_a + Gamma^-2 D D' S``.  At Gamma = inf both equal the LQ preview solution.
+* **Limited state feedback** (Eqs. 33-35): the H-infinity filter
+  ``dx^/dt = F x^ + G u + L (psi - C_m x^)``, ``L = P C_m' R^-1``, from the measured front and
+  rear suspension strokes and stroke rates (``R = 1e-3 I``), P from
+  ``F P + P F' - P (C_m' R^-1 C_m - Gamma^-2 C_yu' C_yu) P + Q (D1 D1' + D2 D2') = 0``.
+  The filter treats w(t) and w(t - t_w) as independent white noises (the cross terms
+  printed in Eq. 35 belong to the state covariance, not to a filter).  The control is
+  ``u = -C_a x^ + u_ff``.
+* **Closed-loop stationary rms** (section 6, Eq. 42) in the frequency domain for the augmented
+  loop (plant, filter, preview, wheelbase delay), plus the measurement noise's share from a
+  Lyapunov equation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .linear import COMBINED_FORCE_NAMES, LinearModel, active_model
+from .metrics import METRIC_NAMES, performance_index, weight_vector
+from .params import RoadParams, VehicleParams, check_real
+
+__all__ = [
+    "IndexMatrices",
+    "HinfFilter",
+    "HinfController",
+    "PreviewFeedforward",
+    "ClosedLoopRMS",
+    "MEASUREMENT_NAMES",
+    "index_matrices",
+    "measurement_matrix",
+    "solve_control_riccati",
+    "solve_filter_riccati",
+    "gamma_min",
+    "design",
+    "closed_loop_rms",
+]
+
+#: Measurements of the limited state feedback (section 5.2): strokes [m], stroke rates [m/s].
+MEASUREMENT_NAMES: tuple[str, ...] = ("stroke_front", "stroke_rear", "stroke_rate_front",
+                                      "stroke_rate_rear")
+ADJOINTS = ("closed-loop", "worst-case")
+FEEDBACKS = ("filter", "state")
+OUTPUT_NAMES: tuple[str, ...] = METRIC_NAMES + COMBINED_FORCE_NAMES
+
+
+# ---------------------------------------------------------------------------- index and Riccati
+@dataclass(frozen=True, eq=False)
+class IndexMatrices:
+    """Eq. (27): ``z = Cz x + Dz u`` with ``J = E[z'z]``; A = Cz'Cz, B = Dz'Dz, N = Cz'Dz."""
+
+    Cz: np.ndarray
+    Dz: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    N: np.ndarray
+    weights: np.ndarray
+
+
+def index_matrices(model: LinearModel, weights=None) -> IndexMatrices:
+    """Weighted output rows of the eight metrics (sqrt(rho_i) per row), Eqs. (26)-(27), App. B."""
+    w = weight_vector(weights)
+    if np.any(w < 0):
+        raise ValueError(f"weights must be non-negative, got {w}")
+    rows = [model.output_index(k) for k in METRIC_NAMES]
+    sq = np.sqrt(w)[:, None]
+    cz = sq * model.C[rows]
+    dz = sq * model.D[rows]
+    b = dz.T @ dz
+    if np.linalg.eigvalsh(b).min() <= 0:
+        raise ValueError("weights must make B = D_yu' D_yu positive definite (rho7, rho8 > 0 or "
+                         "rho1, rho2 > 0)")
+    return IndexMatrices(cz, dz, cz.T @ cz, b, cz.T @ dz, w)
+
+
+def measurement_matrix(model: LinearModel) -> np.ndarray:
+    """C_m of Eq. (28): front/rear strokes and their rates (rate row = stroke row times F)."""
+    cs = model.C[[model.output_index("stroke_front"), model.output_index("stroke_rear")]]
+    if np.abs(cs @ model.G).max() > 0:
+        raise ValueError("model: stroke rows must not depend on the input")
+    return np.vstack([cs, cs @ model.F])
+
+
+def _stabilising_solution(a: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """Stabilising X >= 0 of ``X a + a' X - X m X + q = 0`` via the Hamiltonian, or None.
+
+    None when the Hamiltonian has eigenvalues on the imaginary axis, the stable subspace is
+    not a graph, or X is not positive semi-definite (the H-infinity bound is then too small).
+    """
+    n = a.shape[0]
+    ham = np.block([[a, -m], [-q, -a.T]])
+    ev = np.linalg.eigvals(ham)
+    if not np.all(np.isfinite(ev)):
+        return None
+    scale = max(np.abs(ev).max(), 1e-300)
+    if np.min(np.abs(ev.real)) < 1e-10 * scale:
+        return None
+    try:
+        _, u, sdim = sla.schur(ham, sort="lhp")
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if sdim != n:
+        return None
+    u11, u21 = u[:n, :n], u[n:, :n]
+    if np.linalg.cond(u11) > 1e12:
+        return None
+    x = np.linalg.solve(u11.T, u21.T).T
+    x = 0.5 * (x + x.T)
+    e = np.linalg.eigvalsh(x)
+    if e.min() < -1e-8 * max(abs(e.max()), 1e-300):
+        return None
+    resid = x @ a + a.T @ x - x @ m @ x + q
+    if np.abs(resid).max() > 1e-6 * max(np.abs(q).max(), np.abs(x @ m @ x).max(), 1e-300):
+        return None
+    return x
+
+
+def _gamma_term(gamma: float) -> float:
+    return 0.0 if math.isinf(gamma) else gamma ** -2
+
+
+def _check_gamma(gamma: float) -> float:
+    g = float(gamma)
+    if not g > 0:
+        raise ValueError(f"gamma must be positive (inf allowed), got {gamma!r}")
+    return g
+
+
+def _control_riccati(model: LinearModel, ix: IndexMatrices, gamma: float) -> np.ndarray | None:
+    f, g = model.F, model.G
+    d = np.column_stack([model.D1, model.D2])
+    bi_nt = np.linalg.solve(ix.B, ix.N.T)
+    a = f - g @ bi_nt                                                       # Eq. (32)
+    m = g @ np.linalg.solve(ix.B, g.T) - _gamma_term(gamma) * d @ d.T
+    q = ix.A - ix.N @ bi_nt
+    return _stabilising_solution(a, m, 0.5 * (q + q.T))
+
+
+def solve_control_riccati(model: LinearModel, gamma: float, weights=None) -> np.ndarray:
+    """S of Eq. (32) for the bound ``gamma`` (inf: the LQ Riccati); ValueError if none exists."""
+    gamma = _check_gamma(gamma)
+    s = _control_riccati(model, index_matrices(model, weights), gamma)
+    if s is None:
+        raise ValueError(f"gamma = {gamma} is below Gamma_min: Eq. (32) has no stabilising S >= 0")
+    return s
+
+
+def _filter_riccati(model: LinearModel, ix: IndexMatrices, cm: np.ndarray, r: np.ndarray,
+                    gamma: float) -> np.ndarray | None:
+    q = model.noise_intensity * (np.outer(model.D1, model.D1) + np.outer(model.D2, model.D2))
+    m = cm.T @ np.linalg.solve(r, cm) - _gamma_term(gamma) * ix.A          # Eq. (35)
+    return _stabilising_solution(model.F.T, 0.5 * (m + m.T), q)
+
+
+def solve_filter_riccati(model: LinearModel, gamma: float, weights=None,
+                         noise: float = 1e-3) -> np.ndarray:
+    """P of Eq. (35) with R = noise * I [SI]; ValueError if no stabilising P >= 0 exists."""
+    gamma = _check_gamma(gamma)
+    noise = check_real("noise", noise, 0.0, strict_low=True)
+    cm = measurement_matrix(model)
+    p = _filter_riccati(model, index_matrices(model, weights), cm, noise * np.eye(len(cm)), gamma)
+    if p is None:
+        raise ValueError(f"gamma = {gamma} is too small for the filter Riccati equation (35)")
+    return p
+
+
+def _bisect(admissible, rtol: float) -> float:
+    """Smallest positive gamma with admissible(gamma), by geometric bisection."""
+    hi = 1.0
+    while not admissible(hi):
+        hi *= 10.0
+        if hi > 1e12:
+            raise ValueError("no admissible gamma below 1e12")
+    lo = hi / 10.0
+    while admissible(lo):
+        hi, lo = lo, lo / 10.0
+        if lo < 1e-12:
+            return hi
+    while hi / lo > 1.0 + rtol:
+        mid = math.sqrt(lo * hi)
+        if admissible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def gamma_min(model: LinearModel, weights=None, *, rtol: float = 1e-4) -> float:
+    """Gamma_min of the state-feedback problem (32), bisection to relative accuracy ``rtol``."""
+    ix = index_matrices(model, weights)
+    return _bisect(lambda g: _control_riccati(model, ix, g) is not None, rtol)
+
+
+# ---------------------------------------------------------------------------- designs
+@dataclass(frozen=True, eq=False)
+class HinfFilter:
+    """The H-infinity filter of Eqs. (33)-(35).
+
+    P (n, n) error covariance bound, L (n, 4) gain, Cm (4, n), R (4, 4) [SI];
+    gamma_min: smallest bound for which Eq. (35) has a solution.
+    """
+
+    P: np.ndarray
+    L: np.ndarray
+    Cm: np.ndarray
+    R: np.ndarray
+    gamma: float
+    gamma_min: float
+    measurement_names: tuple[str, ...] = MEASUREMENT_NAMES
+
+    def discretize(self, model: LinearModel, dt: float):
+        """Zero-order-hold discretisation over ``dt`` [s] of Eq. (33) with ``u`` and ``psi`` held.
+
+        Returns (Phi, Gamma_u, Gamma_psi): x^[k+1] = Phi x^[k] + Gamma_u u[k] + Gamma_psi psi[k].
+        """
+        dt = check_real("dt", dt, 0.0, strict_low=True)
+        n = model.n_states
+        ae = model.F - self.L @ self.Cm
+        bu = np.column_stack([model.G, self.L])
+        big = np.zeros((n + bu.shape[1], n + bu.shape[1]))
+        big[:n, :n] = ae
+        big[:n, n:] = bu
+        e = sla.expm(big * dt)
+        phi, gam = e[:n, :n], e[:n, n:]
+        m = model.G.shape[1]
+        return phi, gam[:, :m], gam[:, m:]
+
+
+@dataclass(frozen=True, eq=False)
+class PreviewFeedforward:
+    """``u_ff = gain @ h`` [N] with h the road heights [m] at ``distances`` [m] from the front wheel.
+
+    distances ascend; negative values lie behind the front wheel (already passed; the rear
+    term needs them down to -(a + b)).  The road is taken linear between samples.
+    """
+
+    distances: np.ndarray
+    gain: np.ndarray
+    preview_distance: float
+    rear_preview: bool
+
+    def __call__(self, heights) -> np.ndarray:
+        """Feedforward forces (front, rear) [N] for heights (P,) or a batch (..., P)."""
+        h = np.asarray(heights, dtype=float)
+        if h.shape[-1] != self.distances.size:
+            raise ValueError(f"heights must have {self.distances.size} samples in the last axis, "
+                             f"got shape {h.shape}")
+        return h @ self.gain.T
+
+
+@dataclass(frozen=True, eq=False)
+class HinfController:
+    """An H-infinity design at one speed (section 5).
+
+    K: C_a of Eq. (31) (2, n) [N per state unit]; S: Riccati solution of Eq. (32);
+    Ac: the adjoint matrix used by the preview (see ``adjoint``); gamma = margin * gamma_min
+    (or the requested bound); filter: the limited-state-feedback H-infinity filter.
+    """
+
+    model: LinearModel
+    index: IndexMatrices
+    gamma: float
+    gamma_min: float
+    margin: float
+    S: np.ndarray
+    K: np.ndarray
+    Ac: np.ndarray
+    adjoint: str
+    filter: HinfFilter | None = field(default=None)
+
+    @property
+    def speed(self) -> float:
+        """V [m s^-1]."""
+        return self.model.speed
+
+    @property
+    def wheelbase(self) -> float:
+        """a + b [m]."""
+        return self.model.speed * self.model.delay
+
+    def _kernel_vectors(self):
+        """The projection -B^-1 G' (2, n) and the columns S D1, S D2 (n, 2) of the preview."""
+        proj = -np.linalg.solve(self.index.B, self.model.G.T)
+        sd = np.column_stack([self.S @ self.model.D1, self.S @ self.model.D2])
+        return proj, sd
+
+    def _horizons(self, preview_distance: float, rear_preview: bool) -> tuple[float, float]:
+        tp = preview_distance / self.speed
+        return tp, (tp + self.model.delay) if rear_preview else tp
+
+    def _kernel_function(self, proj: np.ndarray, sd: np.ndarray):
+        """s -> -B^-1 G' exp(Ac' s) S D_c for an array of times s [s]: (2, len(s))."""
+        try:
+            lam, vec, inv = _eig(self.Ac.T, "the adjoint matrix Ac'")
+        except ValueError:
+            def slow(s, c):
+                return np.stack([proj @ (sla.expm(self.Ac.T * t) @ sd[:, c]) for t in s], axis=1)
+            return slow
+        pv = proj @ vec
+        coef = inv @ sd
+
+        def fast(s, c):
+            return ((pv * coef[:, c]) @ np.exp(np.outer(lam, s))).real
+        return fast
+
+    def feedforward(self, preview_distance: float, *, rear_preview: bool = True,
+                    spacing: float = 0.05, distances=None, nodes: int = 4) -> PreviewFeedforward:
+        """The discretised preview kernel for look-ahead ``preview_distance`` = P_D [m].
+
+        ``distances`` (ascending, relative to the front wheel [m]) must cover the kernel's
+        support, [-(a+b), P_D] (or [-(a+b), -(a+b) + P_D] and [0, P_D] without the rear's
+        wheelbase preview); by default a grid of about ``spacing`` [m] that contains 0 and P_D.
+        Each segment is integrated with ``nodes``-point Gauss-Legendre quadrature.
+        """
+        pd = check_real("preview_distance", preview_distance, 0.0)
+        wb = self.wheelbase
+        if distances is None:
+            spacing = check_real("spacing", spacing, 0.0, strict_low=True)
+            back = np.linspace(-wb, 0.0, max(1, math.ceil(wb / spacing)) + 1)
+            ahead = np.linspace(0.0, pd, max(1, math.ceil(pd / spacing)) + 1) if pd > 0 else np.zeros(1)
+            d = np.unique(np.concatenate([back, ahead]))
+        else:
+            d = np.asarray(distances, dtype=float)
+            if d.ndim != 1 or d.size < 2 or np.any(np.diff(d) <= 0):
+                raise ValueError("distances must be a strictly ascending 1-D array of >= 2 points")
+            if d[0] > -wb + 1e-9 or d[-1] < pd - 1e-9:
+                raise ValueError(f"distances must cover [-{wb:.4g}, {pd:.4g}] m")
+        tp, t2 = self._horizons(pd, rear_preview)
+        v = self.speed
+        alpha = -self.model.F[self.model.state_index("h_f"), self.model.state_index("h_f")] / v
+        proj, sd = self._kernel_vectors()
+        kern = self._kernel_function(proj, sd)
+        gain = np.zeros((2, d.size))
+        xg, wg = np.polynomial.legendre.leggauss(int(nodes))
+        # front: s = d / V on [0, tp]; rear: s = d / V + t_w on [0, t2], i.e. d in [-wb, V t2 - wb]
+        for c, (lo, hi, off) in enumerate(((0.0, pd, 0.0), (-wb, v * t2 - wb, self.model.delay))):
+            if hi <= lo:
+                continue
+            a0 = np.maximum(d[:-1], lo)
+            a1 = np.minimum(d[1:], hi)
+            seg = np.flatnonzero(a1 > a0)
+            a0, a1 = a0[seg], a1[seg]
+            h = (d[seg + 1] - d[seg])[:, None]
+            xs = 0.5 * (a1 - a0)[:, None] * xg + 0.5 * (a0 + a1)[:, None]       # (S, q)
+            ws = 0.5 * (a1 - a0)[:, None] * wg
+            ev = kern(xs.ravel() / v + off, c).reshape(2, *xs.shape)             # (2, S, q)
+            phi1 = (xs - d[seg][:, None]) / h
+            # w ds = dh + alpha h dd, h linear on the segment: hat functions and their slopes
+            w_lo = ws * (-1.0 / h + alpha * (1.0 - phi1))
+            w_hi = ws * (1.0 / h + alpha * phi1)
+            np.add.at(gain, (slice(None), seg), np.einsum("csq,sq->cs", ev, w_lo))
+            np.add.at(gain, (slice(None), seg + 1), np.einsum("csq,sq->cs", ev, w_hi))
+        return PreviewFeedforward(distances=d, gain=gain, preview_distance=pd,
+                                  rear_preview=bool(rear_preview))
+
+
+def design(speed: float, *, weights=None, gamma: float | None = None, margin: float = 1.1,
+           adjoint: str = "closed-loop", noise: float = 1e-3, with_filter: bool = True,
+           vehicle: VehicleParams | None = None, road: RoadParams | None = None,
+           rtol: float = 1e-4) -> HinfController:
+    """H-infinity design at speed V [m s^-1] (section 5.2; the paper's rho by default).
+
+    gamma: the bound (None: ``margin * Gamma_min``; ``math.inf``: the LQ regulator).
+    noise: the measurement noise intensity R of the filter [SI].  ValueError for a bound below
+    Gamma_min or a filter Riccati equation without solution at that bound.
+    """
+    if adjoint not in ADJOINTS:
+        raise ValueError(f"adjoint must be one of {ADJOINTS}, got {adjoint!r}")
+    margin = check_real("margin", margin, 1.0, strict_low=True)
+    model = active_model(speed, vehicle=vehicle, road=road)
+    ix = index_matrices(model, weights)
+    gmin = _bisect(lambda g: _control_riccati(model, ix, g) is not None, rtol)
+    if gamma is None:
+        gam = margin * gmin
+    else:
+        gam = _check_gamma(gamma)
+        margin = gam / gmin
+    s = _control_riccati(model, ix, gam)
+    if s is None:
+        raise ValueError(f"gamma = {gam} is below Gamma_min = {gmin}")
+    k = np.linalg.solve(ix.B, ix.N.T + model.G.T @ s)                       # Eq. (31)
+    ac = model.F - model.G @ k                                             # Eq. (30)
+    if adjoint == "worst-case":
+        d = np.column_stack([model.D1, model.D2])
+        ac = ac + _gamma_term(gam) * d @ d.T @ s
+    filt = None
+    if with_filter:
+        noise = check_real("noise", noise, 0.0, strict_low=True)
+        cm = measurement_matrix(model)
+        r = noise * np.eye(len(cm))
+        p = _filter_riccati(model, ix, cm, r, gam)
+        if p is None:
+            raise ValueError(f"gamma = {gam}: the filter Riccati equation (35) has no solution")
+        fmin = _bisect(lambda g: _filter_riccati(model, ix, cm, r, g) is not None, rtol)
+        filt = HinfFilter(P=p, L=p @ cm.T @ np.linalg.inv(r), Cm=cm, R=r, gamma=gam,
+                          gamma_min=fmin)                                    # Eq. (34)
+    return HinfController(model=model, index=ix, gamma=gam, gamma_min=gmin, margin=margin, S=s,
+                          K=k, Ac=ac, adjoint=adjoint, filter=filt)
+
+
+# ---------------------------------------------------------------------------- closed-loop rms
+@dataclass(frozen=True)
+class ClosedLoopRMS:
+    """Stationary closed-loop rms (SI) of the METRIC_NAMES and combined forces; J of Eq. (26).
+
+    ``mean_square_road`` / ``mean_square_noise``: the shares of the road and of the
+    measurement noise in each mean square (OUTPUT_NAMES order).
+    """
+
+    speed: float
+    preview_distance: float
+    rear_preview: bool
+    feedback: str
+    measurement_noise: bool
+    rms: dict[str, float]
+    J: float
+    mean_square_road: np.ndarray = field(repr=False)
+    mean_square_noise: np.ndarray = field(repr=False)
+
+
+def _loop_matrices(ctrl: HinfController, feedback: str):
+    """Augmented loop: X' = Acl X + Bw1 w + Bw2 w(t-t_w) + Bu u_ff + Bn zeta, y = Cc X + Dc u_ff."""
+    m = ctrl.model
+    n = m.n_states
+    rows = [m.output_index(k) for k in OUTPUT_NAMES]
+    c, d = m.C[rows], m.D[rows]
+    if feedback == "state":
+        acl = m.F - m.G @ ctrl.K
+        return (acl, m.D1, m.D2, m.G, np.zeros((n, 0)), c - d @ ctrl.K, d)
+    f = ctrl.filter
+    if f is None:
+        raise ValueError("feedback='filter' needs a design with with_filter=True")
+    lc = f.L @ f.Cm
+    acl = np.block([[m.F, -m.G @ ctrl.K], [lc, m.F - m.G @ ctrl.K - lc]])   # Eqs. (25), (29), (33)
+    z = np.zeros(n)
+    bw1 = np.concatenate([m.D1, z])
+    bw2 = np.concatenate([m.D2, z])
+    bu = np.vstack([m.G, m.G])
+    bn = np.vstack([np.zeros_like(f.L), f.L])
+    cc = np.hstack([c, -d @ ctrl.K])
+    return acl, bw1, bw2, bu, bn, cc, d
+
+
+def _eig(a: np.ndarray, name: str):
+    """Eigen-decomposition a = V diag(lam) V^-1; ValueError if V is ill-conditioned."""
+    lam, vec = np.linalg.eig(a)
+    if np.linalg.cond(vec) > 1e10:
+        raise ValueError(f"{name} is too close to defective for the modal frequency response")
+    return lam, vec, np.linalg.inv(vec)
+
+
+def _frequency_grid(poles: np.ndarray, horizons, order: int = 8):
+    """Nodes and weights of a composite Gauss-Legendre rule on [0, inf) [rad s^-1].
+
+    Uniform panels up to ``w1`` narrow enough for the slowest oscillation exp(j w T) (T the
+    largest delay or horizon) and for the sharpest resonance (|Re| of the poles); geometric
+    panels up to ``w2 = 100 w1``; the tail [w2, inf) with w = w2 / t.
+    """
+    tmax = max([1e-3, *horizons])
+    damp = np.abs(poles.real).min()
+    h = max(1e-3, min(math.pi / (6.0 * tmax), 0.5 * damp, 0.5))
+    w1 = max(1000.0, 3.0 * np.abs(poles.imag).max())
+    w2 = 100.0 * w1
+    xg, wg = np.polynomial.legendre.leggauss(order)
+    edges = np.concatenate([np.arange(0.0, w1, h), [w1], np.geomspace(w1, w2, 400)[1:]])
+    lo, hi = edges[:-1, None], edges[1:, None]
+    nodes = (0.5 * (hi - lo) * xg + 0.5 * (hi + lo)).ravel()
+    weights = (0.5 * (hi - lo) * wg).ravel()
+    t = 0.5 * xg + 0.5                     # tail: w = w2 / t, dw = w2 / t^2 dt on (0, 1]
+    nodes = np.concatenate([nodes, w2 / t])
+    weights = np.concatenate([weights, 0.5 * wg * w2 / t**2])
+    return nodes, weights
+
+
+def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear_preview: bool = True,
+                    feedback: str = "filter", measurement_noise: bool = True) -> ClosedLoopRMS:
+    """Stationary rms of the closed loop with preview P_D [m], Eq. (42) and Eqs. (37)-(38).
+
+    Road part: ``E[y^2] = (Q / pi) int_0^inf |H(w)|^2 dw`` with the loop's frequency response
+    including the wheelbase delay ``exp(-j w t_w)`` and the preview's
+    ``int exp((Ac' + j w) s) ds`` terms (no discretisation of the kernel).  Noise part (only
+    ``feedback='filter'``, when ``measurement_noise``): Lyapunov equation of the loop driven by
+    the measurement noise of intensity R.
+    """
+    if feedback not in FEEDBACKS:
+        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+    pd = check_real("preview_distance", preview_distance, 0.0)
+    acl, bw1, bw2, bu, bn, cc, dc = _loop_matrices(ctrl, feedback)
+    if np.linalg.eigvals(acl).real.max() >= 0:
+        raise ValueError("the closed loop is unstable")
+    m = ctrl.model
+    tw = m.delay
+    tp, t2 = ctrl._horizons(pd, rear_preview)
+    proj, sd = ctrl._kernel_vectors()
+    lam_c, vec_c, inv_c = _eig(acl, "the closed loop")
+    om, wq = _frequency_grid(lam_c, (tw, tp, t2))
+    # modal coordinates of the loop: x = V (j w - lam)^-1 V^-1 (inputs)
+    cv = cc @ vec_c
+    b1, b2, bv = inv_c @ bw1, inv_c @ bw2, inv_c @ bu
+    preview = tp > 0 or t2 > 0
+    if preview:
+        lam_a, vec_a, inv_a = _eig(ctrl.Ac.T, "the adjoint matrix Ac'")
+        pv = proj @ vec_a                                                  # (2, n)
+        s1, s2 = inv_a @ sd[:, 0], inv_a @ sd[:, 1]
+    total = np.zeros(cc.shape[0])
+    for lo in range(0, om.size, 20000):
+        w = om[lo:lo + 20000]
+        ph = np.exp(-1j * w * tw)                                          # rear input delay
+        res = 1.0 / (1j * w[:, None] - lam_c[None, :])                     # (W, nc)
+        xin = b1[None, :] + ph[:, None] * b2[None, :]
+        ff = np.zeros((w.size, 2), dtype=complex)
+        if preview:
+            mu = lam_a[None, :] + 1j * w[:, None]                          # (W, n)
+            # int_0^T exp((Ac' + j w) s) ds in modal form: front horizon tp, rear horizon t2
+            win1 = np.expm1(mu * tp) / mu if tp > 0 else np.zeros_like(mu)
+            win2 = np.expm1(mu * t2) / mu if t2 > 0 else np.zeros_like(mu)
+            ff = (win1 * s1[None, :]) @ pv.T + ph[:, None] * ((win2 * s2[None, :]) @ pv.T)
+            xin = xin + ff @ bv.T
+        y = (res * xin) @ cv.T + ff @ dc.T                                 # (W, outputs)
+        total += wq[lo:lo + 20000] @ (y.real ** 2 + y.imag ** 2)
+    ms_road = m.noise_intensity / math.pi * total
+    ms_noise = np.zeros_like(ms_road)
+    if feedback == "filter" and measurement_noise:
+        r = ctrl.filter.R
+        pz = sla.solve_continuous_lyapunov(acl, -bn @ r @ bn.T)
+        ms_noise = np.einsum("ij,jk,ik->i", cc, pz, cc)
+    ms = ms_road + ms_noise
+    rms = dict(zip(OUTPUT_NAMES, map(float, np.sqrt(ms))))
+    return ClosedLoopRMS(speed=m.speed, preview_distance=pd, rear_preview=bool(rear_preview),
+                         feedback=feedback, measurement_noise=bool(measurement_noise), rms=rms,
+                         J=performance_index(rms, dict(zip(METRIC_NAMES, ctrl.index.weights))),
+                         mean_square_road=ms_road, mean_square_noise=ms_noise)
+
+
+# ---------------------------------------------------------------------------- sampled controller
+def preview_tracks(preview_points, step_distance: float, wheelbase: float, preview_distance: float):
+    """Road points known from a history of preview observations, as kernel sample positions.
+
+    A preview sensor reports the road at ``preview_points`` d_1 < ... < d_P [m] ahead of the
+    front wheel every control step, during which the car advances ``step_distance`` = V dt [m].
+    The observation made m steps ago at d_j is now at ``d_j - m V dt``.  Positions in
+    (d_j, d_(j+1)] come from the track of d_(j+1), those at or below d_1 (down to the rear
+    wheel, -(a+b)) from the track of d_1.  Returns (distances, m, j) sorted by distance;
+    only points up to the first d_j >= preview_distance are kept.
+    """
+    d = np.asarray(preview_points, dtype=float)
+    if d.size == 0 or np.any(np.diff(d) <= 0) or d[0] <= 0:
+        raise ValueError("preview_points must be positive and strictly ascending")
+    if preview_distance > d[-1] + 1e-9:
+        raise ValueError(f"preview_distance = {preview_distance} m exceeds the farthest preview "
+                         f"point {d[-1]} m")
+    step = check_real("step_distance", step_distance, 0.0, strict_low=True)
+    last = int(np.searchsorted(d, preview_distance - 1e-9))
+    xs, ms, js = [], [], []
+    n0 = int(math.ceil((d[0] + wheelbase) / step - 1e-9))
+    m0 = np.arange(n0 + 1)
+    xs.append(d[0] - m0 * step)
+    ms.append(m0)
+    js.append(np.zeros_like(m0))
+    for j in range(1, last + 1):
+        nj = int(math.floor((d[j] - d[j - 1]) / step * (1.0 - 1e-12)))
+        mj = np.arange(nj + 1)
+        x = d[j] - mj * step
+        keep = x > d[j - 1] + 1e-9 * step
+        xs.append(x[keep])
+        ms.append(mj[keep])
+        js.append(np.full(keep.sum(), j))
+    x, m, j = np.concatenate(xs), np.concatenate(ms), np.concatenate(js)
+    order = np.argsort(x)
+    return x[order], m[order], j[order]
+
+
+class SampledController:
+    """Discrete-time H-infinity preview controller of N cars at one speed.
+
+    Every control period ``dt`` [s] it receives, per car, the measurements (the four strokes
+    and stroke rates of :data:`MEASUREMENT_NAMES` for ``feedback='filter'``; the eight
+    vehicle states for ``feedback='state'``) and the preview observation (road heights [m] at
+    ``preview_points`` ahead of the front wheel), and returns the actuator forces [N]
+    ``u = -C_a x^ + u_ff``, held over the period.  The filter (33) is discretised with u held
+    and the measurement averaged over the period; the feedforward acts on the road points
+    known from the history of preview observations (:func:`preview_tracks`).  With
+    ``noise_rng`` the filter reads its measurements with white noise of intensity R added
+    (variance R / dt per sample), as in the design of Eqs. (28)-(35).
+    """
+
+    def __init__(self, ctrl: HinfController, dt: float, n: int = 1, *, preview_points=(),
+                 preview_distance: float = 0.0, rear_preview: bool = True, feedback: str = "filter",
+                 noise_rng: np.random.Generator | None = None):
+        if feedback not in FEEDBACKS:
+            raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+        if feedback == "filter" and ctrl.filter is None:
+            raise ValueError("feedback='filter' needs a design with with_filter=True")
+        self.ctrl = ctrl
+        self.dt = check_real("dt", dt, 0.0, strict_low=True)
+        self.n = int(n)
+        self.feedback = feedback
+        self.noise_rng = noise_rng
+        pd = check_real("preview_distance", preview_distance, 0.0)
+        pts = np.asarray(preview_points, dtype=float)
+        self.uses_road = pd > 0 or rear_preview or feedback == "state"
+        if self.uses_road and pts.size == 0:
+            raise ValueError("preview_points: this controller needs observed road samples "
+                             "(preview_distance > 0, rear_preview or feedback='state')")
+        self.n_points = pts.size
+        m = ctrl.model
+        if self.uses_road:
+            x, mi, ji = preview_tracks(pts, m.speed * self.dt, ctrl.wheelbase, pd)
+            if pd > 0 or rear_preview:
+                self.feedforward = ctrl.feedforward(pd, rear_preview=rear_preview, distances=x)
+                self._ffgain = self.feedforward.gain
+            else:
+                self.feedforward = None
+                self._ffgain = np.zeros((2, x.size))
+            # road under the wheels (state feedback): hat interpolation on the same points
+            wheel_rows = np.stack([_hat_row(x, 0.0), _hat_row(x, -ctrl.wheelbase)])
+            self.history = int(mi.max()) + 1
+            # gains on the history array (history, points): entry (m, j) = observed m steps ago
+            flat = mi * pts.size + ji
+            self._ffdense = np.zeros((2, self.history * pts.size))
+            self._wheeldense = np.zeros((2, self.history * pts.size))
+            np.add.at(self._ffdense, (slice(None), flat), self._ffgain)
+            np.add.at(self._wheeldense, (slice(None), flat), wheel_rows)
+        else:
+            self.feedforward = None
+            self.history = 1
+            self._ffgain = np.zeros((2, 0))
+        if feedback == "filter":
+            self._phi, self._gu, self._gy = ctrl.filter.discretize(m, self.dt)
+            self._noise_sd = np.sqrt(np.diag(ctrl.filter.R) / self.dt)
+        self._xhat = np.zeros((self.n, m.n_states))
+        self._u = np.zeros((self.n, 2))
+        self._y = np.zeros((self.n, 4))
+        self._hist = np.zeros((self.n, self.history, max(self.n_points, 1)))
+        self._fresh = np.ones(self.n, dtype=bool)
+
+    def reset(self, mask=None) -> None:
+        """Forget the filter state and road history of all cars (or those in ``mask``)."""
+        rows = slice(None) if mask is None else np.asarray(mask, dtype=bool)
+        self._xhat[rows] = 0.0
+        self._u[rows] = 0.0
+        self._fresh[rows] = True
+
+    def __call__(self, measurements, road=None, rows=None) -> np.ndarray:
+        """Forces (R, 2) [N] of the cars ``rows`` (default all) from their (R, k) inputs."""
+        idx = np.arange(self.n) if rows is None else np.asarray(rows)
+        y = np.asarray(measurements, dtype=float).reshape(idx.size, -1)
+        ff = np.zeros((idx.size, 2))
+        h_wheels = None
+        if self.uses_road:
+            h = np.asarray(road, dtype=float).reshape(idx.size, self.n_points)
+            fresh = self._fresh[idx]
+            hist = self._hist if rows is None else self._hist[idx]
+            hist[:, 1:] = hist[:, :-1]                   # age the history by one step
+            hist[:, 0] = h
+            if fresh.any():
+                hist[fresh] = h[fresh][:, None, :]
+            if rows is not None:
+                self._hist[idx] = hist
+            flat = hist.reshape(idx.size, -1)
+            ff = flat @ self._ffdense.T
+            h_wheels = flat @ self._wheeldense.T
+        if self.feedback == "state":
+            if y.shape[1] != 8:
+                raise ValueError(f"measurements must hold the 8 vehicle states, got {y.shape[1]}")
+            x = np.hstack([y, h_wheels])
+        else:
+            if y.shape[1] != 4:
+                raise ValueError(f"measurements must hold the 4 strokes / stroke rates, got {y.shape[1]}")
+            if self.noise_rng is not None:
+                y = y + self._noise_sd * self.noise_rng.standard_normal(y.shape)
+            fresh = self._fresh[idx]
+            prev = np.where(fresh[:, None], y, self._y[idx])
+            # x^(t_k) from x^(t_k-1), u over the last period and the mean measurement over it
+            xh = self._xhat[idx]
+            xh = np.where(fresh[:, None], xh, xh @ self._phi.T + self._u[idx] @ self._gu.T
+                          + (0.5 * (prev + y)) @ self._gy.T)
+            self._xhat[idx] = xh
+            self._y[idx] = y
+            x = xh
+        u = -x @ self.ctrl.K.T + ff
+        self._u[idx] = u
+        self._fresh[idx] = False
+        return u
+
+
+def _hat_row(x: np.ndarray, at: float) -> np.ndarray:
+    """Weights of linear interpolation at ``at`` on the ascending points ``x``."""
+    row = np.zeros(x.size)
+    k = int(np.clip(np.searchsorted(x, at) - 1, 0, x.size - 2))
+    f = (at - x[k]) / (x[k + 1] - x[k])
+    row[k], row[k + 1] = 1.0 - f, f
+    return row
