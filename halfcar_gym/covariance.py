@@ -82,8 +82,8 @@ def check_stable(F: np.ndarray, margin: float = 0.0) -> np.ndarray:
 _MAX_MODAL_COND = 1e6      # largest eigenvector condition number for the modal solution
 
 
-def _modal_solution(lam, vec, d1, d2, intensity, delay):
-    """P from the eigendecomposition F = V diag(lam) V^-1, or None if V is ill conditioned.
+def _modal_solution(lam, vec, d1, d2, intensity, delay, rows=None):
+    """P (or rows P rows') from F = V diag(lam) V^-1, or None if V is ill conditioned.
 
     In modal coordinates the equation decouples: with b = V^-1 D and R~ = V^-1 R V^-H,
     P~_ij = -Q R~_ij / (lam_i + conj(lam_j)) and P = V P~ V^H; V^-1 expm(F t) D1 = e^(lam t) b1.
@@ -99,17 +99,20 @@ def _modal_solution(lam, vec, d1, d2, intensity, delay):
     b1 = vinv @ d1
     b2 = vinv @ d2
     pb1 = np.exp(lam * delay) * b1 if delay > 0 else b1
-    r = np.outer(b1, b1.conj()) + np.outer(b2, b2.conj()) + np.outer(pb1, b2.conj())
-    r += np.outer(b2, pb1.conj())
-    pm = (-intensity) * r / (lam[:, None] + lam.conj()[None, :])
-    return (vec @ pm @ vec.conj().T).real
+    left = np.column_stack([b1, b2, pb1, b2])
+    right = np.column_stack([b1, b2, b2, pb1])
+    pm = (-intensity) * (left @ right.conj().T) / (lam[:, None] + lam.conj()[None, :])
+    u = vec if rows is None else rows @ vec
+    return (u @ pm @ u.conj().T).real
 
 
 def delayed_lyapunov(F: np.ndarray, D1: np.ndarray, D2: np.ndarray, intensity: float, delay: float,
-                     *, check: bool = True, method: str = "auto") -> np.ndarray:
+                     *, check: bool = True, method: str = "auto",
+                     rows: np.ndarray | None = None) -> np.ndarray:
     """Exact stationary covariance with the delayed second input (see the module docstring).
 
     F (n, n) stable; D1, D2 (n,) input vectors; intensity Q of w [unit^2 s^-1]; delay t_w [s].
+    With ``rows`` (k, n) only ``rows P rows'`` (k, k) is returned (cheaper for few outputs).
     ``method``: "modal" (eigendecomposition), "schur" (scipy's Bartels-Stewart solver and
     ``expm``) or "auto" (modal unless the eigenvectors are ill conditioned).
     Raises UnstableSystemError (a ValueError) if F is not asymptotically stable.
@@ -127,7 +130,7 @@ def delayed_lyapunov(F: np.ndarray, D1: np.ndarray, D2: np.ndarray, intensity: f
     if check:
         _check_eigenvalues(lam)
     if method != "schur":
-        p = _modal_solution(lam, vec, d1, d2, intensity, delay)
+        p = _modal_solution(lam, vec, d1, d2, intensity, delay, rows)
         if p is not None:
             return 0.5 * (p + p.T)
         if method == "modal":
@@ -136,6 +139,8 @@ def delayed_lyapunov(F: np.ndarray, D1: np.ndarray, D2: np.ndarray, intensity: f
     cross = np.outer(phid1, d2)
     rhs = np.outer(d1, d1) + np.outer(d2, d2) + cross + cross.T
     p = linalg.solve_continuous_lyapunov(F, -intensity * rhs)
+    if rows is not None:
+        p = rows @ p @ rows.T
     return 0.5 * (p + p.T)
 
 

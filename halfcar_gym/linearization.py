@@ -75,16 +75,20 @@ class LinearizationResult:
     state_covariance: np.ndarray = field(repr=False)
 
 
-def _moments(fam: SemiActiveFamily, P: np.ndarray):
-    """(sigma_v, sigma_z, E[v z]) per damper from the state covariance."""
-    out = []
+def _moment_rows(fam: SemiActiveFamily) -> np.ndarray:
+    """Rows [v_f, z_f, v_r, z_r] over the state vector."""
+    n = fam.F0.shape[0]
+    rows = np.zeros((4, n))
     for c in range(2):
-        r = fam.v_rows[c]
-        iz = fam.z_index[c]
-        pr = P @ r
-        out.append((math.sqrt(max(float(r @ pr), 0.0)), math.sqrt(max(float(P[iz, iz]), 0.0)),
-                    float(pr[iz])))
-    return out
+        rows[2 * c] = fam.v_rows[c]
+        rows[2 * c + 1, fam.z_index[c]] = 1.0
+    return rows
+
+
+def _moments(cov: np.ndarray):
+    """(sigma_v, sigma_z, E[v z]) per damper from the covariance of [v_f, z_f, v_r, z_r]."""
+    return [(math.sqrt(max(float(cov[i, i]), 0.0)), math.sqrt(max(float(cov[i + 1, i + 1]), 0.0)),
+             float(cov[i, i + 1])) for i in (0, 2)]
 
 
 def equivalent_coefficients(moments, damper_front: MRDamperParams,
@@ -101,21 +105,21 @@ def equivalent_coefficients(moments, damper_front: MRDamperParams,
 
 
 class _Map:
-    """theta -> G(theta) for one family, remembering the last covariance."""
+    """theta -> G(theta) for one family (only the Bouc-Wen moments are computed)."""
 
     def __init__(self, fam: SemiActiveFamily):
         self.fam = fam
         t = fam.template
         self.d1, self.d2, self.q, self.tw = t.D1, t.D2, t.noise_intensity, t.delay
+        self.rows = _moment_rows(fam)
         self.evaluations = 0
 
     def __call__(self, theta: np.ndarray):
         self.evaluations += 1
         F = self.fam.system_matrix(theta)
-        P = delayed_lyapunov(F, self.d1, self.d2, self.q, self.tw)
-        mom = _moments(self.fam, P)
+        mom = _moments(delayed_lyapunov(F, self.d1, self.d2, self.q, self.tw, rows=self.rows))
         g = equivalent_coefficients(mom, self.fam.damper_front, self.fam.damper_rear)
-        return g, P, mom
+        return g, mom
 
 
 def _relative_residual(theta: np.ndarray, g: np.ndarray) -> float:
@@ -163,7 +167,7 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
     gmap = _Map(fam)
     if initial is None:
         a_f, a_r = fam.damper_front.a_bw, fam.damper_rear.a_bw
-        g, _, _ = gmap(np.array([-0.5 * a_f, _K_STIFF, -0.5 * a_r, _K_STIFF]))
+        g, _ = gmap(np.array([-0.5 * a_f, _K_STIFF, -0.5 * a_r, _K_STIFF]))
         x = np.array([-0.5 * a_f, g[1], -0.5 * a_r, g[3]])
     else:
         x = initial.as_array() if isinstance(initial, BoucWenCoefficients) \
@@ -171,18 +175,18 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
 
     xs: list[np.ndarray] = []
     fs: list[np.ndarray] = []
-    last = None            # (x, g, P, moments) of the last successful evaluation
+    last = None            # (x, g, moments) of the last successful evaluation
     residual = math.inf
     converged = False
     while gmap.evaluations < max_iterations:
         try:
-            g, P, mom = gmap(x)
+            g, mom = gmap(x)
         except (UnstableSystemError, FloatingPointError):
             if not xs:
                 raise
             x = 0.5 * (x + xs[-1])               # step back toward the last good iterate
             continue
-        last = (x, g, P, mom)
+        last = (x, g, mom)
         residual = _relative_residual(x, g)
         if residual < tol:
             converged = True
@@ -202,7 +206,7 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
             x = x + _MIX * f - (dx + _MIX[:, None] * df) @ gam
     if last is None:
         raise UnstableSystemError("no stable equivalent linear model was found")
-    x, g, P, mom = last
+    x, g, mom = last
     if not converged:
         warnings.warn(LinearizationWarning(
             f"equivalent linearization did not converge at V = {fam.template.speed:g} m/s, "
@@ -210,14 +214,14 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
             f"{residual:.3g} > tol {tol:g} after {gmap.evaluations} iterations"), stacklevel=2)
     coef = BoucWenCoefficients.from_array(x)
     model = fam.model(coef)
-    resp = stationary_response(model, weights, P=P)
+    resp = stationary_response(model, weights)
     rho = tuple(m[2] / (m[0] * m[1]) for m in mom)
     return LinearizationResult(
         speed=fam.template.speed, current_front=fam.current_front, current_rear=fam.current_rear,
         coefficients=coef, iterations=gmap.evaluations, converged=converged, residual=residual,
         rms={k: resp.rms[k] for k in model.output_names}, J=resp.J,
         sigma_v=(mom[0][0], mom[1][0]), sigma_z=(mom[0][1], mom[1][1]), corr_vz=rho,
-        model=model, state_covariance=P)
+        model=model, state_covariance=resp.state_covariance)
 
 
 def linearization_sweep(speeds: Iterable[float], current_front: float, current_rear: float, *,

@@ -156,5 +156,9 @@ def test_modal_and_bartels_stewart_solutions_agree(speed):
         a = cv.delayed_lyapunov(*args, method="modal")
         b = cv.delayed_lyapunov(*args, method="schur")
         np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max())
+        rows = model.C[:3]
+        for method in ("modal", "schur"):
+            proj = cv.delayed_lyapunov(*args, method=method, rows=rows)
+            np.testing.assert_allclose(proj, rows @ b @ rows.T, rtol=1e-8)
     with pytest.raises(ValueError, match="method"):
         cv.delayed_lyapunov(*args, method="magic")
