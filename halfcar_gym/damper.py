@@ -50,12 +50,10 @@ def damper_force(elongation, dt: float, current: float, damper: MRDamperParams |
     """Force [N] resisting elongation (tension positive) for an elongation history [m].
 
     ``elongation`` is sampled every ``dt`` [s] and taken linear in between; the damper starts
-    at rest (internal node at the fixed end, z = 0); ``current`` [A] is constant.  The kernel
-    reports the force at each sample with the rate of the interval that follows it (a
-    one-sided difference, first order in dt).  If the true ``velocity`` [m/s] at the samples is
-    known, the rate is replaced by it: at a fixed internal state the force is affine in the
-    rate with slope C1 C2 / (C1 + C2) (Eqs. 8-11), so the correction is exact and the result
-    converges at second order.
+    at rest (internal node at the fixed end, z = 0); ``current`` [A] is constant.  The force at
+    each sample uses the elongation rate there: ``velocity`` [m/s] if given (exact for an
+    analytic stroke), else central differences of the samples; either way the result converges
+    at second order in dt.
     """
     damper = damper or MRDamperParams()
     dt = check_real("dt", dt, 0.0, strict_low=True)
@@ -63,18 +61,14 @@ def damper_force(elongation, dt: float, current: float, damper: MRDamperParams |
     e = np.ascontiguousarray(elongation, dtype=float)
     if e.ndim != 1 or e.size < 2 or not np.all(np.isfinite(e)):
         raise ValueError("elongation must be a finite 1-D array of at least 2 samples [m]")
-    p = kernels.pack_params(VehicleParams(), damper, damper)
-    force = kernels.damper_response(e, dt, current, p, 0)
-    if velocity is not None:
-        v = np.asarray(velocity, dtype=float)
+    if velocity is None:
+        v = np.gradient(e, dt)
+    else:
+        v = np.ascontiguousarray(velocity, dtype=float)
         if v.shape != e.shape or not np.all(np.isfinite(v)):
             raise ValueError("velocity must be finite with the shape of elongation [m/s]")
-        rate = np.empty_like(e)
-        rate[:-1] = np.diff(e) / dt
-        rate[-1] = rate[-2]                   # the kernel extrapolates the last interval
-        c1, c2 = damper.c1(current), damper.c2(current)
-        force += c1 * c2 / (c1 + c2) * (v - rate)
-    return force
+    p = kernels.pack_params(VehicleParams(), damper, damper)
+    return kernels.damper_response(e, v, dt, current, p, 0)
 
 
 @dataclass(frozen=True)

@@ -267,12 +267,14 @@ def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def damper_response(elong, dt, current, p, side):
+def damper_response(elong, vel, dt, current, p, side):
     """Force of one MR damper driven by an imposed elongation history, RK4.
 
     ``elong`` (T,) damper elongation (body end minus wheel end) [m] sampled every ``dt`` [s],
-    linear in between; ``side`` 0 = front damper block, 1 = rear.  The wheel end is held
-    fixed.  Returns the force resisting elongation (tension positive) [N] at each sample.
+    linear in between (the RK4 stages use each interval's rate); ``vel`` (T,) the elongation
+    rate at the samples [m/s], used for the force reported there; ``side`` 0 = front damper
+    block, 1 = rear.  The wheel end is held fixed and the damper starts at rest.  Returns the
+    force resisting elongation (tension positive) [N] at each sample.
     """
     o = _DF if side == 0 else _DR
     k1, k2, beta, gamma, a_bw, n = p[o], p[o + 1], p[o + 8], p[o + 9], p[o + 10], p[o + 11]
@@ -289,8 +291,9 @@ def damper_response(elong, dt, current, p, side):
         e1 = elong[k + 1] if k + 1 < nt else 2.0 * elong[k] - elong[k - 1]
         ve = (e1 - e0) / dt          # elongation rate, constant over the interval
         em = 0.5 * (e0 + e1)
-        f, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+        f, _, _ = mr_damper(e0, vel[k], 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         force[k] = -f
+        _, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         _, d2, dz2 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d1, z + 0.5 * dt * dz1,
                                k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
         _, d3, dz3 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d2, z + 0.5 * dt * dz2,

@@ -153,8 +153,8 @@ def test_peak_forces_follow_the_post_yield_line():
     assert 100.0 < res.peak_force[-1] < 2000.0
 
 
-def test_damper_force_velocity_correction_is_exact_for_linear_strokes():
-    """For a stroke linear in time the one-sided rate is the true rate: correction is zero."""
+def test_damper_force_given_velocity_equals_differenced_velocity_for_linear_strokes():
+    """For a stroke linear in time the differenced rate is the true rate: same forces."""
     dt = 1e-4
     x = 0.02 * np.arange(2000) * dt
     raw = damper_force(x, dt, 0.7)
