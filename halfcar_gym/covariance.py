@@ -216,7 +216,7 @@ def response_psd(model: LinearModel, output, omega, *, one_sided: bool = True) -
     over (-inf, inf).  Control inputs, if any, are held at zero.
     """
     single = isinstance(output, str | int | np.integer) or (
-        isinstance(output, np.ndarray) and output.ndim == 1)
+        isinstance(output, np.ndarray) and output.dtype.kind == "f" and output.ndim == 1)
     rows = _rows(model, output)
     w = np.asarray(omega, dtype=float).ravel()
     x = _amplitudes(model, rows, w)

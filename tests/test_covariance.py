@@ -162,3 +162,39 @@ def test_modal_and_bartels_stewart_solutions_agree(speed):
             np.testing.assert_allclose(proj, rows @ b @ rows.T, rtol=1e-8)
     with pytest.raises(ValueError, match="method"):
         cv.delayed_lyapunov(*args, method="magic")
+
+
+def _quarter_car_rms(ms, mu, k, c, kt, speed, road):
+    """A 2-DOF quarter car on the OU road, written down directly from Newton's law."""
+    p = road.alpha_r * speed
+    f = np.zeros((5, 5))           # xs, vs, xu, vu, h
+    f[0, 1] = f[2, 3] = 1.0
+    f[1] = np.array([-k, -c, k, c, 0.0]) / ms
+    f[3] = np.array([k, c, -k - kt, -c, kt]) / mu
+    f[4, 4] = -p
+    d = np.eye(5)[4]
+    P = linalg.solve_continuous_lyapunov(f, -road.white_noise_intensity(speed) * np.outer(d, d))
+    rows = {"stroke": [1, 0, -1, 0, 0], "tire": [0, 0, 1, 0, -1], "combined": [0, -c, 0, c, 0]}
+    return {key: math.sqrt(np.array(r) @ P @ np.array(r)) for key, r in rows.items()}
+
+
+@pytest.mark.parametrize("speed", [3.0, 15.0])
+def test_half_car_with_unit_dynamic_index_splits_into_two_quarter_cars(speed):
+    """With I = M a b the body's front and rear points move independently (no inertial
+    coupling): each end is a quarter car of sprung mass M b / L (front) or M a / L (rear), and the
+    wheelbase delay cannot matter for either end's own statistics."""
+    base = VehicleParams()
+    veh = base.replace(pitch_inertia=base.sprung_mass * base.a * base.b)
+    road = RoadParams()
+    r = cv.output_rms(linear.active_model(speed, vehicle=veh, road=road))
+    length = veh.wheelbase
+    front = _quarter_car_rms(veh.sprung_mass * veh.b / length, veh.unsprung_mass_front, veh.spring_front,
+                             veh.damping_front, veh.tire_front, speed, road)
+    rear = _quarter_car_rms(veh.sprung_mass * veh.a / length, veh.unsprung_mass_rear, veh.spring_rear,
+                            veh.damping_rear, veh.tire_rear, speed, road)
+    for key, name in (("stroke", "stroke_"), ("tire", "tire_"), ("combined", "combined_")):
+        assert r[name + "front"] == pytest.approx(front[key], rel=1e-9)
+        assert r[name + "rear"] == pytest.approx(rear[key], rel=1e-9)
+    # the paper's car (I != M a b) is coupled: its front stroke differs from the quarter car's
+    coupled = cv.output_rms(linear.active_model(speed, vehicle=base, road=road))
+    assert abs(coupled["stroke_front"] / front["stroke"] - 1) > 1e-3
