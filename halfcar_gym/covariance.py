@@ -210,8 +210,9 @@ def _amplitudes(model: LinearModel, rows: np.ndarray, omega: np.ndarray) -> np.n
 def response_psd(model: LinearModel, output, omega, *, one_sided: bool = True) -> np.ndarray:
     """Response PSD of outputs at frequencies ``omega`` [rad/s] (Eq. 41; Figs. 18-19).
 
-    ``output``: a name (e.g. "heave_acc"), an index, a list of those, or a (k, n) matrix of
-    state rows.  Returns (len(omega),) for one output, else (k, len(omega)), in unit^2 s/rad.
+    ``output``: a name (e.g. "heave_acc"), an index, a list of those, a (k, n) matrix of
+    state rows, or None for every output.  Returns (len(omega),) for one output, else
+    (k, len(omega)), in unit^2 s/rad.
     One-sided (``one_sided=True``) integrates to the variance over w in [0, inf); two-sided
     over (-inf, inf).  Control inputs, if any, are held at zero.
     """
