@@ -83,8 +83,8 @@ def _make_venv(cfg: dict[str, Any], seed: int):
 
     venv = make_sb3_vec_env(cfg["env_id"], num_envs=int(cfg.get("n_envs", 1)), seed=seed,
                             **cfg.get("env_kwargs", {}))
-    return VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=cfg["hyperparams"].get(
-        "gamma", 0.99))
+    return VecNormalize(venv, norm_obs=True, norm_reward=bool(cfg.get("normalize_reward", False)),
+                        clip_obs=10.0, gamma=cfg["hyperparams"].get("gamma", 0.99))
 
 
 def held_out_J(model, venv_norm, cfg: dict[str, Any]) -> float:
