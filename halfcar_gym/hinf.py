@@ -671,9 +671,15 @@ class SampledController:
         self._u[rows] = 0.0
         self._fresh[rows] = True
 
-    def __call__(self, measurements, road=None, rows=None) -> np.ndarray:
-        """Forces (R, 2) [N] of the cars ``rows`` (default all) from their (R, k) inputs."""
+    def __call__(self, measurements, road=None, rows=None, applied=None) -> np.ndarray:
+        """Forces (R, 2) [N] of the cars ``rows`` (default all) from their (R, k) inputs.
+
+        ``applied`` (R, 2) [N]: the actuator forces that acted over the last period, when they
+        differ from the ones this controller returned (saturation; an MR damper tracking it).
+        """
         idx = np.arange(self.n) if rows is None else np.asarray(rows)
+        if applied is not None:
+            self._u[idx] = np.asarray(applied, dtype=float).reshape(idx.size, 2)
         y = np.asarray(measurements, dtype=float).reshape(idx.size, -1)
         ff = np.zeros((idx.size, 2))
         h_wheels = None

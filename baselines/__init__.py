@@ -1,0 +1,95 @@
+"""Reference policies for the half-car environments, one interface for all.
+
+``make(name, env, **kw)`` builds a policy for ``env`` (a single, wrapped or vector
+``HalfCarMR-v0`` / ``HalfCarActive-v0``); every policy has ``reset()``,
+``act(observation) -> action`` (normalised to [-1, 1]) and the stable-baselines3-like
+``predict(observation, state=None, episode_start=None, deterministic=True)`` for batches.
+Policies read everything (speed, road samples) from the observation.
+
+=========================  =====================  =========================================
+name                       environment            law
+=========================  =====================  =========================================
+soft                       HalfCarMR-v0           0 A (passive, the paper's case a)
+hard                       HalfCarMR-v0           I_max
+hinf-equivalent            HalfCarMR-v0           H-infinity mean-square-equivalent currents, P_D = 0
+hinf-equivalent-preview    HalfCarMR-v0           the same with P_D = 5 m
+el-optimal                 HalfCarMR-v0           constant currents minimising linearized J
+skyhook                    HalfCarMR-v0           on-off skyhook
+groundhook                 HalfCarMR-v0           on-off groundhook
+hybrid                     HalfCarMR-v0           blended skyhook-groundhook (alpha = 0.5)
+clipped-optimal            HalfCarMR-v0 (meas.)   Dyke's law tracking the H-infinity preview force
+hinf-active                HalfCarActive-v0       H-infinity limited state feedback, P_D = 0
+hinf-active-preview        HalfCarActive-v0       the same with P_D = 5 m (needs preview samples)
+=========================  =====================  =========================================
+"""
+
+from __future__ import annotations
+
+from .active import HinfActive, HinfActivePreview
+from .base import Policy, env_config
+from .classical import Groundhook, Hybrid, Skyhook
+from .clipped import ClippedOptimal
+from .equivalent import ELOptimal, HinfEquivalent, HinfEquivalentPreview
+from .passive import Hard, Soft
+
+__all__ = ["make", "available", "support_matrix", "supports", "Policy", "REGISTRY"]
+
+MR = "halfcar_gym/HalfCarMR-v0"
+ACTIVE = "halfcar_gym/HalfCarActive-v0"
+
+REGISTRY: dict[str, type[Policy]] = {
+    "soft": Soft,
+    "hard": Hard,
+    "hinf-equivalent": HinfEquivalent,
+    "hinf-equivalent-preview": HinfEquivalentPreview,
+    "el-optimal": ELOptimal,
+    "skyhook": Skyhook,
+    "groundhook": Groundhook,
+    "hybrid": Hybrid,
+    "clipped-optimal": ClippedOptimal,
+    "hinf-active": HinfActive,
+    "hinf-active-preview": HinfActivePreview,
+}
+
+
+def available() -> tuple[str, ...]:
+    """Names accepted by :func:`make`."""
+    return tuple(REGISTRY)
+
+
+def support_matrix() -> dict[str, dict[str, str]]:
+    """name -> {env id: requirement} for the environments each policy runs on.
+
+    The requirement is "any" or the observation / preview the policy needs.
+    """
+    out: dict[str, dict[str, str]] = {}
+    for name, cls in REGISTRY.items():
+        env = MR if "semi-active" in cls.models else ACTIVE
+        req = []
+        if cls.observations != ("measured", "full"):
+            req.append(f"observation={'/'.join(cls.observations)}")
+        if cls.needs_preview:
+            req.append("preview_distance > 0")
+        out[name] = {env: ", ".join(req) or "any"}
+    return out
+
+
+def supports(name: str, env) -> bool:
+    """Whether policy ``name`` runs on ``env`` (model, observation kind and preview)."""
+    cls = _cls(name)
+    cfg = env_config(env)
+    return (cfg.model in cls.models and cfg.observation in cls.observations
+            and (bool(cfg.preview) or not cls.needs_preview))
+
+
+def _cls(name: str) -> type[Policy]:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"name must be one of {available()}, got {name!r}") from None
+
+
+def make(name: str, env, **kwargs) -> Policy:
+    """Policy ``name`` for ``env``; keyword arguments go to the policy's constructor."""
+    return _cls(name)(env, **kwargs)
+

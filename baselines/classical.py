@@ -1,0 +1,55 @@
+"""Classical on-off semi-active laws for the MR dampers: skyhook, groundhook and hybrid.
+
+Per corner, with the body's absolute vertical velocity there v_b, the wheel's v_w and the
+stroke rate v_rel = v_b - v_w (all read from the observation), the damper's force on the
+body opposes v_rel.  The laws switch the current to I_max when that force has the sign the
+ideal reference damper wants, and to 0 A otherwise:
+
+* skyhook (Karnopp): the body is tied to the sky, on if ``v_b v_rel > 0``;
+* groundhook: the wheel is tied to the ground, on if ``-v_w v_rel > 0``;
+* hybrid: the current ``I_max (alpha S + (1 - alpha) G)`` blends the two switches
+  (S, G in {0, 1}); ``alpha = 1`` is skyhook, ``alpha = 0`` groundhook.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from halfcar_gym.params import check_real
+
+from .base import Policy
+
+__all__ = ["Skyhook", "Groundhook", "Hybrid"]
+
+
+class Hybrid(Policy):
+    """Hybrid skyhook-groundhook on-off control of the two MR dampers."""
+
+    models = ("semi-active",)
+
+    def __init__(self, env, alpha: float = 0.5):
+        super().__init__(env)
+        self.alpha = check_real("alpha", alpha, 0.0, 1.0)
+        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        vb = self.layout.body_rates(obs)
+        vrel = self.layout.strokes(obs)[:, 2:]
+        vw = vb - vrel
+        sky = (vb * vrel > 0).astype(float)
+        ground = (-vw * vrel > 0).astype(float)
+        return self._imax * (self.alpha * sky + (1.0 - self.alpha) * ground)
+
+
+class Skyhook(Hybrid):
+    """On-off skyhook: I_max when the damper force opposes the body's absolute velocity."""
+
+    def __init__(self, env):
+        super().__init__(env, alpha=1.0)
+
+
+class Groundhook(Hybrid):
+    """On-off groundhook: I_max when the damper force on the wheel opposes its velocity."""
+
+    def __init__(self, env):
+        super().__init__(env, alpha=0.0)

@@ -1,0 +1,67 @@
+"""Clipped-optimal control of the MR dampers (Dyke et al. 1996) tracking the H-infinity force.
+
+The desired force at each corner is the force on the body of the paper's H-infinity preview
+design for the active car (section 5): actuator plus passive damper,
+``f_d = u - C (stroke rate)`` (the combined force of Eqs. 39-40 with its physical sign).  The
+MR damper's force f is measured from the observation: the body accelerations give the two
+suspension forces on the body, ``s_f = (b M a_c + I a_theta) / (a + b)``,
+``s_r = (a M a_c - I a_theta) / (a + b)``, and ``f = s + K (stroke)``.  Dyke's law switches the
+current to I_max when ``(f_d - f) f > 0`` (the damper should push harder in the direction it
+already pushes) and to 0 A otherwise.  The H-infinity filter is fed the active-model force
+that produces the same force on the body, ``u = f + C (stroke rate)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from halfcar_gym.params import check_real
+
+from .active import HinfTracker
+from .base import Policy
+
+__all__ = ["ClippedOptimal"]
+
+
+class ClippedOptimal(Policy):
+    """Dyke's clipped-optimal on-off law tracking the H-infinity preview force on HalfCarMR-v0."""
+
+    models = ("semi-active",)
+    observations = ("measured",)
+
+    def __init__(self, env, preview_distance: float = 5.0, *, rear_preview="auto", margin: float = 1.1,
+                 adjoint: str = "closed-loop"):
+        super().__init__(env)
+        pd = check_real("preview_distance", preview_distance, 0.0)
+        if pd > 0:
+            if not self.config.preview:
+                pd = 0.0
+            else:
+                pd = min(pd, self.config.preview[-1])
+        self.tracker = HinfTracker(self, pd, rear_preview, "filter", margin, adjoint, False, None)
+        v = self.config.vehicle
+        self._k = np.array([v.spring_front, v.spring_rear])
+        self._c = np.array([v.damping_front, v.damping_rear])
+        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+
+    def _start(self, n: int) -> None:
+        self.tracker.start(n)
+
+    def _reset_rows(self, mask: np.ndarray) -> None:
+        self.tracker.reset_rows(mask)
+
+    def damper_forces(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) MR damper forces on the body [N] measured from accelerations and strokes."""
+        v = self.config.vehicle
+        lay = self.layout
+        ac, ath = lay.get(obs, "heave_acc"), lay.get(obs, "pitch_acc")
+        sf = (v.b * v.sprung_mass * ac + v.pitch_inertia * ath) / v.wheelbase
+        sr = (v.a * v.sprung_mass * ac - v.pitch_inertia * ath) / v.wheelbase
+        return np.column_stack([sf, sr]) + self._k * lay.strokes(obs)[:, :2]
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        f = self.damper_forces(obs)
+        rate = self.layout.strokes(obs)[:, 2:]
+        u = self.tracker.forces(obs, f + self._c * rate)
+        desired = u - self._c * rate
+        return np.where((desired - f) * f > 0, self._imax, 0.0)

@@ -1,0 +1,89 @@
+"""Reference policies: registry, support matrix, full episodes from observations alone."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import halfcar_gym  # noqa: F401  (registers the environments)
+from halfcar_gym.envs.vector import HalfCarActiveVectorEnv, HalfCarMRVectorEnv
+
+CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() for env_id in envs]
+
+
+def test_registry_and_matrix():
+    assert set(baselines.available()) == {
+        "soft", "hard", "hinf-equivalent", "hinf-equivalent-preview", "el-optimal", "skyhook",
+        "groundhook", "hybrid", "clipped-optimal", "hinf-active", "hinf-active-preview"}
+    with pytest.raises(ValueError, match="name"):
+        baselines.make("nope", gym.make("halfcar_gym/HalfCarMR-v0"))
+    mr = gym.make("halfcar_gym/HalfCarActive-v0")
+    with pytest.raises(ValueError, match="env"):
+        baselines.make("soft", mr)
+    assert not baselines.supports("soft", mr)
+    no_preview = gym.make("halfcar_gym/HalfCarActive-v0", preview_distance=0.0)
+    assert not baselines.supports("hinf-active-preview", no_preview)
+    with pytest.raises(ValueError, match="env"):
+        baselines.make("hinf-active-preview", no_preview)
+
+
+@pytest.mark.parametrize("name,env_id", CLAIMS)
+def test_full_episode_on_claimed_env(name, env_id):
+    """The policy is built on one env instance and drives another: it reads only observations."""
+    speed = 12.0
+    policy = baselines.make(name, gym.make(env_id, speed=speed))
+    env = gym.make(env_id, speed=speed)
+    assert baselines.supports(name, env)
+    obs, _ = env.reset(seed=5)
+    policy.reset()
+    steps, total, done = 0, 0.0, False
+    while not done:
+        a = policy.act(obs)
+        assert a.shape == (2,) and a.dtype == np.float32 and env.action_space.contains(a)
+        obs, r, term, trunc, info = env.step(a)
+        assert not info["diverged"]
+        total += r
+        steps += 1
+        done = term or trunc
+    assert steps == halfcar_gym.MAX_EPISODE_STEPS and np.isfinite(total)
+
+
+@pytest.mark.parametrize("name", ["skyhook", "clipped-optimal", "hinf-equivalent", "hinf-active-preview"])
+def test_predict_on_vector_env_with_resets(name):
+    """SB3-shaped predict: batched observations, episode_start resets, different speeds."""
+    cls = HalfCarMRVectorEnv if "semi-active" in baselines.REGISTRY[name].models else HalfCarActiveVectorEnv
+    env = cls(num_envs=3, max_episode_steps=150, speed_range=(8.0, 16.0))
+    policy = baselines.make(name, env)
+    obs, _ = env.reset(seed=2)
+    start = np.ones(3, dtype=bool)
+    state = None
+    for _ in range(400):
+        actions, state = policy.predict(obs, state, episode_start=start)
+        assert actions.shape == (3, 2) and np.all(np.abs(actions) <= 1)
+        obs, r, term, trunc, info = env.step(actions)
+        start = term | trunc
+        assert np.all(np.isfinite(r))
+
+
+def test_semi_active_actions_map_to_currents():
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.0)
+    obs, _ = env.reset(seed=0)
+    for name, expect in (("soft", 0.0), ("hard", 1.5)):
+        p = baselines.make(name, env)
+        _, _, _, _, info = env.step(p.act(obs))
+        np.testing.assert_allclose(info["currents"], [expect, expect])
+
+
+def test_equivalent_policy_interpolates_node_currents():
+    from halfcar_gym.equivalence import equivalent_currents
+
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.5)
+    p = baselines.make("hinf-equivalent-preview", env, grid=(10.0, 11.0))
+    lo = equivalent_currents(10.0, 5.0).currents
+    hi = equivalent_currents(11.0, 5.0).currents
+    np.testing.assert_allclose(p.currents(10.5), 0.5 * (np.array(lo) + np.array(hi)), rtol=1e-9)
+    obs, _ = env.reset(seed=0)
+    _, _, _, _, info = env.step(p.act(obs))
+    np.testing.assert_allclose(info["currents"], p.currents(10.5), rtol=1e-6)
