@@ -19,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Nonlinear half car with MR dampers on a random road (SI units throughout).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in sorted(m.name for m in pkgutil.iter_modules(__path__)):
+    for mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")):
         importlib.import_module(f"{__name__}.{mod}").register(sub)
     return parser
 

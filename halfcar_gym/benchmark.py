@@ -1,0 +1,216 @@
+"""Benchmark every controller on identical random roads over a grid of speeds.
+
+A *cell* is one (policy, speed) pair: :func:`halfcar_gym.evaluation.evaluate` over the same
+road realisations for every policy (common random numbers).  Each finished cell is written at
+once to ``out/cells/<policy>@<speed>.json`` by an atomic rename, so an interrupted run resumes
+where it stopped and never leaves a half-written file; cells run in parallel over local
+processes or on a Dask cluster (``scheduler="tcp://host:port"`` or a ``distributed.Client``).
+Results depend only on the seeds: the same grid gives the same numbers locally and on Dask.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from .metrics import METRIC_NAMES
+
+__all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table"]
+
+MR_ENV = "halfcar_gym/HalfCarMR-v0"
+ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One evaluation: ``policy`` at ``speed`` [m/s] (index ``speed_index`` in the grid)."""
+
+    policy: str
+    speed: float
+    speed_index: int
+    realizations: int
+    duration: float
+    transient: float
+    seed: int
+
+    @property
+    def filename(self) -> str:
+        return f"{self.policy}@{self.speed:g}.json"
+
+
+def _learned_config(name: str) -> dict[str, Any] | None:
+    """The training configuration of a learned policy (shipped name or folder), else None."""
+    try:
+        import agents
+    except ImportError:          # pragma: no cover - without the [rl] extra
+        return None
+    for folder in (agents.POLICY_DIR / name, Path(name)):
+        if (folder / "model.zip").exists() and (folder / "config.json").exists():
+            return json.loads((folder / "config.json").read_text())
+    return None
+
+
+def policy_env(name: str) -> tuple[str, dict[str, Any]]:
+    """The environment id and options a policy is evaluated on.
+
+    A learned policy runs on the environment it was trained on; a baseline on the first
+    environment of its support matrix with the default options (5 m preview, 10 points).
+    """
+    cfg = _learned_config(name)
+    if cfg is not None:
+        return cfg["env_id"], dict(cfg.get("env_kwargs", {}))
+    import baselines
+
+    matrix = baselines.support_matrix()
+    if name not in matrix:
+        raise ValueError(f"unknown policy {name!r}; baselines: {list(matrix)}")
+    return next(iter(matrix[name])), {}
+
+
+def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
+    """The policy object, its environment id and options, for a baseline or a learned agent."""
+    env_id, kwargs = policy_env(name)
+    if _learned_config(name) is not None:
+        import agents
+        return agents.load(name), env_id, kwargs
+    import gymnasium as gym
+
+    import baselines
+
+    env = gym.make(env_id, **kwargs)
+    try:
+        pol = baselines.make(name, env)
+    finally:
+        env.close()
+    return pol, env_id, kwargs
+
+
+def run_cell(cell: Cell) -> dict[str, Any]:
+    """Evaluate one cell; returns a JSON-ready record."""
+    from .evaluation import evaluate
+
+    pol, env_id, kw = resolve_policy(cell.policy)
+    kw.pop("speed_range", None)
+    res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
+                   duration=cell.duration, transient=cell.transient, seed=cell.seed,
+                   speed_index=cell.speed_index)
+    return {"cell": asdict(cell), "env_id": env_id, "rms": res.rms, "ci95": res.ci95, "J": res.J,
+            "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged}
+
+
+def _write_atomic(path: Path, record: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(record, indent=1))
+    os.replace(tmp, path)
+
+
+def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.PathLike, *,
+             realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
+             workers: int = 2, scheduler=None, progress: bool = True,
+             on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Evaluate every (policy, speed) cell not yet on disk; returns all records of the grid."""
+    cells_dir = Path(out) / "cells"
+    cells_dir.mkdir(parents=True, exist_ok=True)
+    grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
+            for p in policies for i, v in enumerate(speeds)]
+    todo = [c for c in grid if not (cells_dir / c.filename).exists()]
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+        bar = tqdm(total=len(grid), initial=len(grid) - len(todo), unit="cell", desc="benchmark")
+
+    def finish(rec: dict[str, Any]) -> None:
+        cell = Cell(**rec["cell"])
+        _write_atomic(cells_dir / cell.filename, rec)
+        if bar is not None:
+            bar.update(1)
+        if on_done is not None:
+            on_done(rec)
+
+    if scheduler is not None:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        futures = [client.submit(run_cell, c, pure=False) for c in todo]
+        for fut in dask_completed(futures):
+            finish(fut.result())
+        if client is not scheduler:
+            client.close()
+    elif workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(run_cell, c) for c in todo]):
+                finish(fut.result())
+    else:
+        for c in todo:
+            finish(run_cell(c))
+    if bar is not None:
+        bar.close()
+    return [json.loads((cells_dir / c.filename).read_text()) for c in grid]
+
+
+def load_cells(out: str | os.PathLike) -> list[dict[str, Any]]:
+    """Every finished cell record under ``out``."""
+    return [json.loads(p.read_text()) for p in sorted((Path(out) / "cells").glob("*.json"))]
+
+
+def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tuple[Path, Path]:
+    """``benchmark.csv`` and ``benchmark.md``: J and every rms with 95 % half-widths."""
+    out = Path(out)
+    cols = ["J", *METRIC_NAMES]
+    rows = sorted(records, key=lambda r: (r["cell"]["speed"], r["J"]))
+    csv_lines = ["policy,speed," + ",".join(f"{c},{c}_ci95" for c in cols)]
+    md = ["| speed [m/s] | policy | J | " + " | ".join(METRIC_NAMES) + " |",
+          "|---|---|---|" + "---|" * len(METRIC_NAMES)]
+    for r in rows:
+        vals = [(r["J"], r["J_ci95"])] + [(r["rms"][k], r["ci95"][k]) for k in METRIC_NAMES]
+        csv_lines.append(f"{r['cell']['policy']},{r['cell']['speed']:g}," +
+                         ",".join(f"{v:.6g},{h:.3g}" for v, h in vals))
+        md.append(f"| {r['cell']['speed']:g} | {r['cell']['policy']} | " +
+                  " | ".join(f"{v:.4g} ± {h:.2g}" for v, h in vals) + " |")
+    csv_path, md_path = out / "benchmark.csv", out / "benchmark.md"
+    for path, text in ((csv_path, "\n".join(csv_lines) + "\n"), (md_path, "\n".join(md) + "\n")):
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return csv_path, md_path
+
+
+def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> list[Path]:
+    """PNG figures of J and of every metric against speed, one line per policy, 95 % bands."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .metrics import METRIC_UNITS
+
+    out = Path(out)
+    by_policy: dict[str, list[dict[str, Any]]] = {}
+    for r in records:
+        by_policy.setdefault(r["cell"]["policy"], []).append(r)
+    paths = []
+    for key, unit in [("J", "-"), *METRIC_UNITS.items()]:
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for name, recs in sorted(by_policy.items()):
+            recs = sorted(recs, key=lambda r: r["cell"]["speed"])
+            v = np.array([r["cell"]["speed"] for r in recs])
+            y = np.array([r["J"] if key == "J" else r["rms"][key] for r in recs])
+            h = np.array([r["J_ci95"] if key == "J" else r["ci95"][key] for r in recs])
+            line, = ax.plot(v, y, marker="o", ms=3, label=name)
+            ax.fill_between(v, y - h, y + h, color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_xlabel("speed V [m/s]")
+        ax.set_ylabel("J (Eq. 26) [-]" if key == "J" else f"rms {key} [{unit}]")
+        ax.set_title("Performance index J" if key == "J" else f"rms {key}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        path = out / f"benchmark_{key}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,69 @@
+"""``halfcar-gym benchmark``: every controller on identical random roads over a speed grid."""
+
+from __future__ import annotations
+
+import json
+
+DEFAULT_SPEEDS = (5.0, 10.0, 15.0, 20.0)
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.replace(",", " ").split()]
+
+
+def _names(text: str) -> list[str]:
+    return [x for x in text.replace(",", " ").split() if x]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("benchmark", help="compare controllers on common random roads",
+                       description="Evaluate policies (baselines and shipped learned agents) over "
+                                   "speeds x road realisations with common random numbers; writes "
+                                   "a Markdown and CSV table and PNG figures, resumes interrupted "
+                                   "runs from the finished cells in --out.")
+    p.add_argument("--policies", type=_names, default=None,
+                   help="comma-separated policy names (default: every baseline and shipped agent)")
+    p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS),
+                   help="comma-separated speeds [m/s] (default 5,10,15,20)")
+    p.add_argument("--realizations", type=int, default=10, help="roads per speed (default 10)")
+    p.add_argument("--duration", type=float, default=20.0, help="recorded time per road [s] (default 20)")
+    p.add_argument("--transient", type=float, default=2.0, help="discarded start-up time [s] (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the roads (default 0)")
+    p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
+    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--json", action="store_true", help="print the records as JSON")
+    p.set_defaults(func=run)
+
+
+def default_policies() -> list[str]:
+    """Every registered baseline and every shipped learned policy."""
+    import baselines
+    names = list(baselines.available())
+    try:
+        import agents
+        names += agents.available()
+    except ImportError:      # pragma: no cover - without the [rl] extra
+        pass
+    return names
+
+
+def run(args) -> int:
+    from ..benchmark import plot_grid, run_grid, write_table
+
+    if args.realizations < 2:
+        raise ValueError(f"realizations must be >= 2 for confidence intervals, got {args.realizations}")
+    if not args.speeds or min(args.speeds) <= 0:
+        raise ValueError(f"speeds must be positive [m/s], got {args.speeds}")
+    policies = args.policies or default_policies()
+    recs = run_grid(policies, args.speeds, args.out, realizations=args.realizations,
+                    duration=args.duration, transient=args.transient, seed=args.seed,
+                    workers=args.workers, scheduler=args.scheduler, progress=not args.json)
+    csv_path, md_path = write_table(recs, args.out)
+    figs = plot_grid(recs, args.out)
+    if args.json:
+        print(json.dumps(recs))
+    else:
+        print(md_path.read_text())
+        print(f"wrote {csv_path}, {md_path} and {len(figs)} figures in {args.out}")
+    return 0

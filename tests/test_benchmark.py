@@ -1,0 +1,65 @@
+"""Benchmark grid: common random numbers, resume after a kill, Dask gives the local numbers."""
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from halfcar_gym.benchmark import load_cells, run_grid, write_table
+
+SMALL = dict(realizations=3, duration=1.0, transient=0.2, seed=3, progress=False)
+
+
+def test_same_seeds_same_numbers_and_finished_cells_are_not_recomputed(tmp_path):
+    done = []
+    a = run_grid(["soft", "skyhook"], [8.0, 16.0], tmp_path / "a", workers=1, on_done=done.append, **SMALL)
+    assert len(done) == 4
+    again = run_grid(["soft", "skyhook"], [8.0, 16.0], tmp_path / "a", workers=1, on_done=done.append,
+                     **SMALL)
+    assert len(done) == 4 and again == a                       # nothing recomputed
+    b = run_grid(["soft", "skyhook"], [8.0, 16.0], tmp_path / "b", workers=2, **SMALL)
+    assert [r["rms"] for r in a] == [r["rms"] for r in b]      # processes: same numbers
+    csv_path, md_path = write_table(a, tmp_path / "a")
+    assert len(csv_path.read_text().splitlines()) == 5 and "skyhook" in md_path.read_text()
+
+
+def test_a_cell_meets_the_same_roads_whatever_else_the_grid_holds(tmp_path):
+    """Common random numbers: a policy's roads depend on the seed and speed index only."""
+    alone = run_grid(["soft"], [10.0], tmp_path / "alone", workers=1, **SMALL)
+    crowd = run_grid(["hard", "skyhook", "soft"], [10.0], tmp_path / "crowd", workers=1, **SMALL)
+    assert crowd[2]["rms"] == alone[0]["rms"]
+    assert crowd[0]["rms"] != alone[0]["rms"]
+
+
+def test_killed_run_resumes_without_corrupt_files(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "halfcar_gym.cli", "benchmark", "--policies", "soft,hard,skyhook",
+           "--speeds", "6,12", "--realizations", "3", "--duration", "3", "--transient", "0.2",
+           "--workers", "1", "--out", str(out), "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "cells").glob("*.json"))) < 2:
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    finished = {p.name: p.read_text() for p in (out / "cells").glob("*.json")}
+    assert 2 <= len(finished) < 6, "kill the run midway"
+    for text in finished.values():
+        json.loads(text)                                         # complete files only
+    done = []
+    run_grid(["soft", "hard", "skyhook"], [6.0, 12.0], out, realizations=3, duration=3.0, transient=0.2,
+             seed=0, workers=1, progress=False, on_done=done.append)
+    assert len(done) == 6 - len(finished)
+    assert {p.name: p.read_text() for p in (out / "cells").glob("*.json") if p.name in finished} == finished
+    assert len(load_cells(out)) == 6
+
+
+def test_dask_local_cluster_gives_the_local_numbers(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = run_grid(["soft", "skyhook"], [9.0], tmp_path / "local", workers=1, **SMALL)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = run_grid(["soft", "skyhook"], [9.0], tmp_path / "dask", scheduler=client, **SMALL)
+    assert [r["rms"] for r in remote] == [r["rms"] for r in local]
