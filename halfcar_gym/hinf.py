@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from .covariance import delayed_lyapunov
 from .linear import COMBINED_FORCE_NAMES, LinearModel, active_model
 from .metrics import METRIC_NAMES, performance_index, weight_vector
 from .params import RoadParams, VehicleParams, check_real
@@ -488,7 +489,7 @@ def _frequency_grid(poles: np.ndarray, horizons, order: int = 8):
     """
     tmax = max([1e-3, *horizons])
     damp = np.abs(poles.real).min()
-    h = max(1e-3, min(math.pi / (6.0 * tmax), 0.5 * damp, 0.5))
+    h = max(1e-3, min(math.pi / (3.0 * tmax), 0.5 * damp, 2.0))
     w1 = max(1000.0, 3.0 * np.abs(poles.imag).max())
     w2 = 100.0 * w1
     xg, wg = np.polynomial.legendre.leggauss(order)
@@ -503,15 +504,20 @@ def _frequency_grid(poles: np.ndarray, horizons, order: int = 8):
 
 
 def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear_preview: bool = True,
-                    feedback: str = "filter", measurement_noise: bool = True) -> ClosedLoopRMS:
+                    feedback: str = "filter", measurement_noise: bool = True,
+                    method: str = "auto") -> ClosedLoopRMS:
     """Stationary rms of the closed loop with preview P_D [m], Eq. (42) and Eqs. (37)-(38).
 
     Road part: ``E[y^2] = (Q / pi) int_0^inf |H(w)|^2 dw`` with the loop's frequency response
     including the wheelbase delay ``exp(-j w t_w)`` and the preview's
     ``int exp((Ac' + j w) s) ds`` terms (no discretisation of the kernel).  Noise part (only
     ``feedback='filter'``, when ``measurement_noise``): Lyapunov equation of the loop driven by
-    the measurement noise of intensity R.
+    the measurement noise of intensity R.  ``method``: "frequency" always integrates over
+    frequency; "auto" uses the exact delayed Lyapunov equation of the notes (no integration)
+    when there is no preview at all (P_D = 0 and ``rear_preview=False``).
     """
+    if method not in ("auto", "frequency"):
+        raise ValueError(f"method must be 'auto' or 'frequency', got {method!r}")
     if feedback not in FEEDBACKS:
         raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
     pd = check_real("preview_distance", preview_distance, 0.0)
@@ -522,12 +528,16 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
     tw = m.delay
     tp, t2 = ctrl._horizons(pd, rear_preview)
     proj, sd = ctrl._kernel_vectors()
+    preview = tp > 0 or t2 > 0
+    if method == "auto" and not preview:
+        p = delayed_lyapunov(acl, bw1, bw2, m.noise_intensity, tw)
+        return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
+                       np.einsum("ij,jk,ik->i", cc, p, cc))
     lam_c, vec_c, inv_c = _eig(acl, "the closed loop")
     om, wq = _frequency_grid(lam_c, (tw, tp, t2))
     # modal coordinates of the loop: x = V (j w - lam)^-1 V^-1 (inputs)
     cv = cc @ vec_c
     b1, b2, bv = inv_c @ bw1, inv_c @ bw2, inv_c @ bu
-    preview = tp > 0 or t2 > 0
     if preview:
         lam_a, vec_a, inv_a = _eig(ctrl.Ac.T, "the adjoint matrix Ac'")
         pv = proj @ vec_a                                                  # (2, n)
@@ -548,7 +558,13 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
             xin = xin + ff @ bv.T
         y = (res * xin) @ cv.T + ff @ dc.T                                 # (W, outputs)
         total += wq[lo:lo + 20000] @ (y.real ** 2 + y.imag ** 2)
-    ms_road = m.noise_intensity / math.pi * total
+    return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
+                   m.noise_intensity / math.pi * total)
+
+
+def _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc, ms_road) -> ClosedLoopRMS:
+    """Add the measurement noise's share (Lyapunov) to the road's and name the outputs."""
+    m = ctrl.model
     ms_noise = np.zeros_like(ms_road)
     if feedback == "filter" and measurement_noise:
         r = ctrl.filter.R

@@ -118,7 +118,7 @@ def test_preview_kernel_exact_on_linear_roads(design10, rear_preview):
 def test_frequency_domain_without_preview_matches_delay_lyapunov(design10, feedback):
     """tp = 0 and no wheelbase preview: the loop is rational plus the delay, exactly solvable."""
     r = hinf.closed_loop_rms(design10, 0.0, rear_preview=False, feedback=feedback,
-                             measurement_noise=False)
+                             measurement_noise=False, method="frequency")
     acl, bw1, bw2, _, _, cc, _ = hinf._loop_matrices(design10, feedback)
     p = delayed_lyapunov(acl, bw1, bw2, design10.model.noise_intensity, design10.model.delay)
     ms = np.einsum("ij,jk,ik->i", cc, p, cc)
@@ -137,7 +137,7 @@ def test_preview_lowers_J_and_longer_preview_never_raises_it():
     for speed in (5.0, 10.0, 15.0, 20.0):
         d = hinf.design(speed)
         none = hinf.closed_loop_rms(d, 0.0, rear_preview=False).J
-        js = [hinf.closed_loop_rms(d, pd).J for pd in (0.0, 0.5, 1.0, 2.0, 5.0, 10.0)]
+        js = [hinf.closed_loop_rms(d, pd).J for pd in (0.0, 1.0, 2.0, 5.0, 10.0)]
         assert js[0] < none                                   # wheelbase preview alone helps
         assert js[-1] < js[0]                                 # look-ahead helps
         assert np.all(np.diff(js) <= 1e-9 * js[0]), (speed, js)

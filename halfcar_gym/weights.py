@@ -1,0 +1,202 @@
+"""NSGA-II selection of the H-infinity weights rho3..rho8 (paper section 5.3, Fig. 5).
+
+With rho1 = rho2 = 1 and R = 1e-3 fixed, the weights of the strokes (rho3, rho4), the road
+holding (rho5, rho6) and the forces (rho7, rho8) are chosen to minimise three objectives of the
+H-infinity closed loop (:func:`halfcar_gym.hinf.closed_loop_rms`), summed over the design
+speeds:
+
+    f1 = E[heave_acc^2] (J1),  f2 = J3 + J4 (strokes),  f3 = J5 + J6 (tyre deflections),
+
+subject to Eqs. (39)-(40): the mean-square combined force at each corner lies between the MR
+damper's at 0 A and at I_max (equivalent linearization,
+:func:`halfcar_gym.equivalence.force_constraints`; the MR bounds do not depend on rho and are
+computed once per speed).  The search is over log10(rho) within ``bounds``; NSGA-II (pymoo)
+with simulated binary crossover (probability 0.9) and polynomial mutation (per-variable
+probability 0.01), population 100 and 150 generations by default, as in the paper.  The
+compromise is the front member nearest (Euclidean) to the ideal point after normalising each
+objective to [0, 1] over the front.  The paper's rho remain the shipped default
+(:data:`halfcar_gym.metrics.PAPER_WEIGHTS`); this module reproduces the procedure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import hinf
+from .linearization import equivalent_linearization
+from .metrics import METRIC_NAMES, PAPER_WEIGHTS
+from .params import MRDamperParams, check_real
+
+__all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "evaluate_weights",
+           "select_weights", "dominates"]
+
+#: The weights chosen by the search, in METRIC_NAMES order after rho1, rho2.
+FREE_WEIGHTS: tuple[str, ...] = METRIC_NAMES[2:]
+#: log10 bounds of rho3..rho8 (two decades either side of the paper's values).
+DEFAULT_BOUNDS: tuple[tuple[float, float], ...] = tuple(
+    (math.log10(PAPER_WEIGHTS[k]) - 2.0, math.log10(PAPER_WEIGHTS[k]) + 2.0) for k in FREE_WEIGHTS)
+
+
+@dataclass(frozen=True)
+class WeightEvaluation:
+    """Objectives (f1, f2, f3) [SI^2] and constraint values g <= 0 of one weight vector.
+
+    g holds, per speed and corner, ``(lo - CF^2) / lo`` and ``(CF^2 - hi) / hi``; ``feasible``
+    when all are <= 0.  ``weights`` maps every metric to its rho.
+    """
+
+    weights: dict[str, float]
+    objectives: tuple[float, float, float]
+    constraints: tuple[float, ...]
+
+    @property
+    def feasible(self) -> bool:
+        """Eqs. (39)-(40) hold at every design speed."""
+        return all(g <= 0 for g in self.constraints)
+
+
+@dataclass(frozen=True)
+class WeightSearch:
+    """Result of :func:`select_weights`: the Pareto front and the compromise (SI units).
+
+    front_weights: (K, 6) rho3..rho8 on the front; front_objectives: (K, 3); compromise: the
+    chosen WeightEvaluation; evaluations: the number of closed-loop evaluations made.
+    """
+
+    front_weights: np.ndarray
+    front_objectives: np.ndarray
+    front_feasible: np.ndarray
+    compromise: WeightEvaluation
+    speeds: tuple[float, ...]
+    preview_distance: float
+    evaluations: int
+    history: list = field(default_factory=list, repr=False)
+
+
+def dominates(a, b) -> bool:
+    """Objective vector a Pareto-dominates b (no worse everywhere, better somewhere)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return bool(np.all(a <= b) and np.any(a < b))
+
+
+def _full_weights(free) -> dict[str, float]:
+    w = dict(PAPER_WEIGHTS)
+    for k, v in zip(FREE_WEIGHTS, free):
+        w[k] = float(v)
+    return w
+
+
+class _Evaluator:
+    """Objectives and constraints of weight vectors at fixed speeds (MR bounds precomputed)."""
+
+    def __init__(self, speeds, preview_distance, rear_preview, feedback, measurement_noise, damper_front,
+                 damper_rear, rtol):
+        self.speeds = tuple(check_real("speeds", v, 0.0, 1000.0, strict_low=True) for v in speeds)
+        if not self.speeds:
+            raise ValueError("speeds must hold at least one speed")
+        self.pd = check_real("preview_distance", preview_distance, 0.0)
+        self.feedback, self.noise, self.rtol = feedback, bool(measurement_noise), rtol
+        self.rear_preview = bool(rear_preview)
+        df = damper_front or MRDamperParams()
+        dr = damper_rear or MRDamperParams()
+        self.bounds = []
+        for v in self.speeds:
+            lo = equivalent_linearization(v, 0.0, 0.0, damper_front=df, damper_rear=dr)
+            hi = equivalent_linearization(v, df.current_max, dr.current_max, damper_front=df, damper_rear=dr)
+            self.bounds.append(((lo.rms["force_front"] ** 2, lo.rms["force_rear"] ** 2),
+                                (hi.rms["force_front"] ** 2, hi.rms["force_rear"] ** 2)))
+        self.count = 0
+
+    def __call__(self, free) -> WeightEvaluation:
+        w = _full_weights(free)
+        self.count += 1
+        f = np.zeros(3)
+        g = []
+        for v, (lo, hi) in zip(self.speeds, self.bounds):
+            try:
+                d = hinf.design(v, weights=w, rtol=self.rtol)
+                r = hinf.closed_loop_rms(d, self.pd, rear_preview=self.rear_preview, feedback=self.feedback,
+                                         measurement_noise=self.noise).rms
+            except ValueError:
+                return WeightEvaluation(w, (math.inf,) * 3, (math.inf,) * (4 * len(self.speeds)))
+            f += [r["heave_acc"] ** 2, r["stroke_front"] ** 2 + r["stroke_rear"] ** 2,
+                  r["tire_front"] ** 2 + r["tire_rear"] ** 2]
+            for c, key in enumerate(("combined_front", "combined_rear")):
+                ms = r[key] ** 2
+                g += [(lo[c] - ms) / lo[c], (ms - hi[c]) / hi[c]]                # Eqs. (39)-(40)
+        return WeightEvaluation(w, tuple(map(float, f)), tuple(map(float, g)))
+
+
+def evaluate_weights(weights, *, speeds: Sequence[float] = (10.0,), preview_distance: float = 5.0,
+                     rear_preview: bool = True, feedback: str = "filter", measurement_noise: bool = True,
+                     damper_front: MRDamperParams | None = None,
+                     damper_rear: MRDamperParams | None = None) -> WeightEvaluation:
+    """Objectives and constraints of rho3..rho8 (sequence of 6) or a full weight mapping."""
+    free = [weights[k] for k in FREE_WEIGHTS] if isinstance(weights, dict) else list(weights)
+    if len(free) != len(FREE_WEIGHTS) or any(not (x > 0) for x in free):
+        raise ValueError(f"weights must give 6 positive values for {FREE_WEIGHTS}")
+    ev = _Evaluator(speeds, preview_distance, rear_preview, feedback, measurement_noise, damper_front,
+                    damper_rear, 1e-4)
+    return ev(free)
+
+
+def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float = 5.0,
+                   population: int = 100, generations: int = 150, crossover: float = 0.9,
+                   mutation: float = 0.01, bounds=DEFAULT_BOUNDS, rear_preview: bool = True,
+                   feedback: str = "filter",
+                   measurement_noise: bool = True, seed: int = 0,
+                   damper_front: MRDamperParams | None = None,
+                   damper_rear: MRDamperParams | None = None, rtol: float = 1e-3) -> WeightSearch:
+    """NSGA-II over log10(rho3..rho8) (section 5.3); see the module docstring.
+
+    speeds [m/s] at which the closed loop is evaluated (objectives summed, constraints at
+    each); preview_distance P_D [m] of the design (the paper tunes with preview) and
+    rear_preview (the rear's wheelbase preview); rtol: the
+    relative accuracy of each Gamma_min bisection.
+    """
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import ElementwiseProblem
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+    from pymoo.optimize import minimize
+
+    if int(population) < 4 or int(generations) < 1:
+        raise ValueError(f"population must be >= 4 and generations >= 1, got {population}, {generations}")
+    crossover = check_real("crossover", crossover, 0.0, 1.0)
+    mutation = check_real("mutation", mutation, 0.0, 1.0)
+    b = np.asarray(bounds, dtype=float)
+    if b.shape != (len(FREE_WEIGHTS), 2) or np.any(b[:, 0] >= b[:, 1]):
+        raise ValueError(f"bounds must be {len(FREE_WEIGHTS)} (low, high) pairs of log10(rho), low < high")
+    ev = _Evaluator(speeds, preview_distance, rear_preview, feedback, measurement_noise, damper_front,
+                    damper_rear, rtol)
+    history: list[WeightEvaluation] = []
+    n_con = 4 * len(ev.speeds)
+
+    class _Problem(ElementwiseProblem):
+        def __init__(self):
+            super().__init__(n_var=len(FREE_WEIGHTS), n_obj=3, n_ieq_constr=n_con, xl=b[:, 0], xu=b[:, 1])
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            e = ev(10.0 ** np.asarray(x))
+            history.append(e)
+            out["F"] = np.where(np.isfinite(e.objectives), e.objectives, 1e30)
+            out["G"] = np.where(np.isfinite(e.constraints), e.constraints, 1e30)
+
+    algo = NSGA2(pop_size=int(population), crossover=SBX(prob=crossover, eta=15),
+                 mutation=PM(prob=1.0, prob_var=mutation, eta=20), eliminate_duplicates=True)
+    res = minimize(_Problem(), algo, ("n_gen", int(generations)), seed=int(seed), verbose=False)
+    pop = res.opt if res.opt is not None and len(res.opt) else res.pop
+    x = np.atleast_2d(pop.get("X"))
+    f = np.atleast_2d(pop.get("F"))
+    g = np.atleast_2d(pop.get("G"))
+    feas = np.all(g <= 0, axis=1)
+    lo, hi = f.min(axis=0), f.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    k = int(np.argmin(np.linalg.norm((f - lo) / span, axis=1) + np.where(feas, 0.0, 1e6)))
+    comp = ev(10.0 ** x[k])
+    return WeightSearch(front_weights=10.0 ** x, front_objectives=f, front_feasible=feas, compromise=comp,
+                        speeds=ev.speeds, preview_distance=ev.pd, evaluations=ev.count, history=history)
