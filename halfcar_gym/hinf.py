@@ -527,14 +527,30 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
     m = ctrl.model
     tw = m.delay
     tp, t2 = ctrl._horizons(pd, rear_preview)
-    proj, sd = ctrl._kernel_vectors()
     preview = tp > 0 or t2 > 0
     if method == "auto" and not preview:
         p = delayed_lyapunov(acl, bw1, bw2, m.noise_intensity, tw)
         return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
                        np.einsum("ij,jk,ik->i", cc, p, cc))
+    response = _road_response(ctrl, acl, bw1, bw2, bu, cc, dc, tw, tp, t2)
+    om, wq = _frequency_grid(np.linalg.eigvals(acl), (tw, tp, t2))
+    total = np.zeros(cc.shape[0])
+    for lo in range(0, om.size, 20000):
+        y = response(om[lo:lo + 20000])
+        total += wq[lo:lo + 20000] @ (y.real ** 2 + y.imag ** 2)
+    return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
+                   m.noise_intensity / math.pi * total)
+
+
+def _road_response(ctrl, acl, bw1, bw2, bu, cc, dc, tw, tp, t2):
+    """w -> (W, outputs) complex response of the loop to the front road noise w(t).
+
+    Includes the rear input's delay ``exp(-j w t_w)`` and the preview feedforward's
+    ``int_0^T exp((Ac' + j w) s) ds`` terms over the horizons tp (front) and t2 (rear).
+    """
+    proj, sd = ctrl._kernel_vectors()
+    preview = tp > 0 or t2 > 0
     lam_c, vec_c, inv_c = _eig(acl, "the closed loop")
-    om, wq = _frequency_grid(lam_c, (tw, tp, t2))
     # modal coordinates of the loop: x = V (j w - lam)^-1 V^-1 (inputs)
     cv = cc @ vec_c
     b1, b2, bv = inv_c @ bw1, inv_c @ bw2, inv_c @ bu
@@ -542,9 +558,8 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
         lam_a, vec_a, inv_a = _eig(ctrl.Ac.T, "the adjoint matrix Ac'")
         pv = proj @ vec_a                                                  # (2, n)
         s1, s2 = inv_a @ sd[:, 0], inv_a @ sd[:, 1]
-    total = np.zeros(cc.shape[0])
-    for lo in range(0, om.size, 20000):
-        w = om[lo:lo + 20000]
+
+    def response(w):
         ph = np.exp(-1j * w * tw)                                          # rear input delay
         res = 1.0 / (1j * w[:, None] - lam_c[None, :])                     # (W, nc)
         xin = b1[None, :] + ph[:, None] * b2[None, :]
@@ -556,10 +571,35 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
             win2 = np.expm1(mu * t2) / mu if t2 > 0 else np.zeros_like(mu)
             ff = (win1 * s1[None, :]) @ pv.T + ph[:, None] * ((win2 * s2[None, :]) @ pv.T)
             xin = xin + ff @ bv.T
-        y = (res * xin) @ cv.T + ff @ dc.T                                 # (W, outputs)
-        total += wq[lo:lo + 20000] @ (y.real ** 2 + y.imag ** 2)
-    return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
-                   m.noise_intensity / math.pi * total)
+        return (res * xin) @ cv.T + ff @ dc.T                              # (W, outputs)
+
+    return response
+
+
+def closed_loop_psd(ctrl: HinfController, output: str, omega, *, preview_distance: float = 0.0,
+                    rear_preview: bool = True, feedback: str = "filter",
+                    measurement_noise: bool = True) -> np.ndarray:
+    """One-sided PSD [unit^2 s/rad] of ``output`` (an OUTPUT_NAMES entry) at ``omega`` [rad/s].
+
+    The road part is (Q / pi) |H(w)|^2 of the loop of :func:`closed_loop_rms` (delay and
+    preview included); the measurement noise adds (1 / pi) H_n R H_n^*.  It integrates over
+    w in [0, inf) to the mean square of :func:`closed_loop_rms`.
+    """
+    if output not in OUTPUT_NAMES:
+        raise ValueError(f"output must be one of {OUTPUT_NAMES}, got {output!r}")
+    if feedback not in FEEDBACKS:
+        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+    pd = check_real("preview_distance", preview_distance, 0.0)
+    acl, bw1, bw2, bu, bn, cc, dc = _loop_matrices(ctrl, feedback)
+    tp, t2 = ctrl._horizons(pd, rear_preview)
+    k = OUTPUT_NAMES.index(output)
+    w = np.asarray(omega, dtype=float).ravel()
+    y = _road_response(ctrl, acl, bw1, bw2, bu, cc[k:k + 1], dc[k:k + 1], ctrl.model.delay, tp, t2)(w)[:, 0]
+    psd = ctrl.model.noise_intensity / math.pi * np.abs(y) ** 2
+    if feedback == "filter" and measurement_noise:
+        hn = cc[k] @ np.linalg.solve(1j * w[:, None, None] * np.eye(len(acl)) - acl[None], bn[None])
+        psd = psd + np.einsum("wi,ij,wj->w", hn, ctrl.filter.R, hn.conj()).real / math.pi
+    return psd
 
 
 def _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc, ms_road) -> ClosedLoopRMS:
