@@ -136,9 +136,13 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
                 curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
         wall0 = float(state["wall_time"])
     else:
+        extra = {}
+        if cfg.get("action_noise_std"):          # Gaussian exploration noise (TD3)
+            from stable_baselines3.common.noise import NormalActionNoise
+            extra["action_noise"] = NormalActionNoise(np.zeros(2), np.full(2, float(cfg["action_noise_std"])))
         model = algo("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
                      tensorboard_log=str(out / "tb"), policy_kwargs=cfg.get("policy_kwargs"),
-                     **cfg.get("hyperparams", {}))
+                     **cfg.get("hyperparams", {}), **extra)
         wall0 = 0.0
     ev = cfg.get("eval", {})
     every = int(ev.get("every", 0))

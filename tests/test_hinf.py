@@ -200,7 +200,7 @@ def test_closed_loop_psd_integrates_to_the_closed_loop_mean_square(pd, rear):
     ctrl = hinf.design(15.0)
     cl = hinf.closed_loop_rms(ctrl, pd, rear_preview=rear)
     for name in ("heave_acc", "stroke_front"):
-        def f(w):
+        def f(w, name=name):
             return hinf.closed_loop_psd(ctrl, name, [w], preview_distance=pd, rear_preview=rear)[0]
         total = sum(quad(f, lo, hi, limit=400, epsrel=1e-8)[0]
                     for lo, hi in ((0, 5), (5, 20), (20, 80), (80, 400), (400, 5000), (5000, 5e4)))

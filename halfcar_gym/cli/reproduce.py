@@ -1,0 +1,51 @@
+"""``halfcar-gym reproduce``: the paper's section 8, figures and a report with verdicts."""
+
+from __future__ import annotations
+
+import json
+import time
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's results section with verdicts",
+                       description="The paper's five schemes (passive, H-infinity without / with preview, "
+                                   "MR with the mean-square-equivalent currents without / with preview) "
+                                   "over speed: linearization and frequency-domain curves, Monte-Carlo "
+                                   "markers, PNG equivalents of Figs. 6-19, and report.md / report.html "
+                                   "listing each claim of the paper with a verdict.")
+    p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    p.add_argument("--quick", action="store_true",
+                   help="coarse speed grid and short Monte-Carlo (about a minute)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo roads (default 0)")
+    p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..reproduce import claims, write_figures, write_report
+    from ..reproduce import run as reproduce
+
+    t0 = time.perf_counter()
+    if args.quick:
+        rep = reproduce(np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]), mc_speeds=np.array([8.0, 20.0]),
+                        realizations=6, duration=30.0, transient=10.0, seed=args.seed, progress=not args.json)
+    else:
+        rep = reproduce(np.arange(2.0, 24.01, 2.0), mc_speeds=np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]),
+                        realizations=12, duration=60.0, transient=20.0, seed=args.seed, progress=not args.json)
+    out = Path(args.out)
+    figs = write_figures(rep, out)
+    md, html, js = write_report(rep, out, figs)
+    verdicts = claims(rep)
+    if args.json:
+        print(json.dumps([{"where": c.where, "claim": c.text, "verdict": c.verdict, "reason": c.reason}
+                          for c in verdicts]))
+        return 0
+    width = max(len(c.text) for c in verdicts)
+    for c in verdicts:
+        print(f"{c.where:<12} {c.text:<{width}}  {c.verdict}")
+    print(f"\nwrote {md}, {html}, {js} and {len(figs)} figures in {time.perf_counter() - t0:.0f} s")
+    return 0
