@@ -383,8 +383,8 @@ def claims(rep: Reproduction) -> list[Claim]:
             (r["d"][key] < r["a"][key]) & (r["e"][key] < r["a"][key]), "rms(d), rms(e) < rms(a)")
         add(f"Fig. {fig}", f"MR (d, e) worse than the corresponding H-inf in {key}",
             (r["d"][key] > r["b"][key]) & (r["e"][key] > r["c"][key]), "rms(d) > rms(b), rms(e) > rms(c)")
-        add(f"Fig. {fig}", f"preview improves {key} for H-inf and for MR",
-            (r["c"][key] < r["b"][key]) & (r["e"][key] < r["d"][key]), "rms(c) < rms(b) and rms(e) < rms(d)")
+        add(f"Fig. {fig}", f"preview improves {key} with H-inf (c vs b)", r["c"][key] < r["b"][key], "rms(c) < rms(b)")
+        add(f"Fig. {fig}", f"preview improves {key} with MR (e vs d)", r["e"][key] < r["d"][key], "rms(e) < rms(d)")
     k = "stroke_front"
     add("Fig. 14", "front stroke: MR better than passive, worse than H-inf",
         (r["d"][k] < r["a"][k]) & (r["e"][k] < r["a"][k]) & (r["d"][k] > r["b"][k]) & (r["e"][k] > r["c"][k]),
