@@ -196,12 +196,14 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> list
     paths = []
     for key, unit in [("J", "-"), *METRIC_UNITS.items()]:
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for name, recs in sorted(by_policy.items()):
+        colors = plt.get_cmap("tab20").colors
+        for k, (name, recs) in enumerate(sorted(by_policy.items())):
             recs = sorted(recs, key=lambda r: r["cell"]["speed"])
             v = np.array([r["cell"]["speed"] for r in recs])
             y = np.array([r["J"] if key == "J" else r["rms"][key] for r in recs])
             h = np.array([r["J_ci95"] if key == "J" else r["ci95"][key] for r in recs])
-            line, = ax.plot(v, y, marker="o", ms=3, label=name)
+            line, = ax.plot(v, y, marker="os^Dv"[k % 5], ms=3, ls=("-", "--", "-.")[k % 3],
+                            color=colors[(2 * k) % 20 + (k // 10) % 2], label=name)
             ax.fill_between(v, y - h, y + h, color=line.get_color(), alpha=0.2, lw=0)
         ax.set_xlabel("speed V [m/s]")
         ax.set_ylabel("J (Eq. 26) [-]" if key == "J" else f"rms {key} [{unit}]")
