@@ -195,13 +195,9 @@ def test_analytic_rms_matches_simulation(speed, noise):
 @pytest.mark.parametrize("pd, rear", [(0.0, False), (5.0, True)])
 def test_closed_loop_psd_integrates_to_the_closed_loop_mean_square(pd, rear):
     """Figs. 18-19: the one-sided PSD over [0, inf) is the variance of closed_loop_rms."""
-    from scipy.integrate import quad
-
     ctrl = hinf.design(15.0)
     cl = hinf.closed_loop_rms(ctrl, pd, rear_preview=rear)
+    w = np.concatenate([[0.0], np.logspace(-3, 4.7, 20_000)])      # dense: resolves every mode
     for name in ("heave_acc", "stroke_front"):
-        def f(w, name=name):
-            return hinf.closed_loop_psd(ctrl, name, [w], preview_distance=pd, rear_preview=rear)[0]
-        total = sum(quad(f, lo, hi, limit=400, epsrel=1e-8)[0]
-                    for lo, hi in ((0, 5), (5, 20), (20, 80), (80, 400), (400, 5000), (5000, 5e4)))
-        assert total == pytest.approx(cl.rms[name] ** 2, rel=2e-3)
+        psd = hinf.closed_loop_psd(ctrl, name, w, preview_distance=pd, rear_preview=rear)
+        assert np.trapezoid(psd, w) == pytest.approx(cl.rms[name] ** 2, rel=2e-3)
