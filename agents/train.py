@@ -194,3 +194,29 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     wall = wall0 + time.perf_counter() - t_start
     venv.close()
     return TrainResult(out=out, timesteps=int(model.num_timesteps), wall_time=wall, curve=curve)
+
+
+def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
+    """PNG of held-out J against time steps for training output folders (their learning_curve.csv)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    for folder in folders:
+        folder = Path(folder)
+        with (folder / "learning_curve.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        steps = [float(r["timesteps"]) for r in rows]
+        ax.plot(steps, [float(r["J"]) for r in rows], marker="o", ms=3,
+                label=f"{folder.name} ({float(rows[-1]['wall_time']) / 60:.0f} min)")
+    ax.set_xlabel("environment steps [-]")
+    ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
+    ax.set_title("Learning curves on fixed held-out roads")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
