@@ -127,3 +127,20 @@ def test_partial_reset_later_gives_the_same_episode_as_a_fresh_start():
         a = late.step([0.3, 0.8]).last[1].copy()
         b = fresh.step([[0.3, 0.8]]).last[0].copy()
         np.testing.assert_array_equal(a, b)
+
+
+def test_current_lag_is_first_order_with_the_given_time_constant():
+    """MRDamperParams.current_time_constant tau: a step command gives I(t) = I_c (1 - exp(-t / tau))."""
+    from halfcar_gym.params import MRDamperParams
+
+    tau = 0.02
+    lagged = MRDamperParams(current_time_constant=tau)
+    car = HalfCarBatch(1, damper_front=lagged, damper_rear=MRDamperParams())
+    car.reset(10.0, rngs(1))
+    got = []
+    for _ in range(10):
+        car.step([1.2, 1.2])
+        got.append(car.applied[0].copy())
+    t = 5e-3 * np.arange(1, 11)
+    np.testing.assert_allclose([g[0] for g in got], 1.2 * (1 - np.exp(-t / tau)), rtol=1e-12)
+    np.testing.assert_array_equal([g[1] for g in got], 1.2)          # no lag at the rear
