@@ -10,25 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
+from timing import best_of
 
 from halfcar_gym.covariance import state_covariance
 from halfcar_gym.linearization import equivalent_linearization, linearization_sweep
 
 SWEEP_SPEEDS = np.linspace(0.5, 24.0, 48)
-
-
-def best_of(fn, repeats: int, inner: int = 1) -> float:
-    """Best mean time per call [s] over ``repeats`` runs of ``inner`` calls."""
-    best = np.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        best = min(best, (time.perf_counter() - t) / inner)
-    return best
 
 
 def main(argv=None) -> int:
@@ -38,14 +27,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     one = equivalent_linearization(10.0, 0.5, 0.5)
-    t_one = best_of(lambda: equivalent_linearization(10.0, 0.5, 0.5), args.repeats, 20)
+    t_one = best_of(lambda: equivalent_linearization(10.0, 0.5, 0.5), args.repeats, 20)[1]
 
     def sweep():
         return linearization_sweep(SWEEP_SPEEDS, 0.0, 0.0) + linearization_sweep(SWEEP_SPEEDS, 1.5, 1.5)
 
     res = sweep()
-    t_sweep = best_of(sweep, args.repeats)
-    t_cov = best_of(lambda: state_covariance(one.model), args.repeats, 200)
+    t_sweep = best_of(sweep, args.repeats)[1]
+    t_cov = best_of(lambda: state_covariance(one.model), args.repeats, 200)[1]
     its = [r.iterations for r in res]
     out = {
         "one_solve_s": t_one,

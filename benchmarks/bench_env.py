@@ -17,31 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 
 import gymnasium as gym
 import numpy as np
+from timing import best_of
 
 import halfcar_gym
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"
-
-
-def best_of(fn, repeats: int, inner: int) -> tuple[float, float]:
-    """Best mean (wall-clock, CPU) time per call [s] over ``repeats`` runs of ``inner`` calls.
-
-    The CPU time of this process is what the code costs on one core; the wall-clock time is
-    the same on an idle machine and longer when other processes compete for the core.
-    """
-    wall = cpu = np.inf
-    for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        for _ in range(inner):
-            fn()
-        wall = min(wall, (time.perf_counter() - t) / inner)
-        cpu = min(cpu, (time.process_time() - c) / inner)
-    return wall, cpu
 
 
 def single_stepper(env_id: str, action: np.ndarray):

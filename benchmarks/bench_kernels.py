@@ -1,6 +1,7 @@
 """Speed of the compiled half-car kernel, as ratios to gymnasium's Pendulum-v1 step.
 
-Measured in one process, one core: one control step (10 RK4 sub-steps of 0.5 ms) of one car,
+Measured in one process as CPU time of that process (what the code costs on one core,
+whatever else the machine runs): one control step (10 RK4 sub-steps of 0.5 ms) of one car,
 through the raw kernel and through HalfCarBatch.step; batch throughput in vehicle-sub-steps
 per second at N = 256, kernel alone and with road generation.  Usage:
 ``python benchmarks/bench_kernels.py [--json]``.
@@ -10,37 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
-import gymnasium as gym
 import numpy as np
+from timing import best_of, pendulum_stepper
 
 from halfcar_gym import kernels
 from halfcar_gym.params import MRDamperParams, VehicleParams
 from halfcar_gym.simulator import HalfCarBatch
-
-
-def best_of(fn, repeats: int, inner: int) -> float:
-    """Best mean time per call [s] over ``repeats`` runs of ``inner`` calls."""
-    best = np.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        best = min(best, (time.perf_counter() - t) / inner)
-    return best
-
-
-def pendulum_step() -> float:
-    env = gym.make("Pendulum-v1")
-    env.reset(seed=0)
-    a = np.zeros(1, dtype=np.float32)
-
-    def step():
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    return best_of(step, 5, 20_000)
 
 
 def kernel_args(n: int, n_sub: int):
@@ -59,22 +36,22 @@ def main() -> None:
 
     one = kernel_args(1, 10)
     kernels.advance(*one)
-    t_kernel = best_of(lambda: kernels.advance(*one), 5, 20_000)
+    t_kernel = best_of(lambda: kernels.advance(*one), 5, 20_000)[1]
 
     car = HalfCarBatch(1, min_speed=10.0)
     car.reset(10.0, [np.random.default_rng(0)])
     act = np.array([[0.5, 0.5]])
-    t_batch1 = best_of(lambda: car.step(act), 5, 20_000)
+    t_batch1 = best_of(lambda: car.step(act), 5, 20_000)[1]
 
     n, n_sub = 256, 2000
     many = kernel_args(n, n_sub)
     kernels.advance(*many)
-    t_many = best_of(lambda: kernels.advance(*many), 3, 3)
+    t_many = best_of(lambda: kernels.advance(*many), 3, 3)[1]
     fleet = HalfCarBatch(n, min_speed=10.0)
     fleet.reset(10.0, [np.random.default_rng(i) for i in range(n)])
-    t_fleet = best_of(lambda: fleet.run(0.5, n_sub), 3, 3)
+    t_fleet = best_of(lambda: fleet.run(0.5, n_sub), 3, 3)[1]
 
-    t_pend = pendulum_step()
+    t_pend = best_of(pendulum_stepper(), 5, 20_000)[1]
     res = {
         "pendulum_step_us": t_pend * 1e6,
         "kernel_control_step_us": t_kernel * 1e6,

@@ -1,0 +1,38 @@
+"""Timing helpers shared by the benchmark scripts (run them as ``python benchmarks/<script>.py``)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def best_of(fn, repeats: int, inner: int = 1) -> tuple[float, float]:
+    """Best mean (wall-clock, CPU) time per call [s] over ``repeats`` runs of ``inner`` calls.
+
+    The CPU time of this process is what the code costs on one core; the wall-clock time is
+    the same on an idle machine and longer when other processes compete for the core.
+    """
+    wall = cpu = np.inf
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(inner):
+            fn()
+        wall = min(wall, (time.perf_counter() - t) / inner)
+        cpu = min(cpu, (time.process_time() - c) / inner)
+    return wall, cpu
+
+
+def pendulum_stepper():
+    """One ``gym.make("Pendulum-v1")`` step per call: the reference of every ratio."""
+    import gymnasium as gym
+
+    env = gym.make("Pendulum-v1")
+    env.reset(seed=0)
+    a = np.zeros(1, dtype=np.float32)
+
+    def step():
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return step
