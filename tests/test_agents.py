@@ -82,3 +82,32 @@ def test_unknown_config_is_a_clear_error():
     with pytest.raises(ValueError, match="no trained policy"):
         load("nope")
     assert isinstance(LearnedPolicy, type)
+
+
+@pytest.mark.parametrize("name", __import__("agents").available())
+def test_shipped_policy_loads_and_drives_its_environment_deterministically(name):
+    import gymnasium as gym
+
+    import halfcar_gym  # noqa: F401
+    from halfcar_gym.benchmark import policy_env
+
+    pol = load(name)
+    env_id, kwargs = policy_env(name)
+    kwargs.pop("speed_range", None)
+    env = gym.make(env_id, speed=12.0, **kwargs)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.shape == pol.model.observation_space.shape
+    actions = []
+    for _ in range(200):
+        a = pol.act(obs)
+        assert env.action_space.contains(a)
+        actions.append(a)
+        obs, _, term, trunc, _ = env.step(a)
+        assert not term
+    obs, _ = env.reset(seed=0)
+    again = []
+    for _ in range(200):
+        a = pol.act(obs)
+        again.append(a)
+        obs, *_ = env.step(a)
+    np.testing.assert_array_equal(actions, again)
