@@ -351,7 +351,7 @@ def claims(rep: Reproduction) -> list[Claim]:
     for k, side in ((0, "front"), (1, "rear")):
         ce, cd = rep.currents["e"][:, k], rep.currents["d"][:, k]
         ratio = rep.target_force["e"][:, k] / rep.target_force["d"][:, k] - 1
-        add(f"Figs. {7 + k}", f"{side} current matching H-inf with preview exceeds that without preview",
+        add(f"Fig. {7 + k}", f"{side} current matching H-inf with preview exceeds that without preview",
             ce > cd + 1e-6, "I(e) > I(d)",
             f"I(e) - I(d) from {np.min(ce - cd):+.2f} to {np.max(ce - cd):+.2f} A, because the rms combined "
             f"H-inf force with preview differs by {_pct(ratio)}")
@@ -365,7 +365,7 @@ def claims(rep: Reproduction) -> list[Claim]:
             tgt = rep.target_force[s][:, k]
             match = np.abs(ach / tgt - 1) < 0.01
             short = ~match & rep.clipped[s][:, k]
-            add(f"Figs. {9 + k}", f"MR force of scheme ({s}) agrees with the H-inf force, {side}", match,
+            add(f"Fig. {9 + k}", f"MR force of scheme ({s}) agrees with the H-inf force, {side}", match,
                 "rms MR force within 1 % of the H-inf combined force",
                 f"elsewhere the force is out of the damper's reach and the current is clipped at 0 or I_max "
                 f"({', '.join(f'{x:g}' for x in v[short])} m/s)" if short.any() else "")
@@ -401,7 +401,7 @@ def claims(rep: Reproduction) -> list[Claim]:
     k = "tire_front"
     add("Fig. 16", "front road holding of MR almost as good as H-inf (within 10 %)",
         (np.abs(r["d"][k] / r["b"][k] - 1) < 0.1) & (np.abs(r["e"][k] / r["c"][k] - 1) < 0.1),
-        "|rms(d)/rms(b) - 1| and |rms(e)/rms(c) - 1| < 10 %",
+        "abs(rms(d)/rms(b) - 1) and abs(rms(e)/rms(c) - 1) < 10 %",
         f"d/b - 1: {_pct(r['d'][k] / r['b'][k] - 1)}, e/c - 1: {_pct(r['e'][k] / r['c'][k] - 1)}")
     k = "tire_rear"
     add("Fig. 17", "rear road holding: MR without preview better than H-inf without preview",
@@ -413,11 +413,12 @@ def claims(rep: Reproduction) -> list[Claim]:
     pa = rep.psd["a"]["heave_acc"]
     peaks = np.flatnonzero((pa[1:-1] > pa[:-2]) & (pa[1:-1] > pa[2:])) + 1
     peaks = np.sort(peaks[np.argsort(pa[peaks])[::-1][:4]])      # the four predominant ones
-    below = np.all([rep.psd[s]["heave_acc"][peaks] < pa[peaks] for s in "bcde"])
+    above = [f"{w[i] / (2 * math.pi):.2f} Hz: " + ",".join(s for s in "bcde" if rep.psd[s]["heave_acc"][i] >= pa[i])
+             for i in peaks]
+    below = all(txt.endswith(": ") for txt in above)
     out.append(Claim("Fig. 18", "heave acceleration PSD of (b)-(e) below passive at the predominant frequencies",
                      "reproduced" if below else "not reproduced",
-                     f"peaks of (a) at {', '.join(f'{x:.2f}' for x in w[peaks] / (2 * math.pi))} Hz, "
-                     f"{rep.psd_speed:g} m/s"))
+                     f"schemes at or above (a) at its four peaks ({rep.psd_speed:g} m/s): " + "; ".join(above)))
     pp = rep.psd["a"]["pitch_acc"]
     share = np.mean(np.all([rep.psd[s]["pitch_acc"] < pp for s in "bcde"], axis=0))
     out.append(Claim("Fig. 19", "pitch acceleration PSD of (b)-(e) below passive at all frequencies",
