@@ -57,3 +57,49 @@ def test_bad_input():
         idf.identify([])
     with pytest.raises(ValueError, match="amplitude"):
         idf.sine_record(-1.0, 1.0, 1)
+
+
+def test_beta_error_follows_its_cramer_rao_bound(case):
+    """beta is not identified within 5 %, and the bound says no estimator could do it here.
+
+    The standard errors from the sensitivities and the noise (Cramer-Rao) put beta's far above
+    5 % for these records and the nine others far below it; the fit's beta error is what the
+    bound allows (within 3 standard errors), so the shortfall is the records', not the fit's.
+    """
+    truth, records, res, noise = case
+    se = idf.standard_errors(truth, records, noise)
+    assert se["beta"] > 0.05, se
+    for k, s in se.items():
+        if k != "beta":
+            assert s < 0.05 / 3, (k, s)
+    assert abs(math.log(res.damper.beta / truth.beta)) < 3 * se["beta"]
+    # the bound is proportional to the noise
+    se_fine = idf.standard_errors(truth, records, noise / 10)
+    assert se_fine["beta"] == pytest.approx(se["beta"] / 10, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_beta_within_5_percent_needs_per_mille_noise_and_extended_records(case):
+    """With EXTENDED_TESTS and 0.1 % noise (far below a lab's) the bound on beta is below 2.5 %,
+    and the fit then recovers all ten parameters within 5 %; at 2 % noise it is not."""
+    truth = case[0]
+    ref = MRDamperParams()
+    records = idf.synthetic_records(truth, tests=idf.EXTENDED_TESTS, noise=0.001, seed=1)
+    assert idf.standard_errors(truth, records, 0.001)["beta"] < 0.025
+    assert idf.standard_errors(truth, records, 0.02)["beta"] > 0.05
+    res = idf.identify(records, reference=ref, population=40, generations=30, truth=truth, seed=0)
+    for k, e in res.relative_error.items():
+        assert abs(e) < 0.05, (k, e)
+
+
+@pytest.mark.slow
+def test_beta_is_biased_by_a_tiny_model_error(case):
+    """Noise-free records of a damper with n = 1.001 instead of 1: the n = 1 fit explains them
+    to millinewtons and gets the nine other parameters within 1 %, yet beta is > 5 % off."""
+    truth = case[0]
+    records = idf.synthetic_records(truth.replace(n=1.001), noise=0.0)
+    res = idf.identify(records, reference=MRDamperParams(), population=40, generations=30,
+                       truth=truth, seed=0)
+    assert res.rms_error < 0.05
+    for k, e in res.relative_error.items():
+        assert abs(e) < 0.01 if k != "beta" else abs(e) > 0.05, (k, e)
