@@ -150,9 +150,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     t_start = time.perf_counter()
 
     def checkpoint() -> None:
-        model.save(ckpt / "model.zip.tmp")
-        os.replace(ckpt / "model.zip.tmp.zip" if (ckpt / "model.zip.tmp.zip").exists()
-                   else ckpt / "model.zip.tmp", ckpt / "model.zip")
+        model.save(ckpt / "model.tmp.zip")
+        os.replace(ckpt / "model.tmp.zip", ckpt / "model.zip")
         venv.save(str(ckpt / "vecnormalize.pkl.tmp"))
         os.replace(ckpt / "vecnormalize.pkl.tmp", ckpt / "vecnormalize.pkl")
         if hasattr(model, "save_replay_buffer"):

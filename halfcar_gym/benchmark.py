@@ -75,7 +75,7 @@ def policy_env(name: str) -> tuple[str, dict[str, Any]]:
 def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
     """The policy object, its environment id and options, for a baseline or a learned agent."""
     env_id, kwargs = policy_env(name)
-    if _learned_config(name) is not None:
+    if _learned_config(name) is not None:        # a learned policy (else a baseline)
         import agents
         return agents.load(name), env_id, kwargs
     import gymnasium as gym

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from . import kernels
 from .metrics import METRIC_NAMES, performance_index
 from .params import MRDamperParams, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
@@ -87,7 +88,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
                          road_source=road_source)
-    if batch.kind == 0:
+    if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
