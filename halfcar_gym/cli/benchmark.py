@@ -37,14 +37,14 @@ def register(sub) -> None:
 
 
 def default_policies() -> list[str]:
-    """Every registered baseline and every shipped learned policy."""
+    """Every registered baseline, and every shipped learned policy when the [rl] extra is installed."""
+    import importlib.util
+
+    import agents
     import baselines
     names = list(baselines.available())
-    try:
-        import agents
+    if importlib.util.find_spec("stable_baselines3") is not None:
         names += agents.available()
-    except ImportError:      # pragma: no cover - without the [rl] extra
-        pass
     return names
 
 
