@@ -48,7 +48,11 @@ def load_config(config: str | os.PathLike | dict) -> dict[str, Any]:
 
 
 def _algo_class(name: str):
-    from stable_baselines3 import PPO, SAC, TD3
+    try:
+        from stable_baselines3 import PPO, SAC, TD3
+    except ImportError as exc:          # pragma: no cover - depends on the installation
+        from gymnasium.error import DependencyNotInstalled
+        raise DependencyNotInstalled('learned agents need the [rl] extra: pip install "halfcar-gym[rl]"') from exc
     return {"sac": SAC, "td3": TD3, "ppo": PPO}[name]
 
 
