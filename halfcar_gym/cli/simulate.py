@@ -20,6 +20,8 @@ def register(sub) -> None:
     p.add_argument("--transient", type=float, default=30.0, help="discarded start-up time [s] (default 30)")
     p.add_argument("--realizations", type=int, default=20, help="independent roads (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the road realisations (default 0)")
+    p.add_argument("--road-source", choices=("ou", "cosine"), default="ou",
+                   help="road generator: exact AR(1) of Eq. (1) or the sum of cosines of Eq. (43) (default ou)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 
@@ -29,12 +31,13 @@ def run(args) -> int:
 
     res = simulate_rms(args.speed, args.current_front, args.current_rear, duration=args.duration,
                        transient=args.transient, realizations=args.realizations, seed=args.seed,
-                       progress=not args.json)
+                       road_source=args.road_source, progress=not args.json)
     if args.json:
         print(json.dumps({
             "speed": res.speed, "current_front": res.current_front, "current_rear": res.current_rear,
             "duration": res.duration, "transient": res.transient, "realizations": res.realizations,
-            "seed": args.seed, "rms": res.rms, "ci95": res.ci95, "J": res.J, "diverged": res.diverged,
+            "seed": args.seed, "road_source": args.road_source, "rms": res.rms, "ci95": res.ci95, "J": res.J,
+            "diverged": res.diverged,
         }))
         return 0
     print(f"Nonlinear MR half car, V = {res.speed:g} m/s, currents {res.current_front:g} / "

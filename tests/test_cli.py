@@ -1,0 +1,43 @@
+"""The command line: help for every subcommand, simulate's JSON, clear errors."""
+
+import json
+
+import pytest
+
+from halfcar_gym.cli import build_parser, main
+from halfcar_gym.linearization import equivalent_linearization
+from halfcar_gym.metrics import METRIC_NAMES
+
+SUBCOMMANDS = ("analyze", "benchmark", "damper", "reproduce", "simulate", "train", "verify")
+
+
+def test_every_subcommand_has_help(capsys):
+    parser = build_parser()
+    names = set(parser._subparsers._group_actions[0].choices)
+    assert set(SUBCOMMANDS) <= names
+    for name in SUBCOMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0
+    assert "usage" in capsys.readouterr().out
+
+
+def test_simulate_json_agrees_with_the_linearization(capsys):
+    """simulate --json gives every metric; at 0 A its rms lies within the Gaussian closure's
+    known error (8 %, forces 12 %) plus the Monte-Carlo interval of the equivalent linearization."""
+    assert main(["simulate", "--speed", "10", "--realizations", "8", "--duration", "40",
+                 "--transient", "10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["rms"]) == set(METRIC_NAMES) == set(out["ci95"])
+    lin = equivalent_linearization(10.0, 0.0, 0.0).rms
+    for k in METRIC_NAMES:
+        tol = 0.12 if k.startswith("force") else 0.08
+        assert abs(lin[k] / out["rms"][k] - 1) < tol + out["ci95"][k] / out["rms"][k], k
+
+
+def test_bad_input_is_one_clear_line(capsys):
+    assert main(["simulate", "--speed", "-3", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "speed" in err and "Traceback" not in err
+    assert main(["simulate", "--current-front", "2.0", "--json"]) == 2
+    assert "current_front" in capsys.readouterr().err
