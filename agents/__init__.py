@@ -23,8 +23,10 @@ class LearnedPolicy:
     """A stable-baselines3 model behind the policies' interface, normalising observations."""
 
     def __init__(self, model, obs_mean, obs_var, clip_obs: float = 10.0, epsilon: float = 1e-8,
-                 name: str = "learned"):
+                 name: str = "learned", residual=None):
         self.model = model
+        self.residual = residual          # agents.residual.ResidualSpec or None
+        self._held = None
         self.name = name
         self._mean = np.asarray(obs_mean, dtype=np.float64)
         self._scale = 1.0 / np.sqrt(np.asarray(obs_var, dtype=np.float64) + epsilon)
@@ -36,12 +38,29 @@ class LearnedPolicy:
         return np.clip(z, -self._clip, self._clip).astype(np.float32)
 
     def reset(self) -> None:
-        """Memory-less policy: nothing to reset."""
+        """Forget the held residual (start of every episode of a single env)."""
+        self._held = None
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions in [-1, 1] for a batch (or a single) observation; SB3's signature."""
-        return self.model.predict(self.normalize(observation), state=state, episode_start=episode_start,
-                                  deterministic=deterministic)
+        act, state = self.model.predict(self.normalize(observation), state=state, episode_start=episode_start,
+                                        deterministic=deterministic)
+        if self.residual is None:
+            return act, state
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        obs, act = obs.reshape(-1, obs.shape[-1]), act.reshape(-1, act.shape[-1])
+        start = np.zeros(len(obs), dtype=bool) if episode_start is None else \
+            np.asarray(episode_start, dtype=bool).reshape(len(obs))
+        if self._held is None or len(self._held) != len(obs):
+            self._held, self._count = act.copy(), np.zeros(len(obs), dtype=np.int64)
+            start[:] = True
+        self._count[start] = 0
+        due = self._count % self.residual.repeat == 0
+        self._held[due] = act[due]               # a new correction every `repeat` steps
+        self._count += 1
+        out = self.residual.act(obs, self._held, start)
+        return (out[0] if single else out), state
 
     def act(self, observation) -> np.ndarray:
         """The deterministic action for one observation."""
@@ -66,5 +85,9 @@ def load(name: str) -> LearnedPolicy:
     norm = json.loads((folder / "normalization.json").read_text())
     cfg = json.loads((folder / "config.json").read_text())
     model = _algo_class(cfg["algo"]).load(folder / "model.zip", device="cpu")
+    residual = None
+    if cfg.get("residual"):
+        from .residual import ResidualSpec
+        residual = ResidualSpec(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs", {}))
     return LearnedPolicy(model, norm["mean"], norm["var"], norm["clip_obs"], norm["epsilon"],
-                         name=folder.name)
+                         name=folder.name, residual=residual)

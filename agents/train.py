@@ -80,6 +80,14 @@ class TrainResult:
     curve: list[dict[str, float]]
 
 
+def residual_spec(cfg: dict[str, Any]):
+    """The configuration's residual reference policy (:mod:`agents.residual`), or None."""
+    if not cfg.get("residual"):
+        return None
+    from .residual import ResidualSpec
+    return ResidualSpec(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs", {}))
+
+
 def _make_venv(cfg: dict[str, Any], seed: int):
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -87,11 +95,23 @@ def _make_venv(cfg: dict[str, Any], seed: int):
 
     venv = make_sb3_vec_env(cfg["env_id"], num_envs=int(cfg.get("n_envs", 1)), seed=seed,
                             **cfg.get("env_kwargs", {}))
+    spec = residual_spec(cfg)
+    if spec is not None:
+        from .residual import ResidualVecEnv
+        venv = ResidualVecEnv(venv, spec)
+    shaping = cfg.get("shaping")
+    if shaping:
+        if shaping != "lq":
+            raise ValueError(f"config 'shaping' must be 'lq' or absent, got {shaping!r}")
+        from .shaping import LQPotentialShaping
+        period = float(cfg.get("env_kwargs", {}).get("control_period", 0.005))
+        venv = LQPotentialShaping(venv, cfg["hyperparams"].get("gamma", 0.99),
+                                  period * (spec.repeat if spec is not None else 1))
     return VecNormalize(venv, norm_obs=True, norm_reward=bool(cfg.get("normalize_reward", False)),
                         clip_obs=10.0, gamma=cfg["hyperparams"].get("gamma", 0.99))
 
 
-def held_out_J(model, venv_norm, cfg: dict[str, Any]) -> float:
+def held_out_J(model, venv_norm, cfg: dict[str, Any], residual=None) -> float:
     """Mean over the evaluation speeds of J on the held-out roads, statistics frozen."""
     from halfcar_gym.evaluation import evaluate
 
@@ -99,12 +119,25 @@ def held_out_J(model, venv_norm, cfg: dict[str, Any]) -> float:
 
     ev = cfg["eval"]
     policy = LearnedPolicy(model, venv_norm.obs_rms.mean, venv_norm.obs_rms.var, venv_norm.clip_obs,
-                           venv_norm.epsilon)
+                           venv_norm.epsilon, residual=residual)
     js = [evaluate(policy, v, env_id=cfg["env_id"], env_kwargs=cfg.get("env_kwargs", {}),
                    realizations=int(ev["realizations"]), duration=float(ev["duration"]),
                    transient=float(ev["transient"]), seed=int(ev["seed"]), speed_index=i).J
           for i, v in enumerate(ev["speeds"])]
     return float(np.mean(js))
+
+
+def _zero_last_layer(model) -> None:
+    """Zero the actor's output layer, so that the deterministic action starts at 0."""
+    import torch
+    actor = getattr(model, "actor", None)
+    net = actor.mu if actor is not None else model.policy.action_net
+    layer = [m for m in net.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()
+    if actor is not None and hasattr(model, "actor_target"):
+        model.actor_target.load_state_dict(actor.state_dict())
 
 
 def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
@@ -147,8 +180,11 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         model = algo("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
                      tensorboard_log=str(out / "tb"), policy_kwargs=cfg.get("policy_kwargs"),
                      **cfg.get("hyperparams", {}), **extra)
+        if cfg.get("residual"):
+            _zero_last_layer(model)              # r = 0: the policy starts as its reference
         wall0 = 0.0
     ev = cfg.get("eval", {})
+    spec = residual_spec(cfg)
     every = int(ev.get("every", 0))
     ck_every = int(cfg.get("checkpoint_every", 0))
     t_start = time.perf_counter()
@@ -165,7 +201,7 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
                                               "wall_time": wall0 + time.perf_counter() - t_start}))
 
     def record() -> None:
-        j = held_out_J(model, venv, cfg)
+        j = held_out_J(model, venv, cfg, spec)
         curve.append({"timesteps": float(model.num_timesteps),
                       "wall_time": wall0 + time.perf_counter() - t_start, "J": j})
         if getattr(model, "_logger", None) is not None:      # set once learning has started

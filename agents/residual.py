@@ -1,0 +1,104 @@
+"""Residual policies: a learned correction added to a classical baseline's action.
+
+Residual policy learning (Silver et al., 2018; Johannink et al., 2019): the agent's action
+``r`` in [-1, 1] is added to the action ``b`` of a reference controller from :mod:`baselines`
+(for example skyhook) that reads the same observation,
+
+    a = clip(b + authority * r, -1, 1),
+
+so that ``r = 0`` reproduces the reference exactly and the agent only has to learn where the
+reference is wrong.  ``authority = 2`` lets the correction reach every current from every
+reference action (the action space is [-1, 1]).  With ``repeat = k`` the agent decides every
+k control periods and holds its correction while the reference still acts at every period
+(a fast inner law, a slower learned outer loop with a longer horizon per decision).  The
+configuration key ``"residual": {"base": "skyhook", "authority": 2.0, "repeat": 4}`` turns it
+on; the same composition runs in training (:class:`ResidualVecEnv`) and in the loaded policy
+(:class:`agents.LearnedPolicy`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+__all__ = ["ResidualSpec", "ResidualVecEnv", "compose"]
+
+
+def compose(base_action: np.ndarray, residual: np.ndarray, authority: float) -> np.ndarray:
+    """``clip(base + authority * residual, -1, 1)`` as float32."""
+    return np.clip(np.asarray(base_action, dtype=np.float64) + authority * np.asarray(residual, dtype=np.float64),
+                   -1.0, 1.0).astype(np.float32)
+
+
+class ResidualSpec:
+    """The reference policy and authority of a residual configuration, built for one env layout."""
+
+    def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
+        import baselines
+
+        self.name = str(spec.get("base", ""))
+        if self.name not in baselines.available():
+            raise ValueError(f"residual 'base' must be one of {baselines.available()}, got {self.name!r}")
+        self.authority = float(spec.get("authority", 2.0))
+        if not 0.0 < self.authority <= 2.0:
+            raise ValueError(f"residual 'authority' must be in (0, 2], got {self.authority}")
+        self.repeat = int(spec.get("repeat", 1))
+        if self.repeat < 1:
+            raise ValueError(f"residual 'repeat' must be a positive integer, got {spec.get('repeat')!r}")
+        kw = {k: v for k, v in env_kwargs.items() if k != "speed_range"}
+        env = gym.make(env_id, **kw)
+        try:
+            self.base = baselines.make(self.name, env.unwrapped)
+        finally:
+            env.close()
+
+    def act(self, observation: np.ndarray, residual: np.ndarray, episode_start=None) -> np.ndarray:
+        """The composed action for a batch of raw observations and residuals."""
+        b, _ = self.base.predict(observation, episode_start=episode_start)
+        return compose(b, residual, self.authority)
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """An SB3 VecEnv whose actions are residuals on ``spec``'s reference policy (raw observations).
+
+    One step of this env is ``spec.repeat`` steps of the wrapped one; its reward is their mean
+    (the env's reward is already a mean over its step).  A car whose episode ends within the
+    step reports that end, with the rewards up to it; its next observation is that of the new
+    episode after the remaining inner steps (a random start either way).
+    """
+
+    def __init__(self, venv, spec: ResidualSpec):
+        super().__init__(venv)
+        self.spec = spec
+        self._obs: np.ndarray | None = None
+        self._start = np.ones(venv.num_envs, dtype=bool)
+        self._residual: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self._obs = self.venv.reset()
+        self._start[:] = True
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._residual = np.asarray(actions)
+
+    def step_wait(self):
+        n = self.num_envs
+        total, steps = np.zeros(n), np.zeros(n)
+        done = np.zeros(n, dtype=bool)
+        final = [None] * n
+        for _ in range(self.spec.repeat):
+            self.venv.step_async(self.spec.act(self._obs, self._residual, self._start))
+            obs, rewards, dones, infos = self.venv.step_wait()
+            live = ~done
+            total[live] += rewards[live]
+            steps[live] += 1
+            for i in np.flatnonzero(live & dones):
+                final[i] = infos[i]
+            done |= dones
+            self._obs, self._start = obs, np.asarray(dones, dtype=bool).copy()
+        infos = [final[i] if final[i] is not None else infos[i] for i in range(n)]
+        return self._obs, (total / steps).astype(np.float32), done, infos
