@@ -3,7 +3,9 @@
 A configuration (see ``agents/configs/``) names the algorithm (sac, td3, ppo), the environment
 and its options, the number of parallel cars, the budget, the seed, network and algorithm
 hyper-parameters, the held-out evaluation (speeds, road realisations, seed, period) and the
-checkpoint period.  Training writes into ``out/``:
+checkpoint period; optionally ``"residual"`` (the agent corrects a baseline's action,
+:mod:`agents.residual`) and ``"shaping": "lq"`` (potential-based shaping with the LQ value
+function, :mod:`agents.shaping`).  Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;

@@ -246,25 +246,8 @@ def write_figures(rep: Reproduction, out: str | os.PathLike) -> list[Path]:
         paths.append(p)
 
     if rep.pareto:
-        pr = rep.pareto
-        obj = np.asarray(pr["objectives"])
-        scale = obj.max(axis=0)
-        fig = plt.figure(figsize=(6.0, 5.0))
-        ax = fig.add_subplot(projection="3d")
-        ok = np.asarray(pr["feasible"], dtype=bool)
-        n = obj / scale
-        ax.scatter(*n[ok].T, color="tab:blue", label="Pareto front, feasible")
-        if (~ok).any():
-            ax.scatter(*n[~ok].T, color="0.6", marker="x", label="front, violates (39)-(40)")
-        ax.scatter(*(np.asarray(pr["compromise"]) / scale), color="tab:red", s=60, marker="D", label="compromise")
-        ax.scatter(*(np.asarray(pr["paper"]) / scale), color="k", s=90, marker="*",
-                   label="paper's rho" + ("" if pr["paper_feasible"] else ", violates (39)-(40)"))
-        ax.set_xlabel("J1 / max [-]")
-        ax.set_ylabel("(J3 + J4) / max [-]")
-        ax.set_zlabel("(J5 + J6) / max [-]")
-        ax.set_title(f"Fig. 5: NSGA-II front at 10 m/s ({pr['population']} x {pr['generations']})")
-        ax.legend(fontsize=7)
-        save(fig, "fig05_pareto")
+        from .weights import plot_front
+        paths.append(plot_front(rep.pareto, out / "fig05_pareto.png"))
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     ax.loglog(rep.road_psd["omega"], rep.road_psd["welch"], color="0.6", label="simulated profile (Welch)")
     ax.loglog(rep.road_psd["omega"], rep.road_psd["eq1"], "k--", label="target, Eq. (1), one-sided")

@@ -21,10 +21,15 @@ objective to [0, 1] over the front.  The paper's rho remain the shipped default
 from __future__ import annotations
 
 import math
+import os
+import pickle
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from pymoo.core.problem import ElementwiseProblem
 
 from . import hinf
 from .linearization import equivalent_linearization
@@ -32,7 +37,7 @@ from .metrics import METRIC_NAMES, PAPER_WEIGHTS
 from .params import MRDamperParams, check_real
 
 __all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "evaluate_weights",
-           "select_weights", "dominates"]
+           "select_weights", "dominates", "front_summary", "plot_front"]
 
 #: The weights chosen by the search, in METRIC_NAMES order after rho1, rho2.
 FREE_WEIGHTS: tuple[str, ...] = METRIC_NAMES[2:]
@@ -88,6 +93,22 @@ def _full_weights(free) -> dict[str, float]:
     for k, v in zip(FREE_WEIGHTS, free):
         w[k] = float(v)
     return w
+
+
+class _WeightProblem(ElementwiseProblem):
+    """pymoo's view of the search: log10(rho3..rho8) -> objectives, constraints g <= 0."""
+
+    def __init__(self, evaluator: _Evaluator, bounds: np.ndarray):
+        super().__init__(n_var=len(FREE_WEIGHTS), n_obj=3, n_ieq_constr=4 * len(evaluator.speeds),
+                         xl=bounds[:, 0], xu=bounds[:, 1])
+        self.evaluator = evaluator
+        self.history: list[WeightEvaluation] = []
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        e = self.evaluator(10.0 ** np.asarray(x))
+        self.history.append(e)
+        out["F"] = np.where(np.isfinite(e.objectives), e.objectives, 1e30)
+        out["G"] = np.where(np.isfinite(e.constraints), e.constraints, 1e30)
 
 
 class _Evaluator:
@@ -150,19 +171,20 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
                    feedback: str = "filter",
                    measurement_noise: bool = True, seed: int = 0,
                    damper_front: MRDamperParams | None = None,
-                   damper_rear: MRDamperParams | None = None, rtol: float = 1e-3) -> WeightSearch:
+                   damper_rear: MRDamperParams | None = None, rtol: float = 1e-3,
+                   checkpoint: str | os.PathLike | None = None, progress: bool = False) -> WeightSearch:
     """NSGA-II over log10(rho3..rho8) (section 5.3); see the module docstring.
 
     speeds [m/s] at which the closed loop is evaluated (objectives summed, constraints at
     each); preview_distance P_D [m] of the design (the paper tunes with preview) and
     rear_preview (the rear's wheelbase preview); rtol: the
-    relative accuracy of each Gamma_min bisection.
+    relative accuracy of each Gamma_min bisection.  ``checkpoint``: a file where the algorithm
+    is saved (atomically) after every generation; if it exists, the search continues from it
+    and ends exactly as an uninterrupted one.  ``progress``: a progress bar over generations.
     """
     from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.problem import ElementwiseProblem
     from pymoo.operators.crossover.sbx import SBX
     from pymoo.operators.mutation.pm import PM
-    from pymoo.optimize import minimize
 
     if int(population) < 4 or int(generations) < 1:
         raise ValueError(f"population must be >= 4 and generations >= 1, got {population}, {generations}")
@@ -173,22 +195,45 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
         raise ValueError(f"bounds must be {len(FREE_WEIGHTS)} (low, high) pairs of log10(rho), low < high")
     ev = _Evaluator(speeds, preview_distance, rear_preview, feedback, measurement_noise, damper_front,
                     damper_rear, rtol)
-    history: list[WeightEvaluation] = []
-    n_con = 4 * len(ev.speeds)
-
-    class _Problem(ElementwiseProblem):
-        def __init__(self):
-            super().__init__(n_var=len(FREE_WEIGHTS), n_obj=3, n_ieq_constr=n_con, xl=b[:, 0], xu=b[:, 1])
-
-        def _evaluate(self, x, out, *args, **kwargs):
-            e = ev(10.0 ** np.asarray(x))
-            history.append(e)
-            out["F"] = np.where(np.isfinite(e.objectives), e.objectives, 1e30)
-            out["G"] = np.where(np.isfinite(e.constraints), e.constraints, 1e30)
-
-    algo = NSGA2(pop_size=int(population), crossover=SBX(prob=crossover, eta=15),
-                 mutation=PM(prob=1.0, prob_var=mutation, eta=20), eliminate_duplicates=True)
-    res = minimize(_Problem(), algo, ("n_gen", int(generations)), seed=int(seed), verbose=False)
+    settings = {"speeds": ev.speeds, "preview_distance": ev.pd, "population": int(population),
+                "generations": int(generations), "crossover": crossover, "mutation": mutation,
+                "bounds": b.tolist(), "rear_preview": ev.rear_preview, "feedback": feedback,
+                "measurement_noise": ev.noise, "seed": int(seed), "rtol": rtol,
+                "dampers": repr((damper_front, damper_rear))}
+    algo = None
+    if checkpoint is not None and Path(checkpoint).exists():
+        with open(checkpoint, "rb") as f:
+            saved = pickle.load(f)
+        if saved["settings"] != settings:
+            diff = sorted(k for k in settings if saved["settings"].get(k) != settings[k])
+            raise ValueError(f"checkpoint {checkpoint} belongs to another search (differs in {diff}); "
+                             "use another output folder or delete it")
+        algo = saved["algorithm"]
+        np.random.set_state(saved["numpy_rng"])           # pymoo 0.6 draws from the global RNGs
+        random.setstate(saved["python_rng"])
+    if algo is None:
+        algo = NSGA2(pop_size=int(population), crossover=SBX(prob=crossover, eta=15),
+                     mutation=PM(prob=1.0, prob_var=mutation, eta=20), eliminate_duplicates=True)
+        algo.setup(_WeightProblem(ev, b), termination=("n_gen", int(generations)), seed=int(seed), verbose=False)
+    problem = algo.problem
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=int(generations), initial=int(algo.n_gen or 1) - 1, desc="NSGA-II", unit="gen")
+    while algo.has_next():
+        algo.next()
+        if checkpoint is not None:
+            tmp = Path(str(checkpoint) + ".tmp")
+            with open(tmp, "wb") as f:
+                pickle.dump({"settings": settings, "algorithm": algo, "numpy_rng": np.random.get_state(),
+                             "python_rng": random.getstate()}, f)
+            os.replace(tmp, checkpoint)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    res = algo.result()
+    ev, history = problem.evaluator, problem.history
     pop = res.opt if res.opt is not None and len(res.opt) else res.pop
     x = np.atleast_2d(pop.get("X"))
     f = np.atleast_2d(pop.get("F"))
@@ -200,3 +245,50 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     comp = ev(10.0 ** x[k])
     return WeightSearch(front_weights=10.0 ** x, front_objectives=f, front_feasible=feas, compromise=comp,
                         speeds=ev.speeds, preview_distance=ev.pd, evaluations=ev.count, history=history)
+
+
+def front_summary(search: WeightSearch) -> dict:
+    """The front, the compromise and the paper's rho evaluated alike, as JSON-ready values (Fig. 5)."""
+    paper = evaluate_weights(PAPER_WEIGHTS, speeds=search.speeds, preview_distance=search.preview_distance)
+    c = search.compromise
+    return {"objectives": search.front_objectives.tolist(), "feasible": search.front_feasible.tolist(),
+            "front_weights": search.front_weights.tolist(), "weight_names": list(FREE_WEIGHTS),
+            "compromise": list(c.objectives), "compromise_weights": c.weights,
+            "compromise_feasible": c.feasible, "paper": list(paper.objectives), "paper_feasible": paper.feasible,
+            "speeds": list(search.speeds), "preview_distance": search.preview_distance,
+            "evaluations": search.evaluations}
+
+
+def plot_front(pareto: dict, path: str | os.PathLike) -> Path:
+    """PNG of a front (the paper's Fig. 5): objectives over their maxima, compromise, paper's rho.
+
+    ``pareto`` holds ``objectives`` (K, 3), ``feasible`` (K,), ``compromise`` and ``paper`` (3,),
+    ``paper_feasible``, ``population`` and ``generations`` (see :func:`front_summary`).
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    obj = np.asarray(pareto["objectives"], dtype=float)
+    scale = obj.max(axis=0)
+    ok = np.asarray(pareto["feasible"], dtype=bool)
+    n = obj / scale
+    fig = plt.figure(figsize=(6.0, 5.0))
+    ax = fig.add_subplot(projection="3d")
+    ax.scatter(*n[ok].T, color="tab:blue", label="Pareto front, feasible")
+    if (~ok).any():
+        ax.scatter(*n[~ok].T, color="0.6", marker="x", label="front, violates (39)-(40)")
+    ax.scatter(*(np.asarray(pareto["compromise"]) / scale), color="tab:red", s=60, marker="D", label="compromise")
+    ax.scatter(*(np.asarray(pareto["paper"]) / scale), color="k", s=90, marker="*",
+               label="paper's rho" + ("" if pareto["paper_feasible"] else ", violates (39)-(40)"))
+    ax.set_xlabel("J1 / max [-]")
+    ax.set_ylabel("(J3 + J4) / max [-]")
+    ax.set_zlabel("(J5 + J6) / max [-]")
+    speeds = ", ".join(f"{v:g}" for v in pareto.get("speeds", [10.0]))
+    ax.set_title(f"Fig. 5: NSGA-II front at {speeds} m/s ({pareto['population']} x {pareto['generations']})")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -57,3 +57,29 @@ def test_paper_weights_evaluation_and_defaults():
         W.evaluate_weights([1.0, 2.0])
     with pytest.raises(ValueError, match="population"):
         W.select_weights(population=2, generations=1)
+
+
+def test_interrupted_search_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
+    """A run killed mid-generation continues from its checkpoint and ends bit for bit like one
+    that was never interrupted; a checkpoint of other settings is refused."""
+    kw = dict(population=8, generations=4, seed=5, **FAST)
+    whole = W.select_weights(**kw)
+    ck = tmp_path / "nsga.pkl"
+    real, calls = W.hinf.design, {"n": 0}
+
+    def failing(*a, **k):
+        calls["n"] += 1
+        if calls["n"] > 20:                       # inside the third generation
+            raise RuntimeError("killed")
+        return real(*a, **k)
+
+    monkeypatch.setattr(W.hinf, "design", failing)
+    with pytest.raises(RuntimeError, match="killed"):
+        W.select_weights(checkpoint=ck, **kw)
+    monkeypatch.setattr(W.hinf, "design", real)
+    assert ck.exists() and not (tmp_path / "nsga.pkl.tmp").exists()
+    resumed = W.select_weights(checkpoint=ck, **kw)
+    np.testing.assert_array_equal(resumed.front_weights, whole.front_weights)
+    np.testing.assert_array_equal(resumed.front_objectives, whole.front_objectives)
+    with pytest.raises(ValueError, match="another search"):
+        W.select_weights(checkpoint=ck, **{**kw, "seed": 6})

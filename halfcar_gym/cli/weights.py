@@ -1,0 +1,60 @@
+"""``halfcar-gym weights``: the NSGA-II search of the H-infinity weights rho3..rho8 (section 5.3)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.replace(",", " ").split()]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("weights", help="NSGA-II search of the H-infinity weights (paper Fig. 5)",
+                       description="Search rho3..rho8 by NSGA-II on the H-infinity closed loop "
+                                   "(objectives: heave acceleration, strokes, tyre deflections; "
+                                   "constraints (39)-(40)), write weights.json (front, compromise, "
+                                   "the paper's rho evaluated alike) and fig05_pareto.png.  The "
+                                   "algorithm is saved after every generation in --out; running the "
+                                   "same command again continues an interrupted search.")
+    p.add_argument("--population", type=int, default=100, help="population size (default 100, the paper's)")
+    p.add_argument("--generations", type=int, default=150, help="generations (default 150, the paper's)")
+    p.add_argument("--speeds", type=_floats, default=[10.0], help="design speeds [m/s] (default 10)")
+    p.add_argument("--preview-distance", type=float, default=5.0, help="preview P_D [m] (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..weights import front_summary, plot_front, select_weights
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    search = select_weights(speeds=args.speeds, preview_distance=args.preview_distance,
+                            population=args.population, generations=args.generations, seed=args.seed,
+                            checkpoint=args.out / "checkpoint.pkl", progress=not args.json)
+    summary = {**front_summary(search), "population": args.population, "generations": args.generations,
+               "seed": args.seed}
+    tmp = args.out / "weights.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=1))
+    os.replace(tmp, args.out / "weights.json")
+    png = plot_front(summary, args.out / "fig05_pareto.png")
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    c = search.compromise
+    names = summary["weight_names"]
+    print(f"NSGA-II {args.population} x {args.generations}, {search.evaluations} closed-loop evaluations, "
+          f"front of {len(search.front_objectives)} ({int(search.front_feasible.sum())} feasible)")
+    print(f"{'':>14}" + "".join(f"{n:>14}" for n in names))
+    print(f"{'compromise':>14}" + "".join(f"{c.weights[n]:>14.4g}" for n in names))
+    from ..metrics import PAPER_WEIGHTS
+    print(f"{'paper':>14}" + "".join(f"{PAPER_WEIGHTS[n]:>14.4g}" for n in names))
+    print(f"objectives (J1, J3+J4, J5+J6): compromise {tuple(round(x, 6) for x in c.objectives)}"
+          f"{'' if c.feasible else ' (violates 39-40)'}, paper {tuple(round(x, 6) for x in summary['paper'])}"
+          f"{'' if summary['paper_feasible'] else ' (violates 39-40)'}")
+    print(f"wrote {args.out / 'weights.json'} and {png}")
+    return 0
