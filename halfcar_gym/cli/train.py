@@ -35,8 +35,9 @@ def run(args) -> int:
         kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
         if args.preview_distance == 0:
             kw["preview_points"] = 0
-        cfg = dict(cfg, env_kwargs=kw, name=f"{cfg['algo']}-" + ("nopreview" if args.preview_distance == 0
-                                                                else f"preview{args.preview_distance:g}m"))
+        stem = cfg.get("name", cfg["algo"]).removesuffix("-nopreview").removesuffix("-preview")
+        cfg = dict(cfg, env_kwargs=kw, name=f"{stem}-" + ("nopreview" if args.preview_distance == 0
+                                                          else f"preview{args.preview_distance:g}m"))
     out = args.out or f"runs/{cfg.get('name', cfg['algo'])}"
     res = train(cfg, out, timesteps=args.timesteps, resume=args.resume, seed=args.seed,
                 progress=not args.json)
