@@ -96,6 +96,7 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     kwargs.pop("speed_range", None)
     env = gym.make(env_id, speed=12.0, **kwargs)
     obs, _ = env.reset(seed=0)
+    pol.reset()
     assert env.observation_space.shape == pol.model.observation_space.shape
     actions = []
     for _ in range(200):
@@ -105,6 +106,7 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
         obs, _, term, trunc, _ = env.step(a)
         assert not term
     obs, _ = env.reset(seed=0)
+    pol.reset()                                  # a new episode (residual policies hold corrections)
     again = []
     for _ in range(200):
         a = pol.act(obs)
