@@ -251,7 +251,7 @@ def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
         steps = [float(r["timesteps"]) for r in rows]
         ax.plot(steps, [float(r["J"]) for r in rows], marker="o", ms=3,
                 label=f"{folder.name} ({float(rows[-1]['wall_time']) / 60:.0f} min)")
-    ax.set_xlabel("environment steps [-]")
+    ax.set_xlabel("agent steps (decisions) [-]")
     ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
     ax.set_title("Learning curves on fixed held-out roads")
     ax.grid(alpha=0.3)
