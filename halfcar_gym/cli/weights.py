@@ -7,10 +7,6 @@ import os
 from pathlib import Path
 
 
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.replace(",", " ").split()]
-
-
 def register(sub) -> None:
     p = sub.add_parser("weights", help="NSGA-II search of the H-infinity weights (paper Fig. 5)",
                        description="Search rho3..rho8 by NSGA-II on the H-infinity closed loop "
@@ -21,7 +17,8 @@ def register(sub) -> None:
                                    "same command again continues an interrupted search.")
     p.add_argument("--population", type=int, default=100, help="population size (default 100, the paper's)")
     p.add_argument("--generations", type=int, default=150, help="generations (default 150, the paper's)")
-    p.add_argument("--speeds", type=_floats, default=[10.0], help="design speeds [m/s] (default 10)")
+    p.add_argument("--speeds", type=float, nargs="+", default=[10.0],
+                   help="design speeds [m/s], objectives summed over them (default 10)")
     p.add_argument("--preview-distance", type=float, default=5.0, help="preview P_D [m] (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
