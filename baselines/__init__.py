@@ -15,6 +15,7 @@ hinf-equivalent            HalfCarMR-v0           H-infinity mean-square-equival
 hinf-equivalent-preview    HalfCarMR-v0           the same with P_D = 5 m
 el-optimal                 HalfCarMR-v0           constant currents minimising linearized J
 skyhook                    HalfCarMR-v0           on-off skyhook
+skyhook-continuous         HalfCarMR-v0           skyhook, current proportional to the body speed
 groundhook                 HalfCarMR-v0           on-off groundhook
 hybrid                     HalfCarMR-v0           blended skyhook-groundhook (alpha = 0.5)
 clipped-optimal            HalfCarMR-v0 (meas.)   Dyke's law tracking the H-infinity preview force
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 from .active import HinfActive, HinfActivePreview
 from .base import Policy, env_config
-from .classical import Groundhook, Hybrid, Skyhook
+from .classical import ContinuousSkyhook, Groundhook, Hybrid, Skyhook
 from .clipped import ClippedOptimal
 from .equivalent import ELOptimal, HinfEquivalent, HinfEquivalentPreview
 from .passive import Hard, Soft
@@ -44,6 +45,7 @@ REGISTRY: dict[str, type[Policy]] = {
     "hinf-equivalent-preview": HinfEquivalentPreview,
     "el-optimal": ELOptimal,
     "skyhook": Skyhook,
+    "skyhook-continuous": ContinuousSkyhook,
     "groundhook": Groundhook,
     "hybrid": Hybrid,
     "clipped-optimal": ClippedOptimal,

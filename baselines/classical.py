@@ -8,7 +8,10 @@ ideal reference damper wants, and to 0 A otherwise:
 * skyhook (Karnopp): the body is tied to the sky, on if ``v_b v_rel > 0``;
 * groundhook: the wheel is tied to the ground, on if ``-v_w v_rel > 0``;
 * hybrid: the current ``I_max (alpha S + (1 - alpha) G)`` blends the two switches
-  (S, G in {0, 1}); ``alpha = 1`` is skyhook, ``alpha = 0`` groundhook.
+  (S, G in {0, 1}); ``alpha = 1`` is skyhook, ``alpha = 0`` groundhook;
+* continuous skyhook: while skyhook is on, the current grows with the body's speed,
+  ``I_max min(1, |v_b| / v_sat)``, so small body motions are not met with the full yield force
+  (which the index pays for in force and acceleration); ``v_sat -> 0`` is on-off skyhook.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from halfcar_gym.params import check_real
 
 from .base import Policy
 
-__all__ = ["Skyhook", "Groundhook", "Hybrid"]
+__all__ = ["Skyhook", "Groundhook", "Hybrid", "ContinuousSkyhook"]
 
 
 class Hybrid(Policy):
@@ -53,3 +56,21 @@ class Groundhook(Hybrid):
 
     def __init__(self, env):
         super().__init__(env, alpha=0.0)
+
+
+class ContinuousSkyhook(Hybrid):
+    """Skyhook with the current modulated by the body's speed: ``I_max min(1, |v_b| / v_sat)``.
+
+    saturation_speed: v_sat [m/s], the body speed from which the full current is applied
+    (0.1 m/s by default, the best of 0.05-0.2 m/s for the paper's index on the paper's road).
+    """
+
+    def __init__(self, env, saturation_speed: float = 0.1):
+        super().__init__(env, alpha=1.0)
+        self.saturation_speed = check_real("saturation_speed", saturation_speed, 0.0, strict_low=True)
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        vb = self.layout.body_rates(obs)
+        vrel = self.layout.strokes(obs)[:, 2:]
+        level = np.minimum(1.0, np.abs(vb) / self.saturation_speed)
+        return self._imax * np.where(vb * vrel > 0, level, 0.0)

@@ -15,7 +15,7 @@ CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() fo
 
 def test_registry_and_matrix():
     assert set(baselines.available()) == {
-        "soft", "hard", "hinf-equivalent", "hinf-equivalent-preview", "el-optimal", "skyhook",
+        "soft", "hard", "hinf-equivalent", "hinf-equivalent-preview", "el-optimal", "skyhook", "skyhook-continuous",
         "groundhook", "hybrid", "clipped-optimal", "hinf-active", "hinf-active-preview"}
     with pytest.raises(ValueError, match="name"):
         baselines.make("nope", gym.make("halfcar_gym/HalfCarMR-v0"))
@@ -87,3 +87,27 @@ def test_equivalent_policy_interpolates_node_currents():
     obs, _ = env.reset(seed=0)
     _, _, _, _, info = env.step(p.act(obs))
     np.testing.assert_allclose(info["currents"], p.currents(10.5), rtol=1e-6)
+
+
+def test_continuous_skyhook_law_from_simulator_state():
+    """Currents from the simulator's true velocities: I_max min(1, |v_b|/v_sat) while v_b v_rel > 0."""
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=15.0)
+    v = env.unwrapped._core.config.vehicle
+    cont = baselines.make("skyhook-continuous", env, saturation_speed=0.1)
+    onoff = baselines.make("skyhook", env)
+    sharp = baselines.make("skyhook-continuous", env, saturation_speed=1e-9)
+    obs, _ = env.reset(seed=3)
+    partial = 0
+    for _ in range(400):
+        x = env.unwrapped._core.batch.state[0]
+        vb = np.array([x[1] + v.a * x[3], x[1] - v.b * x[3]])
+        vrel = vb - np.array([x[5], x[7]])
+        expect = np.where(vb * vrel > 0, 1.5 * np.minimum(1.0, np.abs(vb) / 0.1), 0.0)
+        a = cont.act(obs)
+        np.testing.assert_allclose(0.75 * (a + 1.0), expect, atol=2e-6)   # action -1..1 is 0..1.5 A
+        np.testing.assert_array_equal(sharp.act(obs), onoff.act(obs))
+        partial += int(np.any((expect > 0) & (expect < 1.5)))
+        obs, *_ = env.step(a)
+    assert partial > 50
+    with pytest.raises(ValueError, match="saturation_speed"):
+        baselines.make("skyhook-continuous", env, saturation_speed=0.0)
