@@ -33,9 +33,16 @@ class LearnedPolicy:
         self._clip = float(clip_obs)
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
-        """(obs - mean) / sqrt(var + eps), clipped, float32 (what the network was trained on)."""
-        z = (np.asarray(observation, dtype=np.float64) - self._mean) * self._scale
-        return np.clip(z, -self._clip, self._clip).astype(np.float32)
+        """(obs - mean) / sqrt(var + eps), clipped, float32 (what the network was trained on).
+
+        An observation shorter than the statistics is padded with zeros: the entries beyond it
+        are privileged ones that only the critic read in training (:mod:`agents.privileged`).
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        d = obs.shape[-1]
+        z = np.clip((obs - self._mean[:d]) * self._scale[:d], -self._clip, self._clip).astype(np.float32)
+        extra = self._mean.size - d
+        return z if extra <= 0 else np.concatenate([z, np.zeros((*z.shape[:-1], extra), np.float32)], axis=-1)
 
     def reset(self) -> None:
         """Forget the held residual (start of every episode of a single env)."""
@@ -43,8 +50,8 @@ class LearnedPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions in [-1, 1] for a batch (or a single) observation; SB3's signature."""
-        act, state = self.model.predict(self.normalize(observation), state=state, episode_start=episode_start,
-                                        deterministic=deterministic)
+        act, state = self.model.predict(self.normalize(observation), state=state,
+                                        episode_start=episode_start, deterministic=deterministic)
         if self.residual is None:
             return act, state
         obs = np.asarray(observation)

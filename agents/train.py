@@ -5,7 +5,8 @@ and its options, the number of parallel cars, the budget, the seed, network and 
 hyper-parameters, the held-out evaluation (speeds, road realisations, seed, period) and the
 checkpoint period; optionally ``"residual"`` (the agent corrects a baseline's action,
 :mod:`agents.residual`) and ``"shaping": "lq"`` (potential-based shaping with the LQ value
-function, :mod:`agents.shaping`).  Training writes into ``out/``:
+function, :mod:`agents.shaping`) and ``"privileged_critic": true`` (SAC's critics also see the
+simulator's full state, :mod:`agents.privileged`).  Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
@@ -90,17 +91,30 @@ def residual_spec(cfg: dict[str, Any]):
     return ResidualSpec(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs", {}))
 
 
+def _privileged(cfg: dict[str, Any]) -> bool:
+    flag = cfg.get("privileged_critic", False)
+    if not isinstance(flag, bool):
+        raise ValueError(f"config 'privileged_critic' must be true or false, got {flag!r}")
+    if flag and cfg["algo"] != "sac":
+        raise ValueError(f"config 'privileged_critic' is implemented for algo 'sac', not {cfg['algo']!r}")
+    return flag
+
+
 def _make_venv(cfg: dict[str, Any], seed: int):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from halfcar_gym.envs.sb3 import make_sb3_vec_env
 
+    privileged = _privileged(cfg)
     venv = make_sb3_vec_env(cfg["env_id"], num_envs=int(cfg.get("n_envs", 1)), seed=seed,
-                            **cfg.get("env_kwargs", {}))
+                            terminal_state=privileged, **cfg.get("env_kwargs", {}))
     spec = residual_spec(cfg)
     if spec is not None:
         from .residual import ResidualVecEnv
         venv = ResidualVecEnv(venv, spec)
+    if privileged:
+        from .privileged import PrivilegedObservation
+        venv = PrivilegedObservation(venv)
     shaping = cfg.get("shaping")
     if shaping:
         if shaping != "lq":
@@ -179,8 +193,13 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         if cfg.get("action_noise_std"):          # Gaussian exploration noise (TD3)
             from stable_baselines3.common.noise import NormalActionNoise
             extra["action_noise"] = NormalActionNoise(np.zeros(2), np.full(2, float(cfg["action_noise_std"])))
-        model = algo("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
-                     tensorboard_log=str(out / "tb"), policy_kwargs=cfg.get("policy_kwargs"),
+        policy, policy_kwargs = "MlpPolicy", dict(cfg.get("policy_kwargs") or {})
+        if _privileged(cfg):
+            from .privileged import ObservationActorSACPolicy
+            policy = ObservationActorSACPolicy
+            policy_kwargs["actor_obs_dim"] = venv.actor_obs_dim       # found through the wrappers
+        model = algo(policy, venv, seed=seed, device="cpu", verbose=0,
+                     tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs or None,
                      **cfg.get("hyperparams", {}), **extra)
         if cfg.get("residual"):
             _zero_last_layer(model)              # r = 0: the policy starts as its reference

@@ -538,6 +538,13 @@ class HalfCarCore:
                  mean_sq, self.weights, b.diverged, c.stroke_limit,
                  c.divergence_penalty, self.reward, self.terms, self.terminated)
 
+    def full_state(self) -> np.ndarray:
+        """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.kernels`) and the
+        road heights h_f, h_r under the front and rear wheels [SI]: what the observation omits."""
+        b = self.batch
+        road = np.array([b.wheel_road(i) for i in range(self.n)])
+        return np.concatenate([b.state, road], axis=1)
+
     @property
     def diverged(self) -> np.ndarray:
         """(N,) the car's numerical solution blew up (it is no longer integrated)."""

@@ -42,9 +42,12 @@ class HalfCarSB3VecEnv(VecEnv):
         info dict (default: all of them, as ``DummyVecEnv`` would).  Building N dicts per step
         costs about 1 us per car and key set; ``info_keys=()`` keeps only
         ``"TimeLimit.truncated"`` and ``"terminal_observation"``, which stable-baselines3 uses.
+    :param terminal_state: also put the car's :meth:`~halfcar_gym.envs.base.HalfCarCore.full_state`
+        at the end of an episode into ``info["terminal_state"]`` (before the car is reset).
     """
 
-    def __init__(self, venv: HalfCarVectorEnv, info_keys: Sequence[str] | None = None):
+    def __init__(self, venv: HalfCarVectorEnv, info_keys: Sequence[str] | None = None,
+                 terminal_state: bool = False):
         base = getattr(venv, "unwrapped", venv)
         if not isinstance(base, HalfCarVectorEnv):
             raise TypeError(f"venv must be a HalfCarVectorEnv (from gymnasium.make_vec(..., "
@@ -59,6 +62,7 @@ class HalfCarSB3VecEnv(VecEnv):
         if unknown:
             raise ValueError(f"info_keys must be among {all_keys}, got unknown {sorted(unknown)}")
         self._info_keys = keys
+        self._terminal_state = bool(terminal_state)
         self._keys_out = (*keys, "TimeLimit.truncated")
 
     # -------------------------------------------------------------- VecEnv API
@@ -87,8 +91,11 @@ class HalfCarSB3VecEnv(VecEnv):
         cols.append((truncated & ~terminated).tolist())
         infos: list[dict[str, Any]] = [dict(zip(self._keys_out, vals)) for vals in zip(*cols)]
         if done.any():
+            full = self.venv._core.full_state() if self._terminal_state else None
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
+                if full is not None:
+                    infos[i]["terminal_state"] = full[i]
             new_obs, reset_info = self.venv.reset(options={"reset_mask": done})
             obs[done] = new_obs[done]
             for i in np.flatnonzero(done):
@@ -129,16 +136,16 @@ class HalfCarSB3VecEnv(VecEnv):
 
 def make_sb3_vec_env(env_id: str = "halfcar_gym/HalfCarMR-v0", num_envs: int = 8,
                      seed: int | None = None, info_keys: Sequence[str] | None = None,
-                     **kwargs) -> HalfCarSB3VecEnv:
+                     terminal_state: bool = False, **kwargs) -> HalfCarSB3VecEnv:
     """A stable-baselines3 VecEnv of ``num_envs`` cars of ``env_id`` (keyword arguments as for
     ``gymnasium.make``, plus ``max_episode_steps``); ``seed`` seeds car i with seed + i;
-    ``info_keys`` as in :class:`HalfCarSB3VecEnv`."""
+    ``info_keys`` and ``terminal_state`` as in :class:`HalfCarSB3VecEnv`."""
     import gymnasium as gym
 
     import halfcar_gym  # noqa: F401  (registers the ids)
 
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
-    env = HalfCarSB3VecEnv(venv, info_keys=info_keys)
+    env = HalfCarSB3VecEnv(venv, info_keys=info_keys, terminal_state=terminal_state)
     if seed is not None:
         env.seed(seed)
     return env

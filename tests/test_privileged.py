@@ -1,0 +1,112 @@
+"""Asymmetric actor-critic: privileged observations against single environments, actor blindness."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import torch  # noqa: E402
+from stable_baselines3 import SAC  # noqa: E402
+
+from agents import load  # noqa: E402
+from agents.privileged import N_PRIVILEGED, ObservationActorSACPolicy, PrivilegedObservation  # noqa: E402
+from agents.train import load_config, train  # noqa: E402
+from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402
+
+pytestmark = pytest.mark.rl
+
+ENV = "halfcar_gym/HalfCarMR-v0"
+KW = {"speed_range": [5.0, 24.0], "preview_distance": 5.0, "preview_points": 10}
+
+
+def test_privileged_entries_are_the_simulator_state_also_at_the_episode_end():
+    """Against single environments seeded alike, stepped by hand: state + road at the wheels."""
+    n, steps = 2, 7
+    venv = PrivilegedObservation(make_sb3_vec_env(ENV, num_envs=n, seed=4, info_keys=(), terminal_state=True,
+                                                  max_episode_steps=steps, **KW))
+    singles = [gym.make(ENV, max_episode_steps=steps, **KW) for _ in range(n)]
+    obs = venv.reset()
+    ref = [e.reset(seed=4 + i)[0] for i, e in enumerate(singles)]
+    a = np.array([[0.3, -0.6], [-1.0, 1.0]], dtype=np.float32)
+
+    def expected(env, o):
+        core = env.unwrapped._core
+        b = core.batch
+        return np.concatenate([o, b.state[0], b.wheel_road(0)]).astype(np.float32)
+
+    for i, e in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], expected(e, ref[i]))
+    assert obs.shape[1] == singles[0].observation_space.shape[0] + N_PRIVILEGED
+    for t in range(steps):
+        venv.step_async(a)
+        obs, _, dones, infos = venv.step_wait()
+        for i, e in enumerate(singles):
+            o, *_ = e.step(a[i])
+            if t < steps - 1:
+                np.testing.assert_array_equal(obs[i], expected(e, o))
+            else:
+                assert dones[i]
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], expected(e, o))
+    with pytest.raises(ValueError, match="terminal_state"):
+        PrivilegedObservation(make_sb3_vec_env(ENV, num_envs=1, seed=0, **KW))
+
+
+def test_actor_reads_only_the_observation_critic_reads_everything():
+    venv = PrivilegedObservation(make_sb3_vec_env(ENV, num_envs=2, seed=0, info_keys=(), terminal_state=True, **KW))
+    d = venv.actor_obs_dim
+    model = SAC(ObservationActorSACPolicy, venv, policy_kwargs={"actor_obs_dim": d, "net_arch": [16, 16]},
+                learning_starts=10, seed=0, device="cpu")
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(5, d + N_PRIVILEGED)).astype(np.float32)
+    y = x.copy()
+    y[:, d:] = rng.normal(size=(5, N_PRIVILEGED))
+    np.testing.assert_array_equal(model.predict(x, deterministic=True)[0], model.predict(y, deterministic=True)[0])
+    with torch.no_grad():
+        act = torch.zeros(5, 2)
+        qx = model.critic(torch.as_tensor(x), act)[0]
+        qy = model.critic(torch.as_tensor(y), act)[0]
+    assert not torch.allclose(qx, qy)
+
+
+def small_config():
+    cfg = load_config("sac-preview")
+    cfg.update(n_envs=2, residual={"base": "skyhook-continuous", "authority": 2.0, "repeat": 2},
+               privileged_critic=True,
+               hyperparams={"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "gamma": 0.98},
+               policy_kwargs={"net_arch": [16, 16]}, checkpoint_every=0, env_kwargs=KW,
+               eval={"speeds": [10.0], "realizations": 2, "duration": 0.5, "transient": 0.1, "seed": 7,
+                     "every": 0})
+    return cfg
+
+
+def test_privileged_training_loads_and_acts_on_plain_observations(tmp_path):
+    """The shipped form needs only the env's observation; actions are deterministic."""
+    train(small_config(), tmp_path, timesteps=400, progress=False)
+    pol = load(str(tmp_path))
+    assert pol.model.observation_space.shape[0] == pol._mean.size
+    env = gym.make_vec(ENV, num_envs=3, vectorization_mode="vector_entry_point", speed=12.0,
+                       preview_distance=5.0, preview_points=10)
+    runs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=3)
+        pol.reset()
+        acts = []
+        for _ in range(10):
+            a, _ = pol.predict(obs)
+            acts.append(a)
+            obs, *_ = env.step(a)
+        runs.append(np.array(acts))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.all(np.abs(runs[0]) <= 1)
+
+
+def test_privileged_critic_config_is_checked(tmp_path):
+    cfg = load_config("ppo-preview")
+    cfg["privileged_critic"] = True
+    with pytest.raises(ValueError, match="privileged_critic"):
+        train(cfg, tmp_path, timesteps=1, progress=False)
+    cfg = small_config()
+    cfg["privileged_critic"] = "yes"
+    with pytest.raises(ValueError, match="privileged_critic"):
+        train(cfg, tmp_path, timesteps=1, progress=False)
