@@ -18,9 +18,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .metrics import METRIC_NAMES
 
-__all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table"]
+__all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table", "paired_table"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
@@ -99,8 +101,10 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
                    speed_index=cell.speed_index)
+    per_road = [None if np.isnan(j) else float(j) for j in res.J_per_road]
     return {"cell": asdict(cell), "env_id": env_id, "rms": res.rms, "ci95": res.ci95, "J": res.J,
-            "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged}
+            "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
+            "J_per_road": per_road}
 
 
 def _write_atomic(path: Path, record: dict[str, Any]) -> None:
@@ -180,12 +184,59 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
     return csv_path, md_path
 
 
+def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | os.PathLike) -> Path:
+    """``paired.md``: every policy against ``reference`` on the same roads.
+
+    Common random numbers make the per-road ratio ``J_policy / J_reference`` far less noisy than
+    either J; the table gives its mean minus 1 in % with the 95 % Student-t half-width, over
+    the roads on which both cars ran to the end.
+    """
+    from scipy import stats
+
+    cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
+    speeds = sorted({r["cell"]["speed"] for r in records})
+    policies = sorted({r["cell"]["policy"] for r in records} - {reference},
+                      key=lambda p: np.mean([cells[p, v]["J"] for v in speeds if (p, v) in cells]))
+    if not any(p == reference for p, _ in cells):
+        raise ValueError(f"reference {reference!r} is not among the benchmarked policies")
+
+    def per_road(rec):
+        if "J_per_road" not in rec:
+            c = rec["cell"]
+            raise ValueError(f"cell {c['policy']}@{c['speed']:g} has no per-road J (written by an older "
+                             "version); delete it from cells/ to recompute")
+        return np.array([np.nan if j is None else j for j in rec["J_per_road"]], dtype=float)
+
+    lines = [f"Per-road J ratio to `{reference}` minus 1 (mean ± 95 % half-width, same roads)", "",
+             "| policy | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
+             "|---|" + "---|" * len(speeds)]
+    for p in policies:
+        row = []
+        for v in speeds:
+            a, b = cells.get((p, v)), cells.get((reference, v))
+            if a is None or b is None:
+                row.append("")
+                continue
+            if {k: x for k, x in a["cell"].items() if k != "policy"} != \
+                    {k: x for k, x in b["cell"].items() if k != "policy"}:
+                raise ValueError(f"cells {p}@{v:g} and {reference}@{v:g} ran on different roads or settings")
+            d = per_road(a) / per_road(b) - 1.0
+            d = d[np.isfinite(d)]
+            h = stats.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else np.inf
+            row.append(f"{100 * d.mean():+.1f} ± {100 * h:.1f} %")
+        lines.append(f"| `{p}` | " + " | ".join(row) + " |")
+    path = Path(out) / "paired.md"
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
 def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> list[Path]:
     """PNG figures of J and of every metric against speed, one line per policy, 95 % bands."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from .metrics import METRIC_UNITS
 

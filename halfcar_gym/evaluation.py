@@ -41,7 +41,15 @@ class EvalResult:
     J: float
     J_ci95: float
     diverged: int
-    per_realization: np.ndarray = field(repr=False)   # (R, 8) mean squares
+    per_realization: np.ndarray = field(repr=False)   # (R, 8) mean squares of the valid roads
+    valid: np.ndarray | None = field(default=None, repr=False)   # (R_all,) road k ran to the end
+
+    @property
+    def J_per_road(self) -> np.ndarray:
+        """(R_all,) J of Eq. (26) on each road in seed order, NaN where the car diverged."""
+        out = np.full(self.valid.size, np.nan)
+        out[self.valid] = self.per_realization @ weight_vector()
+        return out
 
 
 def road_seeds(seed: int, speed_index: int, realizations: int) -> list[int]:
@@ -93,4 +101,4 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     return EvalResult(speed=speed, realizations=int(ok.sum()), duration=duration, transient=transient,
                       rms=rms_d, ci95=dict(zip(METRIC_NAMES, map(float, half))),
                       J=performance_index(rms_d), J_ci95=float(j_half), diverged=int(bad.sum()),
-                      per_realization=ms)
+                      per_realization=ms, valid=ok)

@@ -32,6 +32,8 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--paired", default=None, metavar="POLICY",
+                   help="also write paired.md: every policy's per-road J ratio to POLICY with 95 %% intervals")
     p.add_argument("--json", action="store_true", help="print the records as JSON")
     p.set_defaults(func=run)
 
@@ -49,21 +51,26 @@ def default_policies() -> list[str]:
 
 
 def run(args) -> int:
-    from ..benchmark import plot_grid, run_grid, write_table
+    from ..benchmark import paired_table, plot_grid, run_grid, write_table
 
     if args.realizations < 2:
         raise ValueError(f"realizations must be >= 2 for confidence intervals, got {args.realizations}")
     if not args.speeds or min(args.speeds) <= 0:
         raise ValueError(f"speeds must be positive [m/s], got {args.speeds}")
     policies = args.policies or default_policies()
+    if args.paired is not None and args.paired not in policies:
+        raise ValueError(f"--paired {args.paired!r} must be one of the benchmarked policies {policies}")
     recs = run_grid(policies, args.speeds, args.out, realizations=args.realizations,
                     duration=args.duration, transient=args.transient, seed=args.seed,
                     workers=args.workers, scheduler=args.scheduler, progress=not args.json)
     csv_path, md_path = write_table(recs, args.out)
     figs = plot_grid(recs, args.out)
+    paired = paired_table(recs, args.paired, args.out) if args.paired else None
     if args.json:
         print(json.dumps(recs))
     else:
         print(md_path.read_text())
-        print(f"wrote {csv_path}, {md_path} and {len(figs)} figures in {args.out}")
+        if paired is not None:
+            print(paired.read_text())
+        print(f"wrote {csv_path}, {md_path}{f', {paired}' if paired else ''} and {len(figs)} figures in {args.out}")
     return 0
