@@ -3,10 +3,12 @@
 A configuration (see ``agents/configs/``) names the algorithm (sac, td3, ppo), the environment
 and its options, the number of parallel cars, the budget, the seed, network and algorithm
 hyper-parameters, the held-out evaluation (speeds, road realisations, seed, period) and the
-checkpoint period; optionally ``"residual"`` (the agent corrects a baseline's action,
-:mod:`agents.residual`) and ``"shaping": "lq"`` (potential-based shaping with the LQ value
-function, :mod:`agents.shaping`) and ``"privileged_critic": true`` (SAC's critics also see the
-simulator's full state, :mod:`agents.privileged`).  Training writes into ``out/``:
+checkpoint period.  Optional keys: ``"residual"`` (the agent corrects a baseline's action,
+:mod:`agents.residual`), ``"shaping": "lq"`` (potential-based shaping with the LQ value
+function, :mod:`agents.shaping`), ``"privileged_critic": true`` (SAC's critics also see the
+simulator's full state, :mod:`agents.privileged`) and ``"actor_delay": N`` (SAC, TD3: the
+actor stays fixed for the first N steps while the critics learn the values of the starting
+policy, so that its first updates follow a trained critic).  Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
@@ -231,9 +233,24 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
                                               for c in curve]
         _write_atomic(curve_path, "\n".join(lines) + "\n")
 
+    delay = int(cfg.get("actor_delay", 0))
+    if delay < 0 or (delay and not hasattr(model, "actor")):
+        raise ValueError(f"config 'actor_delay' must be >= 0 steps and needs an off-policy actor "
+                         f"(sac, td3), got {delay} for {cfg['algo']!r}")
+
+    def freeze_actor(frozen: bool) -> None:
+        for p in model.actor.parameters():
+            p.requires_grad_(not frozen)
+
     class Periodic(BaseCallback):
+        def _on_training_start(self) -> None:
+            if delay:
+                freeze_actor(self.num_timesteps < delay)
+
         def _on_step(self) -> bool:
             n, k = self.num_timesteps, self.training_env.num_envs
+            if delay and n - k < delay <= n:
+                freeze_actor(False)            # the critic has learnt the reference's values
             if every and n // every != (n - k) // every:
                 record()
             if ck_every and n // ck_every != (n - k) // ck_every:

@@ -110,3 +110,21 @@ def test_privileged_critic_config_is_checked(tmp_path):
     cfg["privileged_critic"] = "yes"
     with pytest.raises(ValueError, match="privileged_critic"):
         train(cfg, tmp_path, timesteps=1, progress=False)
+
+
+def test_actor_delay_keeps_the_actor_fixed_while_the_critic_learns(tmp_path):
+    """With the delay beyond the budget the actor equals the untrained one (no update before
+    learning_starts), the critic does not; without the delay both move."""
+    def weights(folder, part):
+        return {k: v.clone() for k, v in load(str(folder)).model.policy.state_dict().items() if k.startswith(part)}
+
+    cfg = small_config()
+    train(cfg, tmp_path / "untrained", timesteps=50, progress=False)
+    train({**cfg, "actor_delay": 10_000}, tmp_path / "delayed", timesteps=400, progress=False)
+    train(cfg, tmp_path / "free", timesteps=400, progress=False)
+    for part, same in (("actor.", True), ("critic.", False)):
+        a, b, c = (weights(tmp_path / f, part) for f in ("untrained", "delayed", "free"))
+        assert all(torch.equal(a[k], b[k]) for k in a) is same
+        assert not all(torch.equal(a[k], c[k]) for k in a)
+    with pytest.raises(ValueError, match="actor_delay"):
+        train({**load_config("ppo-preview"), "actor_delay": 10}, tmp_path / "ppo", timesteps=1, progress=False)
