@@ -6,9 +6,11 @@ hyper-parameters, the held-out evaluation (speeds, road realisations, seed, peri
 checkpoint period.  Optional keys: ``"residual"`` (the agent corrects a baseline's action,
 :mod:`agents.residual`), ``"shaping": "lq"`` (potential-based shaping with the LQ value
 function, :mod:`agents.shaping`), ``"privileged_critic": true`` (SAC's critics also see the
-simulator's full state, :mod:`agents.privileged`) and ``"actor_delay": N`` (SAC, TD3: the
-actor stays fixed for the first N steps while the critics learn the values of the starting
-policy, so that its first updates follow a trained critic).  Training writes into ``out/``:
+simulator's full state, :mod:`agents.privileged`), ``"reward_scale": "soft-J"`` (rewards
+relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`) and
+``"actor_delay": N`` (SAC, TD3: the actor stays fixed for the first N steps while the critics
+learn the values of the starting policy, so that its first updates follow a trained critic).
+Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
@@ -125,6 +127,12 @@ def _make_venv(cfg: dict[str, Any], seed: int):
         period = float(cfg.get("env_kwargs", {}).get("control_period", 0.005))
         venv = LQPotentialShaping(venv, cfg["hyperparams"].get("gamma", 0.99),
                                   period * (spec.repeat if spec is not None else 1))
+    scale = cfg.get("reward_scale")
+    if scale:
+        if scale != "soft-J":
+            raise ValueError(f"config 'reward_scale' must be 'soft-J' or absent, got {scale!r}")
+        from .speed_scale import SpeedScaledReward
+        venv = SpeedScaledReward(venv)
     return VecNormalize(venv, norm_obs=True, norm_reward=bool(cfg.get("normalize_reward", False)),
                         clip_obs=10.0, gamma=cfg["hyperparams"].get("gamma", 0.99))
 

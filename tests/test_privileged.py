@@ -128,3 +128,29 @@ def test_actor_delay_keeps_the_actor_fixed_while_the_critic_learns(tmp_path):
         assert not all(torch.equal(a[k], c[k]) for k in a)
     with pytest.raises(ValueError, match="actor_delay"):
         train({**load_config("ppo-preview"), "actor_delay": 10}, tmp_path / "ppo", timesteps=1, progress=False)
+
+
+def test_speed_scaled_reward_divides_by_the_soft_J_of_the_episode_speed():
+    """Against the unscaled rewards of an identical env, also on steps that end an episode
+    (the next episode's speed is already drawn then); J_soft from the linearization directly."""
+    from agents.speed_scale import SpeedScaledReward
+    from halfcar_gym.linearization import equivalent_linearization
+
+    kw = dict(num_envs=3, seed=8, info_keys=(), max_episode_steps=5, **KW)
+    plain = make_sb3_vec_env(ENV, **kw)
+    scaled = SpeedScaledReward(make_sb3_vec_env(ENV, **kw))
+    plain.reset()
+    scaled.reset()
+    speeds = plain.venv._core.speeds.copy()
+    a = np.zeros((3, 2), dtype=np.float32)
+    ends = 0
+    for _ in range(12):
+        plain.step_async(a)
+        scaled.step_async(a)
+        r0, d0 = plain.step_wait()[1:3]
+        r1 = scaled.step_wait()[1]
+        j = np.array([equivalent_linearization(round(v * 4) / 4, 0.0, 0.0).J for v in speeds])
+        np.testing.assert_allclose(r1, r0 / j, rtol=1e-6)
+        ends += int(d0.sum())
+        speeds = plain.venv._core.speeds.copy()
+    assert ends == 6 and len(np.unique(speeds)) == 3
