@@ -9,7 +9,8 @@ function, :mod:`agents.shaping`), ``"privileged_critic": true`` (SAC's critics a
 simulator's full state, :mod:`agents.privileged`), ``"reward_scale": "soft-J"`` (rewards
 relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`) and
 ``"actor_delay": N`` (SAC, TD3: the actor stays fixed for the first N steps while the critics
-learn the values of the starting policy, so that its first updates follow a trained critic).
+learn the values of the starting policy, so that its first updates follow a trained critic),
+``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
 Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
@@ -166,6 +167,25 @@ def _zero_last_layer(model) -> None:
         model.actor_target.load_state_dict(actor.state_dict())
 
 
+def _set_initial_log_std(model, cfg: dict[str, Any]) -> None:
+    """SAC's exploration starts at std = exp(initial_log_std) (pre-tanh) in every state.
+
+    stable-baselines3's ``policy_kwargs["log_std_init"]`` acts only with gSDE; without it the
+    log-std is a linear layer of the features whose random initialisation gives std ~ 1, so a
+    residual agent would explore over the whole action range around its reference.
+    """
+    import torch
+    value = float(cfg["initial_log_std"])
+    layer = getattr(getattr(model, "actor", None), "log_std", None)
+    if cfg["algo"] != "sac" or not isinstance(layer, torch.nn.Linear):
+        raise ValueError(f"config 'initial_log_std' needs algo 'sac' without gSDE, got {cfg['algo']!r}")
+    if not -20.0 <= value <= 2.0:               # SB3 clips log-std to [-20, 2]
+        raise ValueError(f"config 'initial_log_std' must be in [-20, 2], got {value}")
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.fill_(value)
+
+
 def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
           progress: bool = True, seed: int | None = None) -> TrainResult:
     """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint."""
@@ -213,6 +233,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
                      **cfg.get("hyperparams", {}), **extra)
         if cfg.get("residual"):
             _zero_last_layer(model)              # r = 0: the policy starts as its reference
+        if cfg.get("initial_log_std") is not None:
+            _set_initial_log_std(model, cfg)
         wall0 = 0.0
     ev = cfg.get("eval", {})
     spec = residual_spec(cfg)

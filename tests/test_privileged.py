@@ -154,3 +154,16 @@ def test_speed_scaled_reward_divides_by_the_soft_J_of_the_episode_speed():
         ends += int(d0.sum())
         speeds = plain.venv._core.speeds.copy()
     assert ends == 6 and len(np.unique(speeds)) == 3
+
+
+def test_initial_log_std_sets_the_exploration_of_every_state(tmp_path):
+    cfg = {**small_config(), "initial_log_std": -2.5}
+    train(cfg, tmp_path, timesteps=50, progress=False)            # before learning_starts
+    model = load(str(tmp_path)).model
+    obs = torch.as_tensor(np.random.default_rng(0).normal(size=(6, model.observation_space.shape[0])),
+                          dtype=torch.float32)
+    with torch.no_grad():
+        _, log_std, _ = model.actor.get_action_dist_params(obs)
+    np.testing.assert_array_equal(log_std.numpy(), np.full((6, 2), -2.5, dtype=np.float32))
+    with pytest.raises(ValueError, match="initial_log_std"):
+        train({**cfg, "initial_log_std": 5.0}, tmp_path / "bad", timesteps=1, progress=False)
