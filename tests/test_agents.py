@@ -97,7 +97,8 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     env = gym.make(env_id, speed=12.0, **kwargs)
     obs, _ = env.reset(seed=0)
     pol.reset()
-    assert env.observation_space.shape == pol.model.observation_space.shape
+    # the actor reads the env's observation (a privileged critic may read more, agents.privileged)
+    assert pol.model.actor.features_dim == env.observation_space.shape[0]
     actions = []
     for _ in range(200):
         a = pol.act(obs)
