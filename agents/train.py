@@ -7,10 +7,10 @@ checkpoint period.  Optional keys: ``"residual"`` (the agent corrects a baseline
 :mod:`agents.residual`), ``"shaping": "lq"`` (potential-based shaping with the LQ value
 function, :mod:`agents.shaping`), ``"privileged_critic": true`` (SAC's critics also see the
 simulator's full state, :mod:`agents.privileged`), ``"reward_scale": "soft-J"`` (rewards
-relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`) and
+relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`),
 ``"actor_delay": N`` (SAC, TD3: the actor stays fixed for the first N steps while the critics
-learn the values of the starting policy, so that its first updates follow a trained critic),
-``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
+learn the values of the starting policy, so that its first updates follow a trained critic)
+and ``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
 Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
