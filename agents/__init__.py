@@ -1,7 +1,8 @@
-"""Learned baselines: stable-baselines3 agents on the half-car environments.
+"""Learned baselines: stable-baselines3 agents and searched laws on the half-car environments.
 
 ``agents.load(name)`` returns a trained policy shipped in ``agents/policies/<name>/`` (or a
-path to a training output folder) with the baselines' interface: ``reset()``,
+path to a training output folder): a stable-baselines3 model (``model.zip``) or a structured law
+found by CMA-ES (``law.json``, :mod:`agents.structured`), with the baselines' interface: ``reset()``,
 ``act(observation)`` and stable-baselines3's ``predict(observation, state, episode_start,
 deterministic)``; the observation normalisation saved beside the model is applied.  Training:
 :func:`agents.train.train` or ``halfcar-gym train``.  Needs the ``[rl]`` extra.
@@ -74,21 +75,33 @@ class LearnedPolicy:
         return self.predict(observation, deterministic=True)[0]
 
 
+def _is_policy(folder: Path) -> bool:
+    return (folder / "config.json").exists() and any((folder / f).exists() for f in ("model.zip", "law.json"))
+
+
+def policy_folder(name: str) -> Path | None:
+    """The folder of a shipped policy name or a training output path, None if it is neither."""
+    for folder in (POLICY_DIR / name, Path(name)):
+        if _is_policy(folder):
+            return folder
+    return None
+
+
 def available() -> list[str]:
     """Names of the shipped policies."""
-    return sorted(p.name for p in POLICY_DIR.iterdir() if (p / "model.zip").exists()) \
-        if POLICY_DIR.exists() else []
+    return sorted(p.name for p in POLICY_DIR.iterdir() if _is_policy(p)) if POLICY_DIR.exists() else []
 
 
-def load(name: str) -> LearnedPolicy:
+def load(name: str):
     """A shipped policy by name (see :func:`available`), or a training output folder."""
+    folder = policy_folder(name)
+    if folder is None:
+        raise ValueError(f"no trained policy {name!r}; shipped: {available()}")
+    if not (folder / "model.zip").exists():
+        from .structured import load_law
+        return load_law(folder)
     from .train import _algo_class
 
-    folder = Path(name)
-    if not (folder / "model.zip").exists():
-        folder = POLICY_DIR / name
-    if not (folder / "model.zip").exists():
-        raise ValueError(f"no trained policy {name!r}; shipped: {available()}")
     norm = json.loads((folder / "normalization.json").read_text())
     cfg = json.loads((folder / "config.json").read_text())
     model = _algo_class(cfg["algo"]).load(folder / "model.zip", device="cpu")

@@ -2,7 +2,8 @@
 
 Residual policy learning (Silver et al., 2018; Johannink et al., 2019): the agent's action
 ``r`` in [-1, 1] is added to the action ``b`` of a reference controller from :mod:`baselines`
-(for example skyhook) that reads the same observation,
+(for example skyhook, or a structured law of :mod:`agents.structured`) that reads the same
+observation,
 
     a = clip(b + authority * r, -1, 1),
 
@@ -18,6 +19,7 @@ on; the same composition runs in training (:class:`ResidualVecEnv`) and in the l
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import gymnasium as gym
@@ -39,9 +41,14 @@ class ResidualSpec:
     def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
         import baselines
 
+        from . import policy_folder
+
         self.name = str(spec.get("base", ""))
-        if self.name not in baselines.available():
-            raise ValueError(f"residual 'base' must be one of {baselines.available()}, got {self.name!r}")
+        law = policy_folder(self.name)
+        law = law / "law.json" if law is not None and (law / "law.json").exists() else None
+        if self.name not in baselines.available() and law is None:
+            raise ValueError(f"residual 'base' must be one of {baselines.available()} or a structured law "
+                             f"(agents/policies/<name>/law.json), got {self.name!r}")
         self.authority = float(spec.get("authority", 2.0))
         if not 0.0 < self.authority <= 2.0:
             raise ValueError(f"residual 'authority' must be in (0, 2], got {self.authority}")
@@ -51,7 +58,11 @@ class ResidualSpec:
         kw = {k: v for k, v in env_kwargs.items() if k != "speed_range"}
         env = gym.make(env_id, **kw)
         try:
-            self.base = baselines.make(self.name, env.unwrapped)
+            if law is not None:
+                from .structured import law_from_json
+                self.base = law_from_json(env.unwrapped, json.loads(law.read_text()), name=self.name)
+            else:
+                self.base = baselines.make(self.name, env.unwrapped)
         finally:
             env.close()
 

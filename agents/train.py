@@ -17,6 +17,10 @@ Training writes into ``out/``:
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
 * ``tb/`` TensorBoard logs; ``learning_curve.csv`` (time steps, wall time, held-out J).
 
+``"algo": "cma-es"`` instead searches the gains of a structured semi-active law
+(:mod:`agents.structured`, keys ``"law"`` and ``"search"``; the budget is in generations and the
+result is ``law.json``).
+
 Observations are normalised by a running mean and variance (``VecNormalize``, rewards left as
 they are); the held-out evaluation runs the current policy with frozen statistics on fixed road
 seeds (:func:`halfcar_gym.evaluation.evaluate`), so the curve is comparable across runs.
@@ -34,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("sac", "td3", "ppo")
+ALGOS = ("sac", "td3", "ppo", "cma-es")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
@@ -64,9 +68,10 @@ def _algo_class(name: str):
     return {"sac": SAC, "td3": TD3, "ppo": PPO}[name]
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def _write_atomic(path: Path, data: str | bytes) -> None:
+    """Write through a temporary file and a rename, so that ``path`` is never half written."""
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(data.encode() if isinstance(data, str) else data)
     os.replace(tmp, path)
 
 
@@ -140,13 +145,18 @@ def _make_venv(cfg: dict[str, Any], seed: int):
 
 def held_out_J(model, venv_norm, cfg: dict[str, Any], residual=None) -> float:
     """Mean over the evaluation speeds of J on the held-out roads, statistics frozen."""
-    from halfcar_gym.evaluation import evaluate
-
     from . import LearnedPolicy
 
-    ev = cfg["eval"]
     policy = LearnedPolicy(model, venv_norm.obs_rms.mean, venv_norm.obs_rms.var, venv_norm.clip_obs,
                            venv_norm.epsilon, residual=residual)
+    return held_out_J_of(policy, cfg)
+
+
+def held_out_J_of(policy, cfg: dict[str, Any]) -> float:
+    """Mean over ``cfg["eval"]["speeds"]`` of ``policy``'s J on the held-out roads."""
+    from halfcar_gym.evaluation import evaluate
+
+    ev = cfg["eval"]
     js = [evaluate(policy, v, env_id=cfg["env_id"], env_kwargs=cfg.get("env_kwargs", {}),
                    realizations=int(ev["realizations"]), duration=float(ev["duration"]),
                    transient=float(ev["transient"]), seed=int(ev["seed"]), speed_index=i).J
@@ -188,11 +198,16 @@ def _set_initial_log_std(model, cfg: dict[str, Any]) -> None:
 
 def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
           progress: bool = True, seed: int | None = None) -> TrainResult:
-    """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint."""
+    """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint.
+
+    ``timesteps`` overrides the config's budget (generations for ``cma-es``)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     cfg = load_config(config)
+    if cfg["algo"] == "cma-es":
+        from .structured import search
+        return search(cfg, out, generations=timesteps, resume=resume, progress=progress, seed=seed)
     seed = int(cfg.get("seed", 0) if seed is None else seed)
     total = int(cfg["timesteps"] if timesteps is None else timesteps)
     if total < 1:

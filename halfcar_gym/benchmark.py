@@ -51,10 +51,8 @@ def _learned_config(name: str) -> dict[str, Any] | None:
         import agents
     except ImportError:          # pragma: no cover - without the [rl] extra
         return None
-    for folder in (agents.POLICY_DIR / name, Path(name)):
-        if (folder / "model.zip").exists() and (folder / "config.json").exists():
-            return json.loads((folder / "config.json").read_text())
-    return None
+    folder = agents.policy_folder(name)
+    return None if folder is None else json.loads((folder / "config.json").read_text())
 
 
 def policy_env(name: str) -> tuple[str, dict[str, Any]]:

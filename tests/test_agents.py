@@ -97,8 +97,9 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     env = gym.make(env_id, speed=12.0, **kwargs)
     obs, _ = env.reset(seed=0)
     pol.reset()
-    # the actor reads the env's observation (a privileged critic may read more, agents.privileged)
-    assert pol.model.actor.features_dim == env.observation_space.shape[0]
+    if hasattr(pol, "model"):   # an SB3 agent (a structured law has no network)
+        # the actor reads the env's observation (a privileged critic may read more, agents.privileged)
+        assert pol.model.actor.features_dim == env.observation_space.shape[0]
     actions = []
     for _ in range(200):
         a = pol.act(obs)

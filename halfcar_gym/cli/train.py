@@ -6,12 +6,15 @@ import json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("train", help="train an RL agent (SAC, TD3, PPO) on HalfCarMR-v0",
+    p = sub.add_parser("train", help="train an RL agent (SAC, TD3, PPO) or search a law (CMA-ES) on HalfCarMR-v0",
                        description="Train a stable-baselines3 agent from a shipped configuration "
                                    "(agents/configs/<algo>-preview.json or <algo>-nopreview.json) "
                                    "or a JSON file, with held-out evaluation, TensorBoard logs and "
-                                   "checkpoints; --resume continues an interrupted run.")
-    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac", help="algorithm (default sac)")
+                                   "checkpoints; --resume continues an interrupted run.  --algo cma-es "
+                                   "searches the gains of a structured semi-active law (es-preview.json; "
+                                   "--timesteps then counts generations).")
+    p.add_argument("--algo", choices=("sac", "td3", "ppo", "cma-es"), default="sac",
+                   help="algorithm (default sac)")
     p.add_argument("--config", help="JSON configuration file (overrides --algo)")
     p.add_argument("--preview-distance", type=float, default=None,
                    help="road preview ahead of the front wheel [m]; 0 disables (default: config's)")
@@ -28,13 +31,15 @@ def run(args) -> int:
         from agents.train import load_config, train
     except ImportError as exc:      # pragma: no cover - depends on the installation
         raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
-    cfg = load_config(args.config or f"{args.algo}-preview")
+    cfg = load_config(args.config or ("es" if args.algo == "cma-es" else args.algo) + "-preview")
     if args.preview_distance is not None:
         if args.preview_distance < 0:
             raise ValueError(f"preview-distance must be >= 0 m, got {args.preview_distance}")
         kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
         if args.preview_distance == 0:
             kw["preview_points"] = 0
+            if "law" in cfg:
+                cfg = dict(cfg, law=dict(cfg["law"], road_rates=0))
         stem = cfg.get("name", cfg["algo"]).removesuffix("-nopreview").removesuffix("-preview")
         cfg = dict(cfg, env_kwargs=kw, name=f"{stem}-" + ("nopreview" if args.preview_distance == 0
                                                           else f"preview{args.preview_distance:g}m"))

@@ -1,0 +1,289 @@
+"""A semi-active law with physical features, found by direct policy search (CMA-ES).
+
+A damper can only push against its own stroke rate: the force it puts on the body at a corner
+has the sign of ``-v_rel`` (``v_rel`` the stroke rate, positive in extension).  The law asks at
+each corner for a body force ``f_d`` in units of what the full current gives, linear in a few
+measured features ``phi`` with gains that are polynomials in the speed, and applies the share of
+the current that pushes the right way:
+
+    f_d = sum_k s^k  G_k phi,        s = (V - V_mid) / V_half over the training speeds,
+    I   = I_max clip(-f_d sign(v_rel), 0, 1).
+
+Features (SI, divided by the scale in brackets to be of order one on the paper's road): the two
+strokes [0.02 m] and stroke rates [0.3 m/s], the absolute body velocities over the front and rear
+wheels [0.1 m/s], heave [1 m/s^2] and pitch [1 rad/s^2] accelerations, the two wheel
+accelerations [30 m/s^2], the road's vertical velocities ahead of the front wheel from the
+preview, ``V (h_{i+1} - h_i) / (d_{i+1} - d_i)`` between successive samples [0.3 m/s], and 1.
+Continuous skyhook (:class:`baselines.ContinuousSkyhook`, ``f_d = -v_b / v_sat``) is one point
+of this family, and the search starts there.
+
+The gains are searched with CMA-ES (Hansen's ``cma`` package) on common random roads: every
+candidate of a generation drives the same roads at every training speed, and the objective is
+the mean over roads and speeds of J (Eq. 26) relative to the starting law on the same road.  A
+search of a few hundred generations needs no gradient, no replay and no critic, and its result
+is a few hundred numbers that can be read: the shipped laws are in
+``agents/policies/<name>/law.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.base import Policy
+
+__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "search", "load_law", "start_gains"]
+
+#: measured features before the road velocities, and the scale each is divided by [SI]
+FEATURE_NAMES: tuple[tuple[str, float], ...] = (
+    ("stroke_front", 0.02), ("stroke_rear", 0.02),
+    ("stroke_rate_front", 0.3), ("stroke_rate_rear", 0.3),
+    ("body_rate_front", 0.1), ("body_rate_rear", 0.1),
+    ("heave_acc", 1.0), ("pitch_acc", 1.0),
+    ("wheel_acc_front", 30.0), ("wheel_acc_rear", 30.0),
+)
+ROAD_RATE_SCALE = 0.3      # m/s
+SKYHOOK_SATURATION = 0.1   # m/s, the continuous skyhook the search starts from
+DIVERGED_SCORE = 1e6       # J given to a car that diverged or hit its stroke limit
+
+
+def feature_names(road_rates: int) -> list[str]:
+    """Names of the law's features in order, ``road_rates`` preview velocities, then the bias."""
+    return [n for n, _ in FEATURE_NAMES] + [f"road_rate_{i}" for i in range(road_rates)] + ["bias"]
+
+
+def start_gains(order: int, road_rates: int) -> np.ndarray:
+    """Gains (order, 2, F) of continuous skyhook with v_sat = 0.1 m/s: ``f_d = -v_b / v_sat``."""
+    g = np.zeros((order, 2, len(feature_names(road_rates))))
+    scale = dict(FEATURE_NAMES)["body_rate_front"]
+    g[0, 0, 4] = g[0, 1, 5] = -scale / SKYHOOK_SATURATION
+    return g
+
+
+class StructuredLaw(Policy):
+    """The law of the module docstring with gains (order, 2, F) on HalfCarMR-v0 (measured signals).
+
+    gains: G_k for the front (row 0) and rear (row 1) corner; road_rates: how many preview
+    velocities it reads (0 for none; at most the env's preview samples - 1); speed_center and
+    speed_half_range [m/s]: the normalisation of the speed in the polynomial.
+    """
+
+    models = ("semi-active",)
+    observations = ("measured",)
+
+    def __init__(self, env, gains, road_rates: int, speed_center: float, speed_half_range: float,
+                 name: str = "structured"):
+        super().__init__(env)
+        self.road_rates = int(road_rates)
+        n_rates = max(len(self.config.preview) - 1, 0)
+        if not 0 <= self.road_rates <= n_rates:
+            raise ValueError(f"road_rates must be in [0, {n_rates}] for this env's "
+                             f"{len(self.config.preview)} preview samples, got {road_rates}")
+        g = np.asarray(gains, dtype=np.float64)
+        nf = len(feature_names(self.road_rates))
+        if g.ndim != 3 or g.shape[1:] != (2, nf) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gains must be finite with shape (order, 2, {nf}), got {g.shape}")
+        if not speed_half_range > 0:
+            raise ValueError(f"speed_half_range must be > 0 m/s, got {speed_half_range}")
+        self.gains = g
+        self.speed_center, self.speed_half_range = float(speed_center), float(speed_half_range)
+        self.name = name
+        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+        self._scales = np.array([s for _, s in FEATURE_NAMES])
+
+    def features(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(N, F) features, (N, 2) stroke rates [m/s] and (N,) normalised speed s."""
+        lay = self.layout
+        st = lay.strokes(obs)
+        acc = obs[:, [lay.index[k] for k in ("heave_acc", "pitch_acc", "wheel_acc_front",
+                                               "wheel_acc_rear")]].astype(np.float64)
+        raw = np.column_stack([st, lay.body_rates(obs), acc])
+        speed = lay.get(obs, "speed")
+        cols = [raw / self._scales]
+        if self.road_rates:
+            h = obs[:, lay.preview].astype(np.float64)
+            rates = speed[:, None] * np.diff(h, axis=1) / np.diff(lay.preview_points)[None, :]
+            cols.append(rates[:, : self.road_rates] / ROAD_RATE_SCALE)
+        cols.append(np.ones((len(obs), 1)))
+        s = (speed - self.speed_center) / self.speed_half_range
+        return np.concatenate(cols, axis=1), st[:, 2:], s
+
+    def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
+        """(N, 2) current fractions I / I_max; ``gains`` (P, order, 2, F) gives each of P equal
+        blocks of the N rows its own gains (the search's candidates)."""
+        phi, rate, s = self.features(obs)
+        g = self.gains[None] if gains is None else np.asarray(gains, dtype=np.float64)
+        p, n = g.shape[0], len(obs)
+        phi, s = phi.reshape(p, n // p, -1), s.reshape(p, n // p, 1)
+        fd = sum(s ** k * np.einsum("prf,pcf->prc", phi, g[:, k]) for k in range(g.shape[1]))
+        return np.clip(-fd.reshape(n, 2) * np.sign(rate), 0.0, 1.0)
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        return self._imax * self.levels(obs)
+
+    def to_json(self) -> dict[str, Any]:
+        """The law as plain numbers (what ``law.json`` holds)."""
+        return {"features": feature_names(self.road_rates), "feature_scales":
+                [s for _, s in FEATURE_NAMES] + [ROAD_RATE_SCALE] * self.road_rates + [1.0],
+                "road_rates": self.road_rates, "speed_center": self.speed_center,
+                "speed_half_range": self.speed_half_range, "gains": self.gains.tolist()}
+
+
+def _env(cfg: dict[str, Any], **extra):
+    import gymnasium as gym
+    kw = {k: v for k, v in cfg.get("env_kwargs", {}).items() if k != "speed_range"}
+    return gym.make(cfg["env_id"], **kw, **extra)
+
+
+def law_from_json(env, law: dict[str, Any], name: str = "structured") -> StructuredLaw:
+    """A :class:`StructuredLaw` reading ``env``'s observations, from ``law.json`` contents."""
+    return StructuredLaw(env, law["gains"], law["road_rates"], law["speed_center"], law["speed_half_range"],
+                         name=name)
+
+
+def load_law(folder: str | os.PathLike) -> StructuredLaw:
+    """The law saved in ``folder`` (``config.json`` and ``law.json``)."""
+    folder = Path(folder)
+    cfg = json.loads((folder / "config.json").read_text())
+    env = _env(cfg)
+    try:
+        return law_from_json(env.unwrapped, json.loads((folder / "law.json").read_text()), name=folder.name)
+    finally:
+        env.close()
+
+
+class _Arena:
+    """P candidates x R common roads at each training speed, one vector env per speed."""
+
+    def __init__(self, cfg: dict[str, Any], law: StructuredLaw, popsize: int):
+        import gymnasium as gym
+
+        from halfcar_gym.evaluation import road_seeds
+        from halfcar_gym.metrics import METRIC_NAMES, weight_vector
+
+        s = cfg["search"]
+        self.law, self.p, self.r = law, popsize, int(s["realizations"])
+        period = float(cfg.get("env_kwargs", {}).get("control_period", 0.005))
+        self.n_trans = int(round(float(s["transient"]) / period))
+        self.n_rec = int(round(float(s["duration"]) / period))
+        kw = {k: v for k, v in cfg.get("env_kwargs", {}).items() if k != "speed_range"}
+        unit = {k: 1.0 for k in METRIC_NAMES}
+        self.envs = [gym.make_vec(cfg["env_id"], num_envs=self.p * self.r, vectorization_mode="vector_entry_point",
+                                  max_episode_steps=self.n_trans + self.n_rec + 1, speed=float(v),
+                                  reward_weights=unit, **kw) for v in s["speeds"]]
+        self.seeds = [road_seeds(int(s["seed"]), i, self.r) for i in range(len(self.envs))]
+        self.names, self.w = METRIC_NAMES, weight_vector()
+        self.steps_per_call = len(self.envs) * self.p * self.r * (self.n_trans + self.n_rec)
+
+    def J(self, gains: np.ndarray) -> np.ndarray:
+        """(S, P, R) J of Eq. (26) of each candidate on each road (DIVERGED_SCORE if it diverged)."""
+        out = np.empty((len(self.envs), self.p, self.r))
+        off, scale = self.law._offset, self.law._scale
+        for i, env in enumerate(self.envs):
+            obs, _ = env.reset(seed=self.seeds[i] * self.p)
+            acc = np.zeros((env.num_envs, len(self.names)))
+            bad = np.zeros(env.num_envs, dtype=bool)
+            for t in range(self.n_trans + self.n_rec):
+                current = self.law._imax * self.law.levels(obs.astype(np.float64), gains)
+                obs, _, term, _, info = env.step(((current - off) / scale).astype(np.float32))
+                bad |= info["diverged"] | term
+                if t >= self.n_trans:
+                    acc += np.column_stack([info[k] for k in self.names])
+            j = (acc / self.n_rec) @ self.w
+            j[bad] = DIVERGED_SCORE
+            out[i] = j.reshape(self.p, self.r)
+        return out
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | None = None,
+           resume: bool = False, progress: bool = True, seed: int | None = None):
+    """CMA-ES over the gains per ``cfg["law"]`` and ``cfg["search"]``; writes into ``out``.
+
+    Writes ``law.json`` (the best gains so far, after every generation), ``config.json``,
+    ``learning_curve.csv`` (env steps, wall time, held-out J as for the SB3 agents) and
+    ``checkpoints/search.pkl`` (the CMA-ES state, to ``resume``).  Returns a TrainResult.
+    """
+    import cma
+    from tqdm.auto import tqdm
+
+    from .train import TrainResult, _write_atomic, held_out_J_of
+
+    law_cfg, s = cfg.get("law", {}), cfg["search"]
+    order, road_rates = int(law_cfg.get("order", 3)), int(law_cfg.get("road_rates", 0))
+    popsize, total = int(s["popsize"]), int(s["generations"] if generations is None else generations)
+    if order < 1 or popsize < 2 or total < 1:
+        raise ValueError(f"law 'order' >= 1, search 'popsize' >= 2 and 'generations' >= 1 are needed, "
+                         f"got {order}, {popsize}, {total}")
+    lo, hi = cfg.get("env_kwargs", {}).get("speed_range", (min(s["speeds"]), max(s["speeds"])))
+    seed = int(cfg.get("seed", 0) if seed is None else seed)
+    out = Path(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "config.json", json.dumps(cfg, indent=2))
+    env = _env(cfg)
+    try:
+        law = StructuredLaw(env.unwrapped, start_gains(order, road_rates), road_rates, (lo + hi) / 2,
+                            (hi - lo) / 2, name=cfg.get("name", "structured"))
+    finally:
+        env.close()
+    shape = law.gains.shape
+    arena = _Arena(cfg, law, popsize)
+    ckpt = out / "checkpoints" / "search.pkl"
+    if resume and ckpt.exists():
+        state = pickle.loads(ckpt.read_bytes())
+        es, ref, curve, wall0 = state["es"], state["ref"], state["curve"], state["wall_time"]
+        best_f, law.gains = state["best"]
+        np.random.set_state(state["rng"])            # cma samples from numpy's global generator
+    else:
+        ref = arena.J(np.broadcast_to(law.gains, (popsize, *shape)))[:, 0, :]       # (S, R)
+        es = cma.CMAEvolutionStrategy(law.gains.ravel(), float(s.get("sigma0", 0.3)),
+                                      {"popsize": popsize, "seed": seed + 1, "verbose": -9})
+        curve, wall0 = [], 0.0
+        best_f = 1.0                                 # the starting law, by definition of the objective
+        _write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
+    every = int(cfg.get("eval", {}).get("every", 0))
+    t0 = time.perf_counter()
+
+    def record(gen: int) -> None:
+        curve.append({"generation": gen, "timesteps": float(gen * arena.steps_per_call),
+                      "wall_time": wall0 + time.perf_counter() - t0, "J": held_out_J_of(law, cfg),
+                      "objective": best_f})
+        lines = ["generation,timesteps,wall_time,J,objective"] + [
+            f"{c['generation']},{int(c['timesteps'])},{c['wall_time']:.1f},{c['J']:.6g},{c['objective']:.6g}"
+            for c in curve]
+        _write_atomic(out / "learning_curve.csv", "\n".join(lines) + "\n")
+
+    if every and not curve:
+        record(0)
+    bar = tqdm(total=total, initial=es.countiter, disable=not progress, desc="CMA-ES generations")
+    try:
+        while es.countiter < total:
+            xs = es.ask()
+            j = arena.J(np.array(xs).reshape(popsize, *shape))
+            es.tell(xs, np.mean(j / ref[:, None, :], axis=(0, 2)).tolist())
+            if es.result.fbest < best_f:             # law.json: the best law evaluated so far
+                best_f, law.gains = float(es.result.fbest), np.asarray(es.result.xbest).reshape(shape)
+                _write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
+            gen = es.countiter
+            if every and (gen % every == 0 or gen == total):
+                record(gen)
+            _write_atomic(ckpt, pickle.dumps({"es": es, "ref": ref, "curve": curve, "rng": np.random.get_state(),
+                                              "best": (best_f, law.gains),
+                                              "wall_time": wall0 + time.perf_counter() - t0}))
+            bar.update(1)
+            bar.set_postfix(objective=f"{best_f:.4f}")
+    finally:
+        bar.close()
+        arena.close()
+    wall = wall0 + time.perf_counter() - t0
+    return TrainResult(out=out, timesteps=int(es.countiter * arena.steps_per_call), wall_time=wall,
+                       curve=curve)

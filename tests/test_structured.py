@@ -1,0 +1,104 @@
+"""Structured semi-active laws searched by CMA-ES (agents.structured)."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("cma")
+
+import baselines  # noqa: E402
+import halfcar_gym  # noqa: E402, F401
+from agents.structured import StructuredLaw, feature_names, start_gains  # noqa: E402
+from agents.train import load_config, train  # noqa: E402
+
+pytestmark = pytest.mark.rl
+
+KW = dict(preview_distance=5.0, preview_points=10)
+
+
+def rollout_observations(env, steps=300, seed=4):
+    """Observations of a car driven by on-off skyhook (all damper regimes occur)."""
+    pol = baselines.make("skyhook", env)
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        out.append(obs)
+        obs, *_ = env.step(pol.act(obs))
+    return np.array(out)
+
+
+def test_start_gains_are_continuous_skyhook():
+    """The search's starting point gives the same actions as baselines.ContinuousSkyhook."""
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=9.0, **KW)
+    obs = rollout_observations(env)
+    sky = baselines.make("skyhook-continuous", env, saturation_speed=0.1)
+    for order in (1, 3):
+        law = StructuredLaw(env, start_gains(order, 9), 9, 14.5, 9.5)
+        np.testing.assert_allclose(law.predict(obs)[0], sky.predict(obs)[0], atol=1e-6)
+
+
+def test_law_only_dissipates_and_batches_candidates():
+    """Current is zero whenever the asked force has the sign of the stroke rate (a damper cannot
+    push it), within [0, I_max] otherwise; a block of candidates equals each law on its own."""
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=17.0, **KW)
+    obs = rollout_observations(env, 200)
+    rng = np.random.default_rng(0)
+    gains = rng.normal(size=(3, 2, 2, len(feature_names(4))))
+    laws = [StructuredLaw(env, g, 4, 14.5, 9.5) for g in gains]
+    levels = laws[0].levels(np.tile(obs, (3, 1)).astype(np.float64), gains)
+    for i, law in enumerate(laws):
+        own = law.levels(obs.astype(np.float64))
+        np.testing.assert_array_equal(levels[i * len(obs):(i + 1) * len(obs)], own)
+        phi, rate, s = law.features(obs.astype(np.float64))
+        fd = sum(s[:, None] ** k * phi @ gains[i, k].T for k in range(2))
+        assert np.all(own[fd * rate >= 0] == 0.0)
+        assert np.all((own >= 0) & (own <= 1))
+        assert 0 < np.mean(own > 0) < 1
+
+
+def test_bad_law_parameters_are_clear_errors():
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.0, **KW)
+    with pytest.raises(ValueError, match="road_rates"):
+        StructuredLaw(env, start_gains(1, 10), 10, 14.5, 9.5)      # 10 samples give 9 rates
+    with pytest.raises(ValueError, match="gains"):
+        StructuredLaw(env, np.zeros((1, 2, 5)), 0, 14.5, 9.5)
+    with pytest.raises(ValueError, match="speed_half_range"):
+        StructuredLaw(env, start_gains(1, 0), 0, 14.5, 0.0)
+
+
+def tiny(generations=3):
+    cfg = load_config("es-preview")
+    cfg["search"].update(popsize=4, realizations=2, duration=0.4, transient=0.1, generations=generations,
+                         speeds=[6.0, 22.0])
+    cfg["eval"].update(every=2, realizations=1, duration=0.4, transient=0.1)
+    return cfg
+
+
+def test_search_is_reproducible_resumable_and_never_worse_than_its_start(tmp_path):
+    a = train(tiny(), tmp_path / "a", progress=False)
+    b = train(tiny(), tmp_path / "b", timesteps=1, progress=False)        # interrupted after 1 generation
+    b = train(tiny(), tmp_path / "b", resume=True, progress=False)
+    law_a = json.loads((tmp_path / "a" / "law.json").read_text())
+    assert law_a == json.loads((tmp_path / "b" / "law.json").read_text())
+    points_b = {c["generation"]: (c["objective"], c["J"]) for c in b.curve}   # b also ends at 1
+    assert all(points_b[c["generation"]] == (c["objective"], c["J"]) for c in a.curve)
+    assert all(c["objective"] <= 1.0 for c in a.curve)
+    assert a.curve[0]["generation"] == 0 and a.curve[-1]["generation"] == 3
+    from agents import load
+    law = load(str(tmp_path / "a"))
+    np.testing.assert_array_equal(law.gains, law_a["gains"])
+
+
+def test_residual_agent_on_a_structured_law_starts_as_the_law():
+    """A residual of 0 on a searched law reproduces that law (agents.residual)."""
+    import agents
+    from agents.residual import ResidualSpec
+
+    if "es-preview" not in agents.available():
+        pytest.skip("es-preview is not shipped")
+    spec = ResidualSpec({"base": "es-preview"}, "halfcar_gym/HalfCarMR-v0", KW)
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=12.0, **KW)
+    obs = rollout_observations(env, 100)
+    np.testing.assert_array_equal(spec.act(obs, np.zeros((len(obs), 2))), agents.load("es-preview").predict(obs)[0])
