@@ -319,7 +319,10 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
 
 
 def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
-    """PNG of held-out J against time steps for training output folders (their learning_curve.csv)."""
+    """PNG of held-out J against wall time for training output folders (their learning_curve.csv).
+
+    Wall time is the common axis: an SB3 agent's steps are decisions, a CMA-ES search's are the
+    simulated car steps of all its candidates."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -329,10 +332,10 @@ def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
         folder = Path(folder)
         with (folder / "learning_curve.csv").open() as f:
             rows = list(csv.DictReader(f))
-        steps = [float(r["timesteps"]) for r in rows]
-        ax.plot(steps, [float(r["J"]) for r in rows], marker="o", ms=3,
-                label=f"{folder.name} ({float(rows[-1]['wall_time']) / 60:.0f} min)")
-    ax.set_xlabel("agent steps (decisions) [-]")
+        minutes = [float(r["wall_time"]) / 60.0 for r in rows]
+        ax.plot(minutes, [float(r["J"]) for r in rows], marker="o", ms=3,
+                label=f"{folder.name} ({float(rows[-1]['timesteps']) / 1e6:.3g} M steps)")
+    ax.set_xlabel("training wall time on this machine [min]")
     ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
     ax.set_title("Learning curves on fixed held-out roads")
     ax.grid(alpha=0.3)
