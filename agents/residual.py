@@ -13,7 +13,9 @@ reference action (the action space is [-1, 1]).  With ``repeat = k`` the agent d
 k control periods and holds its correction while the reference still acts at every period
 (a fast inner law, a slower learned outer loop with a longer horizon per decision).  The
 configuration key ``"residual": {"base": "skyhook", "authority": 2.0, "repeat": 4}`` turns it
-on; the same composition runs in training (:class:`ResidualVecEnv`) and in the loaded policy
+on; a structured law as the base is copied into the configuration a training saves
+(``"law"``), so that the trained agent keeps the base it learnt on.  The same composition runs
+in training (:class:`ResidualVecEnv`) and in the loaded policy
 (:class:`agents.LearnedPolicy`).
 """
 
@@ -35,18 +37,24 @@ def compose(base_action: np.ndarray, residual: np.ndarray, authority: float) -> 
                    -1.0, 1.0).astype(np.float32)
 
 
+def base_law(name: str) -> dict[str, Any] | None:
+    """The contents of ``law.json`` if ``name`` is a structured law (:mod:`agents.structured`)."""
+    from . import policy_folder
+
+    folder = policy_folder(name)
+    path = None if folder is None else folder / "law.json"
+    return json.loads(path.read_text()) if path is not None and path.exists() else None
+
+
 class ResidualSpec:
     """The reference policy and authority of a residual configuration, built for one env layout."""
 
     def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
         import baselines
 
-        from . import policy_folder
-
         self.name = str(spec.get("base", ""))
-        law = policy_folder(self.name)
-        law = law / "law.json" if law is not None and (law / "law.json").exists() else None
-        if self.name not in baselines.available() and law is None:
+        self.law = spec.get("law") or base_law(self.name)      # a structured law's gains, or None
+        if self.name not in baselines.available() and self.law is None:
             raise ValueError(f"residual 'base' must be one of {baselines.available()} or a structured law "
                              f"(agents/policies/<name>/law.json), got {self.name!r}")
         self.authority = float(spec.get("authority", 2.0))
@@ -58,9 +66,9 @@ class ResidualSpec:
         kw = {k: v for k, v in env_kwargs.items() if k != "speed_range"}
         env = gym.make(env_id, **kw)
         try:
-            if law is not None:
+            if self.law is not None:
                 from .structured import law_from_json
-                self.base = law_from_json(env.unwrapped, json.loads(law.read_text()), name=self.name)
+                self.base = law_from_json(env.unwrapped, self.law, name=self.name)
             else:
                 self.base = baselines.make(self.name, env.unwrapped)
         finally:

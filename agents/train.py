@@ -213,6 +213,12 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     if total < 1:
         raise ValueError(f"timesteps must be a positive integer, got {total}")
     out = Path(out)
+    if cfg.get("residual") and not cfg["residual"].get("law"):
+        from .residual import base_law
+        saved = json.loads((out / "config.json").read_text()) if resume and (out / "config.json").exists() else {}
+        law = saved.get("residual", {}).get("law") or base_law(str(cfg["residual"].get("base", "")))
+        if law is not None:                    # keep the structured base the agent learns on
+            cfg = dict(cfg, residual=dict(cfg["residual"], law=law))
     ckpt = out / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
     _write_atomic(out / "config.json", json.dumps(cfg, indent=2))

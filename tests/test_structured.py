@@ -102,3 +102,22 @@ def test_residual_agent_on_a_structured_law_starts_as_the_law():
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=12.0, **KW)
     obs = rollout_observations(env, 100)
     np.testing.assert_array_equal(spec.act(obs, np.zeros((len(obs), 2))), agents.load("es-preview").predict(obs)[0])
+
+
+def test_residual_training_keeps_its_structured_base(tmp_path):
+    """The base law is copied into the saved configuration, and loading uses that copy."""
+    import agents
+    from agents.train import load_config
+
+    if "es-nopreview" not in agents.available():
+        pytest.skip("es-nopreview is not shipped")
+    cfg = load_config("sac-residual-es-nopreview")
+    cfg.update(n_envs=2, timesteps=64, actor_delay=0, checkpoint_every=0, eval={},
+               hyperparams=dict(cfg["hyperparams"], learning_starts=32, batch_size=16, buffer_size=500),
+               policy_kwargs={"net_arch": [8, 8]})
+    train(cfg, tmp_path / "run", progress=False)
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["residual"]["law"] == json.loads((agents.POLICY_DIR / "es-nopreview" / "law.json").read_text())
+    saved["residual"]["law"]["gains"] = np.zeros_like(saved["residual"]["law"]["gains"]).tolist()
+    (tmp_path / "run" / "config.json").write_text(json.dumps(saved))
+    assert not np.any(agents.load(str(tmp_path / "run")).residual.base.gains)
