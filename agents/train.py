@@ -340,12 +340,12 @@ def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
             rows = list(csv.DictReader(f))
         minutes = [float(r["wall_time"]) / 60.0 for r in rows]
         ax.plot(minutes, [float(r["J"]) for r in rows], marker="o", ms=3,
-                label=f"{folder.name} ({float(rows[-1]['timesteps']) / 1e6:.3g} M steps)")
+                label=f"{folder.name} ({float(rows[-1]['timesteps']) / 1e6:.4g} M steps)")
     ax.set_xlabel("training wall time on this machine [min]")
     ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
     ax.set_title("Learning curves on fixed held-out roads")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="center right", fontsize=8)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
