@@ -121,3 +121,27 @@ def test_residual_training_keeps_its_structured_base(tmp_path):
     saved["residual"]["law"]["gains"] = np.zeros_like(saved["residual"]["law"]["gains"]).tolist()
     (tmp_path / "run" / "config.json").write_text(json.dumps(saved))
     assert not np.any(agents.load(str(tmp_path / "run")).residual.base.gains)
+
+
+@pytest.mark.parametrize("speed", [5.0, 20.0])
+def test_shipped_preview_law_beats_continuous_skyhook_and_its_no_preview_twin(speed):
+    """On fresh roads (seed 99: neither the search's nor the benchmark's), paired per-road J
+    ratios: the 95 % t-interval of es-preview / skyhook-continuous and of es-preview / es-nopreview
+    lies below 1."""
+    from scipy import stats
+
+    import agents
+    from halfcar_gym.evaluation import evaluate
+
+    if not {"es-preview", "es-nopreview"} <= set(agents.available()):
+        pytest.skip("the searched laws are not shipped")
+    env = gym.make("halfcar_gym/HalfCarMR-v0", **KW)
+    runs = {"es-preview": (agents.load("es-preview"), KW),
+            "es-nopreview": (agents.load("es-nopreview"), dict(preview_distance=0.0, preview_points=0)),
+            "skyhook-continuous": (baselines.make("skyhook-continuous", env), KW)}
+    J = {name: evaluate(pol, speed, env_kwargs=kw, realizations=12, duration=6.0, seed=99).J_per_road
+         for name, (pol, kw) in runs.items()}
+    for ref in ("skyhook-continuous", "es-nopreview"):
+        r = J["es-preview"] / J[ref]
+        upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
+        assert upper < 1.0, (ref, r.mean(), upper)
