@@ -135,10 +135,11 @@ class StructuredLaw(Policy):
                 "speed_half_range": self.speed_half_range, "gains": self.gains.tolist()}
 
 
-def _env(cfg: dict[str, Any], **extra):
+def _env(cfg: dict[str, Any]):
+    """One env of ``cfg`` (its speed range dropped) to read the observation layout from."""
     import gymnasium as gym
     kw = {k: v for k, v in cfg.get("env_kwargs", {}).items() if k != "speed_range"}
-    return gym.make(cfg["env_id"], **kw, **extra)
+    return gym.make(cfg["env_id"], **kw)
 
 
 def law_from_json(env, law: dict[str, Any], name: str = "structured") -> StructuredLaw:
