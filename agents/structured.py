@@ -13,7 +13,9 @@ Features (SI, divided by the scale in brackets to be of order one on the paper's
 strokes [0.02 m] and stroke rates [0.3 m/s], the absolute body velocities over the front and rear
 wheels [0.1 m/s], heave [1 m/s^2] and pitch [1 rad/s^2] accelerations, the two wheel
 accelerations [30 m/s^2], the road's vertical velocities ahead of the front wheel from the
-preview, ``V (h_{i+1} - h_i) / (d_{i+1} - d_i)`` between successive samples [0.3 m/s], and 1.
+preview, ``V (h_{i+1} - h_i) / (d_{i+1} - d_i)`` between successive samples [0.3 m/s], the same
+velocities of the stored road under and behind the front wheel (``road_memory``: the road the rear
+wheel meets next) [0.3 m/s], and 1.
 Continuous skyhook (:class:`baselines.ContinuousSkyhook`, ``f_d = -v_b / v_sat``) is one point
 of this family, and the search starts there.
 
@@ -38,7 +40,7 @@ import numpy as np
 
 from baselines.base import Policy
 
-__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "search", "load_law", "start_gains"]
+__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "search", "load_law", "start_gains", "warm_gains"]
 
 #: measured features before the road velocities, and the scale each is divided by [SI]
 FEATURE_NAMES: tuple[tuple[str, float], ...] = (
@@ -53,14 +55,16 @@ SKYHOOK_SATURATION = 0.1   # m/s, the continuous skyhook the search starts from
 DIVERGED_SCORE = 1e6       # J given to a car that diverged or hit its stroke limit
 
 
-def feature_names(road_rates: int) -> list[str]:
-    """Names of the law's features in order, ``road_rates`` preview velocities, then the bias."""
-    return [n for n, _ in FEATURE_NAMES] + [f"road_rate_{i}" for i in range(road_rates)] + ["bias"]
+def feature_names(road_rates: int, memory_rates: int = 0) -> list[str]:
+    """Names of the law's features in order: measured, ``road_rates`` preview velocities
+    (nearest first), ``memory_rates`` stored-road velocities (nearest first), the bias."""
+    return ([n for n, _ in FEATURE_NAMES] + [f"road_rate_{i}" for i in range(road_rates)]
+            + [f"stored_rate_{i}" for i in range(memory_rates)] + ["bias"])
 
 
-def start_gains(order: int, road_rates: int) -> np.ndarray:
+def start_gains(order: int, road_rates: int, memory_rates: int = 0) -> np.ndarray:
     """Gains (order, 2, F) of continuous skyhook with v_sat = 0.1 m/s: ``f_d = -v_b / v_sat``."""
-    g = np.zeros((order, 2, len(feature_names(road_rates))))
+    g = np.zeros((order, 2, len(feature_names(road_rates, memory_rates))))
     scale = dict(FEATURE_NAMES)["body_rate_front"]
     g[0, 0, 4] = g[0, 1, 5] = -scale / SKYHOOK_SATURATION
     return g
@@ -70,7 +74,8 @@ class StructuredLaw(Policy):
     """The law of the module docstring with gains (order, 2, F) on HalfCarMR-v0 (measured signals).
 
     gains: G_k for the front (row 0) and rear (row 1) corner; road_rates: how many preview
-    velocities it reads (0 for none; at most the env's preview samples - 1); speed_center and
+    velocities it reads (0 for none; at most the env's preview samples - 1); memory_rates: how
+    many velocities of the stored road (at most the env's stored samples); speed_center and
     speed_half_range [m/s]: the normalisation of the speed in the polynomial.
     """
 
@@ -78,15 +83,19 @@ class StructuredLaw(Policy):
     observations = ("measured",)
 
     def __init__(self, env, gains, road_rates: int, speed_center: float, speed_half_range: float,
-                 name: str = "structured"):
+                 name: str = "structured", memory_rates: int = 0):
         super().__init__(env)
-        self.road_rates = int(road_rates)
+        self.road_rates, self.memory_rates = int(road_rates), int(memory_rates)
         n_rates = max(len(self.config.preview) - 1, 0)
         if not 0 <= self.road_rates <= n_rates:
             raise ValueError(f"road_rates must be in [0, {n_rates}] for this env's "
                              f"{len(self.config.preview)} preview samples, got {road_rates}")
+        n_mem = len(self.config.memory)
+        if not 0 <= self.memory_rates <= n_mem:
+            raise ValueError(f"memory_rates must be in [0, {n_mem}] for this env's {n_mem} stored "
+                             f"road samples (road_memory), got {memory_rates}")
         g = np.asarray(gains, dtype=np.float64)
-        nf = len(feature_names(self.road_rates))
+        nf = len(feature_names(self.road_rates, self.memory_rates))
         if g.ndim != 3 or g.shape[1:] != (2, nf) or not np.all(np.isfinite(g)):
             raise ValueError(f"gains must be finite with shape (order, 2, {nf}), got {g.shape}")
         if not speed_half_range > 0:
@@ -110,6 +119,11 @@ class StructuredLaw(Policy):
             h = obs[:, lay.preview].astype(np.float64)
             rates = speed[:, None] * np.diff(h, axis=1) / np.diff(lay.preview_points)[None, :]
             cols.append(rates[:, : self.road_rates] / ROAD_RATE_SCALE)
+        if self.memory_rates:       # stored road and the first preview sample, nearest first
+            h = np.concatenate([obs[:, lay.preview][:, :1], obs[:, lay.memory]], axis=1).astype(np.float64)
+            d = np.concatenate([lay.preview_points[:1], lay.memory_points])
+            rates = speed[:, None] * np.diff(h, axis=1) / np.diff(d)[None, :]
+            cols.append(rates[:, : self.memory_rates] / ROAD_RATE_SCALE)
         cols.append(np.ones((len(obs), 1)))
         s = (speed - self.speed_center) / self.speed_half_range
         return np.concatenate(cols, axis=1), st[:, 2:], s
@@ -129,10 +143,12 @@ class StructuredLaw(Policy):
 
     def to_json(self) -> dict[str, Any]:
         """The law as plain numbers (what ``law.json`` holds)."""
-        return {"features": feature_names(self.road_rates), "feature_scales":
-                [s for _, s in FEATURE_NAMES] + [ROAD_RATE_SCALE] * self.road_rates + [1.0],
-                "road_rates": self.road_rates, "speed_center": self.speed_center,
-                "speed_half_range": self.speed_half_range, "gains": self.gains.tolist()}
+        n_rates = self.road_rates + self.memory_rates
+        return {"features": feature_names(self.road_rates, self.memory_rates),
+                "feature_scales": [s for _, s in FEATURE_NAMES] + [ROAD_RATE_SCALE] * n_rates + [1.0],
+                "road_rates": self.road_rates, "memory_rates": self.memory_rates,
+                "speed_center": self.speed_center, "speed_half_range": self.speed_half_range,
+                "gains": self.gains.tolist()}
 
 
 def _env(cfg: dict[str, Any]):
@@ -145,7 +161,7 @@ def _env(cfg: dict[str, Any]):
 def law_from_json(env, law: dict[str, Any], name: str = "structured") -> StructuredLaw:
     """A :class:`StructuredLaw` reading ``env``'s observations, from ``law.json`` contents."""
     return StructuredLaw(env, law["gains"], law["road_rates"], law["speed_center"], law["speed_half_range"],
-                         name=name)
+                         name=name, memory_rates=law.get("memory_rates", 0))
 
 
 def load_law(folder: str | os.PathLike) -> StructuredLaw:
@@ -157,6 +173,25 @@ def load_law(folder: str | os.PathLike) -> StructuredLaw:
         return law_from_json(env.unwrapped, json.loads((folder / "law.json").read_text()), name=folder.name)
     finally:
         env.close()
+
+
+def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
+    """The gains of the law ``start`` (``law.json`` contents) in the feature layout of ``law``:
+    features ``law`` lacks must have zero gains, features ``start`` lacks get zero gains."""
+    if (start["speed_center"], start["speed_half_range"]) != (law.speed_center, law.speed_half_range):
+        raise ValueError(f"law 'start' has speeds {start['speed_center']} +- {start['speed_half_range']} m/s, "
+                         f"the search {law.speed_center} +- {law.speed_half_range} m/s")
+    g_old = np.asarray(start["gains"], dtype=np.float64)
+    names = feature_names(law.road_rates, law.memory_rates)
+    g = np.zeros_like(law.gains)
+    if g_old.shape[0] > g.shape[0]:
+        raise ValueError(f"law 'start' has order {g_old.shape[0]}, more than the search's {g.shape[0]}")
+    for j, name in enumerate(start["features"]):
+        if name in names:
+            g[: g_old.shape[0], :, names.index(name)] = g_old[:, :, j]
+        elif np.any(g_old[:, :, j]):
+            raise ValueError(f"law 'start' reads {name!r}, which the search's law does not")
+    return g
 
 
 class _Arena:
@@ -219,21 +254,35 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
 
     from .train import TrainResult, _write_atomic, held_out_J_of
 
+    out = Path(out)
     law_cfg, s = cfg.get("law", {}), cfg["search"]
     order, road_rates = int(law_cfg.get("order", 3)), int(law_cfg.get("road_rates", 0))
+    memory_rates = int(law_cfg.get("memory_rates", 0))
+    if isinstance(law_cfg.get("start"), str):        # a named law: its gains go into config.json
+        saved = json.loads((out / "config.json").read_text()) if resume and (out / "config.json").exists() else {}
+        start = saved.get("law", {}).get("start")
+        if not isinstance(start, dict):
+            from .residual import base_law
+            start = base_law(law_cfg["start"])
+            if start is None:
+                raise ValueError(f"law 'start' must name a structured law (agents/policies/<name>/law.json), "
+                                 f"got {law_cfg['start']!r}")
+        cfg = dict(cfg, law=dict(law_cfg, start=start))
     popsize, total = int(s["popsize"]), int(s["generations"] if generations is None else generations)
     if order < 1 or popsize < 2 or total < 1:
         raise ValueError(f"law 'order' >= 1, search 'popsize' >= 2 and 'generations' >= 1 are needed, "
                          f"got {order}, {popsize}, {total}")
     lo, hi = cfg.get("env_kwargs", {}).get("speed_range", (min(s["speeds"]), max(s["speeds"])))
     seed = int(cfg.get("seed", 0) if seed is None else seed)
-    out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     _write_atomic(out / "config.json", json.dumps(cfg, indent=2))
     env = _env(cfg)
     try:
-        law = StructuredLaw(env.unwrapped, start_gains(order, road_rates), road_rates, (lo + hi) / 2,
-                            (hi - lo) / 2, name=cfg.get("name", "structured"))
+        law = StructuredLaw(env.unwrapped, start_gains(order, road_rates, memory_rates), road_rates,
+                            (lo + hi) / 2, (hi - lo) / 2, name=cfg.get("name", "structured"),
+                            memory_rates=memory_rates)
+        if isinstance(cfg["law"].get("start"), dict):
+            law.gains = warm_gains(cfg["law"]["start"], law)
     finally:
         env.close()
     shape = law.gains.shape

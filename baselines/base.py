@@ -60,15 +60,17 @@ class ObservationLayout:
 
     Names: ``stroke_front``, ``stroke_rate_front``, ``heave_rate``, ``heave_acc``, ...,
     ``y_c``, ``dy_c`` (full observations), ``applied_front`` / ``applied_rear``, ``speed``;
-    ``preview`` is the slice of the road samples at :attr:`preview_points` [m].
+    ``preview`` is the slice of the road samples at :attr:`preview_points` [m] ahead of the
+    front wheel, ``memory`` that of the stored road at :attr:`memory_points` [m] (<= 0, behind).
     """
 
     def __init__(self, config: EnvConfig):
         self.config = config
         self.index: dict[str, int] = {}
         entries = observation_entries(config)
-        n_prev = len(config.preview)
-        for i, e in enumerate(entries[: len(entries) - n_prev]):
+        n_prev, n_mem = len(config.preview), len(config.memory)
+        n_road = n_prev + n_mem
+        for i, e in enumerate(entries[: len(entries) - n_road]):
             for prefix, key in _KEYS.items():
                 if e.name.startswith(prefix) and key not in self.index:
                     self.index[key] = i
@@ -76,8 +78,10 @@ class ObservationLayout:
         if config.observation == "full":
             self.index["dy_c"] = 1
             self.index["dtheta"] = 3
-        self.preview = slice(len(entries) - n_prev, len(entries))
+        self.preview = slice(len(entries) - n_road, len(entries) - n_mem)
         self.preview_points = np.asarray(config.preview, dtype=float)
+        self.memory = slice(len(entries) - n_mem, len(entries))
+        self.memory_points = np.asarray(config.memory, dtype=float)
         self.size = len(entries)
 
     def __contains__(self, name: str) -> bool:

@@ -25,7 +25,7 @@ IDS = (MR, ACTIVE)
 # rho_1 .. rho_8 of Eq. (26) as printed in the paper, section 5.3
 PAPER_RHO = (1.0, 1.0, 31.623, 98.958, 5551.6, 1224.1, 1.64e-6, 2.11e-8)
 VARIANTS = ({}, {"observation": "full", "speed_range": (5.0, 20.0), "preview_distance": 0.0},
-            {"road_class": "F", "preview_points": 3, "stroke_limit": 0.2})
+            {"road_class": "F", "preview_points": 3, "stroke_limit": 0.2, "road_memory": 2.0})
 
 
 def rollout(env, seed, n, action_seed=1, low=-1.0, high=1.0):
@@ -202,6 +202,9 @@ def test_step_before_reset_raises():
     (MR, {"preview_distance": -1.0}, "preview_distance"),
     (MR, {"preview_points": 2.5}, "preview_points"),
     (MR, {"preview_points": -1}, "preview_points"),
+    (MR, {"road_memory": -0.5}, "road_memory"),
+    (MR, {"road_memory": 3.0}, "road_memory"),                  # beyond the wheelbase a + b
+    (MR, {"road_memory": 1.0, "preview_distance": 0.0}, "road_memory"),
     (MR, {"observation": "pixels"}, "observation"),
     (MR, {"reward_weights": "uniform"}, "reward_weights"),
     (MR, {"reward_weights": {"heave_acc": 1.0}}, "reward_weights"),
@@ -341,6 +344,28 @@ def test_preview_is_the_road_the_front_wheel_meets_d_over_v_later(speed, distanc
         seen = previews[: len(previews) - m, k]
         np.testing.assert_allclose(seen, met_later.astype(np.float32), rtol=1e-6, atol=1e-9)
     assert np.std(front) > 1e-3                                   # a real road, not zeros
+
+
+def test_stored_road_is_the_previewed_road_the_front_wheel_has_passed():
+    speed, period = 10.0, 0.005                    # the 0.5 m spacing is 10 control steps
+    env = gym.make(MR, speed=speed, road_memory=2.814)
+    cfg = env.unwrapped.config
+    assert cfg.memory == (0.0, -0.5, -1.0, -1.5, -2.0, -2.5)
+    assert env.observation_space.shape == (13 + 10 + 6,)
+    car = env.unwrapped.batch
+    obs, _ = env.reset(seed=5)
+    seen, front = [obs], [car.wheel_road(0)[0]]
+    for _ in range(80):
+        obs, *_ = env.step(np.array([0.0, 0.0], dtype=np.float32))
+        seen.append(obs)
+        front.append(car.wheel_road(0)[0])
+    seen, front = np.array(seen), np.array(front, dtype=np.float32)
+    np.testing.assert_allclose(seen[:, 23], front, rtol=1e-6, atol=1e-9)    # under the wheel
+    steps = int(round(0.5 / speed / period))
+    for j in range(1, 6):                          # j * 0.5 m behind = previewed (j + 1) * 0.5 m back
+        lag = (j + 1) * steps
+        np.testing.assert_allclose(seen[lag:, 23 + j], seen[: len(seen) - lag, 13], rtol=1e-6, atol=1e-9)
+    assert np.std(front) > 1e-3
 
 
 def test_no_preview_when_distance_is_zero():

@@ -10,7 +10,7 @@ pytest.importorskip("cma")
 
 import baselines  # noqa: E402
 import halfcar_gym  # noqa: E402, F401
-from agents.structured import StructuredLaw, feature_names, start_gains  # noqa: E402
+from agents.structured import StructuredLaw, feature_names, start_gains, warm_gains  # noqa: E402
 from agents.train import load_config, train  # noqa: E402
 
 pytestmark = pytest.mark.rl
@@ -64,8 +64,57 @@ def test_bad_law_parameters_are_clear_errors():
         StructuredLaw(env, start_gains(1, 10), 10, 14.5, 9.5)      # 10 samples give 9 rates
     with pytest.raises(ValueError, match="gains"):
         StructuredLaw(env, np.zeros((1, 2, 5)), 0, 14.5, 9.5)
+    with pytest.raises(ValueError, match="memory_rates"):
+        StructuredLaw(env, start_gains(1, 0, 1), 0, 14.5, 9.5, memory_rates=1)   # no road_memory
     with pytest.raises(ValueError, match="speed_half_range"):
         StructuredLaw(env, start_gains(1, 0), 0, 14.5, 0.0)
+
+
+def test_stored_road_rates_are_the_road_velocities_the_front_wheel_met():
+    """Stored-road feature j is the mean vertical velocity of the road under the front wheel
+    over the 0.5 m it travels from sample j to sample j - 1 (j = 0: still ahead of it)."""
+    speed, steps = 10.0, 10                                # 0.5 m at 10 m/s = 10 control steps
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=speed, road_memory=2.814, **KW)
+    law = StructuredLaw(env, start_gains(1, 0, 6), 0, 14.5, 9.5, memory_rates=6)
+    car = env.unwrapped.batch
+    obs, _ = env.reset(seed=8)
+    feats, front = [], []
+    for _ in range(120):
+        feats.append(law.features(obs[None].astype(np.float64))[0][0, 10:16] * 0.3)
+        front.append(car.wheel_road(0)[0])
+        obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    feats, front, dt = np.array(feats), np.array(front), steps * 0.005
+    t = np.arange(60, 100)
+    np.testing.assert_allclose(feats[t, 0], (front[t + steps] - front[t]) / dt, rtol=1e-4, atol=1e-6)
+    for j in range(1, 6):
+        met = (front[t - (j - 1) * steps] - front[t - j * steps]) / dt
+        np.testing.assert_allclose(feats[t, j], met, rtol=1e-4, atol=1e-6)
+    assert np.std(feats[:, 0]) > 1e-3
+
+
+def test_a_law_without_stored_road_acts_alike_when_the_env_stores_it():
+    """warm_gains carries a law over to the stored-road layout (zero gains on the new features):
+    on the same road the car is driven exactly as before."""
+    rng = np.random.default_rng(3)
+    runs = []
+    for memory in (0.0, 2.814):
+        env = gym.make("halfcar_gym/HalfCarMR-v0", speed=16.0, road_memory=memory, **KW)
+        if memory == 0.0:
+            law = StructuredLaw(env, start_gains(2, 9) + 0.3 * rng.normal(size=(2, 2, 20)), 9, 14.5, 9.5)
+            start = law.to_json()
+        else:
+            law = StructuredLaw(env, start_gains(3, 9, 6), 9, 14.5, 9.5, memory_rates=6)
+            law.gains = warm_gains(start, law)
+        obs, _ = env.reset(seed=2)
+        acts = []
+        for _ in range(200):
+            acts.append(law.act(obs))
+            obs, *_ = env.step(acts[-1])
+        runs.append((np.array(acts), obs[:23]))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    with pytest.raises(ValueError, match="road_rate_4"):
+        warm_gains(start, StructuredLaw(env, start_gains(3, 4, 6), 4, 14.5, 9.5, memory_rates=6))
 
 
 def tiny(generations=3):
@@ -89,6 +138,25 @@ def test_search_is_reproducible_resumable_and_never_worse_than_its_start(tmp_pat
     from agents import load
     law = load(str(tmp_path / "a"))
     np.testing.assert_array_equal(law.gains, law_a["gains"])
+
+
+def test_search_from_a_shipped_law_saves_it_and_starts_there(tmp_path):
+    """A search started from es-preview on the stored-road env saves that law in its config,
+    and its generation-0 held-out J is es-preview's own on the env without stored road."""
+    import agents
+    from agents.train import held_out_J_of
+
+    if "es-preview" not in agents.available():
+        pytest.skip("es-preview is not shipped")
+    cfg = tiny(1)
+    cfg["env_kwargs"]["road_memory"] = 2.814
+    cfg["law"].update(memory_rates=6, start="es-preview")
+    cfg["eval"]["every"] = 1
+    res = train(cfg, tmp_path / "run", progress=False)
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["law"]["start"] == json.loads((agents.POLICY_DIR / "es-preview" / "law.json").read_text())
+    plain = dict(cfg, env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "road_memory"})
+    assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview"), plain)
 
 
 def test_residual_agent_on_a_structured_law_starts_as_the_law():

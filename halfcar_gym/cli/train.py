@@ -36,10 +36,11 @@ def run(args) -> int:
         if args.preview_distance < 0:
             raise ValueError(f"preview-distance must be >= 0 m, got {args.preview_distance}")
         kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
-        if args.preview_distance == 0:
+        if args.preview_distance == 0:             # no sensor: no preview and no stored road
             kw["preview_points"] = 0
+            kw.pop("road_memory", None)
             if "law" in cfg:
-                cfg = dict(cfg, law=dict(cfg["law"], road_rates=0))
+                cfg = dict(cfg, law=dict(cfg["law"], road_rates=0, memory_rates=0))
         stem = cfg.get("name", cfg["algo"]).removesuffix("-nopreview").removesuffix("-preview")
         cfg = dict(cfg, env_kwargs=kw, name=f"{stem}-" + ("nopreview" if args.preview_distance == 0
                                                           else f"preview{args.preview_distance:g}m"))

@@ -93,6 +93,7 @@ class EnvConfig:
     action_scale: tuple[float, float]
     force_max: float
     divergence_penalty: float
+    memory: tuple[float, ...] = ()
 
     @property
     def applied_key(self) -> str:
@@ -161,7 +162,7 @@ def build_config(model: str, *, speed: float | None = None,
                  road: RoadParams | None = None, road_class: str | None = None,
                  control_period: float = 0.005, sub_step: float = 0.0005,
                  preview_distance: float = 5.0, preview_points: int = 10,
-                 observation: str = "measured",
+                 road_memory: float = 0.0, observation: str = "measured",
                  reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
                  vehicle: VehicleParams | None = None,
@@ -211,6 +212,13 @@ def build_config(model: str, *, speed: float | None = None,
         raise EnvArgumentError(f"preview_points must be an integer in [0, 500], got {preview_points!r}")
     n_prev = int(preview_points) if dist > 0 else 0
     preview = tuple(dist * (k + 1) / n_prev for k in range(n_prev)) if n_prev else ()
+    mem = _real("road_memory", road_memory, 0.0, vehicle.wheelbase, "m (the wheelbase)")
+    if mem > 0 and not preview:
+        raise EnvArgumentError("road_memory needs a preview sensor (preview_distance > 0 and "
+                               f"preview_points > 0), got road_memory = {road_memory!r}")
+    # the stored preview: the front wheel's road (0) and behind it at the preview's spacing
+    spacing = preview[0] if preview else 1.0
+    memory = tuple(0.0 - k * spacing for k in range(int(math.floor(mem / spacing + 1e-9)) + 1)) if mem > 0 else ()
 
     if observation not in _OBSERVATIONS:
         raise EnvArgumentError(f"observation must be one of {_OBSERVATIONS}, got {observation!r}")
@@ -234,7 +242,7 @@ def build_config(model: str, *, speed: float | None = None,
                        control_period=period, sub_step=sub, substeps=substeps, preview=preview,
                        observation=observation, weights=(), weights_name="",
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
-                       force_max=fmax, divergence_penalty=penalty)
+                       force_max=fmax, divergence_penalty=penalty, memory=memory)
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
 
@@ -329,6 +337,9 @@ def observation_entries(config: EnvConfig) -> list[ObsEntry]:
     rows.append(ObsEntry("speed V", SPEED_LIMITS[0], SPEED_LIMITS[1], "m/s", scaled=False))
     rows += [ObsEntry(f"road elevation {d:g} m ahead of the front wheel", -ELEVATION_BOUND,
                       ELEVATION_BOUND, "m") for d in config.preview]
+    rows += [ObsEntry(f"stored road elevation {-d:g} m behind the front wheel" if d else
+                      "stored road elevation under the front wheel", -ELEVATION_BOUND, ELEVATION_BOUND, "m")
+             for d in config.memory]
     return rows
 
 
@@ -463,6 +474,8 @@ class HalfCarCore:
         self.config = config
         self.n = int(n)
         self.preview = np.asarray(config.preview, dtype=np.float64)
+        # the road samples the compiled observer reads: ahead (preview), then behind (memory)
+        self._road_points = np.asarray(config.preview + config.memory, dtype=np.float64)
         lookahead = self.preview[-1] if self.preview.size else 0.0
         if render:
             lookahead = max(lookahead + 1.5, 3.0)
@@ -474,6 +487,8 @@ class HalfCarCore:
         self._low64 = self.low.astype(np.float64)
         self._high64 = self.high.astype(np.float64)
         self.obs_dim = self.low.size
+        n_mem = len(config.memory)
+        self._preview_columns = slice(self.obs_dim - n_mem - self.preview.size, self.obs_dim - n_mem)
         self.obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
         self.reward = np.zeros(self.n)
         self.terms = np.zeros((self.n, kernels.N_METRICS))
@@ -534,7 +549,7 @@ class HalfCarCore:
         road, i0, lag = b.road_buffer()
         c = self.config
         _observe(rows, b.state, b.applied, b.params, b.kind, road, i0, lag, self.speeds, c.sub_step,
-                 self.preview, self._full, self._low64, self._high64, self.obs, score,
+                 self._road_points, self._full, self._low64, self._high64, self.obs, score,
                  mean_sq, self.weights, b.diverged, c.stroke_limit,
                  c.divergence_penalty, self.reward, self.terms, self.terminated)
 
@@ -567,7 +582,7 @@ class HalfCarCore:
         return {
             "state": b.state[i].copy(), "a": self.config.vehicle.a, "b": self.config.vehicle.b,
             "road_x": (k - i0) * dx, "road_h": road[i, k].copy(),
-            "preview_x": self.preview.copy(), "preview_h": self.obs[i, self.obs_dim - self.preview.size:]
+            "preview_x": self.preview.copy(), "preview_h": self.obs[i, self._preview_columns]
             .astype(np.float64), "applied": b.applied[i].copy(), "model": self.config.model,
             "speed": float(self.speeds[i]), "time": float(b.time[i]),
             "diverged": bool(b.diverged[i]),

@@ -32,8 +32,9 @@ class HalfCarActiveEnv(HalfCarEnv):
 
     ## Observation Space
 
-    ``Box(low, high, (13 + P,), float32)`` with ``P = preview_points`` (0 if
-    ``preview_distance = 0``).  With ``observation="measured"`` (default), P = 10,
+    ``Box(low, high, (13 + P + M',), float32)`` with ``P = preview_points`` (0 if
+    ``preview_distance = 0``) and M' stored road elevations (0 unless ``road_memory > 0``).
+    With ``observation="measured"`` (default), P = 10,
     ``preview_distance = 5``:
 
     | Num | Observation                                   | Min   | Max  | Unit    |
@@ -63,7 +64,8 @@ class HalfCarActiveEnv(HalfCarEnv):
     | 22  | road elevation 5 m ahead of the front wheel   | -1    | 1    | m       |
 
     Preview point k (k = 1..P) lies ``k * preview_distance / P`` metres ahead of the front
-    wheel.  Rows 10-11 are bounded by ``force_max``.  With ``observation="full"`` the first ten
+    wheel; ``road_memory`` appends the stored road as in ``HalfCarMR-v0``.  Rows 10-11 are
+    bounded by ``force_max``.  With ``observation="full"`` the first ten
     rows are replaced by the eight mechanical states, exactly as in ``HalfCarMR-v0``:
 
     | Num | Observation                                   | Min   | Max  | Unit    |
@@ -122,8 +124,9 @@ class HalfCarActiveEnv(HalfCarEnv):
     - ``render_mode``: None, ``"rgb_array"`` or ``"human"``.
     - ``force_max``: actuator force bound in (0, 1e5] [N] (default 2000).
     - ``speed``, ``speed_range``, ``road``, ``road_class``, ``control_period``, ``sub_step``,
-      ``preview_distance``, ``preview_points``, ``observation``, ``reward_weights``,
-      ``stroke_limit``, ``divergence_penalty``, ``vehicle``: as in ``HalfCarMR-v0``; the
+      ``preview_distance``, ``preview_points``, ``road_memory``, ``observation``,
+      ``reward_weights``, ``stroke_limit``, ``divergence_penalty``, ``vehicle``: as in
+      ``HalfCarMR-v0``; the
       passive dampers are ``vehicle.damping_front`` / ``damping_rear`` (C_f = 400, C_r = 450
       N s/m).
 
@@ -136,13 +139,15 @@ class HalfCarActiveEnv(HalfCarEnv):
                  speed_range: tuple[float, float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
                  sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
-                 observation: str = "measured", reward_weights: str | Mapping[str, float] = "paper",
+                 road_memory: float = 0.0, observation: str = "measured",
+                 reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
                  vehicle: VehicleParams | None = None, force_max: float = 2000.0):
         config = build_config(
             "active", speed=speed, speed_range=speed_range, road=road, road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
-            preview_points=preview_points, observation=observation, reward_weights=reward_weights,
+            preview_points=preview_points, road_memory=road_memory, observation=observation,
+            reward_weights=reward_weights,
             stroke_limit=stroke_limit, divergence_penalty=divergence_penalty, vehicle=vehicle,
             force_max=force_max)
         super().__init__(config, render_mode)

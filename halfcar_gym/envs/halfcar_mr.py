@@ -34,8 +34,9 @@ class HalfCarMREnv(HalfCarEnv):
 
     ## Observation Space
 
-    ``Box(low, high, (13 + P,), float32)`` with ``P = preview_points`` (0 if
-    ``preview_distance = 0``).  With ``observation="measured"`` (default), P = 10,
+    ``Box(low, high, (13 + P + M',), float32)`` with ``P = preview_points`` (0 if
+    ``preview_distance = 0``) and M' stored road elevations (0 unless ``road_memory > 0``).
+    With ``observation="measured"`` (default), P = 10,
     ``preview_distance = 5``:
 
     | Num | Observation                                   | Min   | Max  | Unit    |
@@ -65,7 +66,11 @@ class HalfCarMREnv(HalfCarEnv):
     | 22  | road elevation 5 m ahead of the front wheel   | -1    | 1    | m       |
 
     Preview point k (k = 1..P) lies ``k * preview_distance / P`` metres ahead of the front
-    wheel; the front wheel meets it ``k * preview_distance / (P V)`` seconds later.  Strokes are
+    wheel; the front wheel meets it ``k * preview_distance / (P V)`` seconds later.  With
+    ``road_memory = M > 0`` the observation ends with M' = floor(M P / preview_distance) + 1
+    more road elevations: what the preview sensor saw, stored, under the front wheel and
+    ``j * preview_distance / P`` metres behind it (j = 1..M' - 1): the road the rear wheel
+    meets in the next ``a + b - j * preview_distance / P`` metres.  Strokes are
     positive in extension, displacements upward from the static equilibrium on a flat road,
     pitch positive nose up; accelerations are those of the state at the end of the step.
 
@@ -146,6 +151,8 @@ class HalfCarMREnv(HalfCarEnv):
     - ``preview_distance``: farthest preview point ahead of the front wheel in [0, 50] [m]
       (default 5; 0 disables the preview).
     - ``preview_points``: number of preview points in [0, 500] (default 10).
+    - ``road_memory``: how far behind the front wheel the previewed road stays in the
+      observation, in [0, a + b] [m] (default 0: not at all; needs the preview).
     - ``observation``: ``"measured"`` (default) or ``"full"`` (mechanical states).
     - ``reward_weights``: ``"paper"`` (default), ``"normalized"`` or a mapping from the eight
       metric names to weights >= 0.
@@ -164,14 +171,16 @@ class HalfCarMREnv(HalfCarEnv):
                  speed_range: tuple[float, float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
                  sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
-                 observation: str = "measured", reward_weights: str | Mapping[str, float] = "paper",
+                 road_memory: float = 0.0, observation: str = "measured",
+                 reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None):
         config = build_config(
             "semi-active", speed=speed, speed_range=speed_range, road=road, road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
-            preview_points=preview_points, observation=observation, reward_weights=reward_weights,
+            preview_points=preview_points, road_memory=road_memory, observation=observation,
+            reward_weights=reward_weights,
             stroke_limit=stroke_limit, divergence_penalty=divergence_penalty, vehicle=vehicle,
             damper_front=damper_front, damper_rear=damper_rear)
         super().__init__(config, render_mode)
