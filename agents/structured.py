@@ -17,7 +17,8 @@ preview, ``V (h_{i+1} - h_i) / (d_{i+1} - d_i)`` between successive samples [0.3
 velocities of the stored road under and behind the front wheel (``road_memory``: the road the rear
 wheel meets next) [0.3 m/s], and 1.
 Continuous skyhook (:class:`baselines.ContinuousSkyhook`, ``f_d = -v_b / v_sat``) is one point
-of this family, and the search starts there.
+of this family, and the search starts there unless ``"law": {"start": name}`` names a shipped law
+(its gains, zero on the features it lacks; the law is copied into the run's ``config.json``).
 
 The gains are searched with CMA-ES (Hansen's ``cma`` package) on common random roads: every
 candidate of a generation drives the same roads at every training speed, and the objective is
@@ -175,6 +176,21 @@ def load_law(folder: str | os.PathLike) -> StructuredLaw:
         env.close()
 
 
+def _start_law(name: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``law.json`` of the shipped law ``name``, which must read the same preview samples."""
+    from . import policy_folder
+
+    folder = policy_folder(name)
+    if folder is None or not (folder / "law.json").exists():
+        raise ValueError(f"law 'start' must name a structured law (agents/policies/<name>/law.json), got {name!r}")
+    theirs = json.loads((folder / "config.json").read_text()).get("env_kwargs", {})
+    layout = [(kw.get("preview_distance", 5.0), kw.get("preview_points", 10)) for kw in (theirs, env_kwargs)]
+    if layout[0] != layout[1]:
+        raise ValueError(f"law 'start' {name!r} reads preview (distance [m], points) {layout[0]}, "
+                         f"the search {layout[1]}: the same feature names would mean other road samples")
+    return json.loads((folder / "law.json").read_text())
+
+
 def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
     """The gains of the law ``start`` (``law.json`` contents) in the feature layout of ``law``:
     features ``law`` lacks must have zero gains, features ``start`` lacks get zero gains."""
@@ -262,11 +278,7 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
         saved = json.loads((out / "config.json").read_text()) if resume and (out / "config.json").exists() else {}
         start = saved.get("law", {}).get("start")
         if not isinstance(start, dict):
-            from .residual import base_law
-            start = base_law(law_cfg["start"])
-            if start is None:
-                raise ValueError(f"law 'start' must name a structured law (agents/policies/<name>/law.json), "
-                                 f"got {law_cfg['start']!r}")
+            start = _start_law(law_cfg["start"], cfg.get("env_kwargs", {}))
         cfg = dict(cfg, law=dict(law_cfg, start=start))
     popsize, total = int(s["popsize"]), int(s["generations"] if generations is None else generations)
     if order < 1 or popsize < 2 or total < 1:

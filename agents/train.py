@@ -18,7 +18,8 @@ Training writes into ``out/``:
 * ``tb/`` TensorBoard logs; ``learning_curve.csv`` (time steps, wall time, held-out J).
 
 ``"algo": "cma-es"`` instead searches the gains of a structured semi-active law
-(:mod:`agents.structured`, keys ``"law"`` and ``"search"``; the budget is in generations and the
+(:mod:`agents.structured`, keys ``"law"`` (``order``, ``road_rates``, ``memory_rates``, and
+``start``: a shipped law to start from) and ``"search"``; the budget is in generations and the
 result is ``law.json``).
 
 Observations are normalised by a running mean and variance (``VecNormalize``, rewards left as

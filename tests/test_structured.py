@@ -157,6 +157,11 @@ def test_search_from_a_shipped_law_saves_it_and_starts_there(tmp_path):
     assert saved["law"]["start"] == json.loads((agents.POLICY_DIR / "es-preview" / "law.json").read_text())
     plain = dict(cfg, env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "road_memory"})
     assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview"), plain)
+    finer = dict(cfg, env_kwargs=dict(cfg["env_kwargs"], preview_points=20))     # other road samples
+    with pytest.raises(ValueError, match="preview"):
+        train(finer, tmp_path / "finer", progress=False)
+    with pytest.raises(ValueError, match="start"):
+        train(dict(cfg, law=dict(cfg["law"], start="skyhook")), tmp_path / "other", progress=False)
 
 
 def test_residual_agent_on_a_structured_law_starts_as_the_law():
