@@ -197,24 +197,27 @@ def test_residual_training_keeps_its_structured_base(tmp_path):
 
 
 @pytest.mark.parametrize("speed", [5.0, 20.0])
-def test_shipped_preview_law_beats_continuous_skyhook_and_its_no_preview_twin(speed):
+def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_information(speed):
     """On fresh roads (seed 99: neither the search's nor the benchmark's), paired per-road J
-    ratios: the 95 % t-interval of es-preview / skyhook-continuous and of es-preview / es-nopreview
-    lies below 1."""
+    ratios: the 95 % t-interval lies below 1 for es-preview / skyhook-continuous, es-preview /
+    es-nopreview and es-preview-memory / es-preview."""
     from scipy import stats
 
     import agents
     from halfcar_gym.evaluation import evaluate
 
-    if not {"es-preview", "es-nopreview"} <= set(agents.available()):
+    laws = {"es-preview-memory", "es-preview", "es-nopreview"}
+    if not laws <= set(agents.available()):
         pytest.skip("the searched laws are not shipped")
     env = gym.make("halfcar_gym/HalfCarMR-v0", **KW)
-    runs = {"es-preview": (agents.load("es-preview"), KW),
-            "es-nopreview": (agents.load("es-nopreview"), dict(preview_distance=0.0, preview_points=0)),
-            "skyhook-continuous": (baselines.make("skyhook-continuous", env), KW)}
-    J = {name: evaluate(pol, speed, env_kwargs=kw, realizations=12, duration=6.0, seed=99).J_per_road
+    runs = {name: (agents.load(name), json.loads((agents.POLICY_DIR / name / "config.json").read_text())
+                   ["env_kwargs"]) for name in laws}
+    runs["skyhook-continuous"] = (baselines.make("skyhook-continuous", env), KW)
+    J = {name: evaluate(pol, speed, env_kwargs={k: v for k, v in kw.items() if k != "speed_range"},
+                        realizations=12, duration=6.0, seed=99).J_per_road
          for name, (pol, kw) in runs.items()}
-    for ref in ("skyhook-continuous", "es-nopreview"):
-        r = J["es-preview"] / J[ref]
+    for law, ref in (("es-preview", "skyhook-continuous"), ("es-preview", "es-nopreview"),
+                     ("es-preview-memory", "es-preview")):
+        r = J[law] / J[ref]
         upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
-        assert upper < 1.0, (ref, r.mean(), upper)
+        assert upper < 1.0, (law, ref, r.mean(), upper)
