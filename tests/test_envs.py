@@ -546,6 +546,17 @@ def test_rgb_array_frame_shows_car_and_preview(env_id):
     env.close()
 
 
+def test_rendered_preview_points_are_the_observed_ones_with_stored_road():
+    env = gym.make(MR, render_mode="rgb_array", road_memory=2.0)
+    obs, _ = env.reset(seed=3)
+    obs, *_ = env.step(np.array([0.0, 0.0], dtype=np.float32))
+    scene = env.unwrapped._core.scene(0)
+    np.testing.assert_array_equal(scene["preview_x"], np.arange(1, 11) * 0.5)
+    np.testing.assert_array_equal(scene["preview_h"], obs[13:23])
+    assert env.render().shape == (320, 800, 3)
+    env.close()
+
+
 def test_rendering_does_not_change_the_episode():
     """The renderer stores more road ahead; the road met and the trajectory are the same."""
     plain, drawn = gym.make(MR, speed=4.0), gym.make(MR, speed=4.0, render_mode="rgb_array")
