@@ -8,15 +8,22 @@ observation,
     a = clip(b + authority * r, -1, 1),
 
 so that ``r = 0`` reproduces the reference exactly and the agent only has to learn where the
-reference is wrong.  ``authority = 2`` lets the correction reach every current from every
-reference action (the action space is [-1, 1]).  With ``repeat = k`` the agent decides every
-k control periods and holds its correction while the reference still acts at every period
-(a fast inner law, a slower learned outer loop with a longer horizon per decision).  The
-configuration key ``"residual": {"base": "skyhook", "authority": 2.0, "repeat": 4}`` turns it
-on; a structured law as the base is copied into the configuration a training saves
+reference is wrong.  With ``"space": "force"`` the correction acts on the body force the reference
+asks for instead (``f_d`` of :mod:`agents.structured`, in units of the full-current force; the
+reference is a structured law or continuous skyhook, ``f_d = -v_b / 0.1 m/s``), and the dampers
+apply the share of it they can at every control period,
+
+    f = clip(clip(f_d, -1, 1) + authority * r, -1, 1),    I = I_max clip(-f sign(v_rel), 0, 1),
+
+so a correction held over several periods still pushes only against the stroke, whichever way
+the wheel moves meanwhile.  ``authority = 2`` lets the correction reach every current (every
+force) from every reference action.  With ``repeat = k`` the agent decides every k control
+periods and holds its correction while the reference still acts at every period (a fast inner
+law, a slower learned outer loop with a longer horizon per decision).  The configuration key
+``"residual": {"base": "skyhook", "authority": 2.0, "repeat": 4, "space": "current"}`` turns
+it on; a structured law as the base is copied into the configuration a training saves
 (``"law"``), so that the trained agent keeps the base it learnt on.  The same composition runs
-in training (:class:`ResidualVecEnv`) and in the loaded policy
-(:class:`agents.LearnedPolicy`).
+in training (:class:`ResidualVecEnv`) and in the loaded policy (:class:`agents.LearnedPolicy`).
 """
 
 from __future__ import annotations
@@ -63,12 +70,20 @@ class ResidualSpec:
         self.repeat = int(spec.get("repeat", 1))
         if self.repeat < 1:
             raise ValueError(f"residual 'repeat' must be a positive integer, got {spec.get('repeat')!r}")
+        self.space = str(spec.get("space", "current"))
+        if self.space not in ("current", "force"):
+            raise ValueError(f"residual 'space' must be 'current' or 'force', got {self.space!r}")
+        if self.space == "force" and self.law is None and self.name != "skyhook-continuous":
+            raise ValueError("residual 'space': 'force' needs a base that asks for a body force: "
+                             f"'skyhook-continuous' or a structured law, got {self.name!r}")
         kw = {k: v for k, v in env_kwargs.items() if k != "speed_range"}
         env = gym.make(env_id, **kw)
         try:
+            from .structured import StructuredLaw, law_from_json, start_gains
             if self.law is not None:
-                from .structured import law_from_json
                 self.base = law_from_json(env.unwrapped, self.law, name=self.name)
+            elif self.space == "force":          # continuous skyhook as the structured law it is
+                self.base = StructuredLaw(env.unwrapped, start_gains(1, 0), 0, 0.0, 1.0, name=self.name)
             else:
                 self.base = baselines.make(self.name, env.unwrapped)
         finally:
@@ -76,8 +91,14 @@ class ResidualSpec:
 
     def act(self, observation: np.ndarray, residual: np.ndarray, episode_start=None) -> np.ndarray:
         """The composed action for a batch of raw observations and residuals."""
-        b, _ = self.base.predict(observation, episode_start=episode_start)
-        return compose(b, residual, self.authority)
+        if self.space == "current":
+            b, _ = self.base.predict(observation, episode_start=episode_start)
+            return compose(b, residual, self.authority)
+        from .structured import passive_share
+        fd, rate = self.base.desired_force(np.asarray(observation, dtype=np.float64))
+        force = np.clip(np.clip(fd, -1.0, 1.0) + self.authority * np.asarray(residual, dtype=np.float64), -1.0, 1.0)
+        current = self.base._imax * passive_share(force, rate)
+        return np.clip((current - self.base._offset) / self.base._scale, -1.0, 1.0).astype(np.float32)
 
 
 class ResidualVecEnv(VecEnvWrapper):

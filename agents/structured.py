@@ -41,7 +41,8 @@ import numpy as np
 
 from baselines.base import Policy
 
-__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "search", "load_law", "start_gains", "warm_gains"]
+__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
+           "warm_gains"]
 
 #: measured features before the road velocities, and the scale each is divided by [SI]
 FEATURE_NAMES: tuple[tuple[str, float], ...] = (
@@ -54,6 +55,12 @@ FEATURE_NAMES: tuple[tuple[str, float], ...] = (
 ROAD_RATE_SCALE = 0.3      # m/s
 SKYHOOK_SATURATION = 0.1   # m/s, the continuous skyhook the search starts from
 DIVERGED_SCORE = 1e6       # J given to a car that diverged or hit its stroke limit
+
+
+def passive_share(force: np.ndarray, stroke_rate: np.ndarray) -> np.ndarray:
+    """``clip(-f_d sign(v_rel), 0, 1)``: the share of the full current that gives as much as a
+    damper can of the body force ``f_d`` (units of the full-current force) at stroke rate v_rel."""
+    return np.clip(-force * np.sign(stroke_rate), 0.0, 1.0)
 
 
 def feature_names(road_rates: int, memory_rates: int = 0) -> list[str]:
@@ -129,15 +136,21 @@ class StructuredLaw(Policy):
         s = (speed - self.speed_center) / self.speed_half_range
         return np.concatenate(cols, axis=1), st[:, 2:], s
 
-    def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
-        """(N, 2) current fractions I / I_max; ``gains`` (P, order, 2, F) gives each of P equal
-        blocks of the N rows its own gains (the search's candidates)."""
+    def desired_force(self, obs: np.ndarray, gains: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) body forces ``f_d`` asked at the front and rear corners, in units of what the
+        full current gives (positive upwards on the body), and the (N, 2) stroke rates [m/s];
+        ``gains`` (P, order, 2, F) gives each of P equal blocks of the N rows its own gains."""
         phi, rate, s = self.features(obs)
         g = self.gains[None] if gains is None else np.asarray(gains, dtype=np.float64)
         p, n = g.shape[0], len(obs)
         phi, s = phi.reshape(p, n // p, -1), s.reshape(p, n // p, 1)
         fd = sum(s ** k * np.einsum("prf,pcf->prc", phi, g[:, k]) for k in range(g.shape[1]))
-        return np.clip(-fd.reshape(n, 2) * np.sign(rate), 0.0, 1.0)
+        return fd.reshape(n, 2), rate
+
+    def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
+        """(N, 2) current fractions I / I_max (gains as in :meth:`desired_force`)."""
+        fd, rate = self.desired_force(obs, gains)
+        return passive_share(fd, rate)
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
         return self._imax * self.levels(obs)

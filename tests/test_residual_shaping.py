@@ -33,6 +33,44 @@ def test_bad_residual_spec_is_a_clear_error():
         ResidualSpec({"base": "skyhook", "authority": 3.0}, ENV, KW)
     with pytest.raises(ValueError, match="repeat"):
         ResidualSpec({"base": "skyhook", "repeat": 0}, ENV, KW)
+    with pytest.raises(ValueError, match="space"):
+        ResidualSpec({"base": "skyhook", "space": "torque"}, ENV, KW)
+    with pytest.raises(ValueError, match="force"):            # on-off skyhook asks for no force
+        ResidualSpec({"base": "skyhook", "space": "force"}, ENV, KW)
+
+
+def rollout(n_steps, speed=12.0, seed=1):
+    """Observations of continuous skyhook driving the paper's road."""
+    env = gym.make(ENV, speed=speed, preview_distance=5.0, preview_points=10)
+    sky = baselines.make("skyhook-continuous", env.unwrapped)
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(n_steps):
+        out.append(obs)
+        obs, *_ = env.step(sky.act(obs))
+    return np.array(out), sky
+
+
+def test_force_residual_of_zero_is_continuous_skyhook_exactly():
+    obs, sky = rollout(400)
+    spec = ResidualSpec({"base": "skyhook-continuous", "space": "force"}, ENV, KW)
+    np.testing.assert_array_equal(spec.act(obs, np.zeros((len(obs), 2))), sky.predict(obs)[0])
+
+
+def test_force_residual_only_ever_pushes_against_the_stroke():
+    """Asking for the full upward body force gives the full current exactly when the damper is
+    compressed (stroke rate < 0, its force then lifts the body) and none in extension; asking
+    for the full downward force the reverse, at every corner."""
+    obs, sky = rollout(400)
+    spec = ResidualSpec({"base": "skyhook-continuous", "space": "force"}, ENV, KW)
+    rate = sky.layout.strokes(obs)[:, 2:]
+    assert (rate > 0).any() and (rate < 0).any()
+    full, off = 1.0, -1.0                                      # actions of I_max and of 0 A
+    for sign in (1.0, -1.0):
+        a = spec.act(obs, np.full((len(obs), 2), sign))
+        pushes = sign * rate < 0
+        np.testing.assert_array_equal(a[pushes], full)
+        np.testing.assert_array_equal(a[~pushes & (rate != 0)], off)
 
 
 def test_residual_env_with_repeat_equals_stepping_the_reference_by_hand():
@@ -81,10 +119,13 @@ def test_untrained_residual_policy_is_its_reference_exactly(tmp_path):
         obs, *_ = env.step(a)
 
 
-def test_loaded_residual_policy_holds_its_correction_for_repeat_steps(tmp_path):
-    train(residual_config(), tmp_path, timesteps=300, progress=False)
+@pytest.mark.parametrize("space", ["current", "force"])
+def test_loaded_residual_policy_holds_its_correction_for_repeat_steps(tmp_path, space):
+    cfg = residual_config()
+    cfg["residual"].update(base="skyhook-continuous", space=space)
+    train(cfg, tmp_path, timesteps=300, progress=False)
     pol = load(str(tmp_path))
-    assert pol.residual.repeat == 2
+    assert pol.residual.repeat == 2 and pol.residual.space == space
     obs = np.random.default_rng(0).normal(size=(4, pol.model.observation_space.shape[0])) * 0.1
     pol.reset()
     pol.predict(obs)
