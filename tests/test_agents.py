@@ -115,3 +115,30 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
         again.append(a)
         obs, *_ = env.step(a)
     np.testing.assert_array_equal(actions, again)
+
+
+@pytest.mark.parametrize("policy, reference, speed", [
+    ("sac-force-preview-memory", "skyhook-continuous", 15.0),
+    ("sac-force-preview-memory", "skyhook-continuous", 20.0),
+    ("sac-force-preview", "sac-force-nopreview", 20.0),
+])
+def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(policy, reference, speed):
+    """On fresh roads (seed 99: neither training's nor the benchmark's), paired per-road J ratios:
+    the 95 % t-interval of policy / reference lies below 1 (README: 6.0, 5.6 and 4.5 % lower)."""
+    from scipy import stats
+
+    import agents
+    from halfcar_gym.benchmark import resolve_policy
+    from halfcar_gym.evaluation import evaluate
+
+    if not {policy, reference} - set(__import__("baselines").available()) <= set(agents.available()):
+        pytest.skip("the force-residual agents are not shipped")
+    J = {}
+    for name in (policy, reference):
+        pol, env_id, kw = resolve_policy(name)
+        kw.pop("speed_range", None)
+        J[name] = evaluate(pol, speed, env_id=env_id, env_kwargs=kw, realizations=12, duration=6.0,
+                           seed=99).J_per_road
+    r = J[policy] / J[reference]
+    upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
+    assert upper < 1.0, (r.mean(), upper)
