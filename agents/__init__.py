@@ -24,8 +24,9 @@ class LearnedPolicy:
     """A stable-baselines3 model behind the policies' interface, normalising observations."""
 
     def __init__(self, model, obs_mean, obs_var, clip_obs: float = 10.0, epsilon: float = 1e-8,
-                 name: str = "learned", residual=None):
+                 name: str = "learned", residual=None, features=None):
         self.model = model
+        self.features = features          # agents.features.FeatureMap or None
         self.residual = residual          # agents.residual.ResidualSpec or None
         self._held = None
         self.name = name
@@ -51,7 +52,8 @@ class LearnedPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions in [-1, 1] for a batch (or a single) observation; SB3's signature."""
-        act, state = self.model.predict(self.normalize(observation), state=state,
+        seen = observation if self.features is None else self.features(observation)
+        act, state = self.model.predict(self.normalize(seen), state=state,
                                         episode_start=episode_start, deterministic=deterministic)
         if self.residual is None:
             return act, state
@@ -100,14 +102,10 @@ def load(name: str):
     if not (folder / "model.zip").exists():
         from .structured import load_law
         return load_law(folder)
-    from .train import _algo_class
+    from .train import _algo_class, feature_map, residual_spec
 
     norm = json.loads((folder / "normalization.json").read_text())
     cfg = json.loads((folder / "config.json").read_text())
     model = _algo_class(cfg["algo"]).load(folder / "model.zip", device="cpu")
-    residual = None
-    if cfg.get("residual"):
-        from .residual import ResidualSpec
-        residual = ResidualSpec(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs", {}))
     return LearnedPolicy(model, norm["mean"], norm["var"], norm["clip_obs"], norm["epsilon"],
-                         name=folder.name, residual=residual)
+                         name=folder.name, residual=residual_spec(cfg), features=feature_map(cfg))

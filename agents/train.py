@@ -8,9 +8,11 @@ checkpoint period.  Optional keys: ``"residual"`` (the agent corrects a baseline
 function, :mod:`agents.shaping`), ``"privileged_critic": true`` (SAC's critics also see the
 simulator's full state, :mod:`agents.privileged`), ``"reward_scale": "soft-J"`` (rewards
 relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`),
-``"actor_delay": N`` (SAC, TD3: the actor stays fixed for the first N steps while the critics
-learn the values of the starting policy, so that its first updates follow a trained critic)
-and ``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
+``"features": {"speed_order": k}`` (the actor and critics read physical features, road
+velocities instead of road heights, :mod:`agents.features`), ``"actor_delay": N`` (SAC,
+TD3: the actor stays fixed for the first N steps while the critics learn the values of the
+starting policy, so that its first updates follow a trained critic) and
+``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
 Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
@@ -102,6 +104,14 @@ def residual_spec(cfg: dict[str, Any]):
     return ResidualSpec(cfg["residual"], cfg["env_id"], cfg.get("env_kwargs", {}))
 
 
+def feature_map(cfg: dict[str, Any]):
+    """The configuration's observation feature map (:mod:`agents.features`), or None."""
+    if cfg.get("features") is None:
+        return None
+    from .features import FeatureMap
+    return FeatureMap(cfg["env_id"], cfg.get("env_kwargs", {}), cfg["features"])
+
+
 def _privileged(cfg: dict[str, Any]) -> bool:
     flag = cfg.get("privileged_critic", False)
     if not isinstance(flag, bool):
@@ -123,6 +133,10 @@ def _make_venv(cfg: dict[str, Any], seed: int):
     if spec is not None:
         from .residual import ResidualVecEnv
         venv = ResidualVecEnv(venv, spec)
+    fmap = feature_map(cfg)
+    if fmap is not None:
+        from .features import FeatureObservation
+        venv = FeatureObservation(venv, fmap)
     if privileged:
         from .privileged import PrivilegedObservation
         venv = PrivilegedObservation(venv)
@@ -144,12 +158,12 @@ def _make_venv(cfg: dict[str, Any], seed: int):
                         clip_obs=10.0, gamma=cfg["hyperparams"].get("gamma", 0.99))
 
 
-def held_out_J(model, venv_norm, cfg: dict[str, Any], residual=None) -> float:
+def held_out_J(model, venv_norm, cfg: dict[str, Any], residual=None, features=None) -> float:
     """Mean over the evaluation speeds of J on the held-out roads, statistics frozen."""
     from . import LearnedPolicy
 
     policy = LearnedPolicy(model, venv_norm.obs_rms.mean, venv_norm.obs_rms.var, venv_norm.clip_obs,
-                           venv_norm.epsilon, residual=residual)
+                           venv_norm.epsilon, residual=residual, features=features)
     return held_out_J_of(policy, cfg)
 
 
@@ -259,7 +273,7 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
             _set_initial_log_std(model, cfg)
         wall0 = 0.0
     ev = cfg.get("eval", {})
-    spec = residual_spec(cfg)
+    spec, fmap = residual_spec(cfg), feature_map(cfg)
     every = int(ev.get("every", 0))
     ck_every = int(cfg.get("checkpoint_every", 0))
     t_start = time.perf_counter()
@@ -276,7 +290,7 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
                                               "wall_time": wall0 + time.perf_counter() - t_start}))
 
     def record() -> None:
-        j = held_out_J(model, venv, cfg, spec)
+        j = held_out_J(model, venv, cfg, spec, fmap)
         curve.append({"timesteps": float(model.num_timesteps),
                       "wall_time": wall0 + time.perf_counter() - t_start, "J": j})
         if getattr(model, "_logger", None) is not None:      # set once learning has started
