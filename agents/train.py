@@ -11,8 +11,9 @@ relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`),
 ``"features": {"speed_order": k}`` (the actor and critics read physical features, road
 velocities instead of road heights, :mod:`agents.features`), ``"actor_delay": N`` (SAC,
 TD3: the actor stays fixed for the first N steps while the critics learn the values of the
-starting policy, so that its first updates follow a trained critic) and
-``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state).
+starting policy, so that its first updates follow a trained critic),
+``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state) and
+``"lr_schedule": "linear"`` (the learning rate falls linearly from its value to 0 at the budget).
 Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
@@ -179,6 +180,16 @@ def held_out_J_of(policy, cfg: dict[str, Any]) -> float:
     return float(np.mean(js))
 
 
+@dataclass(frozen=True)
+class LinearDecay:
+    """stable-baselines3 schedule ``start * progress_remaining``: from ``start`` to 0 at the budget."""
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
+
+
 def _zero_last_layer(model) -> None:
     """Zero the actor's output layer, so that the deterministic action starts at 0."""
     import torch
@@ -264,9 +275,15 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
             from .privileged import ObservationActorSACPolicy
             policy = ObservationActorSACPolicy
             policy_kwargs["actor_obs_dim"] = venv.actor_obs_dim       # found through the wrappers
+        hyper = dict(cfg.get("hyperparams", {}))
+        decay = cfg.get("lr_schedule", "constant")
+        if decay not in ("constant", "linear"):
+            raise ValueError(f"config 'lr_schedule' must be 'constant' or 'linear', got {decay!r}")
+        if decay == "linear":                    # lr * progress_remaining: the learning rate ends at 0
+            hyper["learning_rate"] = LinearDecay(float(hyper.get("learning_rate", 3e-4)))
         model = algo(policy, venv, seed=seed, device="cpu", verbose=0,
                      tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs or None,
-                     **cfg.get("hyperparams", {}), **extra)
+                     **hyper, **extra)
         if cfg.get("residual"):
             _zero_last_layer(model)              # r = 0: the policy starts as its reference
         if cfg.get("initial_log_std") is not None:

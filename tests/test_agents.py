@@ -76,6 +76,18 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert [int(c["timesteps"]) for c in res.curve] == [0, 200, 400]
 
 
+def test_linear_learning_rate_schedule_falls_to_zero_at_the_budget(tmp_path):
+    cfg = small_config("sac")
+    cfg.update(lr_schedule="linear", hyperparams=dict(OFF_POLICY, learning_rate=1e-3))
+    train(cfg, tmp_path, timesteps=400, progress=False)
+    model = load(str(tmp_path)).model
+    assert model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    for opt in (model.actor.optimizer, model.critic.optimizer):
+        assert opt.param_groups[0]["lr"] == 0.0              # the last update ran at the budget
+    with pytest.raises(ValueError, match="lr_schedule"):
+        train(dict(cfg, lr_schedule="cosine"), tmp_path / "bad", timesteps=10, progress=False)
+
+
 def test_unknown_config_is_a_clear_error():
     with pytest.raises(ValueError, match="shipped configs"):
         load_config("nope")
@@ -98,8 +110,9 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     obs, _ = env.reset(seed=0)
     pol.reset()
     if hasattr(pol, "model"):   # an SB3 agent (a structured law has no network)
-        # the actor reads the env's observation (a privileged critic may read more, agents.privileged)
-        assert pol.model.actor.features_dim == env.observation_space.shape[0]
+        # the actor reads the observation or its features (a privileged critic may read more)
+        seen = env.observation_space.shape[0] if pol.features is None else pol.features.size
+        assert pol.model.actor.features_dim == seen
     actions = []
     for _ in range(200):
         a = pol.act(obs)
