@@ -377,7 +377,7 @@ def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
     ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
     ax.set_title("Learning curves on fixed held-out roads")
     ax.grid(alpha=0.3)
-    ax.legend(loc="center right", fontsize=8)
+    ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
