@@ -3,13 +3,17 @@
 A *cell* is one (policy, speed) pair: :func:`halfcar_gym.evaluation.evaluate` over the same
 road realisations for every policy (common random numbers).  Each finished cell is written at
 once to ``out/cells/<policy>@<speed>.json`` by an atomic rename, so an interrupted run resumes
-where it stopped and never leaves a half-written file; cells run in parallel over local
-processes or on a Dask cluster (``scheduler="tcp://host:port"`` or a ``distributed.Client``).
+where it stopped and never leaves a half-written file.  A cell on disk is reused only if it ran
+the same roads and settings and, for a learned agent, the same policy files (a SHA-256 digest of
+them is stored in the cell), so a retrained agent under the same name is evaluated again.  Cells
+run in parallel over local processes or on a Dask cluster (``scheduler="tcp://host:port"`` or a
+``distributed.Client``).
 Results depend only on the seeds: the same grid gives the same numbers locally and on Dask.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -42,7 +46,8 @@ class Cell:
 
     @property
     def filename(self) -> str:
-        return f"{self.policy}@{self.speed:g}.json"
+        name = self.policy.replace("/", "_").replace("\\", "_")     # a policy given as a folder path
+        return f"{name}@{self.speed:g}.json"
 
 
 def _learned_config(name: str) -> dict[str, Any] | None:
@@ -90,6 +95,26 @@ def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
     return pol, env_id, kwargs
 
 
+POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json")
+
+
+def policy_digest(name: str) -> str | None:
+    """SHA-256 over a learned agent's policy files (:data:`POLICY_FILES`); None for a baseline."""
+    try:
+        import agents
+    except ImportError:          # pragma: no cover - without the [rl] extra
+        return None
+    folder = agents.policy_folder(name)
+    if folder is None:
+        return None
+    h = hashlib.sha256()
+    for fname in POLICY_FILES:
+        if (folder / fname).exists():
+            h.update(fname.encode())
+            h.update((folder / fname).read_bytes())
+    return h.hexdigest()
+
+
 def run_cell(cell: Cell) -> dict[str, Any]:
     """Evaluate one cell; returns a JSON-ready record."""
     from .evaluation import evaluate
@@ -100,7 +125,8 @@ def run_cell(cell: Cell) -> dict[str, Any]:
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
                    speed_index=cell.speed_index)
     per_road = [None if np.isnan(j) else float(j) for j in res.J_per_road]
-    return {"cell": asdict(cell), "env_id": env_id, "rms": res.rms, "ci95": res.ci95, "J": res.J,
+    return {"cell": asdict(cell), "policy_digest": policy_digest(cell.policy), "env_id": env_id,
+            "rms": res.rms, "ci95": res.ci95, "J": res.J,
             "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
             "J_per_road": per_road}
 
@@ -115,12 +141,22 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
              realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
              workers: int = 2, scheduler=None, progress: bool = True,
              on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Evaluate every (policy, speed) cell not yet on disk; returns all records of the grid."""
+    """Evaluate every (policy, speed) cell not yet on disk (or on disk from other roads, settings or
+    policy files); returns all records of the grid."""
     cells_dir = Path(out) / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
             for p in policies for i, v in enumerate(speeds)]
-    todo = [c for c in grid if not (cells_dir / c.filename).exists()]
+    digests = {p: policy_digest(p) for p in policies}
+
+    def finished(c: Cell) -> bool:
+        path = cells_dir / c.filename
+        if not path.exists():
+            return False
+        rec = json.loads(path.read_text())
+        return rec.get("cell") == asdict(c) and rec.get("policy_digest") == digests[c.policy]
+
+    todo = [c for c in grid if not finished(c)]
     bar = None
     if progress and todo:
         from tqdm import tqdm

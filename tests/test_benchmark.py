@@ -99,3 +99,30 @@ def test_paired_table_against_direct_per_road_ratios(tmp_path):
     old = [{k: x for k, x in r.items() if k != "J_per_road"} for r in recs]
     with pytest.raises(ValueError, match="per-road"):
         paired_table(old, "skyhook", tmp_path)
+
+
+def test_a_cell_from_other_settings_is_evaluated_again(tmp_path):
+    """Only a cell of the same roads and settings is reused; 3 roads on disk do not stand for 4."""
+    three = run_grid(["soft"], [10.0], tmp_path, workers=1, **SMALL)[0]
+    four = run_grid(["soft"], [10.0], tmp_path, workers=1, **dict(SMALL, realizations=4))[0]
+    assert three["realizations"] == 3 and four["realizations"] == 4
+    assert four["J_per_road"][:3] == three["J_per_road"]             # the same first three roads
+
+
+@pytest.mark.rl
+def test_a_retrained_agent_under_the_same_name_is_evaluated_again(tmp_path):
+    """Cells of a learned agent carry a digest of its files; new files, a new evaluation."""
+    pytest.importorskip("stable_baselines3")
+    from agents.train import load_config, train
+
+    cfg = load_config("sac-preview")
+    cfg.update(n_envs=2, policy_kwargs={"net_arch": [16, 16]}, checkpoint_every=0, eval={},
+               hyperparams={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000})
+    policy = tmp_path / "agent"
+    train(cfg, policy, timesteps=300, progress=False)
+    first = run_grid([str(policy)], [10.0], tmp_path / "bench", workers=1, **SMALL)[0]
+    assert first["policy_digest"] is not None
+    assert run_grid([str(policy)], [10.0], tmp_path / "bench", workers=1, **SMALL)[0] == first
+    train(cfg, policy, timesteps=300, progress=False, seed=1)
+    second = run_grid([str(policy)], [10.0], tmp_path / "bench", workers=1, **SMALL)[0]
+    assert second["policy_digest"] != first["policy_digest"] and second["J"] != first["J"]

@@ -20,7 +20,8 @@ def register(sub) -> None:
                        description="Evaluate policies (baselines and shipped learned agents) over "
                                    "speeds x road realisations with common random numbers; writes "
                                    "a Markdown and CSV table and PNG figures, resumes interrupted "
-                                   "runs from the finished cells in --out.")
+                                   "runs from the finished cells in --out (a cell of other roads or "
+                                   "settings, or of a learned agent whose files changed, runs again).")
     p.add_argument("--policies", type=_names, default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
     p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS),
