@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-__all__ = ["ResidualSpec", "ResidualVecEnv", "compose"]
+__all__ = ["HeldLaw", "ResidualSpec", "ResidualVecEnv", "compose"]
 
 
 def compose(base_action: np.ndarray, residual: np.ndarray, authority: float) -> np.ndarray:
@@ -99,6 +99,44 @@ class ResidualSpec:
         force = np.clip(np.clip(fd, -1.0, 1.0) + self.authority * np.asarray(residual, dtype=np.float64), -1.0, 1.0)
         current = self.base._imax * passive_share(force, rate)
         return np.clip((current - self.base._offset) / self.base._scale, -1.0, 1.0).astype(np.float32)
+
+
+class HeldLaw:
+    """A structured law (:mod:`agents.structured`) acted out as a force residual on ``spec``'s base.
+
+    Every ``spec.repeat`` control periods the correction that turns the base's asked force into the
+    law's, ``r = clip((clip(f_law, -1, 1) - clip(f_base, -1, 1)) / authority, -1, 1)``, is taken and
+    then held, while the base acts at every period, exactly as a trained residual agent acts.  With
+    ``repeat = 1`` this is the law itself; with more, its J shows what holding a correction costs the
+    best policy the residual agents could learn (the law is one of them when its forces are within
+    reach).  Batch policy interface: ``reset()`` and ``predict(observation, episode_start=...)``.
+    """
+
+    def __init__(self, spec: ResidualSpec, law):
+        if spec.space != "force":
+            raise ValueError(f"HeldLaw needs a residual spec with 'space': 'force', got {spec.space!r}")
+        self.spec, self.law = spec, law
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of every episode: the next call takes a new correction."""
+        self._count, self._held = 0, None
+
+    def correction(self, observation: np.ndarray) -> np.ndarray:
+        """(N, 2) residual in [-1, 1] that gives the law's asked force on top of the base's."""
+        obs = np.asarray(observation, dtype=np.float64).reshape(-1, np.shape(observation)[-1])
+        f_law, _ = self.law.desired_force(obs)
+        f_base, _ = self.spec.base.desired_force(obs)
+        return np.clip((np.clip(f_law, -1.0, 1.0) - np.clip(f_base, -1.0, 1.0)) / self.spec.authority, -1.0, 1.0)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Actions in [-1, 1] for a batch of observations (all cars decide on the same periods)."""
+        if episode_start is not None and np.all(episode_start):
+            self.reset()
+        if self._count % self.spec.repeat == 0:
+            self._held = self.correction(observation)
+        self._count += 1
+        return self.spec.act(np.asarray(observation).reshape(len(self._held), -1), self._held), state
 
 
 class ResidualVecEnv(VecEnvWrapper):

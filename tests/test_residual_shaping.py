@@ -8,7 +8,7 @@ pytest.importorskip("stable_baselines3")
 
 import baselines  # noqa: E402
 from agents import load  # noqa: E402
-from agents.residual import ResidualSpec, ResidualVecEnv, compose  # noqa: E402
+from agents.residual import HeldLaw, ResidualSpec, ResidualVecEnv, compose  # noqa: E402
 from agents.shaping import LQPotentialShaping, lq_value_matrix  # noqa: E402
 from agents.train import load_config, train  # noqa: E402
 from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402
@@ -71,6 +71,24 @@ def test_force_residual_only_ever_pushes_against_the_stroke():
         pushes = sign * rate < 0
         np.testing.assert_array_equal(a[pushes], full)
         np.testing.assert_array_equal(a[~pushes & (rate != 0)], off)
+
+
+def test_held_law_decides_every_repeat_periods_and_is_the_law_at_one():
+    """A searched law acted out as a correction on continuous skyhook: with repeat 1 its action is
+    the law's own at every step; with repeat 3 the correction taken at steps 0, 3, 6, ... is held
+    while skyhook still acts on each step's observation."""
+    obs, _ = rollout(300)
+    law = load("es-preview")
+    held = HeldLaw(ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 1}, ENV, KW), law)
+    mine = np.array([held.predict(o[None])[0][0] for o in obs])
+    np.testing.assert_allclose(mine, law.predict(obs)[0], atol=1e-6)
+    spec3 = ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 3}, ENV, KW)
+    held3 = HeldLaw(spec3, law)
+    for t, o in enumerate(obs[:30]):
+        taken = held3.correction(obs[3 * (t // 3)][None])
+        np.testing.assert_array_equal(held3.predict(o[None])[0], spec3.act(o[None], taken))
+    with pytest.raises(ValueError, match="force"):
+        HeldLaw(ResidualSpec({"base": "skyhook"}, ENV, KW), law)
 
 
 def test_residual_env_with_repeat_equals_stepping_the_reference_by_hand():
