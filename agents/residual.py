@@ -76,8 +76,8 @@ class ResidualSpec:
         if self.space == "force" and self.law is None and self.name != "skyhook-continuous":
             raise ValueError("residual 'space': 'force' needs a base that asks for a body force: "
                              f"'skyhook-continuous' or a structured law, got {self.name!r}")
-        kw = {k: v for k, v in env_kwargs.items() if k != "speed_range"}
-        env = gym.make(env_id, **kw)
+        from halfcar_gym.envs.base import at_fixed_speed
+        env = gym.make(env_id, **at_fixed_speed(env_kwargs))
         try:
             from .structured import StructuredLaw, law_from_json, start_gains
             if self.law is not None:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Policy
+from halfcar_gym.envs.base import at_fixed_speed
 
 __all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
            "warm_gains"]
@@ -168,7 +169,7 @@ class StructuredLaw(Policy):
 def _env(cfg: dict[str, Any]):
     """One env of ``cfg`` (its speed range dropped) to read the observation layout from."""
     import gymnasium as gym
-    kw = {k: v for k, v in cfg.get("env_kwargs", {}).items() if k != "speed_range"}
+    kw = at_fixed_speed(cfg.get("env_kwargs", {}))
     return gym.make(cfg["env_id"], **kw)
 
 
@@ -237,7 +238,7 @@ class _Arena:
         period = float(cfg.get("env_kwargs", {}).get("control_period", 0.005))
         self.n_trans = int(round(float(s["transient"]) / period))
         self.n_rec = int(round(float(s["duration"]) / period))
-        kw = {k: v for k, v in cfg.get("env_kwargs", {}).items() if k != "speed_range"}
+        kw = at_fixed_speed(cfg.get("env_kwargs", {}))
         unit = {k: 1.0 for k in METRIC_NAMES}
         self.envs = [gym.make_vec(cfg["env_id"], num_envs=self.p * self.r, vectorization_mode="vector_entry_point",
                                   max_episode_steps=self.n_trans + self.n_rec + 1, speed=float(v),

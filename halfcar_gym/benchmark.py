@@ -117,10 +117,11 @@ def policy_digest(name: str) -> str | None:
 
 def run_cell(cell: Cell) -> dict[str, Any]:
     """Evaluate one cell; returns a JSON-ready record."""
+    from .envs.base import at_fixed_speed
     from .evaluation import evaluate
 
     pol, env_id, kw = resolve_policy(cell.policy)
-    kw.pop("speed_range", None)
+    kw = at_fixed_speed(kw)
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
                    speed_index=cell.speed_index)

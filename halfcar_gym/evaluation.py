@@ -21,6 +21,7 @@ import numpy as np
 
 from .metrics import METRIC_NAMES, performance_index, weight_vector
 from .montecarlo import mean_with_ci, rms_with_ci
+from .envs.base import at_fixed_speed
 from .params import check_real
 
 __all__ = ["EvalResult", "evaluate", "road_seeds"]
@@ -67,8 +68,7 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     transient = check_real("transient", transient, 0.0)
     if int(realizations) < 1:
         raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
-    kw = dict(env_kwargs or {})
-    kw.pop("speed_range", None)
+    kw = at_fixed_speed(env_kwargs or {})
     kw.update(speed=speed, reward_weights=_UNIT_WEIGHTS)
     period = kw.get("control_period", 0.005)
     n_trans = int(round(transient / period))

@@ -194,6 +194,10 @@ def test_step_before_reset_raises():
     (MR, {"speed_range": (12.0, 5.0)}, "speed_range"),
     (MR, {"speed_range": (0.5, 5.0)}, "speed_range"),
     (MR, {"speed": 10.0, "speed_range": (5.0, 20.0)}, "speed_range"),
+    (MR, {"speed_choices": ()}, "speed_choices"),
+    (MR, {"speed_choices": (5.0, 60.0)}, "speed_choices"),
+    (MR, {"speed_choices": 5.0}, "speed_choices"),
+    (MR, {"speed_range": (5.0, 20.0), "speed_choices": (5.0, 20.0)}, "speed_choices"),
     (MR, {"road_class": "Z"}, "road_class"),
     (MR, {"road": RoadParams(), "road_class": "C"}, "road_class"),
     (MR, {"sub_step": 0.02}, "sub_step"),
@@ -268,6 +272,37 @@ def test_speed_range_draws_speeds_in_range_and_observes_them():
         assert obs[12] == np.float32(env.unwrapped.speed)
     assert min(speeds) >= 6.0 and max(speeds) <= 18.0
     assert len(set(speeds)) == 20
+
+
+def test_speed_choices_draw_each_listed_speed_alike():
+    """400 episodes over 4 speeds: only those speeds, each within 4 binomial standard deviations
+    of 100 (sd = sqrt(400 * 1/4 * 3/4) = 8.7); the observation carries the drawn speed."""
+    choices = (5.0, 10.0, 15.0, 24.0)
+    env = gym.make(MR, speed_choices=choices)
+    env.reset(seed=3)
+    speeds = []
+    for _ in range(400):
+        obs, _ = env.reset()
+        speeds.append(env.unwrapped.speed)
+        assert obs[12] == np.float32(env.unwrapped.speed)
+    counts = {v: speeds.count(v) for v in choices}
+    assert sum(counts.values()) == 400
+    sd = np.sqrt(400 * 0.25 * 0.75)
+    assert all(abs(c - 100) < 4 * sd for c in counts.values()), counts
+    cfg = env.unwrapped.config
+    assert (cfg.speed_low, cfg.speed_high) == (5.0, 24.0)
+
+
+def test_evaluation_runs_a_speed_drawing_env_at_the_speed_asked():
+    from halfcar_gym.envs.base import at_fixed_speed
+    from halfcar_gym.evaluation import evaluate
+
+    kw = {"speed_choices": (5.0, 20.0), "speed_range": (5.0, 20.0), "preview_points": 4}
+    assert at_fixed_speed(kw) == {"preview_points": 4}
+    soft = type("Soft", (), {"predict": lambda self, obs, **k: (np.full((len(obs), 2), -1.0, np.float32), None)})()
+    a = evaluate(soft, 12.0, env_kwargs={"speed_choices": (5.0, 20.0)}, realizations=2, duration=0.5, transient=0.1)
+    b = evaluate(soft, 12.0, env_kwargs={}, realizations=2, duration=0.5, transient=0.1)
+    assert a.speed == 12.0 and a.J == b.J
 
 
 # ------------------------------------------------------------------ observations

@@ -38,6 +38,8 @@ __all__ = [
     "HalfCarCore",
     "HalfCarEnv",
     "build_config",
+    "at_fixed_speed",
+    "SPEED_DRAW_KEYS",
     "observation_entries",
     "passive_mean_squares",
     "SPEED_LIMITS",
@@ -94,6 +96,7 @@ class EnvConfig:
     force_max: float
     divergence_penalty: float
     memory: tuple[float, ...] = ()
+    speed_choices: tuple[float, ...] = ()     # drawn from (uniformly) instead of the range
 
     @property
     def applied_key(self) -> str:
@@ -123,13 +126,25 @@ def _real(name: str, value: Any, low: float, high: float, unit: str, *, strict_l
     return v
 
 
-def _speed_bounds(speed, speed_range) -> tuple[float, float]:
+def _speed_bounds(speed, speed_range, speed_choices=None) -> tuple[float, float, tuple[float, ...]]:
     lo, hi = SPEED_LIMITS
-    if speed is not None and speed_range is not None:
-        raise EnvArgumentError("give either speed or speed_range, not both")
+    given = [k for k, v in (("speed", speed), ("speed_range", speed_range), ("speed_choices", speed_choices))
+             if v is not None]
+    if len(given) > 1:
+        raise EnvArgumentError(f"give at most one of speed, speed_range and speed_choices, got {given}")
+    if speed_choices is not None:
+        try:
+            vals = tuple(_real("speed_choices entry", v, lo, hi, "m/s") for v in speed_choices)
+        except TypeError:
+            raise EnvArgumentError(f"speed_choices must be a sequence of speeds in [{lo}, {hi}] m/s, "
+                                   f"got {speed_choices!r}") from None
+        if not vals:
+            raise EnvArgumentError("speed_choices must hold at least one speed in "
+                                   f"[{lo}, {hi}] m/s, got {speed_choices!r}")
+        return min(vals), max(vals), vals
     if speed_range is None:
         v = _real("speed", 10.0 if speed is None else speed, lo, hi, "m/s")
-        return v, v
+        return v, v, ()
     try:
         a, b = speed_range
     except (TypeError, ValueError):
@@ -139,7 +154,16 @@ def _speed_bounds(speed, speed_range) -> tuple[float, float]:
     b = _real("speed_range high", b, lo, hi, "m/s")
     if a > b:
         raise EnvArgumentError(f"speed_range must have low <= high, got {speed_range!r}")
-    return a, b
+    return a, b, ()
+
+
+#: constructor arguments that draw the speed per episode (dropped to build an env at one speed)
+SPEED_DRAW_KEYS = ("speed_range", "speed_choices")
+
+
+def at_fixed_speed(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``env_kwargs`` without the keys that draw the speed per episode (:data:`SPEED_DRAW_KEYS`)."""
+    return {k: v for k, v in env_kwargs.items() if k not in SPEED_DRAW_KEYS}
 
 
 def _road(road, road_class) -> RoadParams:
@@ -159,6 +183,7 @@ def _road(road, road_class) -> RoadParams:
 
 def build_config(model: str, *, speed: float | None = None,
                  speed_range: tuple[float, float] | None = None,
+                 speed_choices: Sequence[float] | None = None,
                  road: RoadParams | None = None, road_class: str | None = None,
                  control_period: float = 0.005, sub_step: float = 0.0005,
                  preview_distance: float = 5.0, preview_points: int = 10,
@@ -177,7 +202,7 @@ def build_config(model: str, *, speed: float | None = None,
     """
     if model not in _MODELS:
         raise EnvArgumentError(f"model must be one of {_MODELS}, got {model!r}")
-    speed_low, speed_high = _speed_bounds(speed, speed_range)
+    speed_low, speed_high, choices = _speed_bounds(speed, speed_range, speed_choices)
     road_p = _road(road, road_class)
     if vehicle is not None and not isinstance(vehicle, VehicleParams):
         raise EnvArgumentError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
@@ -242,7 +267,8 @@ def build_config(model: str, *, speed: float | None = None,
                        control_period=period, sub_step=sub, substeps=substeps, preview=preview,
                        observation=observation, weights=(), weights_name="",
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
-                       force_max=fmax, divergence_penalty=penalty, memory=memory)
+                       force_max=fmax, divergence_penalty=penalty, memory=memory,
+                       speed_choices=choices)
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
 
@@ -513,7 +539,10 @@ class HalfCarCore:
         samples generated, which depends on buffer refills, never shifts later draws.
         """
         c = self.config
-        speed = c.speed_low if c.speed_low == c.speed_high else float(rng.uniform(c.speed_low, c.speed_high))
+        if c.speed_choices:
+            speed = float(c.speed_choices[int(rng.integers(len(c.speed_choices)))])
+        else:
+            speed = c.speed_low if c.speed_low == c.speed_high else float(rng.uniform(c.speed_low, c.speed_high))
         road_rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1, dtype=np.int64)))
         return speed, road_rng
 

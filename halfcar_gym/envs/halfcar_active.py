@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from ..params import RoadParams, VehicleParams
 from .base import HalfCarEnv, build_config
@@ -123,7 +123,7 @@ class HalfCarActiveEnv(HalfCarEnv):
 
     - ``render_mode``: None, ``"rgb_array"`` or ``"human"``.
     - ``force_max``: actuator force bound in (0, 1e5] [N] (default 2000).
-    - ``speed``, ``speed_range``, ``road``, ``road_class``, ``control_period``, ``sub_step``,
+    - ``speed``, ``speed_range``, ``speed_choices``, ``road``, ``road_class``, ``control_period``, ``sub_step``,
       ``preview_distance``, ``preview_points``, ``road_memory``, ``observation``,
       ``reward_weights``, ``stroke_limit``, ``divergence_penalty``, ``vehicle``: as in
       ``HalfCarMR-v0``; the
@@ -136,7 +136,8 @@ class HalfCarActiveEnv(HalfCarEnv):
     """
 
     def __init__(self, render_mode: str | None = None, *, speed: float | None = None,
-                 speed_range: tuple[float, float] | None = None, road: RoadParams | None = None,
+                 speed_range: tuple[float, float] | None = None,
+                 speed_choices: Sequence[float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
                  sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
                  road_memory: float = 0.0, observation: str = "measured",
@@ -144,7 +145,7 @@ class HalfCarActiveEnv(HalfCarEnv):
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
                  vehicle: VehicleParams | None = None, force_max: float = 2000.0):
         config = build_config(
-            "active", speed=speed, speed_range=speed_range, road=road, road_class=road_class,
+            "active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road, road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from ..params import MRDamperParams, RoadParams, VehicleParams
 from .base import HalfCarEnv, build_config
@@ -142,6 +142,8 @@ class HalfCarMREnv(HalfCarEnv):
       (the same in a matplotlib window).
     - ``speed``: fixed speed in [1, 50] [m/s]; 10 m/s if neither ``speed`` nor ``speed_range``.
     - ``speed_range``: ``(low, high)`` in [1, 50] [m/s]: a speed drawn per episode.
+    - ``speed_choices``: speeds in [1, 50] [m/s], one drawn per episode with equal chances
+      (instead of ``speed`` or ``speed_range``).
     - ``road``: :class:`halfcar_gym.params.RoadParams` (alpha_r [rad/m], variance [m^2]);
       default the paper's road (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2).
     - ``road_class``: an ISO 8608 class "A" to "H" instead of ``road``.
@@ -168,7 +170,8 @@ class HalfCarMREnv(HalfCarEnv):
     """
 
     def __init__(self, render_mode: str | None = None, *, speed: float | None = None,
-                 speed_range: tuple[float, float] | None = None, road: RoadParams | None = None,
+                 speed_range: tuple[float, float] | None = None,
+                 speed_choices: Sequence[float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
                  sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
                  road_memory: float = 0.0, observation: str = "measured",
@@ -177,7 +180,7 @@ class HalfCarMREnv(HalfCarEnv):
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None):
         config = build_config(
-            "semi-active", speed=speed, speed_range=speed_range, road=road, road_class=road_class,
+            "semi-active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road, road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,
