@@ -19,9 +19,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .envs.base import at_fixed_speed
 from .metrics import METRIC_NAMES, performance_index, weight_vector
 from .montecarlo import mean_with_ci, rms_with_ci
-from .envs.base import at_fixed_speed
 from .params import check_real
 
 __all__ = ["EvalResult", "evaluate", "road_seeds"]

@@ -145,7 +145,8 @@ class HalfCarActiveEnv(HalfCarEnv):
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
                  vehicle: VehicleParams | None = None, force_max: float = 2000.0):
         config = build_config(
-            "active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road, road_class=road_class,
+            "active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road,
+            road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,

@@ -180,7 +180,8 @@ class HalfCarMREnv(HalfCarEnv):
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None):
         config = build_config(
-            "semi-active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road, road_class=road_class,
+            "semi-active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road,
+            road_class=road_class,
             control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,
