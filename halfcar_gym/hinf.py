@@ -41,7 +41,7 @@ road states h_f, h_r; inputs: actuator forces [N]):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -388,25 +388,31 @@ class HinfController:
 def design(speed: float, *, weights=None, gamma: float | None = None, margin: float = 1.1,
            adjoint: str = "closed-loop", noise: float = 1e-3, with_filter: bool = True,
            vehicle: VehicleParams | None = None, road: RoadParams | None = None,
-           rtol: float = 1e-4) -> HinfController:
+           rtol: float = 1e-4, discount_rate: float = 0.0) -> HinfController:
     """H-infinity design at speed V [m s^-1] (section 5.2; the paper's rho by default).
 
     gamma: the bound (None: ``margin * Gamma_min``; ``math.inf``: the LQ regulator).
     noise: the measurement noise intensity R of the filter [SI].  ValueError for a bound below
     Gamma_min or a filter Riccati equation without solution at that bound.
+    discount_rate: beta [1/s] >= 0; the state feedback then minimises the discounted index
+    ``int e^(-beta t) z'z dt`` (Eq. 32 with F - beta/2 I), the index a reinforcement-learning agent
+    with discount gamma per decision period dt optimises (beta = -ln(gamma) / dt); 0 (default) is
+    the paper's.  The loop (Ac, the filter) keeps the real F.
     """
     if adjoint not in ADJOINTS:
         raise ValueError(f"adjoint must be one of {ADJOINTS}, got {adjoint!r}")
     margin = check_real("margin", margin, 1.0, strict_low=True)
     model = active_model(speed, vehicle=vehicle, road=road)
     ix = index_matrices(model, weights)
-    gmin = _bisect(lambda g: _control_riccati(model, ix, g) is not None, rtol)
+    beta = check_real("discount_rate", discount_rate, 0.0)
+    shifted = model if beta == 0 else replace(model, F=model.F - 0.5 * beta * np.eye(model.n_states))
+    gmin = _bisect(lambda g: _control_riccati(shifted, ix, g) is not None, rtol)
     if gamma is None:
         gam = margin * gmin
     else:
         gam = _check_gamma(gamma)
         margin = gam / gmin
-    s = _control_riccati(model, ix, gam)
+    s = _control_riccati(shifted, ix, gam)
     if s is None:
         raise ValueError(f"gamma = {gam} is below Gamma_min = {gmin}")
     k = np.linalg.solve(ix.B, ix.N.T + model.G.T @ s)                       # Eq. (31)

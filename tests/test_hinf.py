@@ -40,6 +40,24 @@ def test_infinite_gamma_is_lqr():
     assert np.abs(big.K - k_lqr).max() < 1e-3 * np.abs(k_lqr).max()
 
 
+def test_discounted_design_is_lqr_of_the_shifted_plant_and_costs_on_the_real_one():
+    """discount_rate beta: python-control's LQ gain for F - beta/2 I (the discounted index);
+    the loop keeps the real F, and its undiscounted J is no lower than the undiscounted LQ's."""
+    beta = 1.0
+    model = active_model(10.0)
+    cz, dz = _weighted_rows(model)
+    k_ref, _, _ = control.lqr(model.F - 0.5 * beta * np.eye(model.n_states), model.G, cz.T @ cz, dz.T @ dz,
+                              cz.T @ dz)
+    d = hinf.design(10.0, gamma=math.inf, with_filter=False, discount_rate=beta)
+    np.testing.assert_allclose(d.K, k_ref, rtol=1e-6, atol=1e-6 * np.abs(k_ref).max())
+    np.testing.assert_allclose(d.Ac, model.F - model.G @ d.K)
+    lq = hinf.design(10.0, gamma=math.inf, with_filter=False)
+    j = [hinf.closed_loop_rms(c, 0.0, rear_preview=False, feedback="state").J for c in (lq, d)]
+    assert j[1] > j[0]
+    with pytest.raises(ValueError, match="discount_rate"):
+        hinf.design(10.0, discount_rate=-1.0)
+
+
 def test_riccati_residual_and_gamma_bisection(design10):
     d = design10
     m = d.model
