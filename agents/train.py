@@ -11,14 +11,18 @@ relative to the soft car's J at the episode's speed, :mod:`agents.speed_scale`),
 ``"features": {"speed_order": k}`` (the actor and critics read physical features, road
 velocities instead of road heights, :mod:`agents.features`), ``"actor_delay": N`` (SAC,
 TD3: the actor stays fixed for the first N steps while the critics learn the values of the
-starting policy, so that its first updates follow a trained critic),
+starting policy, so that its first updates follow a trained critic), ``"actor_phases":
+{"actor": A, "critic": C}`` (after the delay the actor learns for A steps, then stays fixed for C
+steps while the critics learn its values, in turn: approximate policy iteration),
+``"keep_best": true`` (the written policy is the one with the lowest held-out J, not the last),
 ``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state) and
 ``"lr_schedule": "linear"`` (the learning rate falls linearly from its value to 0 at the budget).
 Training writes into ``out/``:
 
 * ``model.zip`` and ``normalization.json`` (observation mean and variance, clip): the policy;
 * ``checkpoints/`` (model, normalisation and replay buffer) to resume an interrupted run;
-* ``tb/`` TensorBoard logs; ``learning_curve.csv`` (time steps, wall time, held-out J).
+* ``tb/`` TensorBoard logs; ``learning_curve.csv`` (time steps, wall time, held-out J);
+* with ``"keep_best"``: ``best/`` (model, normalisation and ``best.json``: time steps, held-out J).
 
 ``"algo": "cma-es"`` instead searches the gains of a structured semi-active law
 (:mod:`agents.structured`, keys ``"law"`` (``order``, ``road_rates``, ``memory_rates``, and
@@ -190,6 +194,21 @@ class LinearDecay:
         return self.start * progress_remaining
 
 
+def actor_schedule(cfg: dict[str, Any], delay: int):
+    """``learns(n)``: whether the actor learns at time step n, or None if it always does.
+
+    It is fixed for the first ``delay`` steps; with ``"actor_phases": {"actor": A, "critic": C}``
+    it then learns for A steps and stays fixed for C steps, in turn."""
+    phases = cfg.get("actor_phases")
+    if phases is None:
+        return (lambda n: n >= delay) if delay else None
+    a, c = (phases.get(k) if isinstance(phases, dict) else None for k in ("actor", "critic"))
+    if not all(isinstance(x, int) and x > 0 for x in (a, c)):
+        raise ValueError(f"config 'actor_phases' must be {{'actor': A, 'critic': C}} with positive "
+                         f"integer steps, got {phases!r}")
+    return lambda n: n >= delay and (n - delay) % (a + c) < a
+
+
 def _zero_last_layer(model) -> None:
     """Zero the actor's output layer, so that the deterministic action starts at 0."""
     import torch
@@ -306,8 +325,20 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         _write_atomic(state_path, json.dumps({"timesteps": int(model.num_timesteps),
                                               "wall_time": wall0 + time.perf_counter() - t_start}))
 
+    keep_best = bool(cfg.get("keep_best", False))
+    best_dir = out / "best"
+    best = json.loads((best_dir / "best.json").read_text()) if resume and (best_dir / "best.json").exists() else None
+
     def record() -> None:
+        nonlocal best
         j = held_out_J(model, venv, cfg, spec, fmap)
+        if keep_best and (best is None or j < best["J"]):
+            best_dir.mkdir(exist_ok=True)
+            model.save(best_dir / "model.tmp.zip")
+            os.replace(best_dir / "model.tmp.zip", best_dir / "model.zip")
+            save_normalization(venv, best_dir / "normalization.json")
+            best = {"timesteps": int(model.num_timesteps), "J": j}
+            _write_atomic(best_dir / "best.json", json.dumps(best))
         curve.append({"timesteps": float(model.num_timesteps),
                       "wall_time": wall0 + time.perf_counter() - t_start, "J": j})
         if getattr(model, "_logger", None) is not None:      # set once learning has started
@@ -317,9 +348,11 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         _write_atomic(curve_path, "\n".join(lines) + "\n")
 
     delay = int(cfg.get("actor_delay", 0))
-    if delay < 0 or (delay and not hasattr(model, "actor")):
-        raise ValueError(f"config 'actor_delay' must be >= 0 steps and needs an off-policy actor "
-                         f"(sac, td3), got {delay} for {cfg['algo']!r}")
+    if delay < 0 or ((delay or cfg.get("actor_phases")) and not hasattr(model, "actor")):
+        raise ValueError(f"config 'actor_delay' must be >= 0 steps and 'actor_phases' absent unless "
+                         f"the actor is off-policy (sac, td3), got {delay} for {cfg['algo']!r}")
+
+    learns = actor_schedule(cfg, delay)
 
     def freeze_actor(frozen: bool) -> None:
         for p in model.actor.parameters():
@@ -327,13 +360,13 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
 
     class Periodic(BaseCallback):
         def _on_training_start(self) -> None:
-            if delay:
-                freeze_actor(self.num_timesteps < delay)
+            if learns is not None:
+                freeze_actor(not learns(self.num_timesteps))
 
         def _on_step(self) -> bool:
             n, k = self.num_timesteps, self.training_env.num_envs
-            if delay and n - k < delay <= n:
-                freeze_actor(False)            # the critic has learnt the reference's values
+            if learns is not None and learns(n) != learns(n - k):
+                freeze_actor(not learns(n))    # the critic has learnt the current policy's values
             if every and n // every != (n - k) // every:
                 record()
             if ck_every and n // ck_every != (n - k) // ck_every:
@@ -349,8 +382,12 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     if every and (not curve or curve[-1]["timesteps"] < model.num_timesteps):
         record()
     checkpoint()
-    model.save(out / "model.zip")
-    save_normalization(venv, out / "normalization.json")
+    if keep_best and best is not None:
+        for name in ("model.zip", "normalization.json"):
+            _write_atomic(out / name, (best_dir / name).read_bytes())
+    else:
+        model.save(out / "model.zip")
+        save_normalization(venv, out / "normalization.json")
     wall = wall0 + time.perf_counter() - t_start
     venv.close()
     return TrainResult(out=out, timesteps=int(model.num_timesteps), wall_time=wall, curve=curve)

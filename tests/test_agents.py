@@ -157,3 +157,46 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
     r = J[policy] / J[reference]
     upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
     assert upper < 1.0, (r.mean(), upper)
+
+
+def test_actor_phases_alternate_after_the_delay(tmp_path):
+    from agents.train import actor_schedule
+
+    learns = actor_schedule({"actor_phases": {"actor": 3, "critic": 2}}, delay=4)
+    assert [learns(n) for n in range(14)] == [False] * 4 + [True] * 3 + [False] * 2 + [True] * 3 + [False] * 2
+    assert actor_schedule({}, delay=0) is None
+    for bad in ({"actor": 0, "critic": 5}, {"actor": 5}, [5, 5], {"actor": 1.5, "critic": 2}):
+        with pytest.raises(ValueError, match="actor_phases"):
+            actor_schedule({"actor_phases": bad}, delay=0)
+
+
+def test_actor_stays_fixed_in_its_critic_phase_while_the_critic_learns(tmp_path):
+    """Trained into the critic phase, then resumed within it: the actor moved in its phase
+    (against the untrained one) and not after it; the critic moved throughout."""
+    def weights(part):
+        return {k: v.clone() for k, v in load(str(tmp_path)).model.policy.state_dict().items() if k.startswith(part)}
+
+    cfg = dict(small_config("sac"), actor_phases={"actor": 200, "critic": 10_000})
+    train(cfg, tmp_path, timesteps=50, progress=False)
+    untrained = weights("actor.")
+    train(cfg, tmp_path, timesteps=300, progress=False)
+    actor, critic = weights("actor."), weights("critic.")
+    train(cfg, tmp_path, timesteps=500, progress=False, resume=True)
+    assert not all(np.array_equal(untrained[k], actor[k]) for k in actor)
+    assert all(np.array_equal(actor[k], v) for k, v in weights("actor.").items())
+    assert not all(np.array_equal(critic[k], v) for k, v in weights("critic.").items())
+
+
+def test_keep_best_writes_the_policy_with_the_lowest_held_out_J(tmp_path):
+    """The written policy, evaluated afresh on the held-out roads, has the curve's lowest J
+    (a learning rate of 1e-2 makes the curve rise again before the end)."""
+    from agents.train import held_out_J_of
+
+    cfg = dict(small_config("sac"), keep_best=True, eval=dict(small_config("sac")["eval"], every=100),
+               hyperparams=dict(OFF_POLICY, learning_rate=1e-2))
+    res = train(cfg, tmp_path, timesteps=600, progress=False)
+    best = json.loads((tmp_path / "best" / "best.json").read_text())
+    js = [c["J"] for c in res.curve]
+    assert best["J"] == min(js) and best["timesteps"] == res.curve[int(np.argmin(js))]["timesteps"]
+    assert best["timesteps"] < res.timesteps and js[-1] > best["J"]     # not simply the last policy
+    assert held_out_J_of(load(str(tmp_path)), cfg) == pytest.approx(best["J"], rel=1e-9)
