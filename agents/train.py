@@ -15,6 +15,8 @@ starting policy, so that its first updates follow a trained critic), ``"actor_ph
 {"actor": A, "critic": C}`` (after the delay the actor learns for A steps, then stays fixed for C
 steps while the critics learn its values, in turn: approximate policy iteration),
 ``"keep_best": true`` (the written policy is the one with the lowest held-out J, not the last),
+``"actor_average": tau`` (SAC, TD3: the evaluated and written actor is the Polyak average of the
+learning one, ``avg <- (1 - tau) avg + tau actor`` after every vector step, :class:`ActorAverage`),
 ``"initial_log_std": x`` (SAC: exploration starts at std e^x in every state) and
 ``"lr_schedule": "linear"`` (the learning rate falls linearly from its value to 0 at the budget).
 Training writes into ``out/``:
@@ -40,6 +42,7 @@ import csv
 import json
 import os
 import time
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -194,6 +197,49 @@ class LinearDecay:
         return self.start * progress_remaining
 
 
+class ActorAverage:
+    """Polyak average of an actor's parameters (Polyak and Juditsky, 1992), against the noise of
+    the critic's gradient; ``applied()`` puts the average into the actor for a while."""
+
+    def __init__(self, actor, tau: float, path: Path | None = None):
+        import torch
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"config 'actor_average' must be in (0, 1], got {tau}")
+        self.tau, self._params = float(tau), list(actor.parameters())
+        self.average = [p.detach().clone() for p in self._params]
+        if path is not None and path.exists():
+            for a, saved in zip(self.average, torch.load(path)):
+                a.copy_(saved)
+
+    def update(self) -> None:
+        import torch
+        with torch.no_grad():
+            for a, p in zip(self.average, self._params):
+                a.mul_(1.0 - self.tau).add_(p, alpha=self.tau)
+
+    def _swap(self) -> None:
+        import torch
+        with torch.no_grad():
+            for a, p in zip(self.average, self._params):
+                live = p.detach().clone()
+                p.copy_(a)
+                a.copy_(live)
+
+    @contextmanager
+    def applied(self):
+        self._swap()
+        try:
+            yield
+        finally:
+            self._swap()
+
+    def save(self, path: Path) -> None:
+        import torch
+        tmp = path.with_suffix(".tmp")
+        torch.save(self.average, tmp)
+        os.replace(tmp, path)
+
+
 def actor_schedule(cfg: dict[str, Any], delay: int):
     """``learns(n)``: whether the actor learns at time step n, or None if it always does.
 
@@ -313,8 +359,20 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     every = int(ev.get("every", 0))
     ck_every = int(cfg.get("checkpoint_every", 0))
     t_start = time.perf_counter()
+    average = None
+    if cfg.get("actor_average") is not None:
+        if not hasattr(model, "actor"):
+            raise ValueError(f"config 'actor_average' needs an off-policy actor (sac, td3), got {cfg['algo']!r}")
+        average = ActorAverage(model.actor, float(cfg["actor_average"]),
+                               ckpt / "actor_average.pt" if resume else None)
+
+    def averaged():
+        """The averaged actor in place (or nothing to do without ``actor_average``)."""
+        return nullcontext() if average is None else average.applied()
 
     def checkpoint() -> None:
+        if average is not None:
+            average.save(ckpt / "actor_average.pt")
         model.save(ckpt / "model.tmp.zip")
         os.replace(ckpt / "model.tmp.zip", ckpt / "model.zip")
         venv.save(str(ckpt / "vecnormalize.pkl.tmp"))
@@ -331,11 +389,14 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
 
     def record() -> None:
         nonlocal best
-        j = held_out_J(model, venv, cfg, spec, fmap)
-        if keep_best and (best is None or j < best["J"]):
-            best_dir.mkdir(exist_ok=True)
-            model.save(best_dir / "model.tmp.zip")
-            os.replace(best_dir / "model.tmp.zip", best_dir / "model.zip")
+        with averaged():
+            j = held_out_J(model, venv, cfg, spec, fmap)
+            improved = keep_best and (best is None or j < best["J"])
+            if improved:
+                best_dir.mkdir(exist_ok=True)
+                model.save(best_dir / "model.tmp.zip")
+                os.replace(best_dir / "model.tmp.zip", best_dir / "model.zip")
+        if improved:
             save_normalization(venv, best_dir / "normalization.json")
             best = {"timesteps": int(model.num_timesteps), "J": j}
             _write_atomic(best_dir / "best.json", json.dumps(best))
@@ -367,6 +428,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
             n, k = self.num_timesteps, self.training_env.num_envs
             if learns is not None and learns(n) != learns(n - k):
                 freeze_actor(not learns(n))    # the critic has learnt the current policy's values
+            if average is not None:
+                average.update()
             if every and n // every != (n - k) // every:
                 record()
             if ck_every and n // ck_every != (n - k) // ck_every:
@@ -379,6 +442,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     if remaining:
         model.learn(remaining, callback=Periodic(), progress_bar=progress,
                     reset_num_timesteps=not resume, tb_log_name=cfg.get("name", cfg["algo"]))
+        if average is not None:
+            average.update()                   # the callback ran before the last gradient step
     if every and (not curve or curve[-1]["timesteps"] < model.num_timesteps):
         record()
     checkpoint()
@@ -386,7 +451,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         for name in ("model.zip", "normalization.json"):
             _write_atomic(out / name, (best_dir / name).read_bytes())
     else:
-        model.save(out / "model.zip")
+        with averaged():
+            model.save(out / "model.zip")
         save_normalization(venv, out / "normalization.json")
     wall = wall0 + time.perf_counter() - t_start
     venv.close()

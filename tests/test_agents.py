@@ -7,6 +7,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from stable_baselines3 import SAC  # noqa: E402
+
 from agents import LearnedPolicy, load  # noqa: E402
 from agents.train import load_config, train  # noqa: E402
 
@@ -200,3 +202,40 @@ def test_keep_best_writes_the_policy_with_the_lowest_held_out_J(tmp_path):
     assert best["J"] == min(js) and best["timesteps"] == res.curve[int(np.argmin(js))]["timesteps"]
     assert best["timesteps"] < res.timesteps and js[-1] > best["J"]     # not simply the last policy
     assert held_out_J_of(load(str(tmp_path)), cfg) == pytest.approx(best["J"], rel=1e-9)
+
+
+def test_actor_average_is_the_polyak_average_and_is_put_back():
+    import torch
+
+    from agents.train import ActorAverage
+
+    net = torch.nn.Linear(2, 1)
+    with torch.no_grad():
+        net.weight.fill_(0.0)
+        net.bias.fill_(0.0)
+    avg = ActorAverage(net, 0.5)
+    for value in (1.0, 3.0):                 # avg: 0 -> 0.5 -> 1.75 (closed form of the recursion)
+        with torch.no_grad():
+            net.weight.fill_(value)
+        avg.update()
+    with avg.applied():
+        assert torch.all(net.weight == 1.75) and torch.all(net.bias == 0.0)
+    assert torch.all(net.weight == 3.0)
+    with pytest.raises(ValueError, match="actor_average"):
+        ActorAverage(net, 0.0)
+
+
+def test_training_writes_the_averaged_actor(tmp_path):
+    """tau = 1 is the live actor (the same model as without the average); a small tau is not."""
+    def actor(folder):
+        return load(str(folder)).model.actor.state_dict()
+
+    cfg = small_config("sac")
+    train(cfg, tmp_path / "plain", timesteps=300, progress=False)
+    train(dict(cfg, actor_average=1.0), tmp_path / "one", timesteps=300, progress=False)
+    train(dict(cfg, actor_average=0.01), tmp_path / "avg", timesteps=300, progress=False)
+    plain, one, avg = actor(tmp_path / "plain"), actor(tmp_path / "one"), actor(tmp_path / "avg")
+    assert all(np.array_equal(plain[k], one[k]) for k in plain)
+    assert not all(np.array_equal(plain[k], avg[k]) for k in plain)
+    live = SAC.load(tmp_path / "avg" / "checkpoints" / "model.zip", device="cpu").actor.state_dict()
+    assert all(np.array_equal(plain[k], live[k]) for k in plain)   # the average does not steer learning
