@@ -239,3 +239,15 @@ def test_training_writes_the_averaged_actor(tmp_path):
     assert not all(np.array_equal(plain[k], avg[k]) for k in plain)
     live = SAC.load(tmp_path / "avg" / "checkpoints" / "model.zip", device="cpu").actor.state_dict()
     assert all(np.array_equal(plain[k], live[k]) for k in plain)   # the average does not steer learning
+
+
+def test_keep_best_remembers_the_best_across_resume(tmp_path):
+    """A resumed run compares with the best recorded before it (here a J no policy reaches)."""
+    cfg = dict(small_config("sac"), keep_best=True)
+    train(cfg, tmp_path, timesteps=200, progress=False)
+    path = tmp_path / "best" / "best.json"
+    path.write_text(json.dumps({"timesteps": 0, "J": -1.0}))
+    kept = (tmp_path / "best" / "model.zip").read_bytes()
+    train(cfg, tmp_path, timesteps=400, progress=False, resume=True)
+    assert json.loads(path.read_text())["J"] == -1.0
+    assert (tmp_path / "model.zip").read_bytes() == kept == (tmp_path / "best" / "model.zip").read_bytes()
