@@ -255,6 +255,26 @@ def actor_schedule(cfg: dict[str, Any], delay: int):
     return lambda n: n >= delay and (n - delay) % (a + c) < a
 
 
+#: activation functions a JSON config may name in ``policy_kwargs["activation_fn"]``
+ACTIVATIONS = ("ReLU", "Tanh", "ELU", "SiLU")
+
+
+def _policy_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg["policy_kwargs"]`` with the activation's name replaced by its torch class.
+
+    A smooth activation (ELU, SiLU, Tanh) gives the critic an action gradient that varies
+    continuously with the action; ReLU's is piecewise constant.
+    """
+    import torch
+    kwargs = dict(cfg.get("policy_kwargs") or {})
+    name = kwargs.get("activation_fn")
+    if name is not None:
+        if name not in ACTIVATIONS:
+            raise ValueError(f"config 'policy_kwargs.activation_fn' must be one of {ACTIVATIONS}, got {name!r}")
+        kwargs["activation_fn"] = getattr(torch.nn, name)
+    return kwargs
+
+
 def _zero_last_layer(model) -> None:
     """Zero the actor's output layer, so that the deterministic action starts at 0."""
     import torch
@@ -335,7 +355,7 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         if cfg.get("action_noise_std"):          # Gaussian exploration noise (TD3)
             from stable_baselines3.common.noise import NormalActionNoise
             extra["action_noise"] = NormalActionNoise(np.zeros(2), np.full(2, float(cfg["action_noise_std"])))
-        policy, policy_kwargs = "MlpPolicy", dict(cfg.get("policy_kwargs") or {})
+        policy, policy_kwargs = "MlpPolicy", _policy_kwargs(cfg)
         if _privileged(cfg):
             from .privileged import ObservationActorSACPolicy
             policy = ObservationActorSACPolicy

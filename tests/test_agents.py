@@ -90,6 +90,20 @@ def test_linear_learning_rate_schedule_falls_to_zero_at_the_budget(tmp_path):
         train(dict(cfg, lr_schedule="cosine"), tmp_path / "bad", timesteps=10, progress=False)
 
 
+def test_activation_named_in_the_config_builds_actor_and_critic_with_it(tmp_path):
+    import torch
+    cfg = small_config("sac")
+    cfg["policy_kwargs"] = {"net_arch": [16, 16], "activation_fn": "SiLU"}
+    train(cfg, tmp_path, timesteps=150, progress=False)
+    model = load(str(tmp_path)).model
+    for net in (model.actor, model.critic):
+        kinds = {type(m) for m in net.modules()}
+        assert torch.nn.SiLU in kinds and torch.nn.ReLU not in kinds
+    cfg["policy_kwargs"] = {"activation_fn": "relu"}
+    with pytest.raises(ValueError, match="activation_fn"):
+        train(cfg, tmp_path / "bad", timesteps=10, progress=False)
+
+
 def test_unknown_config_is_a_clear_error():
     with pytest.raises(ValueError, match="shipped configs"):
         load_config("nope")
