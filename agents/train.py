@@ -479,8 +479,31 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     return TrainResult(out=out, timesteps=int(model.num_timesteps), wall_time=wall, curve=curve)
 
 
-def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
-    """PNG of held-out J against wall time for training output folders (their learning_curve.csv).
+def relative_curve(folder: str | os.PathLike, reference: str = "skyhook-continuous"):
+    """Wall time [min], held-out J / the reference policy's J, and the last time step of a run.
+
+    Runs evaluate on different road sets (``eval`` in their config.json), so their J are put on
+    one scale by the J of a baseline policy (``baselines.available()``) in each run's environment
+    on its held-out roads."""
+    import gymnasium as gym
+
+    import baselines
+
+    folder = Path(folder)
+    cfg = json.loads((folder / "config.json").read_text())
+    with (folder / "learning_curve.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    env = gym.make(cfg["env_id"], **cfg.get("env_kwargs", {}))
+    try:
+        ref = held_out_J_of(baselines.make(reference, env), cfg)      # in the run's env, on its roads
+    finally:
+        env.close()
+    return ([float(r["wall_time"]) / 60.0 for r in rows], [float(r["J"]) / ref for r in rows],
+            float(rows[-1]["timesteps"]))
+
+
+def plot_learning_curves(folders, path: str | os.PathLike, reference: str = "skyhook-continuous") -> Path:
+    """PNG of held-out J relative to ``reference`` (:func:`relative_curve`) against wall time.
 
     Wall time is the common axis: an SB3 agent's steps are decisions, a CMA-ES search's are the
     simulated car steps of all its candidates."""
@@ -490,14 +513,10 @@ def plot_learning_curves(folders, path: str | os.PathLike) -> Path:
 
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     for folder in folders:
-        folder = Path(folder)
-        with (folder / "learning_curve.csv").open() as f:
-            rows = list(csv.DictReader(f))
-        minutes = [float(r["wall_time"]) / 60.0 for r in rows]
-        ax.plot(minutes, [float(r["J"]) for r in rows], marker="o", ms=3,
-                label=f"{folder.name} ({float(rows[-1]['timesteps']) / 1e6:.4g} M steps)")
+        minutes, ratio, steps = relative_curve(folder, reference)
+        ax.plot(minutes, ratio, marker="o", ms=3, label=f"{Path(folder).name} ({steps / 1e6:.4g} M steps)")
     ax.set_xlabel("training wall time on this machine [min]")
-    ax.set_ylabel("held-out J, Eq. (26), mean over 5-20 m/s [-]")
+    ax.set_ylabel(f"held-out J / J of {reference}, 5-20 m/s [-]")
     ax.set_title("Learning curves on fixed held-out roads")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=7)

@@ -266,3 +266,18 @@ def test_keep_best_remembers_the_best_across_resume(tmp_path):
     train(cfg, tmp_path, timesteps=400, progress=False, resume=True)
     assert json.loads(path.read_text())["J"] == -1.0
     assert (tmp_path / "model.zip").read_bytes() == kept == (tmp_path / "best" / "model.zip").read_bytes()
+
+
+def test_learning_curve_relative_to_the_reference_starts_at_one_for_a_residual_on_it(tmp_path):
+    """An untrained residual agent is its reference law exactly, so its first held-out J, on
+    the run's own roads and environment, equals the reference's J there."""
+    from agents.train import plot_learning_curves, relative_curve
+
+    cfg = dict(small_config("sac"), residual={"base": "skyhook-continuous", "authority": 2.0, "repeat": 2,
+                                              "space": "force"})
+    train(cfg, tmp_path / "run", timesteps=50, progress=False)
+    minutes, ratio, steps = relative_curve(tmp_path / "run", "skyhook-continuous")
+    assert ratio[0] == pytest.approx(1.0, abs=5e-6) and steps >= 50      # the csv keeps 6 digits
+    assert minutes[0] >= 0.0
+    png = plot_learning_curves([tmp_path / "run"], tmp_path / "curve.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
