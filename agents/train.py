@@ -262,8 +262,8 @@ ACTIVATIONS = ("ReLU", "Tanh", "ELU", "SiLU")
 def _policy_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """``cfg["policy_kwargs"]`` with the activation's name replaced by its torch class.
 
-    A smooth activation (ELU, SiLU, Tanh) gives the critic an action gradient that varies
-    continuously with the action; ReLU's is piecewise constant.
+    With ReLU a critic is piecewise linear in the action (its action gradient piecewise
+    constant); with SiLU or Tanh it is smooth.
     """
     import torch
     kwargs = dict(cfg.get("policy_kwargs") or {})
