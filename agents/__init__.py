@@ -2,7 +2,8 @@
 
 ``agents.load(name)`` returns a trained policy shipped in ``agents/policies/<name>/`` (or a
 path to a training output folder): a stable-baselines3 model (``model.zip``) or a structured law
-found by CMA-ES (``law.json``, :mod:`agents.structured`), with the baselines' interface: ``reset()``,
+found by CMA-ES (``law.json``, :mod:`agents.structured`) or one agent per speed band
+(``schedule.json``, :mod:`agents.scheduled`), with the baselines' interface: ``reset()``,
 ``act(observation)`` and stable-baselines3's ``predict(observation, state, episode_start,
 deterministic)``; the observation normalisation saved beside the model is applied.  Training:
 :func:`agents.train.train` or ``halfcar-gym train``.  Needs the ``[rl]`` extra.
@@ -78,7 +79,8 @@ class LearnedPolicy:
 
 
 def _is_policy(folder: Path) -> bool:
-    return (folder / "config.json").exists() and any((folder / f).exists() for f in ("model.zip", "law.json"))
+    return (folder / "config.json").exists() and any((folder / f).exists()
+                                                     for f in ("model.zip", "law.json", "schedule.json"))
 
 
 def policy_folder(name: str) -> Path | None:
@@ -99,6 +101,9 @@ def load(name: str):
     folder = policy_folder(name)
     if folder is None:
         raise ValueError(f"no trained policy {name!r}; shipped: {available()}")
+    if (folder / "schedule.json").exists():
+        from .scheduled import load_schedule
+        return load_schedule(folder)
     if not (folder / "model.zip").exists():
         from .structured import load_law
         return load_law(folder)

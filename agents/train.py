@@ -29,7 +29,8 @@ Training writes into ``out/``:
 ``"algo": "cma-es"`` instead searches the gains of a structured semi-active law
 (:mod:`agents.structured`, keys ``"law"`` (``order``, ``road_rates``, ``memory_rates``, and
 ``start``: a shipped law to start from) and ``"search"``; the budget is in generations and the
-result is ``law.json``).
+result is ``law.json``).  ``"algo": "schedule"`` trains one agent per speed band and composes
+them (:mod:`agents.scheduled`).
 
 Observations are normalised by a running mean and variance (``VecNormalize``, rewards left as
 they are); the held-out evaluation runs the current policy with frozen statistics on fixed road
@@ -49,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("sac", "td3", "ppo", "cma-es")
+ALGOS = ("sac", "td3", "ppo", "cma-es", "schedule")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
@@ -319,6 +320,9 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     if cfg["algo"] == "cma-es":
         from .structured import search
         return search(cfg, out, generations=timesteps, resume=resume, progress=progress, seed=seed)
+    if cfg["algo"] == "schedule":
+        from .scheduled import train_schedule
+        return train_schedule(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
     seed = int(cfg.get("seed", 0) if seed is None else seed)
     total = int(cfg["timesteps"] if timesteps is None else timesteps)
     if total < 1:

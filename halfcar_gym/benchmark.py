@@ -95,11 +95,12 @@ def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
     return pol, env_id, kwargs
 
 
-POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json")
+POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json")
 
 
 def policy_digest(name: str) -> str | None:
-    """SHA-256 over a learned agent's policy files (:data:`POLICY_FILES`); None for a baseline."""
+    """SHA-256 over a learned agent's policy files (:data:`POLICY_FILES`), with those of the
+    members of a speed schedule (:mod:`agents.scheduled`); None for a baseline."""
     try:
         import agents
     except ImportError:          # pragma: no cover - without the [rl] extra
@@ -107,11 +108,16 @@ def policy_digest(name: str) -> str | None:
     folder = agents.policy_folder(name)
     if folder is None:
         return None
+    folders = [folder]
+    if (folder / "schedule.json").exists():
+        folders += [folder / m["folder"] for m in json.loads((folder / "schedule.json").read_text())["members"]]
     h = hashlib.sha256()
-    for fname in POLICY_FILES:
-        if (folder / fname).exists():
-            h.update(fname.encode())
-            h.update((folder / fname).read_bytes())
+    for sub in folders:
+        for fname in POLICY_FILES:
+            if (sub / fname).exists():
+                key = fname if sub == folder else f"{sub.relative_to(folder)}/{fname}"
+                h.update(key.encode())
+                h.update((sub / fname).read_bytes())
     return h.hexdigest()
 
 

@@ -12,7 +12,9 @@ def register(sub) -> None:
                                    "or a JSON file, with held-out evaluation, TensorBoard logs and "
                                    "checkpoints; --resume continues an interrupted run.  --algo cma-es "
                                    "searches the gains of a structured semi-active law (es-preview.json; "
-                                   "--timesteps then counts generations).")
+                                   "--timesteps then counts generations); a configuration with "
+                                   "\"algo\": \"schedule\" trains one agent per speed band and "
+                                   "composes them.")
     p.add_argument("--algo", choices=("sac", "td3", "ppo", "cma-es"), default="sac",
                    help="algorithm (default sac)")
     p.add_argument("--config", help="JSON configuration file (overrides --algo)")
