@@ -35,6 +35,8 @@ def run(args) -> int:
         raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
     cfg = load_config(args.config or ("es" if args.algo == "cma-es" else args.algo) + "-preview")
     if args.preview_distance is not None:
+        if cfg["algo"] == "schedule":
+            raise ValueError("--preview-distance does not apply to a schedule: set it in its members' configs")
         if args.preview_distance < 0:
             raise ValueError(f"preview-distance must be >= 0 m, got {args.preview_distance}")
         kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
