@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ScheduledPolicy", "SCHEDULE_FILE", "compose", "load_schedule", "train_schedule"]
+__all__ = ["ScheduledPolicy", "SCHEDULE_FILE", "compose", "load_schedule", "member_folder", "train_schedule"]
 
 SCHEDULE_FILE = "schedule.json"
 
@@ -92,12 +92,17 @@ def _bands(configs: list[dict[str, Any]]):
     return env_ids.pop(), rest[0], bands, order
 
 
+def member_folder(member: str) -> str:
+    """The sub-folder name of a member given by config name or JSON path: ``sac-band-5-6.5``."""
+    return Path(str(member)).name.removesuffix(".json")
+
+
 def compose(cfg: dict[str, Any], out: str | Path) -> Path:
     """Write ``config.json`` and ``schedule.json`` for the members trained in ``out/<name>/``."""
     from .train import _write_atomic
 
     out = Path(out)
-    names = [Path(str(m)).stem for m in cfg["members"]]
+    names = [member_folder(m) for m in cfg["members"]]
     configs = []
     for name in names:
         path = out / name / "config.json"
@@ -127,7 +132,7 @@ def train_schedule(cfg: dict[str, Any], out: str | Path, *, timesteps: int | Non
     out = Path(out)
     steps, wall, curve = 0, 0.0, []
     for name, mcfg in zip(members, member_cfgs):
-        sub = out / Path(str(name)).stem
+        sub = out / member_folder(name)
         if (sub / "model.zip").exists():
             continue
         res = train(mcfg, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),

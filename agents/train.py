@@ -60,7 +60,7 @@ def load_config(config: str | os.PathLike | dict) -> dict[str, Any]:
         cfg = dict(config)
     else:
         path = Path(config)
-        if not path.suffix:
+        if path.suffix != ".json":          # a shipped config's name (which may hold dots)
             path = CONFIG_DIR / f"{config}.json"
         if not path.exists():
             names = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))

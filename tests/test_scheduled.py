@@ -69,14 +69,14 @@ def test_trained_schedule_acts_as_its_member_at_each_speed_and_skips_trained_mem
     from halfcar_gym.benchmark import policy_digest, policy_env
 
     cfg = {"name": "s", "algo": "schedule",
-           "members": [_member(tmp_path, "slow", (5.0, 12.0)), _member(tmp_path, "fast", (12.0, 24.0))]}
+           "members": [_member(tmp_path, "slow-5-12.5", (5.0, 12.5)), _member(tmp_path, "fast", (12.5, 24.0))]}
     out = tmp_path / "out"
     train(cfg, out, timesteps=300, progress=False)
     pol = load(str(out))
     assert isinstance(pol, ScheduledPolicy)
     env_id, kwargs = policy_env(str(out))
     assert kwargs.pop("speed_range") == [5.0, 24.0]
-    for speed, member in ((8.0, "slow"), (20.0, "fast")):
+    for speed, member in ((8.0, "slow-5-12.5"), (20.0, "fast")):       # names may hold dots
         alone = load(str(out / member))
         env = gym.make(env_id, speed=speed, **kwargs)
         obs, _ = env.reset(seed=3)
@@ -89,5 +89,5 @@ def test_trained_schedule_acts_as_its_member_at_each_speed_and_skips_trained_mem
     digest = policy_digest(str(out))
     again = train(cfg, out, timesteps=300, progress=False)
     assert again.timesteps == 0 and policy_digest(str(out)) == digest      # nothing retrained
-    (out / "fast" / "normalization.json").write_text((out / "slow" / "normalization.json").read_text())
+    (out / "fast" / "normalization.json").write_text((out / "slow-5-12.5" / "normalization.json").read_text())
     assert policy_digest(str(out)) != digest            # a member's files belong to the policy
