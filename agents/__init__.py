@@ -3,7 +3,8 @@
 ``agents.load(name)`` returns a trained policy shipped in ``agents/policies/<name>/`` (or a
 path to a training output folder): a stable-baselines3 model (``model.zip``) or a structured law
 found by CMA-ES (``law.json``, :mod:`agents.structured`) or one agent per speed band
-(``schedule.json``, :mod:`agents.scheduled`), with the baselines' interface: ``reset()``,
+(``schedule.json``, :mod:`agents.scheduled`) or the average of agents trained with different seeds
+(``average.json``, :mod:`agents.averaged`), with the baselines' interface: ``reset()``,
 ``act(observation)`` and stable-baselines3's ``predict(observation, state, episode_start,
 deterministic)``; the observation normalisation saved beside the model is applied.  Training:
 :func:`agents.train.train` or ``halfcar-gym train``.  Needs the ``[rl]`` extra.
@@ -17,35 +18,24 @@ from pathlib import Path
 import numpy as np
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
+#: a folder with config.json and one of these is a policy
+POLICY_MARKERS = ("model.zip", "law.json", "schedule.json", "average.json")
 
-__all__ = ["LearnedPolicy", "load", "available", "POLICY_DIR"]
+__all__ = ["LearnedPolicy", "NetworkPolicy", "load", "available", "member_folders", "POLICY_DIR"]
 
 
-class LearnedPolicy:
-    """A stable-baselines3 model behind the policies' interface, normalising observations."""
+class NetworkPolicy:
+    """The policies' interface around :meth:`network_action` (actions in [-1, 1]): with a residual
+    configuration the action is a correction, held for ``repeat`` control periods and added to
+    the reference's action (:mod:`agents.residual`)."""
 
-    def __init__(self, model, obs_mean, obs_var, clip_obs: float = 10.0, epsilon: float = 1e-8,
-                 name: str = "learned", residual=None, features=None):
-        self.model = model
-        self.features = features          # agents.features.FeatureMap or None
+    def __init__(self, name: str, residual=None):
+        self.name = name
         self.residual = residual          # agents.residual.ResidualSpec or None
         self._held = None
-        self.name = name
-        self._mean = np.asarray(obs_mean, dtype=np.float64)
-        self._scale = 1.0 / np.sqrt(np.asarray(obs_var, dtype=np.float64) + epsilon)
-        self._clip = float(clip_obs)
 
-    def normalize(self, observation: np.ndarray) -> np.ndarray:
-        """(obs - mean) / sqrt(var + eps), clipped, float32 (what the network was trained on).
-
-        An observation shorter than the statistics is padded with zeros: the entries beyond it
-        are privileged ones that only the critic read in training (:mod:`agents.privileged`).
-        """
-        obs = np.asarray(observation, dtype=np.float64)
-        d = obs.shape[-1]
-        z = np.clip((obs - self._mean[:d]) * self._scale[:d], -self._clip, self._clip).astype(np.float32)
-        extra = self._mean.size - d
-        return z if extra <= 0 else np.concatenate([z, np.zeros((*z.shape[:-1], extra), np.float32)], axis=-1)
+    def network_action(self, observation, deterministic: bool = True) -> np.ndarray:
+        raise NotImplementedError
 
     def reset(self) -> None:
         """Forget the held residual (start of every episode of a single env)."""
@@ -53,9 +43,7 @@ class LearnedPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions in [-1, 1] for a batch (or a single) observation; SB3's signature."""
-        seen = observation if self.features is None else self.features(observation)
-        act, state = self.model.predict(self.normalize(seen), state=state,
-                                        episode_start=episode_start, deterministic=deterministic)
+        act = self.network_action(observation, deterministic=deterministic)
         if self.residual is None:
             return act, state
         obs = np.asarray(observation)
@@ -78,9 +66,52 @@ class LearnedPolicy:
         return self.predict(observation, deterministic=True)[0]
 
 
+class LearnedPolicy(NetworkPolicy):
+    """A stable-baselines3 model behind the policies' interface, normalising observations."""
+
+    def __init__(self, model, obs_mean, obs_var, clip_obs: float = 10.0, epsilon: float = 1e-8,
+                 name: str = "learned", residual=None, features=None):
+        super().__init__(name, residual)
+        self.model = model
+        self.features = features          # agents.features.FeatureMap or None
+        self._mean = np.asarray(obs_mean, dtype=np.float64)
+        self._scale = 1.0 / np.sqrt(np.asarray(obs_var, dtype=np.float64) + epsilon)
+        self._clip = float(clip_obs)
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        """(obs - mean) / sqrt(var + eps), clipped, float32 (what the network was trained on).
+
+        An observation shorter than the statistics is padded with zeros: the entries beyond it
+        are privileged ones that only the critic read in training (:mod:`agents.privileged`).
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        d = obs.shape[-1]
+        z = np.clip((obs - self._mean[:d]) * self._scale[:d], -self._clip, self._clip).astype(np.float32)
+        extra = self._mean.size - d
+        return z if extra <= 0 else np.concatenate([z, np.zeros((*z.shape[:-1], extra), np.float32)], axis=-1)
+
+    def network_action(self, observation, deterministic: bool = True) -> np.ndarray:
+        """The network's action in [-1, 1] (a correction for a residual agent)."""
+        seen = observation if self.features is None else self.features(observation)
+        return self.model.predict(self.normalize(seen), deterministic=deterministic)[0]
+
+
 def _is_policy(folder: Path) -> bool:
     return (folder / "config.json").exists() and any((folder / f).exists()
-                                                     for f in ("model.zip", "law.json", "schedule.json"))
+                                                     for f in POLICY_MARKERS)
+
+
+def member_folders(folder: Path) -> list[Path]:
+    """The policy folders a composed policy (a speed schedule or an average) is made of, at
+    every depth; empty for a single agent or law."""
+    folder = Path(folder)
+    if (folder / "schedule.json").exists():
+        subs = [m["folder"] for m in json.loads((folder / "schedule.json").read_text())["members"]]
+    elif (folder / "average.json").exists():
+        subs = json.loads((folder / "average.json").read_text())["members"]
+    else:
+        return []
+    return [f for sub in subs for f in (folder / sub, *member_folders(folder / sub))]
 
 
 def policy_folder(name: str) -> Path | None:
@@ -104,6 +135,9 @@ def load(name: str):
     if (folder / "schedule.json").exists():
         from .scheduled import load_schedule
         return load_schedule(folder)
+    if (folder / "average.json").exists():
+        from .averaged import load_average
+        return load_average(folder)
     if not (folder / "model.zip").exists():
         from .structured import load_law
         return load_law(folder)

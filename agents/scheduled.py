@@ -8,7 +8,7 @@ training configurations whose ``env_kwargs`` differ only in ``speed_range``, and
 tile the scheduled range without gaps or overlaps, e.g. 5-8, 8-16 and 16-24 m/s.
 
 ``halfcar-gym train --config sac-scheduled`` trains each member into ``out/<member name>/``
-(skipping members whose ``model.zip`` is there, so members can also be trained in parallel with
+(skipping members whose policy is there, so members can also be trained in parallel with
 ``--out out/<member name>``), then writes ``out/config.json`` (the members' environment over
 the union of their ranges, which the benchmark evaluates on) and ``out/schedule.json``.
 :func:`agents.load` returns a :class:`ScheduledPolicy`.
@@ -99,6 +99,7 @@ def member_folder(member: str) -> str:
 
 def compose(cfg: dict[str, Any], out: str | Path) -> Path:
     """Write ``config.json`` and ``schedule.json`` for the members trained in ``out/<name>/``."""
+    from . import _is_policy
     from .train import _write_atomic
 
     out = Path(out)
@@ -106,8 +107,8 @@ def compose(cfg: dict[str, Any], out: str | Path) -> Path:
     configs = []
     for name in names:
         path = out / name / "config.json"
-        if not (out / name / "model.zip").exists():
-            raise ValueError(f"schedule member {name!r} is not trained: no {out / name / 'model.zip'}")
+        if not _is_policy(out / name):
+            raise ValueError(f"schedule member {name!r} is not trained: no policy in {out / name}")
         configs.append(json.loads(path.read_text()))
     env_id, kwargs, bands, order = _bands(configs)
     kwargs = dict(kwargs, speed_range=[bands[0][0], bands[-1][1]])
@@ -120,6 +121,7 @@ def compose(cfg: dict[str, Any], out: str | Path) -> Path:
 def train_schedule(cfg: dict[str, Any], out: str | Path, *, timesteps: int | None = None,
                    resume: bool = False, progress: bool = True, seed: int | None = None):
     """Train the members not yet trained in ``out/<member name>/``, then :func:`compose`."""
+    from . import _is_policy
     from .train import TrainResult, load_config, train
 
     members = cfg.get("members")
@@ -127,13 +129,13 @@ def train_schedule(cfg: dict[str, Any], out: str | Path, *, timesteps: int | Non
         raise ValueError(f"config 'members' must be a non-empty list of configuration names, got {members!r}")
     member_cfgs = [load_config(m) for m in members]
     if any(c["algo"] == "schedule" for c in member_cfgs):
-        raise ValueError("schedule members must be training configurations, not schedules")
+        raise ValueError("schedule members must be training configurations or averages, not schedules")
     _bands(member_cfgs)                  # check the tiling before hours of training
     out = Path(out)
     steps, wall, curve = 0, 0.0, []
     for name, mcfg in zip(members, member_cfgs):
         sub = out / member_folder(name)
-        if (sub / "model.zip").exists():
+        if _is_policy(sub):
             continue
         res = train(mcfg, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
                     progress=progress, seed=seed)

@@ -30,7 +30,8 @@ Training writes into ``out/``:
 (:mod:`agents.structured`, keys ``"law"`` (``order``, ``road_rates``, ``memory_rates``, and
 ``start``: a shipped law to start from) and ``"search"``; the budget is in generations and the
 result is ``law.json``).  ``"algo": "schedule"`` trains one agent per speed band and composes
-them (:mod:`agents.scheduled`).
+them (:mod:`agents.scheduled`); ``"algo": "average"`` trains one configuration with several seeds
+and averages their actions (:mod:`agents.averaged`).
 
 Observations are normalised by a running mean and variance (``VecNormalize``, rewards left as
 they are); the held-out evaluation runs the current policy with frozen statistics on fixed road
@@ -50,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("sac", "td3", "ppo", "cma-es", "schedule")
+ALGOS = ("sac", "td3", "ppo", "cma-es", "schedule", "average")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
@@ -68,6 +69,9 @@ def load_config(config: str | os.PathLike | dict) -> dict[str, Any]:
         cfg = json.loads(path.read_text())
     if cfg.get("algo") not in ALGOS:
         raise ValueError(f"config 'algo' must be one of {ALGOS}, got {cfg.get('algo')!r}")
+    if cfg["algo"] == "average":
+        from .averaged import average_config
+        cfg = average_config(cfg)
     return cfg
 
 
@@ -323,7 +327,11 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     if cfg["algo"] == "schedule":
         from .scheduled import train_schedule
         return train_schedule(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
+    if cfg["algo"] == "average":
+        from .averaged import train_average
+        return train_average(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
     seed = int(cfg.get("seed", 0) if seed is None else seed)
+    cfg = dict(cfg, seed=seed)                  # the saved config names the seed it was trained with
     total = int(cfg["timesteps"] if timesteps is None else timesteps)
     if total < 1:
         raise ValueError(f"timesteps must be a positive integer, got {total}")

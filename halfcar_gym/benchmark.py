@@ -95,12 +95,13 @@ def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
     return pol, env_id, kwargs
 
 
-POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json")
+POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json", "average.json")
 
 
 def policy_digest(name: str) -> str | None:
     """SHA-256 over a learned agent's policy files (:data:`POLICY_FILES`), with those of the
-    members of a speed schedule (:mod:`agents.scheduled`); None for a baseline."""
+    members of a speed schedule or an average (:mod:`agents.scheduled`, :mod:`agents.averaged`);
+    None for a baseline."""
     try:
         import agents
     except ImportError:          # pragma: no cover - without the [rl] extra
@@ -108,9 +109,7 @@ def policy_digest(name: str) -> str | None:
     folder = agents.policy_folder(name)
     if folder is None:
         return None
-    folders = [folder]
-    if (folder / "schedule.json").exists():
-        folders += [folder / m["folder"] for m in json.loads((folder / "schedule.json").read_text())["members"]]
+    folders = [folder, *agents.member_folders(folder)]
     h = hashlib.sha256()
     for sub in folders:
         for fname in POLICY_FILES:
