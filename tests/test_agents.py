@@ -154,11 +154,12 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     ("sac-features-silu", "sac-features-preview-memory", 5.0),
     ("sac-scheduled", "sac-features-silu", 5.0),
     ("sac-scheduled", "sac-features-silu", 20.0),
+    ("sac-scheduled-average", "sac-features-silu", 5.0),
 ])
 def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(policy, reference, speed):
     """On fresh roads (seed 99: neither training's nor the benchmark's), paired per-road J ratios:
     the 95 % t-interval of policy / reference lies below 1 (README and docs/learned_agents.md,
-    100 roads: 2.8, 6.0, 0.8, 4.5, 1.8, 2.6 and 1.2 % lower)."""
+    100 roads: 2.8, 6.0, 0.8, 4.5, 1.8, 2.6, 1.2 and 3.1 % lower)."""
     from scipy import stats
 
     import agents
