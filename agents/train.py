@@ -514,22 +514,28 @@ def relative_curve(folder: str | os.PathLike, reference: str = "skyhook-continuo
             float(rows[-1]["timesteps"]))
 
 
-def plot_learning_curves(folders, path: str | os.PathLike, reference: str = "skyhook-continuous") -> Path:
+def plot_learning_curves(folders, path: str | os.PathLike, reference: str = "skyhook-continuous",
+                         labels=None, title: str = "Learning curves on fixed held-out roads") -> Path:
     """PNG of held-out J relative to ``reference`` (:func:`relative_curve`) against wall time.
 
     Wall time is the common axis: an SB3 agent's steps are decisions, a CMA-ES search's are the
-    simulated car steps of all its candidates."""
+    simulated car steps of all its candidates. ``labels`` name the curves (default: the
+    folders' names)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
-    for folder in folders:
+    folders = list(folders)
+    labels = [Path(f).name for f in folders] if labels is None else list(labels)
+    if len(labels) != len(folders):
+        raise ValueError(f"labels: {len(labels)} given for {len(folders)} folders; need one per folder")
+    for folder, label in zip(folders, labels):
         minutes, ratio, steps = relative_curve(folder, reference)
-        ax.plot(minutes, ratio, marker="o", ms=3, label=f"{Path(folder).name} ({steps / 1e6:.4g} M steps)")
+        ax.plot(minutes, ratio, marker="o", ms=3, label=f"{label} ({steps / 1e6:.4g} M steps)")
     ax.set_xlabel("training wall time on this machine [min]")
-    ax.set_ylabel(f"held-out J / J of {reference}, 5-20 m/s [-]")
-    ax.set_title("Learning curves on fixed held-out roads")
+    ax.set_ylabel(f"held-out J / J of {reference} [-]")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()

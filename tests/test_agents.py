@@ -284,3 +284,5 @@ def test_learning_curve_relative_to_the_reference_starts_at_one_for_a_residual_o
     assert minutes[0] >= 0.0
     png = plot_learning_curves([tmp_path / "run"], tmp_path / "curve.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="labels"):
+        plot_learning_curves([tmp_path / "run"], tmp_path / "curve.png", labels=["a", "b"])
