@@ -54,7 +54,10 @@ class EvalResult:
 
 
 def road_seeds(seed: int, speed_index: int, realizations: int) -> list[int]:
-    """The environment seeds of the realisations at one speed (common to every policy)."""
+    """The environment seeds of the realisations at one speed (common to every policy).
+
+    Drawn from the speed's position in the grid, not its value: grids that differ give other
+    roads at the same speed."""
     return [int(np.random.SeedSequence([seed, speed_index, k]).generate_state(1)[0])
             for k in range(realizations)]
 

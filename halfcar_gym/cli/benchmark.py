@@ -25,7 +25,8 @@ def register(sub) -> None:
     p.add_argument("--policies", type=_names, default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
     p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS),
-                   help="comma-separated speeds [m/s] (default 5,10,15,20)")
+                   help="comma-separated speeds [m/s] (default 5,10,15,20); the roads at a speed are drawn "
+                        "from its position in this list, so runs compare road by road only with the same list")
     p.add_argument("--realizations", type=int, default=10, help="roads per speed (default 10)")
     p.add_argument("--duration", type=float, default=20.0, help="recorded time per road [s] (default 20)")
     p.add_argument("--transient", type=float, default=2.0, help="discarded start-up time [s] (default 2)")
