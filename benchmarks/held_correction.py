@@ -3,8 +3,8 @@
 A force-residual agent (:mod:`agents.residual`) decides every ``repeat`` control periods and
 holds its correction in between.  :class:`agents.residual.HeldLaw` acts out a searched
 structured law the same way, so its J against the law's own (k = 1 is the law) bounds what such
-an agent can reach with the law's features.  Paired per-road ratios on common random roads,
-95 % Student-t half-widths.  Usage: ``python benchmarks/held_correction.py [--law NAME]
+an agent can reach with the law's features.  J ratios on common random roads with 95 %
+half-widths (:func:`halfcar_gym.montecarlo.ratio_with_ci`).  Usage: ``python benchmarks/held_correction.py [--law NAME]
 [--config NAME] [--repeats 1 2 4] [--realizations R] [--duration S] [--json]``.
 """
 
@@ -19,7 +19,7 @@ import agents
 from agents.residual import HeldLaw, ResidualSpec
 from agents.train import load_config
 from halfcar_gym.evaluation import evaluate
-from halfcar_gym.montecarlo import mean_with_ci
+from halfcar_gym.montecarlo import ratio_with_ci
 
 SPEEDS = (5.0, 10.0, 15.0, 20.0)
 
@@ -50,9 +50,10 @@ def main(argv=None) -> int:
         row = {"J_law": float(np.nanmean(ref))}
         for k in args.repeats:
             spec = ResidualSpec(dict(cfg["residual"], repeat=k, space="force"), cfg["env_id"], kw)
-            d = J(HeldLaw(spec, law)) / ref - 1.0
-            m, h = mean_with_ci(d[np.isfinite(d), None])         # roads where both ran to the end
-            row[f"repeat_{k}_percent"] = [100 * float(m[0]), 100 * float(h[0])]
+            held = J(HeldLaw(spec, law))
+            both = np.isfinite(held) & np.isfinite(ref)         # roads where both ran to the end
+            ratio, h = ratio_with_ci(held[both], ref[both])
+            row[f"repeat_{k}_percent"] = [100 * (ratio - 1.0), 100 * h]
         out["speeds"][str(v)] = row
         if not args.json:
             print(f"{v:4.0f} m/s  J({args.law}) {row['J_law']:.4f}  " + "  ".join(

@@ -227,11 +227,12 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
 def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | os.PathLike) -> Path:
     """``paired.md``: every policy against ``reference`` on the same roads.
 
-    Common random numbers make the per-road ratio ``J_policy / J_reference`` far less noisy than
-    either J; the table gives its mean minus 1 in % with the 95 % Student-t half-width, over
-    the roads on which both cars ran to the end.
+    The table gives ``J_policy / J_reference - 1`` in %, J being the mean over the roads on
+    which both cars ran to the end (the benchmark table's J, an estimate of the stationary
+    index of Eq. 26), with the 95 % half-width of :func:`~halfcar_gym.montecarlo.ratio_with_ci`.
+    Common random numbers make it far narrower than either J's interval.
     """
-    from scipy import stats
+    from .montecarlo import ratio_with_ci
 
     cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
     speeds = sorted({r["cell"]["speed"] for r in records})
@@ -247,7 +248,7 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
                              "version); delete it from cells/ to recompute")
         return np.array([np.nan if j is None else j for j in rec["J_per_road"]], dtype=float)
 
-    lines = [f"Per-road J ratio to `{reference}` minus 1 (mean ± 95 % half-width, same roads)", "",
+    lines = [f"J ratio to `{reference}` minus 1 (J over the same roads; ± 95 % half-width)", "",
              "| policy | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
              "|---|" + "---|" * len(speeds)]
     for p in policies:
@@ -260,10 +261,10 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
             if {k: x for k, x in a["cell"].items() if k != "policy"} != \
                     {k: x for k, x in b["cell"].items() if k != "policy"}:
                 raise ValueError(f"cells {p}@{v:g} and {reference}@{v:g} ran on different roads or settings")
-            d = per_road(a) / per_road(b) - 1.0
-            d = d[np.isfinite(d)]
-            h = stats.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else np.inf
-            row.append(f"{100 * d.mean():+.1f} ± {100 * h:.1f} %")
+            ja, jb = per_road(a), per_road(b)
+            both = np.isfinite(ja) & np.isfinite(jb)
+            ratio, h = ratio_with_ci(ja[both], jb[both])
+            row.append(f"{100 * (ratio - 1):+.2f} ± {100 * h:.2f} %")
         lines.append(f"| `{p}` | " + " | ".join(row) + " |")
     path = Path(out) / "paired.md"
     tmp = path.with_suffix(".md.tmp")

@@ -19,7 +19,7 @@ from .metrics import METRIC_NAMES, performance_index
 from .params import MRDamperParams, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
 
-__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci"]
+__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,22 @@ def mean_with_ci(samples: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, 
         return mean, np.full_like(mean, np.inf)
     t = stats.t.ppf(0.5 + level / 2.0, r - 1)
     return mean, t * x.std(axis=0, ddof=1) / math.sqrt(r)
+
+
+def ratio_with_ci(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Ratio ``mean(a) / mean(b)`` of R paired samples and the half-width of its interval.
+
+    For a and b measured on the same roads this estimates ``E[a] / E[b]`` (for J: the ratio of
+    the stationary indices), whatever the recorded time; the mean of ``a / b`` would not, since
+    ``E[a / b] != E[a] / E[b]`` for per-road values that scatter.  By the delta method the
+    ratio R has the half-width of ``mean(a - R b)``, t s / sqrt(R), over ``mean(b)``.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"a and b must be paired 1-d samples, got shapes {a.shape} and {b.shape}")
+    ratio = float(a.mean() / b.mean())
+    _, half = mean_with_ci((a - ratio * b)[:, None], level)
+    return ratio, float(half[0] / abs(b.mean()))
 
 
 def rms_with_ci(mean_squares: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:

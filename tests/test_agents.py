@@ -157,14 +157,13 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
     ("sac-scheduled-average", "sac-features-silu", 5.0),
 ])
 def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(policy, reference, speed):
-    """On fresh roads (seed 99: neither training's nor the benchmark's), paired per-road J ratios:
-    the 95 % t-interval of policy / reference lies below 1 (README and docs/learned_agents.md,
-    100 roads: 2.8, 6.0, 0.8, 4.5, 1.8, 2.6, 1.2 and 3.1 % lower)."""
-    from scipy import stats
-
+    """On fresh roads (seed 99: neither training's nor the benchmark's), the 95 % interval of the
+    J ratio policy / reference on the same roads lies below 1 (README and docs/learned_agents.md,
+    100 roads: 2.8, 6.0, 0.9, 4.4, 1.8, 2.6, 1.2 and 3.0 % lower)."""
     import agents
     from halfcar_gym.benchmark import resolve_policy
     from halfcar_gym.evaluation import evaluate
+    from halfcar_gym.montecarlo import ratio_with_ci
 
     if not {policy, reference} - set(__import__("baselines").available()) <= set(agents.available()):
         pytest.skip("the force-residual agents are not shipped")
@@ -174,9 +173,8 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
         kw.pop("speed_range", None)
         J[name] = evaluate(pol, speed, env_id=env_id, env_kwargs=kw, realizations=12, duration=6.0,
                            seed=99).J_per_road
-    r = J[policy] / J[reference]
-    upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
-    assert upper < 1.0, (r.mean(), upper)
+    ratio, half = ratio_with_ci(J[policy], J[reference])
+    assert ratio + half < 1.0, (ratio, half)
 
 
 def test_actor_phases_alternate_after_the_delay(tmp_path):

@@ -55,7 +55,7 @@ def test_killed_run_resumes_without_corrupt_files(tmp_path):
     assert {p.name: p.read_text() for p in (out / "cells").glob("*.json") if p.name in finished} == finished
     assert len(load_cells(out)) == 6
     res = subprocess.run(cmd[:-1] + ["--paired", "skyhook"], capture_output=True, text=True, check=True)
-    assert "Per-road J ratio to `skyhook`" in res.stdout and (out / "paired.md").exists()
+    assert "J ratio to `skyhook`" in res.stdout and (out / "paired.md").exists()
     bad = subprocess.run(cmd[:-1] + ["--paired", "groundhook"], capture_output=True, text=True)
     assert bad.returncode != 0 and "--paired" in bad.stderr
 
@@ -69,31 +69,31 @@ def test_dask_local_cluster_gives_the_local_numbers(tmp_path):
     assert [r["rms"] for r in remote] == [r["rms"] for r in local]
 
 
-def test_paired_table_against_direct_per_road_ratios(tmp_path):
-    """paired.md equals the per-road ratios computed from evaluate() directly; self-ratio is 0 +- 0."""
+def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
+    """paired.md gives J_soft / J_skyhook - 1 with J from evaluate() directly (pooled rms, Eq. 26)
+    and the delta-method half-width of the per-road J; a policy against its twin is 0 +- 0."""
     import gymnasium as gym
     from scipy import stats
 
     import baselines
     from halfcar_gym.benchmark import paired_table
     from halfcar_gym.evaluation import evaluate
-    from halfcar_gym.metrics import weight_vector
 
     kw = dict(realizations=4, duration=1.0, transient=0.2, seed=3)
     recs = run_grid(["soft", "skyhook", "hard"], [8.0, 16.0], tmp_path, workers=1, progress=False, **kw)
     text = paired_table(recs, "skyhook", tmp_path).read_text()
     env = gym.make("halfcar_gym/HalfCarMR-v0")
     for i, v in enumerate((8.0, 16.0)):
-        js = {n: evaluate(baselines.make(n, env), v, speed_index=i, **kw).per_realization @ weight_vector()
-              for n in ("soft", "skyhook")}
-        d = js["soft"] / js["skyhook"] - 1
-        h = stats.t.ppf(0.975, 3) * d.std(ddof=1) / 2.0
-        assert f"{100 * d.mean():+.1f} ± {100 * h:.1f} %" in text.split("`soft`")[1].splitlines()[0]
+        res = {n: evaluate(baselines.make(n, env), v, speed_index=i, **kw) for n in ("soft", "skyhook")}
+        ratio = res["soft"].J / res["skyhook"].J
+        resid = res["soft"].J_per_road - ratio * res["skyhook"].J_per_road
+        h = stats.t.ppf(0.975, 3) * resid.std(ddof=1) / 2.0 / res["skyhook"].J
+        assert f"{100 * (ratio - 1):+.2f} ± {100 * h:.2f} %" in text.split("`soft`")[1].splitlines()[0]
     assert "| `skyhook`" not in text and "| `hard`" in text
     same = paired_table([r for r in recs if r["cell"]["policy"] == "skyhook"] +
                         [{**r, "cell": {**r["cell"], "policy": "twin"}} for r in recs
                          if r["cell"]["policy"] == "skyhook"], "skyhook", tmp_path).read_text()
-    assert same.count("+0.0 ± 0.0 %") == 2
+    assert same.count("+0.00 ± 0.00 %") == 2
     with pytest.raises(ValueError, match="reference"):
         paired_table(recs, "nope", tmp_path)
     old = [{k: x for k, x in r.items() if k != "J_per_road"} for r in recs]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from halfcar_gym.montecarlo import rms_with_ci, simulate_rms
+from halfcar_gym.montecarlo import ratio_with_ci, rms_with_ci, simulate_rms
 from halfcar_gym.params import VehicleParams
 from halfcar_gym.simulator import HalfCarBatch, SimulationDiverged
 
@@ -103,6 +103,27 @@ def test_confidence_interval_of_rms_covers_known_variance():
         hits += abs(rms[0] - sigma) <= half[0]
     p = hits / trials
     assert abs(p - 0.95) < 4 * np.sqrt(0.95 * 0.05 / trials)
+
+
+def test_ratio_interval_covers_the_ratio_of_expectations():
+    """Paired mean squares of short windows (a of 0.8 x + 0.3 e, b of x; x, e unit white noise):
+    the interval of ratio_with_ci covers E[a] / E[b] = 0.73 in ~95 % of trials, while the mean
+    of the per-window ratios a / b lies off it; exact proportionality gives the ratio, width 0."""
+    rng = np.random.default_rng(6)
+    trials, roads, window = 2000, 100, 10
+    x, e = rng.normal(size=(2, trials, roads, window))
+    a, b = ((0.8 * x + 0.3 * e) ** 2).mean(axis=2), (x**2).mean(axis=2)
+    hits = 0
+    for t in range(trials):
+        ratio, half = ratio_with_ci(a[t], b[t])
+        hits += abs(ratio - 0.73) <= half
+    p = hits / trials
+    assert abs(p - 0.95) < 4 * np.sqrt(0.95 * 0.05 / trials)
+    per_window = (a / b).mean(axis=1)
+    assert abs(per_window.mean() - 0.73) > 10 * per_window.std(ddof=1) / np.sqrt(trials)
+    assert ratio_with_ci(2.5 * b[0], b[0]) == (pytest.approx(2.5), pytest.approx(0.0, abs=1e-12))
+    with pytest.raises(ValueError, match="paired"):
+        ratio_with_ci(a[0], b[0][:-1])
 
 
 def test_monte_carlo_same_seed_same_numbers():
