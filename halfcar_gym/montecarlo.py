@@ -56,16 +56,18 @@ def mean_with_ci(samples: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, 
 
 
 def ratio_with_ci(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float]:
-    """Ratio ``mean(a) / mean(b)`` of R paired samples and the half-width of its interval.
+    """Ratio ``q = mean(a) / mean(b)`` of n paired samples and the half-width of its interval.
 
-    For a and b measured on the same roads this estimates ``E[a] / E[b]`` (for J: the ratio of
-    the stationary indices), whatever the recorded time; the mean of ``a / b`` would not, since
-    ``E[a / b] != E[a] / E[b]`` for per-road values that scatter.  By the delta method the
-    ratio R has the half-width of ``mean(a - R b)``, t s / sqrt(R), over ``mean(b)``.
+    For a and b measured on the same stationary records (roads) this estimates ``E[a] / E[b]``
+    (for J: the ratio of the stationary indices) whatever their length; the mean of ``a / b``
+    would not, since ``E[a / b] != E[a] / E[b]`` for per-road values that scatter.  By the
+    delta method q has the half-width of ``mean(a - q b)``, t s / sqrt(n), over ``|mean(b)|``.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
         raise ValueError(f"a and b must be paired 1-d samples, got shapes {a.shape} and {b.shape}")
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise ValueError("a and b must be finite; drop the pairs in which either record diverged")
     ratio = float(a.mean() / b.mean())
     _, half = mean_with_ci((a - ratio * b)[:, None], level)
     return ratio, float(half[0] / abs(b.mean()))

@@ -124,6 +124,8 @@ def test_ratio_interval_covers_the_ratio_of_expectations():
     assert ratio_with_ci(2.5 * b[0], b[0]) == (pytest.approx(2.5), pytest.approx(0.0, abs=1e-12))
     with pytest.raises(ValueError, match="paired"):
         ratio_with_ci(a[0], b[0][:-1])
+    with pytest.raises(ValueError, match="finite"):
+        ratio_with_ci(np.r_[a[0][:-1], np.nan], b[0])
 
 
 def test_monte_carlo_same_seed_same_numbers():

@@ -36,7 +36,7 @@ def register(sub) -> None:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--paired", default=None, metavar="POLICY",
                    help="also write paired.md: every policy's J over POLICY's on the same roads, "
-                        "with 95 %% intervals")
+                        "minus 1 in %%, with 95 %% intervals")
     p.add_argument("--json", action="store_true", help="print the records as JSON")
     p.set_defaults(func=run)
 
