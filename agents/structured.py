@@ -41,6 +41,7 @@ import numpy as np
 
 from baselines.base import Policy
 from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.reproducible import matmul_rows, weighted_sum
 
 __all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
            "warm_gains"]
@@ -145,7 +146,7 @@ class StructuredLaw(Policy):
         g = self.gains[None] if gains is None else np.asarray(gains, dtype=np.float64)
         p, n = g.shape[0], len(obs)
         phi, s = phi.reshape(p, n // p, -1), s.reshape(p, n // p, 1)
-        fd = sum(s ** k * np.einsum("prf,pcf->prc", phi, g[:, k]) for k in range(g.shape[1]))
+        fd = sum(s ** k * np.stack([matmul_rows(phi[q], g[q, k]) for q in range(p)]) for k in range(g.shape[1]))
         return fd.reshape(n, 2), rate
 
     def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
@@ -261,7 +262,7 @@ class _Arena:
                 bad |= info["diverged"] | term
                 if t >= self.n_trans:
                     acc += np.column_stack([info[k] for k in self.names])
-            j = (acc / self.n_rec) @ self.w
+            j = weighted_sum(acc / self.n_rec, self.w)
             j[bad] = DIVERGED_SCORE
             out[i] = j.reshape(self.p, self.r)
         return out

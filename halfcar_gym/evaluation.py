@@ -23,6 +23,7 @@ from .envs.base import at_fixed_speed
 from .metrics import METRIC_NAMES, performance_index, weight_vector
 from .montecarlo import mean_with_ci, rms_with_ci
 from .params import check_real
+from .reproducible import weighted_sum
 
 __all__ = ["EvalResult", "evaluate", "road_seeds"]
 
@@ -49,7 +50,7 @@ class EvalResult:
     def J_per_road(self) -> np.ndarray:
         """(R_all,) J of Eq. (26) on each road in seed order, NaN where the car diverged."""
         out = np.full(self.valid.size, np.nan)
-        out[self.valid] = self.per_realization @ weight_vector()
+        out[self.valid] = weighted_sum(self.per_realization, weight_vector())
         return out
 
 
@@ -100,7 +101,7 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     ms = acc[ok] / n_rec
     rms, half = rms_with_ci(ms)
     rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
-    _, j_half = mean_with_ci(ms @ weight_vector())      # J is linear in the mean squares
+    _, j_half = mean_with_ci(weighted_sum(ms, weight_vector()))   # J is linear in the mean squares
     return EvalResult(speed=speed, realizations=int(ok.sum()), duration=duration, transient=transient,
                       rms=rms_d, ci95=dict(zip(METRIC_NAMES, map(float, half))),
                       J=performance_index(rms_d), J_ci95=float(j_half), diverged=int(bad.sum()),

@@ -50,6 +50,7 @@ from .covariance import delayed_lyapunov
 from .linear import COMBINED_FORCE_NAMES, LinearModel, active_model
 from .metrics import METRIC_NAMES, performance_index, weight_vector
 from .params import RoadParams, VehicleParams, check_real
+from .reproducible import matmul_rows
 
 __all__ = [
     "IndexMatrices",
@@ -756,8 +757,8 @@ class SampledController:
             if rows is not None:
                 self._hist[idx] = hist
             flat = hist.reshape(idx.size, -1)
-            ff = flat @ self._ffdense.T
-            h_wheels = flat @ self._wheeldense.T
+            ff = matmul_rows(flat, self._ffdense)
+            h_wheels = matmul_rows(flat, self._wheeldense)
         if self.feedback == "state":
             if y.shape[1] != 8:
                 raise ValueError(f"measurements must hold the 8 vehicle states, got {y.shape[1]}")
@@ -771,12 +772,12 @@ class SampledController:
             prev = np.where(fresh[:, None], y, self._y[idx])
             # x^(t_k) from x^(t_k-1), u over the last period and the mean measurement over it
             xh = self._xhat[idx]
-            xh = np.where(fresh[:, None], xh, xh @ self._phi.T + self._u[idx] @ self._gu.T
-                          + (0.5 * (prev + y)) @ self._gy.T)
+            xh = np.where(fresh[:, None], xh, matmul_rows(xh, self._phi) + matmul_rows(self._u[idx], self._gu)
+                          + matmul_rows(0.5 * (prev + y), self._gy))
             self._xhat[idx] = xh
             self._y[idx] = y
             x = xh
-        u = -x @ self.ctrl.K.T + ff
+        u = -matmul_rows(x, self.ctrl.K) + ff
         self._u[idx] = u
         self._fresh[idx] = False
         return u
