@@ -17,6 +17,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 __all__ = [
     "ParameterError",
     "VehicleParams",
@@ -37,10 +39,15 @@ def _spec(default: float, low: float, *, strict: bool = True, doc: str = "") -> 
 
 def check_real(name: str, value: float, low: float = -math.inf, high: float = math.inf,
                *, strict_low: bool = False, strict_high: bool = False) -> float:
-    """Return ``value`` as float if finite and inside the range, else raise ParameterError."""
+    """Return ``value`` as float if finite and inside the range, else raise ParameterError.
+
+    Booleans and strings are refused (``True`` is no mass), numpy scalars accepted.
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ParameterError(f"{name} must be a real number, got {value!r}")
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{name} must be a real number, got {value!r}") from None
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be finite, got {v}")

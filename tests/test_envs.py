@@ -199,6 +199,17 @@ def test_step_before_reset_raises():
     (MR, {"speed_choices": 5.0}, "speed_choices"),
     (MR, {"speed_range": (5.0, 20.0), "speed_choices": (5.0, 20.0)}, "speed_choices"),
     (MR, {"road_class": "Z"}, "road_class"),
+    (MR, {"road_class": 4}, "road_class"),
+    (MR, {"road_class": "DD"}, "road_class"),
+    (MR, {"road": RoadParams(variance=2.0)}, "road.variance"),
+    (MR, {"speed": True}, "speed"),
+    (MR, {"speed": "10"}, "speed"),
+    (MR, {"sub_step": 1e-6}, "sub_step"),
+    (MR, {"sub_step": 0.0}, "sub_step"),
+    (MR, {"control_period": 0.0}, "control_period"),
+    (MR, {"control_period": 2.0}, "control_period"),
+    (MR, {"vehicle": VehicleParams(a=10.0, b=15.0)}, "wheelbase"),
+    (MR, {"stroke_limit": True}, "stroke_limit"),
     (MR, {"road": RoadParams(), "road_class": "C"}, "road_class"),
     (MR, {"sub_step": 0.02}, "sub_step"),
     (MR, {"control_period": 0.0012}, "control_period"),
@@ -225,6 +236,19 @@ def test_invalid_arguments_raise_value_error_naming_them(env_id, kwargs, name):
     msg = str(err.value)
     if any(isinstance(v, float) for v in kwargs.values()):   # numeric ranges are stated
         assert "[" in msg or "(" in msg or "multiple" in msg or "not both" in msg
+
+
+def test_sub_step_longer_than_the_control_period_names_both():
+    with pytest.raises(ValueError, match="sub_step") as err:
+        gym.make(MR, sub_step=0.01)                     # control_period = 0.005 s by default
+    assert "control_period = 0.005 s" in str(err.value) and "sub_step = 0.01 s" in str(err.value)
+    assert gym.make(MR, sub_step=0.01, control_period=0.02).unwrapped.config.substeps == 2
+
+
+def test_road_class_is_case_insensitive():
+    for c in "abcdefgh":
+        lower = gym.make(MR, road_class=c).unwrapped.config.road
+        assert lower == gym.make(MR, road_class=c.upper()).unwrapped.config.road == RoadParams.iso8608(c.upper())
 
 
 def test_unknown_render_mode_raises():
@@ -406,8 +430,14 @@ def test_stored_road_is_the_previewed_road_the_front_wheel_has_passed():
 def test_no_preview_when_distance_is_zero():
     env = gym.make(MR, preview_distance=0.0)
     assert env.observation_space.shape == (13,)
-    env = gym.make(MR, preview_points=0)
+    env = gym.make(MR, preview_distance=0.0, preview_points=0)
     assert env.observation_space.shape == (13,)
+
+
+def test_preview_points_zero_with_a_preview_distance_is_refused_naming_both():
+    with pytest.raises(ValueError, match=r"preview_points = 0 with preview_distance = 5 m") as err:
+        gym.make(MR, preview_points=0)
+    assert "[1, 500]" in str(err.value)
 
 
 def test_rough_road_scales_the_bounds():
@@ -554,6 +584,55 @@ def test_truncation_after_max_episode_steps():
     env.reset(seed=0)
     flags = [env.step(np.zeros(2, dtype=np.float32))[3] for _ in range(7)]
     assert flags == [False] * 6 + [True]
+
+
+def _terminate(env, action=(-1.0, -1.0)):
+    """Step ``env`` until it terminates; return the number of steps."""
+    for t in range(1, 2001):
+        *_, term, trunc, _ = env.step(np.array(action, dtype=np.float32))
+        assert not trunc
+        if term:
+            return t
+    raise AssertionError("the episode did not terminate")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_step_after_termination_raises_until_reset(env_id):
+    env = gym.make(env_id, stroke_limit=0.005, road_class="E")     # the wrapper chain of gym.make
+    env.reset(seed=0)
+    n = _terminate(env)
+    for e in (env, env.unwrapped):
+        with pytest.raises(gym.error.ResetNeeded, match="stroke_limit"):
+            e.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(gym.error.ResetNeeded):                      # the action is not looked at
+        env.unwrapped.step(np.array([np.nan, 0.0], dtype=np.float32))
+    env.reset(seed=0)                                               # the same episode again
+    assert _terminate(env) == n
+
+
+def test_step_after_divergence_raises_until_reset():
+    env = HalfCarMREnv(sub_step=0.01, control_period=0.01)
+    env.reset(seed=0)
+    for _ in range(1000):
+        *_, term, _, info = env.step(np.ones(2, dtype=np.float32))
+        if term:
+            break
+    assert info["diverged"]
+    with pytest.raises(gym.error.ResetNeeded, match="diverged"):
+        env.step(np.ones(2, dtype=np.float32))
+    obs, _ = env.reset(seed=1)
+    assert np.all(np.isfinite(obs)) and np.isfinite(env.step(np.zeros(2, dtype=np.float32))[1])
+
+
+def test_after_a_time_limit_truncation_the_wrapper_keeps_flagging_truncated():
+    """Truncation is gymnasium's TimeLimit's (the env does not see it, so it cannot refuse):
+    every step past the limit comes back truncated, never silently as a running episode."""
+    env = gym.make(MR, max_episode_steps=3)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(2, dtype=np.float32))[3] for _ in range(6)]
+    assert flags == [False, False, True, True, True, True]
+    env.reset(seed=0)
+    assert env.step(np.zeros(2, dtype=np.float32))[3] is False
 
 
 # ------------------------------------------------------------------ rendering

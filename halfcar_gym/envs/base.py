@@ -28,8 +28,8 @@ from numba import njit
 
 from .. import kernels
 from ..metrics import METRIC_NAMES, PAPER_WEIGHTS
-from ..params import MRDamperParams, ParameterError, RoadParams, VehicleParams
-from ..simulator import HalfCarBatch
+from ..params import ISO8608_CLASSES, MRDamperParams, ParameterError, RoadParams, VehicleParams
+from ..simulator import HalfCarBatch, SimulationDiverged
 
 __all__ = [
     "EnvArgumentError",
@@ -52,6 +52,15 @@ SPEED_LIMITS = (1.0, 50.0)
 SIGMA_CLASS_D = math.sqrt(RoadParams.iso8608("D").variance)
 #: Bound of the observed positions and road elevations on roads up to class D [m].
 ELEVATION_BOUND = 1.0
+#: Largest road variance the environments accept [m^2]: sigma = 1 m, about 3.4 times the
+#: roughest ISO 8608 class H (sigma = 0.30 m); beyond it the scaled bounds lose their meaning.
+MAX_ROAD_VARIANCE = 1.0
+#: Largest wheelbase a + b the environments accept [m], beyond any rigid road vehicle; the road
+#: history the rear wheel needs grows with it.
+MAX_WHEELBASE = 20.0
+#: Shortest sub-step the environments accept [s]: 50 times finer than the default 0.5 ms; the
+#: road buffers hold (a + b + preview) / (V dt) samples per car.
+MIN_SUB_STEP = 1e-5
 
 _MODELS = ("semi-active", "active")
 _OBSERVATIONS = ("measured", "full")
@@ -115,13 +124,20 @@ class EnvConfig:
 
 
 def _real(name: str, value: Any, low: float, high: float, unit: str, *, strict_low: bool = False) -> float:
-    """``value`` as a float in the range, else EnvArgumentError naming ``name`` and the range."""
+    """``value`` as a float in the range, else EnvArgumentError naming ``name`` and the range.
+
+    Booleans and strings are refused (``True`` or ``"5"`` is no speed), numpy scalars accepted.
+    """
     allowed = f"{'(' if strict_low else '['}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise EnvArgumentError(f"{name} must be a real number in {allowed}, got {value!r}")
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise EnvArgumentError(f"{name} must be a real number in {allowed}, got {value!r}") from None
-    if not (math.isfinite(v) and (v > low if strict_low else v >= low) and v <= high):
+    if not math.isfinite(v):
+        raise EnvArgumentError(f"{name} must be a finite number in {allowed}, got {value!r}")
+    if not ((v > low if strict_low else v >= low) and v <= high):
         raise EnvArgumentError(f"{name} must lie in {allowed}, got {value!r}")
     return v
 
@@ -167,17 +183,24 @@ def at_fixed_speed(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _road(road, road_class) -> RoadParams:
+    """The road of ``road`` or ``road_class``.
+
+    Class letters are case-insensitive by design: ISO 8608 names its classes by capital
+    letters only, so "d" can mean nothing but class D.
+    """
     if road is not None and road_class is not None:
         raise EnvArgumentError("give either road or road_class, not both")
     if road_class is not None:
-        try:
-            return RoadParams.iso8608(road_class)
-        except ParameterError as exc:
-            raise EnvArgumentError(str(exc)) from None
-    if road is None:
-        return RoadParams()
-    if not isinstance(road, RoadParams):
+        classes = tuple(ISO8608_CLASSES)
+        if not isinstance(road_class, str) or road_class.upper() not in ISO8608_CLASSES:
+            raise EnvArgumentError(f"road_class must be one of the ISO 8608 classes {', '.join(classes)} "
+                                   f"(either case), got {road_class!r}")
+        road = RoadParams.iso8608(road_class.upper())
+    elif road is None:
+        road = RoadParams()
+    elif not isinstance(road, RoadParams):
         raise EnvArgumentError(f"road must be a RoadParams, got {type(road).__name__}")
+    _real("road.variance", road.variance, 0.0, MAX_ROAD_VARIANCE, "m^2")
     return road
 
 
@@ -207,6 +230,7 @@ def build_config(model: str, *, speed: float | None = None,
     if vehicle is not None and not isinstance(vehicle, VehicleParams):
         raise EnvArgumentError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
     vehicle = vehicle or VehicleParams()
+    _real("vehicle.a + vehicle.b (the wheelbase)", vehicle.wheelbase, 0.0, MAX_WHEELBASE, "m")
     if model == "active":
         if damper_front is not None or damper_rear is not None:
             raise EnvArgumentError("damper_front / damper_rear apply to HalfCarMR only "
@@ -224,17 +248,20 @@ def build_config(model: str, *, speed: float | None = None,
     damper_front = damper_front or MRDamperParams()
     damper_rear = damper_rear or MRDamperParams()
 
-    sub = _real("sub_step", sub_step, 0.0, 0.01, "s", strict_low=True)
-    period = _real("control_period", control_period, sub, 1.0, "s")
+    sub = _real("sub_step", sub_step, MIN_SUB_STEP, 0.01, "s")
+    period = _real("control_period", control_period, 0.0, 1.0, "s", strict_low=True)
     substeps = int(round(period / sub))
-    if abs(substeps * sub - period) > 1e-9 * period:
-        raise EnvArgumentError(f"control_period must be a whole multiple of sub_step = {sub} s, "
-                               f"got {period} s")
+    if substeps < 1 or abs(substeps * sub - period) > 1e-9 * period:
+        raise EnvArgumentError(f"control_period must be a whole multiple k * sub_step (k = 1, 2, ...), "
+                               f"got control_period = {period:g} s and sub_step = {sub:g} s")
 
     dist = _real("preview_distance", preview_distance, 0.0, 50.0, "m")
     if isinstance(preview_points, bool) or not isinstance(preview_points, (int, np.integer)) \
             or not 0 <= preview_points <= 500:
         raise EnvArgumentError(f"preview_points must be an integer in [0, 500], got {preview_points!r}")
+    if preview_points == 0 and dist > 0:    # one way to switch the sensor off: preview_distance = 0
+        raise EnvArgumentError(f"preview_points = 0 with preview_distance = {dist:g} m > 0: a preview needs "
+                               "preview_points in [1, 500]; preview_distance = 0 switches the preview off")
     n_prev = int(preview_points) if dist > 0 else 0
     preview = tuple(dist * (k + 1) / n_prev for k in range(n_prev)) if n_prev else ()
     mem = _real("road_memory", road_memory, 0.0, vehicle.wheelbase, "m (the wheelbase)")
@@ -278,9 +305,13 @@ def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]
         if reward_weights == "paper":
             return tuple(PAPER_WEIGHTS[k] for k in METRIC_NAMES), "paper"
         if reward_weights == "normalized":
-            ms = passive_mean_squares(config.model, config.reference_speed, config.vehicle,
-                                      config.damper_front, config.damper_rear, config.road,
-                                      config.sub_step)
+            try:
+                ms = passive_mean_squares(config.model, config.reference_speed, config.vehicle,
+                                          config.damper_front, config.damper_rear, config.road,
+                                          config.sub_step)
+            except SimulationDiverged as exc:
+                raise EnvArgumentError(f"reward_weights='normalized' needs a passive response, but the "
+                                       f"passive run diverged ({exc}); give the weights instead") from None
             ref = []
             for name, m in zip(METRIC_NAMES, ms):
                 if m > 0:
@@ -621,7 +652,11 @@ class HalfCarCore:
 
 # ------------------------------------------------------------------ the single environment
 class HalfCarEnv(gym.Env):
-    """Common implementation of ``HalfCarMR-v0`` and ``HalfCarActive-v0`` (see those classes)."""
+    """Common implementation of ``HalfCarMR-v0`` and ``HalfCarActive-v0`` (see those classes).
+
+    An episode that terminated (stroke limit or blow-up) is over: :meth:`step` raises
+    ``gymnasium.error.ResetNeeded`` until :meth:`reset`, as it does before the first reset.
+    """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 200}
 
@@ -638,21 +673,34 @@ class HalfCarEnv(gym.Env):
         self.reward_weights = dict(zip(METRIC_NAMES, config.weights))
         self._key = config.applied_key
         self._renderer = None
+        self._ended: str | None = None      # why the episode is over, None while it runs
 
     # -------------------------------------------------------------- gymnasium API
     def step(self, action):
         core = self._core
-        a = np.asarray(action, dtype=np.float64)
+        if not core._ready:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if self._ended is not None:
+            raise gym.error.ResetNeeded(f"the episode is over ({self._ended}): call reset() before step()")
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be 2 real numbers, got {action!r}") from None
         if a.size != 2:
             raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
         core.set_actions(a.reshape(1, 2))
         core.step()
+        diverged = bool(core.diverged[0])
+        terminated = bool(core.terminated[0])
+        if terminated:
+            self._ended = ("terminated: the numerical solution diverged" if diverged else
+                           f"terminated: a suspension stroke exceeded stroke_limit = {self.config.stroke_limit:g} m")
         info = {self._key: core.applied[0].copy(), "action_clipped": bool(core.clipped[0]),
-                "diverged": bool(core.diverged[0])}
+                "diverged": diverged}
         info.update(zip(METRIC_NAMES, core.terms[0].tolist()))
         if self.render_mode == "human":
             self.render()
-        return core.obs[0].copy(), float(core.reward[0]), bool(core.terminated[0]), False, info
+        return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -660,6 +708,7 @@ class HalfCarEnv(gym.Env):
             raise ValueError(f"options are not used by this environment, got {sorted(options)}")
         core = self._core
         core.reset([self.np_random])
+        self._ended = None
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), {self._key: core.applied[0].copy()}

@@ -110,8 +110,10 @@ class HalfCarActiveEnv(HalfCarEnv):
 
     Terminates if ``stroke_limit`` is set and a stroke exceeds it at the end of a step, or on a
     numerical blow-up (``info["diverged"]`` True, last finite observation, reward
-    ``-divergence_penalty``).  Truncated after ``max_episode_steps`` (2000 steps = 10 s by
-    default, set at registration).
+    ``-divergence_penalty``); a further ``step()`` then raises ``gymnasium.error.ResetNeeded``
+    until ``reset()``.  Truncated after ``max_episode_steps`` (2000 steps = 10 s by default, set
+    at registration) by gymnasium's ``TimeLimit`` wrapper, as in ``HalfCarMR-v0``: the
+    environment does not see it, further steps through the wrapper return ``truncated = True``.
 
     ## Arguments
 
@@ -129,6 +131,9 @@ class HalfCarActiveEnv(HalfCarEnv):
       ``HalfCarMR-v0``; the
       passive dampers are ``vehicle.damping_front`` / ``damping_rear`` (C_f = 400, C_r = 450
       N s/m).
+
+    Every invalid argument raises :class:`halfcar_gym.envs.base.EnvArgumentError` (a
+    ``ValueError``) naming it and its allowed range.
 
     ## Version History
 

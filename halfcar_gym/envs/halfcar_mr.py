@@ -127,8 +127,12 @@ class HalfCarMREnv(HalfCarEnv):
     The episode terminates if ``stroke_limit`` is set and a suspension stroke exceeds it at
     the end of a step, or if the numerical solution blows up (a state beyond 100 SI units or
     NaN, e.g. with a too long ``sub_step``): then ``info["diverged"]`` is True, the observation
-    is the last finite one and the reward is ``-divergence_penalty``.  The episode is truncated
-    after ``max_episode_steps`` (2000 steps = 10 s by default, set at registration).
+    is the last finite one and the reward is ``-divergence_penalty``.  A terminated episode is
+    over: a further ``step()`` raises ``gymnasium.error.ResetNeeded`` until ``reset()``.  The
+    episode is truncated after ``max_episode_steps`` (2000 steps = 10 s by default, set at
+    registration) by gymnasium's ``TimeLimit`` wrapper, which the environment does not see: the
+    car can physically drive on, and every further step through the wrapper returns
+    ``truncated = True`` again; call ``reset()``.
 
     ## Arguments
 
@@ -144,15 +148,17 @@ class HalfCarMREnv(HalfCarEnv):
     - ``speed_range``: ``(low, high)`` in [1, 50] [m/s]: a speed drawn per episode.
     - ``speed_choices``: speeds in [1, 50] [m/s], one drawn per episode with equal chances
       (instead of ``speed`` or ``speed_range``).
-    - ``road``: :class:`halfcar_gym.params.RoadParams` (alpha_r [rad/m], variance [m^2]);
-      default the paper's road (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2).
-    - ``road_class``: an ISO 8608 class "A" to "H" instead of ``road``.
-    - ``control_period``: time an action is held, a whole multiple of ``sub_step`` [s]
-      (default 0.005).
-    - ``sub_step``: RK4 integration step in (0, 0.01] [s] (default 0.0005; 0.01 diverges).
+    - ``road``: :class:`halfcar_gym.params.RoadParams` (alpha_r [rad/m], variance in [0, 1]
+      [m^2]); default the paper's road (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2).
+    - ``road_class``: an ISO 8608 class "A" to "H" instead of ``road``, in either case ("d" is
+      class D).
+    - ``control_period``: time an action is held, in (0, 1] [s] and a whole multiple of
+      ``sub_step`` (default 0.005).
+    - ``sub_step``: RK4 integration step in [1e-5, 0.01] [s] (default 0.0005; 0.01 diverges).
     - ``preview_distance``: farthest preview point ahead of the front wheel in [0, 50] [m]
-      (default 5; 0 disables the preview).
-    - ``preview_points``: number of preview points in [0, 500] (default 10).
+      (default 5; 0 switches the preview off, whatever ``preview_points``).
+    - ``preview_points``: number of preview points in [1, 500] (default 10); 0 only with
+      ``preview_distance = 0`` (a distance without points is refused rather than dropped).
     - ``road_memory``: how far behind the front wheel the previewed road stays in the
       observation, in [0, a + b] [m] (default 0: not at all; needs the preview).
     - ``observation``: ``"measured"`` (default) or ``"full"`` (mechanical states).
@@ -160,9 +166,13 @@ class HalfCarMREnv(HalfCarEnv):
       metric names to weights >= 0.
     - ``stroke_limit``: stroke in (0, 1] [m] beyond which the episode terminates (default None).
     - ``divergence_penalty``: minus the reward of a step that blows up (default 1000).
-    - ``vehicle``: :class:`halfcar_gym.params.VehicleParams` (paper's values by default).
+    - ``vehicle``: :class:`halfcar_gym.params.VehicleParams` (paper's values by default;
+      wheelbase a + b up to 20 m).
     - ``damper_front``, ``damper_rear``: :class:`halfcar_gym.params.MRDamperParams` (paper's
       values; ``current_max`` sets I_max [A], ``current_time_constant`` a current lag [s]).
+
+    Every invalid argument raises :class:`halfcar_gym.envs.base.EnvArgumentError` (a
+    ``ValueError``) naming it and its allowed range.
 
     ## Version History
 

@@ -27,7 +27,16 @@ __all__ = ["HalfCarVectorEnv", "HalfCarMRVectorEnv", "HalfCarActiveVectorEnv"]
 
 
 class HalfCarVectorEnv(VectorEnv):
-    """N cars of one configuration (see :class:`HalfCarMRVectorEnv`)."""
+    """N cars of one configuration (see :class:`HalfCarMRVectorEnv`).
+
+    Unlike the single environment, which refuses to step a terminated episode, the vector
+    environment never stops: a car whose episode ended (terminated, or truncated after
+    ``max_episode_steps``) is reset by the next :meth:`step` (``AutoresetMode.NEXT_STEP``,
+    declared in ``metadata``).  That step ignores the car's action and returns the first
+    observation of its new episode (drawn from the car's generator, as ``reset()`` without a
+    seed would), reward 0, ``terminated = truncated = False``, and False in the info masks of
+    the step entries (``_action_clipped``, ``_diverged`` and the metric names).
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
