@@ -141,3 +141,39 @@ def test_vector_render_gives_one_frame_per_car():
     assert len(frames) == 2 and all(f.shape == (320, 800, 3) for f in frames)
     assert not np.array_equal(frames[0], frames[1])
     venv.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_a_car_that_ended_is_reset_by_the_next_step_as_documented(env_id):
+    """NEXT_STEP autoreset: the step after a car's end ignores its action and returns the first
+    observation of its next episode (the single env's reset() without seed), reward 0, no flags."""
+    n, kw = 3, {"speed_range": (4.0, 22.0), "stroke_limit": 0.004, "road_class": "E"}
+    venvs = [native(env_id, n, max_episode_steps=25, **kw) for _ in range(2)]
+    singles = [gym.make(env_id, max_episode_steps=25, **kw) for _ in range(n)]
+    for v in venvs:
+        v.reset(seed=11)
+    for i, e in enumerate(singles):
+        e.reset(seed=11 + i)
+    rng = np.random.default_rng(3)
+    ended = np.zeros(n, dtype=bool)
+    checked = 0
+    for _ in range(80):
+        a = rng.uniform(-1.0, 1.0, size=(n, 2)).astype(np.float32)
+        b = a.copy()
+        b[ended] = -a[ended]                         # another action for the cars being reset
+        (obs, r, term, trunc, info), other = venvs[0].step(a), venvs[1].step(b)
+        for x, y in zip(other[:4], (obs, r, term, trunc)):
+            np.testing.assert_array_equal(x, y)
+        for i in range(n):
+            if ended[i]:
+                first, _ = singles[i].reset()
+                np.testing.assert_array_equal(obs[i], first)
+                assert r[i] == 0.0 and not term[i] and not trunc[i]
+                assert not info["_diverged"][i] and not info["_heave_acc"][i]
+                checked += 1
+            else:
+                o, ri, ti, tri, _ = singles[i].step(a[i])
+                np.testing.assert_array_equal(obs[i], o)
+                assert (r[i], term[i], trunc[i]) == (ri, ti, tri)
+        ended = term | trunc
+    assert checked >= 2 * n
