@@ -58,6 +58,8 @@ MAX_ROAD_VARIANCE = 1.0
 #: Largest wheelbase a + b the environments accept [m], beyond any rigid road vehicle; the road
 #: history the rear wheel needs grows with it.
 MAX_WHEELBASE = 20.0
+#: Most road elevations ``road_memory`` may store (as many as ``preview_points`` may be).
+MAX_STORED_POINTS = 500
 #: Shortest sub-step the environments accept [s]: 50 times finer than the default 0.5 ms; the
 #: road buffers hold (a + b + preview) / (V dt) samples per car.
 MIN_SUB_STEP = 1e-5
@@ -270,6 +272,10 @@ def build_config(model: str, *, speed: float | None = None,
                                f"preview_points > 0), got road_memory = {road_memory!r}")
     # the stored preview: the front wheel's road (0) and behind it at the preview's spacing
     spacing = preview[0] if preview else 1.0
+    if mem > 0 and mem / spacing + 1 > MAX_STORED_POINTS:
+        raise EnvArgumentError(f"road_memory / (preview_distance / preview_points) + 1 stored road elevations "
+                               f"must be at most {MAX_STORED_POINTS}, got road_memory = {mem:g} m with "
+                               f"preview_distance = {dist:g} m, preview_points = {n_prev}")
     memory = tuple(0.0 - k * spacing for k in range(int(math.floor(mem / spacing + 1e-9)) + 1)) if mem > 0 else ()
 
     if observation not in _OBSERVATIONS:

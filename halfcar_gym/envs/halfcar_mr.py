@@ -160,7 +160,8 @@ class HalfCarMREnv(HalfCarEnv):
     - ``preview_points``: number of preview points in [1, 500] (default 10); 0 only with
       ``preview_distance = 0`` (a distance without points is refused rather than dropped).
     - ``road_memory``: how far behind the front wheel the previewed road stays in the
-      observation, in [0, a + b] [m] (default 0: not at all; needs the preview).
+      observation, in [0, a + b] [m] (default 0: not at all; needs the preview; at most 500
+      stored elevations, M' above).
     - ``observation``: ``"measured"`` (default) or ``"full"`` (mechanical states).
     - ``reward_weights``: ``"paper"`` (default), ``"normalized"`` or a mapping from the eight
       metric names to weights >= 0.
