@@ -220,6 +220,7 @@ def test_step_before_reset_raises():
     (MR, {"road_memory": -0.5}, "road_memory"),
     (MR, {"road_memory": 3.0}, "road_memory"),                  # beyond the wheelbase a + b
     (MR, {"road_memory": 1.0, "preview_distance": 0.0}, "road_memory"),
+    (MR, {"road_memory": 2.0, "preview_distance": 1e-3}, "road_memory"),      # 20001 stored points
     (MR, {"observation": "pixels"}, "observation"),
     (MR, {"reward_weights": "uniform"}, "reward_weights"),
     (MR, {"reward_weights": {"heave_acc": 1.0}}, "reward_weights"),

@@ -102,6 +102,8 @@ def test_bad_actions():
         venv.step(a)
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((2, 2), dtype=np.float32))
+    with pytest.raises(ValueError, match="actions must be real numbers"):
+        venv.step([["a", 0.0]] * 3)
     obs, _, _, _, info = venv.step(np.array([[0, 0], [3, 0], [0, -2]], dtype=np.float32))
     np.testing.assert_array_equal(info["action_clipped"], [False, True, True])
     np.testing.assert_array_equal(info["currents"][1:], [[1.5, 0.75], [0.75, 0.0]])

@@ -111,7 +111,10 @@ class HalfCarVectorEnv(VectorEnv):
 
     def step(self, actions):
         core = self._core
-        a = np.asarray(actions, dtype=np.float64)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be real numbers of shape ({self.num_envs}, 2), got {actions!r}") from None
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
         done = self._autoreset
