@@ -162,10 +162,88 @@ def _road_at(row, i, frac):
     return row[i] + frac * (row[i + 1] - row[i])
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _damper_rate(v, z, alpha, inv_c12, k1, beta, gamma, a_bw, n):
+    """Bound on the largest eigenvalue magnitude [s^-1] of one damper's (y1, z) dynamics.
+
+    With the wheel and body held, Eqs. (10)-(13) give dy1/dt = (K1 (y_w - y1) + ... - alpha z) /
+    (C1 + C2) and dz/dt = g(v, z), v = dy1/dt - v_w.  Their Jacobian has trace
+    -K1/(C1+C2) + dg/dz - alpha/(C1+C2) dg/dv and a determinant of order K1/(C1+C2) dg/dz, so
+    the fast eigenvalue is bounded by |dg/dz| + alpha/(C1+C2) |dg/dv| + K1/(C1+C2) with
+    |dg/dz| <= n (gamma + beta) |v| |z|^(n-1) and |dg/dv| <= A + (gamma + beta) |z|^n.  The
+    first term, the Bouc-Wen element's rate of approach to its yield surface, dominates at
+    large stroke rates.  (For n < 1 the rate is unbounded as z -> 0, where the term vanishes
+    with |z|^n; it is taken as 0 at z = 0.)
+    """
+    gb = gamma + beta
+    az = abs(z)
+    if n == 1.0:
+        dgdz = gb * abs(v)
+        dgdv = a_bw + gb * az
+    else:
+        azn = az ** n
+        dgdz = n * gb * abs(v) * azn / az if az > 0.0 else 0.0
+        dgdv = a_bw + gb * azn
+    return dgdz + (alpha * dgdv + k1) * inv_c12
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _stiff_rate(x, dx, p, kind, cof):
+    """Largest eigenvalue magnitude of the MR dampers' internal dynamics at state x [s^-1].
+
+    ``dx`` is dx/dt at x (the relative velocity across each Bouc-Wen element is
+    dy1/dt - dy_wheel/dt); 0 for the active model, whose passive dampers are not stiff.
+    """
+    if kind != SEMI_ACTIVE:
+        return 0.0
+    rf = _damper_rate(dx[8] - x[5], x[9], cof[0], cof[6], p[_DF], p[_DF + 8], p[_DF + 9], p[_DF + 10],
+                      p[_DF + 11])
+    rr = _damper_rate(dx[10] - x[7], x[11], cof[3], cof[7], p[_DR], p[_DR + 8], p[_DR + 9], p[_DR + 10],
+                      p[_DR + 11])
+    return max(rf, rr)
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, k2, k3, k4, xs):
+    """One classical RK4 step of length h [s] from xn (in place), k1 = dx/dt at xn given.
+
+    The road heights are those at the step's start, middle and end (front hf*, rear hr*).
+    """
+    half = 0.5 * h
+    sixth = h / 6.0
+    for q in range(N_STATES):
+        xs[q] = xn[q] + half * k1[q]
+    _rhs(xs, hfm, hrm, p, kind, cof, k2)
+    for q in range(N_STATES):
+        xs[q] = xn[q] + half * k2[q]
+    _rhs(xs, hfm, hrm, p, kind, cof, k3)
+    for q in range(N_STATES):
+        xs[q] = xn[q] + h * k3[q]
+    _rhs(xs, hf1, hr1, p, kind, cof, k4)
+    for q in range(N_STATES):
+        xn[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _road_from(row, i, frac):
+    """Profile at grid position i + frac for 0 <= frac < 2 (linear between points)."""
+    if frac >= 1.0:
+        return _road_at(row, i + 1, frac - 1.0)
+    return _road_at(row, i, frac)
+
+
+#: Default bound on |lambda| h of an RK4 step of the MR model (adaptive subdivision): a factor
+#: 2.8 below RK4's real-axis stability limit |lambda h| < 2.785, for the growth of the rate
+#: within a step and for accuracy (RK4's amplification at lambda h = -1 is 0.375, exp(-1) = 0.368).
+STIFF_STEP = 1.0
+#: Most micro-steps a sub-step is split into (beyond it the step is left to the divergence check).
+MAX_SPLIT = 1024
+
+
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, lag, n_sub, dt,
-            lag_coef, mean_sq, last, diverged, state_bound):
-    """Integrate N vehicles over ``n_sub`` RK4 sub-steps of ``dt`` seconds, in place.
+            lag_coef, mean_sq, last, diverged, state_bound, stiff_step=STIFF_STEP):
+    """Integrate N vehicles over ``n_sub`` sub-steps of ``dt`` seconds, in place.
 
     ``act_in`` (N, 2) commanded currents [A] (or forces [N]) are checked and clipped to
     [act_low, act_high] into ``act``, with ``clipped`` (N,) flagging the changed rows; if any
@@ -176,6 +254,12 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     units.  ``mean_sq`` (N, 8) receives the mean over the sub-step starts of each squared
     metric; ``last`` (N, 8) the metrics of the final state.  A vehicle whose state leaves
     |x| < state_bound or turns non-finite is flagged in ``diverged`` and no longer integrated.
+
+    Each sub-step is one RK4 step, or, when ``stiff_step`` > 0 and the dampers' internal
+    dynamics are stiff at its start (rate lambda of :func:`_stiff_rate`), m = ceil(lambda dt /
+    stiff_step) RK4 micro-steps of dt / m (at most MAX_SPLIT) on the same linear road and
+    currents.  The choice depends on the car's own state only, so a car's bits do not depend
+    on its batch.  ``stiff_step`` = 0 keeps the fixed step.
     """
     n_veh = x.shape[0]
     for n in range(n_veh):
@@ -200,8 +284,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     xs = np.empty(N_STATES)
     cof = np.zeros(8)
     met = np.empty(N_METRICS)
-    half = 0.5 * dt
-    sixth = dt / 6.0
+    split_per_rate = dt / stiff_step if stiff_step > 0.0 else 0.0
     for n in range(n_veh):
         if diverged[n]:
             continue
@@ -215,28 +298,35 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             cur[n, 1] += lag_coef[1] * (act[n, 1] - cur[n, 1])
             _coefficients(p, kind, cur[n, 0], cur[n, 1], cof)
             i = i0 + j
-            hf0 = row[i]
-            hf1 = row[i + 1]
-            hfm = 0.5 * (hf0 + hf1)
             # rear position i - lg lies between grid points i - nl - 1 and i - nl
-            hr0 = _road_at(row, i - nl - 1, 1.0 - fr)
-            hr1 = _road_at(row, i - nl, 1.0 - fr)
-            hrm = 0.5 * (hr0 + hr1)
+            ir = i - nl - 1
+            hf0 = row[i]
+            hr0 = _road_at(row, ir, 1.0 - fr)
             uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
             _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
             for q in range(N_METRICS):
                 sumsq[n, q] += met[q] * met[q]
-            for q in range(N_STATES):
-                xs[q] = xn[q] + half * k1[q]
-            _rhs(xs, hfm, hrm, p, kind, cof, k2)
-            for q in range(N_STATES):
-                xs[q] = xn[q] + half * k2[q]
-            _rhs(xs, hfm, hrm, p, kind, cof, k3)
-            for q in range(N_STATES):
-                xs[q] = xn[q] + dt * k3[q]
-            _rhs(xs, hf1, hr1, p, kind, cof, k4)
-            for q in range(N_STATES):
-                xn[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+            r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
+            if not r > 1.0:            # also NaN: the divergence check takes over
+                hf1 = row[i + 1]
+                hr1 = _road_at(row, i - nl, 1.0 - fr)
+                _rk4_step(xn, k1, dt, hf0, 0.5 * (hf0 + hf1), hf1, hr0, 0.5 * (hr0 + hr1), hr1,
+                          p, kind, cof, k2, k3, k4, xs)
+                continue
+            m = MAX_SPLIT if r >= MAX_SPLIT else int(math.ceil(r))
+            h = dt / m
+            df = row[i + 1] - hf0
+            for s in range(m):
+                t0 = s / m
+                tm = (s + 0.5) / m
+                t1 = (s + 1.0) / m
+                if s > 0:
+                    hf0 = row[i] + t0 * df
+                    hr0 = _road_from(row, ir, 1.0 - fr + t0)
+                    _rhs(xn, hf0, hr0, p, kind, cof, k1)
+                _rk4_step(xn, k1, h, hf0, row[i] + tm * df, row[i] + t1 * df, hr0,
+                          _road_from(row, ir, 1.0 - fr + tm), _road_from(row, ir, 1.0 - fr + t1),
+                          p, kind, cof, k2, k3, k4, xs)
         ok = True
         for q in range(N_STATES):
             if not abs(xn[q]) < state_bound:   # also catches NaN

@@ -18,9 +18,13 @@ from . import kernels
 from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from .road import ROAD_SOURCES
 
-__all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS"]
+__all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS", "INTEGRATORS"]
 
 MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
+#: Integrators by name, as ``stiff_step`` of :func:`halfcar_gym.kernels.advance`: "adaptive"
+#: splits a sub-step where the MR dampers are stiff (no divergence over the advertised speeds,
+#: roads and currents); "fixed" is one RK4 step per sub-step whatever the state.
+INTEGRATORS = {"adaptive": kernels.STIFF_STEP, "fixed": 0.0}
 
 
 class SimulationDiverged(RuntimeError):
@@ -69,7 +73,12 @@ class HalfCarBatch:
     model : "semi-active" (Eqs. 4-13, actions are currents [A]) or "active" (Eqs. 21-24,
         actions are actuator forces [N]).
     vehicle, damper_front, damper_rear, road : parameters (paper defaults).
-    dt : integration sub-step [s]; RK4, 0.5 ms by default.
+    dt : integration sub-step [s]; RK4, 0.5 ms by default.  The metrics' mean squares are
+        sampled at the sub-step starts.
+    integrator : "adaptive" (default): a sub-step in which the MR dampers' internal dynamics are
+        stiff (large stroke rates, rate about (gamma + beta) |v|) is split into as many RK4
+        micro-steps as keep |lambda| h <= 1, chosen per car from its own state; "fixed": one
+        RK4 step per sub-step (diverges on rough roads at high speed with dt = 0.5 ms).
     substeps : sub-steps per control step (control period = substeps * dt).
     min_speed : slowest speed that will be used [m s^-1]; sizes the road buffers.
     max_lookahead : farthest preview distance ahead of the front wheel that will be read [m].
@@ -81,7 +90,7 @@ class HalfCarBatch:
                  damper_front: MRDamperParams | None = None, damper_rear: MRDamperParams | None = None,
                  road: RoadParams | None = None, dt: float = 5e-4, substeps: int = 10,
                  min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
-                 state_bound: float = 100.0):
+                 state_bound: float = 100.0, integrator: str = "adaptive"):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if int(n) < 1:
@@ -90,7 +99,11 @@ class HalfCarBatch:
             raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
         if road_source not in ROAD_SOURCES:
             raise ParameterError(f"road_source must be one of {sorted(ROAD_SOURCES)}, got {road_source!r}")
+        if integrator not in INTEGRATORS:
+            raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.n = int(n)
+        self.integrator = integrator
+        self._stiff_step = INTEGRATORS[integrator]
         self._source_cls = ROAD_SOURCES[road_source]
         self.model = model
         self.kind = MODELS[model]
@@ -220,7 +233,7 @@ class HalfCarBatch:
             ok = kernels.advance(self.state, self.applied, a, self.action_low, self.action_high,
                                  self._act, self._clipped, self.params, self.kind, self._road, self._i0,
                                  self._lag, m, self.dt, self._lag_coef, self._ms, self._last,
-                                 self.diverged, self.state_bound)
+                                 self.diverged, self.state_bound, self._stiff_step)
             if not ok:
                 raise ValueError("actions must be finite; got NaN or infinite values")
             if done:

@@ -10,8 +10,11 @@ VEH = VehicleParams()
 P = kernels.pack_params(VEH, MRDamperParams(), MRDamperParams())
 
 
-def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10):
-    """Advance states ``x`` (N, 12) in place; returns (mean_sq, last, diverged)."""
+def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10, stiff_step=kernels.STIFF_STEP):
+    """Advance states ``x`` (N, 12) in place; returns (mean_sq, last, diverged).
+
+    ``stiff_step`` = 0 is the fixed RK4 step, the default the adaptive subdivision.
+    """
     n = x.shape[0]
     lag = np.full(n, 5.0) if lag is None else np.asarray(lag, dtype=float)
     mean_sq = np.zeros((n, 8))
@@ -20,7 +23,7 @@ def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10):
     big = np.full(2, np.inf)
     assert kernels.advance(x, np.zeros((n, 2)), np.asarray(act, dtype=float), -big, big, np.zeros((n, 2)),
                            np.zeros(n, dtype=bool), P, kind, road, i0, lag, n_sub, dt, np.ones(2), mean_sq,
-                           last, div, 1e3)
+                           last, div, 1e3, stiff_step)
     return mean_sq, last, div
 
 
@@ -104,9 +107,10 @@ def test_batch_equals_single_exactly():
 
 
 def test_blow_up_is_flagged_not_returned_as_nan():
+    """A 10 ms fixed RK4 step is beyond the stability limit of the damper's internal mode."""
     x = np.zeros((1, 12))
     x[0, 5] = 1.0
-    _, last, div = run(kernels.SEMI_ACTIVE, x, [[1.5, 1.5]], np.zeros((1, 200)), 100, dt=0.01)
+    _, last, div = run(kernels.SEMI_ACTIVE, x, [[1.5, 1.5]], np.zeros((1, 200)), 100, dt=0.01, stiff_step=0.0)
     assert div[0] and np.all(np.isnan(last))
 
 
