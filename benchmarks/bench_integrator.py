@@ -46,14 +46,16 @@ ALL_CLASSES = "ABCDEFGH"     # every ISO 8608 class, offered by the package or n
 def road_params(name: str) -> RoadParams:
     """"paper" (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2) or an ISO 8608 class by letter.
 
-    Classes are built from ISO8608_CLASSES directly (as RoadParams.iso8608 does), so that
-    classes the package refuses can still be measured here.
+    A class the package refuses (G, H) is measured here all the same: ISO 8608's G_d(n0), and
+    with it sigma^2, grows by 4 from one class to the next.
     """
     if name == "paper":
         return RoadParams()
-    alpha_r, n0 = 0.45, 0.1
-    g0 = ISO8608_CLASSES[name] if name in ISO8608_CLASSES else 16e-6 * 4.0 ** ALL_CLASSES.index(name)
-    return RoadParams(alpha_r=alpha_r, variance=g0 * (alpha_r**2 + (2.0 * math.pi * n0) ** 2) / (4.0 * alpha_r))
+    if name in ISO8608_CLASSES:
+        return RoadParams.iso8608(name)
+    last = max(ISO8608_CLASSES)
+    rough = RoadParams.iso8608(last)
+    return rough.replace(variance=rough.variance * 4.0 ** (ALL_CLASSES.index(name) - ALL_CLASSES.index(last)))
 
 
 def road_grids(road: RoadParams, speed: float, n_cars: int, n_points: int, seed: int) -> np.ndarray:
@@ -73,7 +75,8 @@ class Record:
     """What :func:`simulate` measured, per car: metrics sampled every DT after the transient."""
 
     mean_sq: np.ndarray      # (N, 8) mean squares [SI^2]
-    lift_off: np.ndarray     # (N, 2) share of samples with a dynamic tyre force beyond the static load
+    lift_off: np.ndarray     # (N, 2) share of samples in which the tyre would pull (wheel off the ground)
+    beyond: np.ndarray       # (N, 2) share of samples with |dynamic tyre force| > static load
     max_stroke: np.ndarray   # (N,) largest |stroke| of either axle [m]
     diverged: np.ndarray     # (N,)
     cpu: float               # CPU time of the kernel calls [s]
@@ -125,6 +128,7 @@ def simulate(grids: np.ndarray, speed: float, currents, stiff_step: float, n_tra
     tyres = np.array([veh.tire_front, veh.tire_rear])
     acc = np.zeros((n, kernels.N_METRICS))
     lifted = np.zeros((n, 2))
+    beyond = np.zeros((n, 2))
     peak = np.zeros(n)
     samples = 0
     cpu = 0.0
@@ -138,10 +142,12 @@ def simulate(grids: np.ndarray, speed: float, currents, stiff_step: float, n_tra
         if k + per_call > n_trans:
             with np.errstate(invalid="ignore"):
                 acc += last * last
-                lifted += tyres * last[:, 4:6] > loads      # tyre extended by more than its static load
+                force = tyres * last[:, 4:6]                  # dynamic tyre force, positive pulling [N]
+                lifted += force > loads
+                beyond += np.abs(force) > loads
                 peak = np.fmax(peak, np.abs(last[:, 2:4]).max(axis=1))
             samples += 1
-    return Record(acc / samples, lifted / samples, peak, div.copy(), cpu)
+    return Record(acc / samples, lifted / samples, beyond / samples, peak, div.copy(), cpu)
 
 
 def constant(n: int, value: float):
@@ -233,8 +239,9 @@ def divergence(cases, steps) -> list[dict]:
     return rows
 
 
-_CLASS_KEYS = ("tyre_force_rms_over_load_front", "tyre_force_rms_over_load_rear", "lift_off_share_front",
-               "lift_off_share_rear", "stroke_rms_front", "stroke_rms_rear", "stroke_max")
+_CLASS_KEYS = ("tyre_force_rms_over_load_front", "tyre_force_rms_over_load_rear", "beyond_load_share_front",
+               "beyond_load_share_rear", "lift_off_share_front", "lift_off_share_rear", "stroke_rms_front",
+               "stroke_rms_rear", "stroke_max")
 
 
 def classes(speeds, n_cars, t_trans, t_rec) -> list[dict]:
@@ -259,6 +266,8 @@ def classes(speeds, n_cars, t_trans, t_rec) -> list[dict]:
                 rows.append(row | {
                              "tyre_force_rms_over_load_front": float(tyre_ratio[0]),
                              "tyre_force_rms_over_load_rear": float(tyre_ratio[1]),
+                             "beyond_load_share_front": float(r.beyond[ok, 0].mean()),
+                             "beyond_load_share_rear": float(r.beyond[ok, 1].mean()),
                              "lift_off_share_front": float(r.lift_off[ok, 0].mean()),
                              "lift_off_share_rear": float(r.lift_off[ok, 1].mean()),
                              "stroke_rms_front": float(rms[2]), "stroke_rms_rear": float(rms[3]),
@@ -305,7 +314,7 @@ def main() -> None:
     if "divergence" in sections:
         out["divergence"] = divergence([("E", 30.0), ("paper", 50.0)], 200 if q else 2000)
     if "classes" in sections:
-        out["classes"] = classes((10.0, 30.0, 50.0), 2 if q else 8, 2.0 if q else 5.0, 4.0 if q else 20.0)
+        out["classes"] = classes((1.0, 10.0, 30.0, 50.0), 2 if q else 8, 2.0 if q else 5.0, 4.0 if q else 20.0)
     if args.json:
         print(json.dumps(out))
         return
@@ -330,6 +339,8 @@ def main() -> None:
                      [("road", "road", ""), ("speed", "V [m/s]", ".0f"), ("currents", "currents", ""),
                       ("tyre_force_rms_over_load_front", "Ft/W front", ".3f"),
                       ("tyre_force_rms_over_load_rear", "Ft/W rear", ".3f"),
+                      ("beyond_load_share_front", "|Ft|>W front", ".1%"),
+                      ("beyond_load_share_rear", "|Ft|>W rear", ".1%"),
                       ("lift_off_share_front", "lift-off front", ".1%"),
                       ("lift_off_share_rear", "lift-off rear", ".1%"),
                       ("stroke_rms_front", "stroke rms f [m]", ".4f"),

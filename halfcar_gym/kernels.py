@@ -1,5 +1,9 @@
 """Compiled kernels: the nonlinear half car's right-hand side and its RK4 integrator.
 
+The integrator is classical RK4 with a sub-step split, per car and sub-step, into as many
+micro-steps as the stiffness of the MR dampers' Bouc-Wen elements at the sub-step's start
+requires (their rate grows like gamma |v| with the stroke rate v); see :func:`advance`.
+
 One implementation serves a single vehicle (N = 1), a batch of N vehicles (vector env,
 Monte-Carlo) and both models of the paper:
 
@@ -259,7 +263,9 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     dynamics are stiff at its start (rate lambda of :func:`_stiff_rate`), m = ceil(lambda dt /
     stiff_step) RK4 micro-steps of dt / m (at most MAX_SPLIT) on the same linear road and
     currents.  The choice depends on the car's own state only, so a car's bits do not depend
-    on its batch.  ``stiff_step`` = 0 keeps the fixed step.
+    on its batch.  ``stiff_step`` = 0 keeps the fixed step.  A whole sub-step takes the rear
+    wheel's height at its middle as the mean of the heights at its ends (exact unless the rear
+    straddles a grid point); micro-steps read the linear profile at their own instants.
     """
     n_veh = x.shape[0]
     for n in range(n_veh):

@@ -91,12 +91,14 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
                  dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
-                 progress: bool = False) -> MonteCarloResult:
+                 progress: bool = False, integrator: str = "adaptive") -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
     slow internal mode, about (C1 + C2) / K1 = 4-6 s, needs a transient of several of those.
     Currents outside [0, current_max] are rejected here (the environments clip instead).
+    ``integrator``: "adaptive" (default) or "fixed" RK4 sub-steps of ``dt`` [s], see
+    :class:`halfcar_gym.simulator.HalfCarBatch`.
     """
     speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -105,7 +107,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
         raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
-                         road_source=road_source)
+                         road_source=road_source, integrator=integrator)
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
@@ -134,7 +136,8 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     ok = ~batch.diverged
     if not ok.any():
         raise SimulationDiverged(f"all {batch.n} realisations diverged at speed {speed} m/s with "
-                                 f"dt = {dt} s; use a smaller integration step (0.5 ms is accurate)")
+                                 f"dt = {dt} s ({integrator} integrator); use integrator='adaptive' or a smaller "
+                                 "integration step")
     ms = total[ok] / n_rec
     rms, half = rms_with_ci(ms)
     rms_d = dict(zip(METRIC_NAMES, map(float, rms)))

@@ -23,6 +23,7 @@ __all__ = [
     "MRDamperParams",
     "RoadParams",
     "ISO8608_CLASSES",
+    "ISO8608_REFUSED",
 ]
 
 
@@ -139,9 +140,21 @@ class MRDamperParams(_Validated):
         return self.alpha(current) * (self.a_bw / (self.beta + self.gamma)) ** (1.0 / self.n)
 
 
-# ISO 8608 displacement PSD G_d(n0) at n0 = 0.1 cycle/m, geometric mean of each class [m^3].
-ISO8608_CLASSES = {c: 16e-6 * 4.0**k for k, c in enumerate("ABCDEFGH")}
+# ISO 8608 displacement PSD G_d(n0) at n0 = 0.1 cycle/m, geometric mean of each class [m^3]:
+# the classes offered, A (very good) to F (very poor); G_d(n0) grows by 4 from one to the next.
+ISO8608_CLASSES = {c: 16e-6 * 4.0**k for k, c in enumerate("ABCDEF")}
 ISO8608_N0 = 0.1  # reference spatial frequency [cycle m^-1]
+# ISO 8608's two roughest classes, refused: this model (linear tyres that never leave the road,
+# no bump stops) is not physical on them at any offered speed, 1-50 m/s.  Numbers from
+# benchmarks/bench_integrator.py --sections classes.
+_REFUSED_WHY = ("even at 1 m/s with the stiffest damper (1.5 A) the rear tyre's dynamic force exceeds "
+                "the static wheel load {beyond} of the time (its rms is {ratio} times that load: the "
+                "wheel would leave the ground, which the linear tyre model cannot) and the strokes reach "
+                "{stroke} m, beyond any suspension's travel")
+ISO8608_REFUSED = {
+    "G": _REFUSED_WHY.format(beyond="about half", ratio="1.5", stroke="0.3"),
+    "H": _REFUSED_WHY.format(beyond="three quarters", ratio="3", stroke="0.6"),
+}
 
 
 @dataclass(frozen=True)
@@ -158,7 +171,7 @@ class RoadParams(_Validated):
 
     @classmethod
     def iso8608(cls, road_class: str, alpha_r: float = 0.45) -> RoadParams:
-        """The road of an ISO 8608 class 'A' (smooth) to 'H' (very rough).
+        """The road of an ISO 8608 class 'A' (very good) to 'F' (very poor).
 
         ISO 8608 gives the one-sided displacement PSD ``G_d(n) = G_d(n0) (n / n0)^-2``.  The
         OU road's one-sided PSD in cycles per metre is
@@ -166,10 +179,18 @@ class RoadParams(_Validated):
         ``sigma^2`` so that ``G(n0) = G_d(n0)`` (the class's geometric mean) at n0 = 0.1 cycle/m:
         ``sigma^2 = G_d(n0) (alpha_r^2 + (2 pi n0)^2) / (4 alpha_r)``.  Class D gives
         3.40e-4 m^2, bracketing the paper's 3e-4 m^2 (class D spans a factor 2 either way).
+
+        Classes G and H are refused (:data:`ISO8608_REFUSED` says why).  On the rough offered
+        classes the model is physical at low speeds only: the rms dynamic tyre force of the rear
+        wheel reaches the static load at about 10-30 m/s on class D, 3-8 m/s on E and 1-2 m/s on
+        F (0 A - 1.5 A); beyond it the wheels would leave the ground part of the time.
         """
         key = str(road_class).upper()
+        if key in ISO8608_REFUSED:
+            raise ParameterError(f"road_class {key!r} is refused: {ISO8608_REFUSED[key]}; "
+                                 f"road_class must be one of {', '.join(ISO8608_CLASSES)}")
         if key not in ISO8608_CLASSES:
-            raise ParameterError(f"road_class must be one of A..H, got {road_class!r}")
+            raise ParameterError(f"road_class must be one of {', '.join(ISO8608_CLASSES)}, got {road_class!r}")
         alpha_r = check_real("alpha_r", alpha_r, 0.0, strict_low=True)
         g0 = ISO8608_CLASSES[key]
         var = g0 * (alpha_r**2 + (2.0 * math.pi * ISO8608_N0) ** 2) / (4.0 * alpha_r)

@@ -29,7 +29,7 @@ from numba import njit
 from .. import kernels
 from ..metrics import METRIC_NAMES, PAPER_WEIGHTS
 from ..params import MRDamperParams, ParameterError, RoadParams, VehicleParams
-from ..simulator import HalfCarBatch
+from ..simulator import INTEGRATORS, HalfCarBatch
 
 __all__ = [
     "EnvArgumentError",
@@ -97,6 +97,7 @@ class EnvConfig:
     divergence_penalty: float
     memory: tuple[float, ...] = ()
     speed_choices: tuple[float, ...] = ()     # drawn from (uniformly) instead of the range
+    integrator: str = "adaptive"              # HalfCarBatch's integrator: "adaptive" or "fixed"
 
     @property
     def applied_key(self) -> str:
@@ -193,12 +194,14 @@ def build_config(model: str, *, speed: float | None = None,
                  vehicle: VehicleParams | None = None,
                  damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None,
-                 force_max: float | None = None) -> EnvConfig:
+                 force_max: float | None = None, integrator: str = "adaptive") -> EnvConfig:
     """Validate the environment arguments (documented in the environments' docstrings).
 
     Every invalid argument raises :class:`EnvArgumentError` (a ``ValueError``) that names the
     argument and its allowed range.  ``damper_front`` / ``damper_rear`` apply to the
-    semi-active model only, ``force_max`` to the active model only.
+    semi-active model only, ``force_max`` to the active model only.  ``integrator``:
+    "adaptive" (default; RK4 sub-steps split where the MR dampers are stiff) or "fixed" (one
+    RK4 step per ``sub_step``), see :class:`halfcar_gym.simulator.HalfCarBatch`.
     """
     if model not in _MODELS:
         raise EnvArgumentError(f"model must be one of {_MODELS}, got {model!r}")
@@ -225,6 +228,8 @@ def build_config(model: str, *, speed: float | None = None,
     damper_rear = damper_rear or MRDamperParams()
 
     sub = _real("sub_step", sub_step, 0.0, 0.01, "s", strict_low=True)
+    if integrator not in INTEGRATORS:
+        raise EnvArgumentError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     period = _real("control_period", control_period, sub, 1.0, "s")
     substeps = int(round(period / sub))
     if abs(substeps * sub - period) > 1e-9 * period:
@@ -268,7 +273,7 @@ def build_config(model: str, *, speed: float | None = None,
                        observation=observation, weights=(), weights_name="",
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
                        force_max=fmax, divergence_penalty=penalty, memory=memory,
-                       speed_choices=choices)
+                       speed_choices=choices, integrator=integrator)
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
 
@@ -280,7 +285,7 @@ def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]
         if reward_weights == "normalized":
             ms = passive_mean_squares(config.model, config.reference_speed, config.vehicle,
                                       config.damper_front, config.damper_rear, config.road,
-                                      config.sub_step)
+                                      config.sub_step, config.integrator)
             ref = []
             for name, m in zip(METRIC_NAMES, ms):
                 if m > 0:
@@ -308,7 +313,8 @@ def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]
 
 @functools.lru_cache(maxsize=64)
 def passive_mean_squares(model: str, speed: float, vehicle: VehicleParams, damper_front: MRDamperParams,
-                         damper_rear: MRDamperParams, road: RoadParams, sub_step: float) -> tuple[float, ...]:
+                         damper_rear: MRDamperParams, road: RoadParams, sub_step: float,
+                         integrator: str = "adaptive") -> tuple[float, ...]:
     """Mean squares of the eight metrics of the passive car (0 A, or 0 N) at ``speed``.
 
     A short fixed-seed Monte-Carlo estimate (16 roads x 30 s after a 10 s transient; about 5 %
@@ -319,7 +325,7 @@ def passive_mean_squares(model: str, speed: float, vehicle: VehicleParams, dampe
 
     res = simulate_rms(speed, 0.0, 0.0, duration=30.0, transient=10.0, realizations=16, seed=0,
                        vehicle=vehicle, damper_front=damper_front, damper_rear=damper_rear,
-                       road=road, dt=sub_step, model=model)
+                       road=road, dt=sub_step, model=model, integrator=integrator)
     return tuple(res.rms[k] ** 2 for k in METRIC_NAMES)
 
 
@@ -508,7 +514,8 @@ class HalfCarCore:
         self.batch = HalfCarBatch(self.n, model=config.model, vehicle=config.vehicle,
                                   damper_front=config.damper_front, damper_rear=config.damper_rear,
                                   road=config.road, dt=config.sub_step, substeps=config.substeps,
-                                  min_speed=config.speed_low, max_lookahead=lookahead)
+                                  min_speed=config.speed_low, max_lookahead=lookahead,
+                                  integrator=config.integrator)
         self.low, self.high = observation_bounds(config)
         self._low64 = self.low.astype(np.float64)
         self._high64 = self.high.astype(np.float64)
