@@ -152,8 +152,8 @@ _REFUSED_WHY = ("even at 1 m/s with the stiffest damper (1.5 A) the rear tyre's 
                 "wheel would leave the ground, which the linear tyre model cannot) and the strokes reach "
                 "{stroke} m, beyond any suspension's travel")
 ISO8608_REFUSED = {
-    "G": _REFUSED_WHY.format(beyond="about half", ratio="1.5", stroke="0.3"),
-    "H": _REFUSED_WHY.format(beyond="three quarters", ratio="3", stroke="0.6"),
+    "G": _REFUSED_WHY.format(beyond="half", ratio="1.5", stroke="0.34"),
+    "H": _REFUSED_WHY.format(beyond="three quarters", ratio="3.1", stroke="0.70"),
 }
 
 
@@ -182,8 +182,8 @@ class RoadParams(_Validated):
 
         Classes G and H are refused (:data:`ISO8608_REFUSED` says why).  On the rough offered
         classes the model is physical at low speeds only: the rms dynamic tyre force of the rear
-        wheel reaches the static load at about 10-30 m/s on class D, 3-8 m/s on E and 1-2 m/s on
-        F (0 A - 1.5 A); beyond it the wheels would leave the ground part of the time.
+        wheel reaches the static load at about 15-35 m/s on class D, 3-8 m/s on E and 2 m/s or
+        less on F (0 A - 1.5 A); beyond it the wheels would leave the ground part of the time.
         """
         key = str(road_class).upper()
         if key in ISO8608_REFUSED:
