@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from scipy import stats
 
 import halfcar_gym
-from halfcar_gym.envs.base import observation_entries
+from halfcar_gym.envs.base import EnvArgumentError, observation_entries
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
 from halfcar_gym.metrics import METRIC_NAMES
@@ -247,9 +247,12 @@ def test_sub_step_longer_than_the_control_period_names_both():
 
 
 def test_road_class_is_case_insensitive():
-    for c in "abcdefgh":
+    for c in "abcdef":
         lower = gym.make(MR, road_class=c).unwrapped.config.road
         assert lower == gym.make(MR, road_class=c.upper()).unwrapped.config.road == RoadParams.iso8608(c.upper())
+    for c in "gH":                                   # refused in either case, with the reason
+        with pytest.raises(EnvArgumentError, match=f"road_class '{c.upper()}' is refused"):
+            gym.make(MR, road_class=c)
 
 
 def test_unknown_render_mode_raises():
@@ -443,8 +446,8 @@ def test_preview_points_zero_with_a_preview_distance_is_refused_naming_both():
 
 def test_rough_road_scales_the_bounds():
     base = gym.make(MR).observation_space
-    rough = gym.make(MR, road_class="H").observation_space
-    r = math.sqrt(RoadParams.iso8608("H").variance / RoadParams.iso8608("D").variance)
+    rough = gym.make(MR, road_class="F").observation_space
+    r = math.sqrt(RoadParams.iso8608("F").variance / RoadParams.iso8608("D").variance)
     np.testing.assert_allclose(rough.high[:10], base.high[:10] * r, rtol=1e-6)
     np.testing.assert_array_equal(rough.high[10:13], base.high[10:13])   # currents, speed
 
@@ -568,7 +571,8 @@ def test_stroke_limit_terminates():
 
 
 def test_divergence_terminates_with_finite_observation():
-    env = gym.make(MR, sub_step=0.01, control_period=0.01, divergence_penalty=500.0)
+    """A 10 ms fixed RK4 step is unstable on the stiff Bouc-Wen element: a divergence on purpose."""
+    env = gym.make(MR, sub_step=0.01, control_period=0.01, integrator="fixed", divergence_penalty=500.0)
     obs, _ = env.reset(seed=0)
     for _ in range(1000):
         obs, r, term, trunc, info = env.step(np.array([1.0, 1.0], dtype=np.float32))
@@ -612,7 +616,7 @@ def test_step_after_termination_raises_until_reset(env_id):
 
 
 def test_step_after_divergence_raises_until_reset():
-    env = HalfCarMREnv(sub_step=0.01, control_period=0.01)
+    env = HalfCarMREnv(sub_step=0.01, control_period=0.01, integrator="fixed")
     env.reset(seed=0)
     for _ in range(1000):
         *_, term, _, info = env.step(np.ones(2, dtype=np.float32))

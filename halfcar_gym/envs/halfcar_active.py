@@ -125,10 +125,10 @@ class HalfCarActiveEnv(HalfCarEnv):
 
     - ``render_mode``: None, ``"rgb_array"`` or ``"human"``.
     - ``force_max``: actuator force bound in (0, 1e5] [N] (default 2000).
-    - ``speed``, ``speed_range``, ``speed_choices``, ``road``, ``road_class``, ``control_period``, ``sub_step``,
-      ``preview_distance``, ``preview_points``, ``road_memory``, ``observation``,
-      ``reward_weights``, ``stroke_limit``, ``divergence_penalty``, ``vehicle``: as in
-      ``HalfCarMR-v0``; the
+    - ``speed``, ``speed_range``, ``speed_choices``, ``road``, ``road_class``, ``control_period``,
+      ``sub_step``, ``integrator``, ``preview_distance``, ``preview_points``, ``road_memory``,
+      ``observation``, ``reward_weights``, ``stroke_limit``, ``divergence_penalty``, ``vehicle``:
+      as in ``HalfCarMR-v0``; the
       passive dampers are ``vehicle.damping_front`` / ``damping_rear`` (C_f = 400, C_r = 450
       N s/m).
 
@@ -144,7 +144,8 @@ class HalfCarActiveEnv(HalfCarEnv):
                  speed_range: tuple[float, float] | None = None,
                  speed_choices: Sequence[float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
-                 sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
+                 sub_step: float = 0.0005, integrator: str = "adaptive", preview_distance: float = 5.0,
+                 preview_points: int = 10,
                  road_memory: float = 0.0, observation: str = "measured",
                  reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
@@ -152,7 +153,8 @@ class HalfCarActiveEnv(HalfCarEnv):
         config = build_config(
             "active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road,
             road_class=road_class,
-            control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
+            control_period=control_period, sub_step=sub_step, integrator=integrator,
+            preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,
             stroke_limit=stroke_limit, divergence_penalty=divergence_penalty, vehicle=vehicle,

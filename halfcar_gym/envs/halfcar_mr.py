@@ -126,7 +126,7 @@ class HalfCarMREnv(HalfCarEnv):
 
     The episode terminates if ``stroke_limit`` is set and a suspension stroke exceeds it at
     the end of a step, or if the numerical solution blows up (a state beyond 100 SI units or
-    NaN, e.g. with a too long ``sub_step``): then ``info["diverged"]`` is True, the observation
+    NaN, e.g. with a too long fixed ``sub_step``): then ``info["diverged"]`` is True, the observation
     is the last finite one and the reward is ``-divergence_penalty``.  A terminated episode is
     over: a further ``step()`` raises ``gymnasium.error.ResetNeeded`` until ``reset()``.  The
     episode is truncated after ``max_episode_steps`` (2000 steps = 10 s by default, set at
@@ -150,11 +150,16 @@ class HalfCarMREnv(HalfCarEnv):
       (instead of ``speed`` or ``speed_range``).
     - ``road``: :class:`halfcar_gym.params.RoadParams` (alpha_r [rad/m], variance in [0, 1]
       [m^2]); default the paper's road (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2).
-    - ``road_class``: an ISO 8608 class "A" to "H" instead of ``road``, in either case ("d" is
+    - ``road_class``: an ISO 8608 class "A" to "F" instead of ``road`` (G and H are refused:
+      the wheels would leave the ground, see ``halfcar_gym.params.ISO8608_REFUSED``), in either case ("d" is
       class D).
     - ``control_period``: time an action is held, in (0, 1] [s] and a whole multiple of
       ``sub_step`` (default 0.005).
-    - ``sub_step``: RK4 integration step in [1e-5, 0.01] [s] (default 0.0005; 0.01 diverges).
+    - ``sub_step``: RK4 integration step in [1e-5, 0.01] [s] (default 0.0005).
+    - ``integrator``: ``"adaptive"`` (default) splits a sub-step further, per car and from the
+      state alone, where the stiff Bouc-Wen element needs it (large stroke rates), so no speed,
+      offered road class or current history diverges; ``"fixed"`` keeps exactly ``sub_step``
+      (a 10 ms fixed step diverges).
     - ``preview_distance``: farthest preview point ahead of the front wheel in [0, 50] [m]
       (default 5; 0 switches the preview off, whatever ``preview_points``).
     - ``preview_points``: number of preview points in [1, 500] (default 10); 0 only with
@@ -184,7 +189,8 @@ class HalfCarMREnv(HalfCarEnv):
                  speed_range: tuple[float, float] | None = None,
                  speed_choices: Sequence[float] | None = None, road: RoadParams | None = None,
                  road_class: str | None = None, control_period: float = 0.005,
-                 sub_step: float = 0.0005, preview_distance: float = 5.0, preview_points: int = 10,
+                 sub_step: float = 0.0005, integrator: str = "adaptive", preview_distance: float = 5.0,
+                 preview_points: int = 10,
                  road_memory: float = 0.0, observation: str = "measured",
                  reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
@@ -193,7 +199,8 @@ class HalfCarMREnv(HalfCarEnv):
         config = build_config(
             "semi-active", speed=speed, speed_range=speed_range, speed_choices=speed_choices, road=road,
             road_class=road_class,
-            control_period=control_period, sub_step=sub_step, preview_distance=preview_distance,
+            control_period=control_period, sub_step=sub_step, integrator=integrator,
+            preview_distance=preview_distance,
             preview_points=preview_points, road_memory=road_memory, observation=observation,
             reward_weights=reward_weights,
             stroke_limit=stroke_limit, divergence_penalty=divergence_penalty, vehicle=vehicle,
