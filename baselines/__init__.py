@@ -19,6 +19,8 @@ skyhook-continuous         HalfCarMR-v0           skyhook, current proportional 
 groundhook                 HalfCarMR-v0           on-off groundhook
 hybrid                     HalfCarMR-v0           blended skyhook-groundhook (alpha = 0.5)
 clipped-optimal            HalfCarMR-v0 (meas.)   Dyke's law tracking the H-infinity preview force
+mpc-preview                HalfCarMR-v0           receding-horizon Eq. (26) with the road preview, damper band
+mpc                        HalfCarMR-v0           the same with the road's conditional mean, no look-ahead
 hinf-active                HalfCarActive-v0       H-infinity limited state feedback, P_D = 0
 hinf-active-preview        HalfCarActive-v0       the same with P_D = 5 m (needs preview samples)
 =========================  =====================  =========================================
@@ -31,6 +33,7 @@ from .base import Policy, env_config
 from .classical import ContinuousSkyhook, Groundhook, Hybrid, Skyhook
 from .clipped import ClippedOptimal
 from .equivalent import ELOptimal, HinfEquivalent, HinfEquivalentPreview
+from .mpc import MPC, MPCPreview
 from .passive import Hard, Soft
 
 __all__ = ["make", "available", "support_matrix", "supports", "Policy", "REGISTRY"]
@@ -49,6 +52,8 @@ REGISTRY: dict[str, type[Policy]] = {
     "groundhook": Groundhook,
     "hybrid": Hybrid,
     "clipped-optimal": ClippedOptimal,
+    "mpc-preview": MPCPreview,
+    "mpc": MPC,
     "hinf-active": HinfActive,
     "hinf-active-preview": HinfActivePreview,
 }

@@ -1,0 +1,144 @@
+"""Model predictive control with and without road preview (:mod:`halfcar_gym.mpc`) as policies.
+
+``mpc-preview`` uses the preview samples of the observation (and their history, so that the
+rear wheel's road is known a + b further ahead); ``mpc`` ignores them and predicts the road by
+its conditional mean from the Kalman filter's estimate of the road under the wheels.  Both
+minimise the paper's index Eq. (26) over the receding horizon with the forces the actuator can
+deliver: on ``HalfCarMR-v0`` the MR damper's band between its 0 A and I_max forces (output:
+currents), on ``HalfCarActive-v0`` the box +-force_max (output: forces).  A design is made for
+each observed speed (cached).
+
+feedback: "filter" (default with measured observations; Kalman filter from strokes, stroke
+rates, body rates and accelerations) or "state" (default with full observations: the eight
+mechanical states).  horizon: the number of constrained control periods (20 = 0.1 s at 5 ms);
+the prediction continues unconstrained over the rest of the preview time and beyond.
+preview_distance: the look-ahead P_D used by ``mpc-preview`` [m] (default: the env's farthest
+preview point).  osqp_settings: overrides of the OSQP settings.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from halfcar_gym import mpc
+from halfcar_gym.params import check_real
+
+from .base import Policy
+
+__all__ = ["MPC", "MPCPreview", "cached_controller_parts"]
+
+
+@functools.lru_cache(maxsize=128)
+def cached_controller_parts(speed: float, dt: float, vehicle, road, damper_input: bool, horizon: int, mode: str,
+                            preview_points: tuple[float, ...], preview_distance: float, feedback: str):
+    """(MPCDesign, KalmanFilter) at one speed [m/s], cached."""
+    model = mpc.prediction_model(speed, dt, vehicle=vehicle, road=road, damper_input=damper_input)
+    design = mpc.mpc_design(model, horizon, mode=mode, preview_points=preview_points,
+                            preview_distance=preview_distance)
+    kf = mpc.kalman_filter(model, feedback=feedback, road_measured=mode == "preview", vehicle=vehicle, road=road)
+    return design, kf
+
+
+class MPCPreview(Policy):
+    """Receding-horizon control of Eq. (26) with road preview (module docstring)."""
+
+    models = ("semi-active", "active")
+    needs_preview = True
+    mode = "preview"
+
+    def __init__(self, env, *, horizon: int = 20, feedback: str | None = None, preview_distance: float | None = None,
+                 osqp_settings: dict | None = None):
+        super().__init__(env)
+        cfg = self.config
+        if feedback is None:
+            feedback = "state" if cfg.observation == "full" else "filter"
+        if feedback not in mpc.FEEDBACKS:
+            raise ValueError(f"feedback must be one of {mpc.FEEDBACKS}, got {feedback!r}")
+        if feedback == "filter" and cfg.observation != "measured":
+            raise ValueError("feedback='filter' needs observation='measured' (accelerations)")
+        if feedback == "state" and cfg.observation != "full":
+            raise ValueError("feedback='state' needs observation='full' (the mechanical states)")
+        self.feedback = feedback
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= 1000:
+            raise ValueError(f"horizon must be an integer in [1, 1000] (control periods), got {horizon!r}")
+        self.horizon = int(horizon)
+        if self.mode == "preview":
+            far = cfg.preview[-1]
+            pd = far if preview_distance is None else check_real("preview_distance", preview_distance, 0.0, far,
+                                                                  strict_low=True)
+        else:
+            pd = 0.0
+        self.preview_distance = pd
+        self.osqp_settings = dict(osqp_settings or {})
+        self.semi_active = cfg.model == "semi-active"
+        v = cfg.vehicle
+        self._mw = np.array([v.unsprung_mass_front, v.unsprung_mass_rear])
+        self._kt = np.array([v.tire_front, v.tire_rear])
+        self._k = np.array([v.spring_front, v.spring_rear])
+        self._ctl: dict[float, mpc.MPCController] = {}
+        self._row_speed: np.ndarray | None = None
+
+    def _start(self, n: int) -> None:
+        self._ctl = {}
+        self._row_speed = np.full(n, np.nan)
+
+    def _reset_rows(self, mask: np.ndarray) -> None:
+        for c in self._ctl.values():
+            c.reset(mask)
+
+    def _controller(self, speed: float, n: int) -> mpc.MPCController:
+        if speed not in self._ctl:
+            cfg = self.config
+            design, kf = cached_controller_parts(speed, cfg.control_period, cfg.vehicle, cfg.road, self.semi_active,
+                                                 self.horizon, self.mode, tuple(cfg.preview),
+                                                 self.preview_distance, self.feedback)
+            dampers = (cfg.damper_front, cfg.damper_rear) if self.semi_active else None
+            self._ctl[speed] = mpc.MPCController(design, kf, n, dampers=dampers, force_max=cfg.force_max,
+                                                 preview_points=len(cfg.preview), osqp_settings=self.osqp_settings)
+        return self._ctl[speed]
+
+    def _measurements(self, obs: np.ndarray):
+        """Filter measurements (N, m) and measured damper forces (N, 2) [N] (None without accelerations)."""
+        lay = self.layout
+        if self.feedback == "state":
+            return obs[:, :8].astype(np.float64), None
+        v = self.config.vehicle
+        st = lay.strokes(obs)
+        ac, ath = lay.get(obs, "heave_acc"), lay.get(obs, "pitch_acc")
+        s = np.column_stack([(v.b * v.sprung_mass * ac + v.pitch_inertia * ath) / v.wheelbase,
+                             (v.a * v.sprung_mass * ac - v.pitch_inertia * ath) / v.wheelbase])
+        aw = np.column_stack([lay.get(obs, "wheel_acc_front"), lay.get(obs, "wheel_acc_rear")])
+        tire = -(self._mw * aw + s) / self._kt
+        y = np.column_stack([st, lay.get(obs, "heave_rate"), lay.get(obs, "pitch_rate"), tire])
+        return y, s + self._k * st[:, :2]
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        lay = self.layout
+        n = obs.shape[0]
+        speed = lay.get(obs, "speed")
+        y, force = self._measurements(obs)
+        strokes = lay.strokes(obs)
+        applied = np.column_stack([lay.get(obs, "applied_front"), lay.get(obs, "applied_rear")])
+        road = obs[:, lay.preview].astype(np.float64) if self.mode == "preview" else None
+        out = np.empty((n, 2))
+        for s in np.unique(speed):
+            rows = np.flatnonzero(speed == s)
+            ctl = self._controller(float(s), n)
+            changed = rows[self._row_speed[rows] != s]
+            if changed.size:
+                mask = np.zeros(n, dtype=bool)
+                mask[changed] = True
+                ctl.reset(mask)
+                self._row_speed[changed] = s
+            out[rows] = ctl(rows, y[rows], strokes[rows], None if force is None or not self.semi_active
+                            else force[rows], None if road is None else road[rows], applied[rows])
+        return out
+
+
+class MPC(MPCPreview):
+    """The same without look-ahead: the road predicted by its conditional mean (module docstring)."""
+
+    needs_preview = False
+    mode = "mean"

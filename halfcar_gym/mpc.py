@@ -1,0 +1,681 @@
+"""Model predictive control of the half car with road preview: prediction model, QP, Kalman filter.
+
+The controller chooses the two suspension forces u [N] (the MR damper forces on the body for
+``HalfCarMR-v0``, the actuator forces for ``HalfCarActive-v0``) every control period dt [s].
+
+* **Prediction model** (:func:`prediction_model`): the active model of
+  :func:`halfcar_gym.linear.active_model` (Eqs. 21-24) at the car's speed, with its passive
+  dampers removed when u is the MR damper force (the MR car is then springs + tyres + the
+  damper forces u, Eqs. 4-7).  The road heights under the wheels r = (h_f, h_r) are inputs,
+  linear in time between samples as in the simulator; u is held over the period.  One Van
+  Loan exponential gives the exact discretisation ``x+ = A x + B u + E [r_k; r_k+1]`` and the
+  exact mean of the paper's index Eq. (26) over the period, ``[x; u; r_k; r_k+1]' W [...]``
+  (the weighted mean squares of heave and pitch accelerations, strokes, tyre deflections and
+  forces; the same J the benchmark reports).
+* **Road over the horizon**: with preview (``mode="preview"``) the road at distance d ahead
+  of the front wheel is known for -(a+b) <= d <= P_D from the preview samples and their
+  history (:func:`halfcar_gym.hinf.preview_tracks`, linear between points); the rear wheel
+  reads the front's road delayed by (a+b)/V, so its road is known P_D + a + b ahead.  Beyond
+  P_D the road is predicted by its conditional mean, ``h(P_D) exp(-alpha_r (d - P_D))`` (the
+  first-order shaping filter of Eqs. 2-3).  Without preview (``mode="mean"``) both wheels'
+  roads are predicted from the Kalman filter's estimates by the same exponential decay.
+* **Horizon** (dual mode): the first ``horizon`` steps are the QP's decision variables with
+  the force constraints; from then on the cost-to-go is the unconstrained LQ one, exact for the
+  known road: ``x' P x + 2 s' x`` with P from the discrete Riccati equation and s from a
+  backward sweep over the previewed road up to the step where the rear wheel passes P_D, then
+  the closed-form tail of the exponentially decaying mean.  The prediction therefore covers
+  the whole preview time (P_D + a + b) / V and beyond; without constraints and with
+  ``horizon`` -> infinity the controller is the sampled-data LQ regulator with preview.
+* **Semi-active constraint**: the MR damper can only deliver forces between its forces at
+  0 A and at I_max at its present stroke, stroke rate and internal state (modified Bouc-Wen
+  model, Eqs. 8-13).  The non-convex passivity set is handled real-time-iteration style: the
+  damper's internal states (y_1 relative to the wheel, z) are observed by integrating the
+  damper model along the measured strokes (:func:`damper_advance`); along the strokes and
+  stroke rates predicted by the previous solution (shifted by one step) they are propagated
+  over the horizon, giving per step a box ``F(0 A) <= u_k <= F(I_max)`` (both ends of the
+  realisable band, :func:`force_band`).  The QP is then convex (a box), its sparsity fixed;
+  only q, l and u change per step (OSQP ``update``, warm started from the shifted solution).
+  The first force is clipped to the exact band at the present state and turned into a current
+  by the inverse damper model (:func:`current_for_force`, a quadratic in the current).
+* **State estimation** (:func:`kalman_filter`): a steady-state Kalman filter on the active
+  model with the road states h_f, h_r (Eqs. 2-3, white noise intensity 2 sigma^2 alpha_r V
+  each, front and rear treated as independent as in the paper's filter), discretised at dt.
+  The measured observation gives the strokes and stroke rates, the body rates, and the tyre
+  deflections from the wheel and body accelerations, ``y_w - h = -(m_w a_w + s) / K_t`` with
+  the suspension force on the body ``s`` from the body accelerations; with preview the road
+  under the wheels from the preview history is measured too.  ``feedback="state"`` measures
+  the eight mechanical states instead (full observation).  The input over the last period is
+  the mean of the damper forces measured at its ends (``s + K stroke``), or the applied
+  actuator force.
+
+Every per-car computation is a fixed-order product (:func:`halfcar_gym.reproducible.matmul_rows`)
+or a compiled loop over that car, and each car has its own OSQP object with a fixed ADMM
+schedule (``adaptive_rho_interval`` set, not timed), so a car's actions depend only on its own
+observations, not on the batch it is in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from numba import njit
+
+from . import kernels
+from .hinf import index_matrices, preview_tracks
+from .linear import LinearModel, active_model
+from .params import MRDamperParams, RoadParams, VehicleParams, check_real
+from .reproducible import matmul_rows
+
+__all__ = [
+    "PredictionModel",
+    "MPCDesign",
+    "KalmanFilter",
+    "MPCController",
+    "prediction_model",
+    "mpc_design",
+    "kalman_filter",
+    "damper_vector",
+    "damper_force",
+    "force_band",
+    "current_for_force",
+    "damper_advance",
+    "MODES",
+    "FEEDBACKS",
+]
+
+MODES = ("preview", "mean")
+FEEDBACKS = ("filter", "state")
+N_X = 8                     # mechanical states (the order of halfcar_gym.linear.VEHICLE_STATES)
+FORCE_SCALE = 1000.0        # QP variables are forces in kN (a well-scaled problem for OSQP)
+_DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_b", "beta", "gamma", "a_bw", "n",
+                  "current_max")
+#: sensor resolutions of the Kalman filter [SI]: strokes, stroke rates, body rates, tyre deflections, road
+_SENSOR_SD = {"stroke": 1e-4, "stroke_rate": 1e-3, "body_rate": 1e-3, "tire": 1e-4, "road": 1e-4,
+              "position": 1e-5, "velocity": 1e-4}
+#: uncertainty of the force over a period (the MR force is not constant within it) [N]
+_FORCE_SD = 20.0
+
+
+# ---------------------------------------------------------------------------- prediction model
+@dataclass(frozen=True, eq=False)
+class PredictionModel:
+    """``x+ = A x + B u + E [r_k; r_k+1]`` and the period's mean cost ``zeta' W zeta``.
+
+    x: the 8 mechanical states [m, m/s, rad, rad/s]; u: forces [N]; r = (h_f, h_r) road under
+    the wheels [m]; ``zeta = [x; u; r_k; r_k+1]`` (14).  W is the mean over the period of
+    ``sum_i rho_i m_i^2`` (Eq. 26).  ``strokes`` (4, 8): rows of the front and rear strokes [m]
+    and stroke rates [m/s].  ``continuous``: the active model it comes from (10 states).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    W: np.ndarray
+    strokes: np.ndarray
+    continuous: LinearModel
+    dt: float
+    damper_input: bool
+
+    @property
+    def speed(self) -> float:
+        """V [m s^-1]."""
+        return self.continuous.speed
+
+    @property
+    def decay(self) -> float:
+        """exp(-alpha_r V dt): the road's conditional mean over one period."""
+        return math.exp(self.continuous.F[8, 8] * self.dt)
+
+
+def prediction_model(speed: float, dt: float, *, vehicle: VehicleParams | None = None,
+                     road: RoadParams | None = None, weights=None, damper_input: bool = True) -> PredictionModel:
+    """The discrete prediction model at speed V [m/s] and period dt [s] (exact, Van Loan).
+
+    damper_input: u is the MR damper force (the vehicle's passive dampers C_f, C_r removed);
+    False: u is an actuator force in parallel with C_f, C_r (HalfCarActive-v0).
+    """
+    dt = check_real("dt", dt, 0.0, 1.0, strict_low=True)
+    v = vehicle or VehicleParams()
+    if damper_input:
+        v = v.replace(damping_front=0.0, damping_rear=0.0)
+    cm = active_model(speed, vehicle=v, road=road)
+    ix = index_matrices(cm, weights)
+    f, g, fh = cm.F[:N_X, :N_X], cm.G[:N_X], cm.F[:N_X, N_X:]
+    # xi = [x, u, h, dh/dt] with u and dh/dt constant over the period
+    n = N_X + 6
+    ac = np.zeros((n, n))
+    ac[:N_X, :N_X], ac[:N_X, 8:10], ac[:N_X, 10:12] = f, g, fh
+    ac[10:12, 12:14] = np.eye(2)
+    hz = np.zeros((8, n))
+    hz[:, :N_X], hz[:, 8:10], hz[:, 10:12] = ix.Cz[:, :N_X], ix.Dz, ix.Cz[:, N_X:]
+    vl = np.zeros((2 * n, 2 * n))
+    vl[:n, :n] = -ac.T
+    vl[:n, n:] = hz.T @ hz
+    vl[n:, n:] = ac
+    ev = sla.expm(vl * dt)
+    phi = ev[n:, n:]
+    wxi = phi.T @ ev[:n, n:]
+    # zeta = [x, u, r0, r1] -> xi(0) = [x, u, r0, (r1 - r0) / dt]
+    t = np.zeros((n, n))
+    t[:10, :10] = np.eye(10)
+    t[10:12, 10:12] = np.eye(2)
+    t[12:14, 10:12] = -np.eye(2) / dt
+    t[12:14, 12:14] = np.eye(2) / dt
+    w = t.T @ wxi @ t / dt
+    trans = phi[:N_X] @ t
+    cs = cm.C[[cm.output_index("stroke_front"), cm.output_index("stroke_rear")], :N_X]
+    return PredictionModel(A=trans[:, :N_X], B=trans[:, 8:10], E=trans[:, 10:14], W=0.5 * (w + w.T),
+                           strokes=np.vstack([cs, cs @ f]), continuous=cm, dt=dt,
+                           damper_input=bool(damper_input))
+
+
+# ---------------------------------------------------------------------------- the QP
+@dataclass(frozen=True, eq=False)
+class MPCDesign:
+    """The condensed QP at one speed: ``min 1/2 U' H U + q' U``, ``l <= U <= u`` (U in kN).
+
+    ``q = q_map @ p`` and the predicted strokes and stroke rates at steps 0..N-1 (4N, front
+    stroke, rear stroke, front rate, rear rate per step) are ``band_u @ U + band_p @ p`` for the
+    parameter vector ``p = [x (8); b]``, b the road basis (the road samples of the history
+    entries ``road_steps``, ``road_points`` with mode "preview"; the estimated (h_f, h_r) with
+    mode "mean").  P, K: discrete Riccati solution and LQ gain; ``lq_map`` the unconstrained
+    optimum's first force, ``u_0 = lq_map @ p`` [N].
+    """
+
+    model: PredictionModel
+    horizon: int
+    mode: str
+    preview_distance: float
+    P: np.ndarray
+    K: np.ndarray
+    H: np.ndarray
+    q_map: np.ndarray
+    band_u: np.ndarray
+    band_p: np.ndarray
+    lq_map: np.ndarray
+    road_steps: np.ndarray
+    road_points: np.ndarray
+    road_distances: np.ndarray
+    wheel_road: np.ndarray          # (2, nb): road under the front and rear wheels from b
+    tail_steps: int
+
+    @property
+    def n_basis(self) -> int:
+        """Length of the road basis b."""
+        return self.wheel_road.shape[1]
+
+
+def _hat_row(x: np.ndarray, at: float) -> np.ndarray:
+    """Weights of linear interpolation at ``at`` on the ascending points ``x``."""
+    row = np.zeros(x.size)
+    k = int(np.clip(np.searchsorted(x, at) - 1, 0, x.size - 2))
+    f = (at - x[k]) / (x[k + 1] - x[k])
+    row[k], row[k + 1] = 1.0 - f, f
+    return row
+
+
+def mpc_design(model: PredictionModel, horizon: int = 20, *, mode: str = "preview", preview_points=(),
+               preview_distance: float = 0.0) -> MPCDesign:
+    """Assemble the QP of ``horizon`` constrained steps for ``model`` (see the module docstring).
+
+    mode "preview": the road known on [-(a+b), P_D] from the history of the samples at
+    ``preview_points`` [m]; "mean": the road's conditional mean from (h_f, h_r) estimates.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= 1000:
+        raise ValueError(f"horizon must be an integer in [1, 1000] (control periods), got {horizon!r}")
+    n_h = int(horizon)
+    a, b, e, w = model.A, model.B, model.E, model.W
+    speed, dt = model.speed, model.dt
+    wb = model.continuous.delay * speed
+    alpha = -model.continuous.F[8, 8] / speed
+    rho = model.decay
+    wxx, wxu, wuu = w[:8, :8], w[:8, 8:10], w[8:10, 8:10]
+    wxr, wur = w[:8, 10:14], w[8:10, 10:14]
+    p_ric = sla.solve_discrete_are(a, b, wxx, wuu, s=wxu)
+    p_ric = 0.5 * (p_ric + p_ric.T)
+    rbar = wuu + b.T @ p_ric @ b
+    k_lq = np.linalg.solve(rbar, wxu.T + b.T @ p_ric @ a)
+    acl = a - b @ k_lq
+    m_rho = wxr + a.T @ p_ric @ e - k_lq.T @ (wur + b.T @ p_ric @ e)       # s_k = Acl' s_k+1 + M [r_k; r_k+1]
+    t_inf = np.linalg.solve(np.eye(8) - rho * acl.T, m_rho @ np.vstack([np.eye(2), rho * np.eye(2)]))
+
+    if mode == "preview":
+        pd = check_real("preview_distance", preview_distance, 0.0, strict_low=True)
+        dist, steps, points = preview_tracks(preview_points, speed * dt, wb, pd)
+        nb = dist.size
+        far = _hat_row(dist, pd)
+
+        def road_at(d: float) -> np.ndarray:
+            return _hat_row(dist, d) if d <= pd else far * math.exp(-alpha * (d - pd))
+
+        def rows(k: int) -> np.ndarray:
+            s = speed * dt * k
+            return np.vstack([road_at(s), road_at(s - wb)])
+        k_end = max(n_h, int(math.ceil((pd + wb) / (speed * dt) - 1e-9)))
+    else:
+        pd = 0.0
+        dist = np.zeros(0)
+        steps = points = np.zeros(0, dtype=np.intp)
+        nb = 2
+
+        def rows(k: int) -> np.ndarray:
+            return rho ** k * np.eye(2)
+        k_end = n_h
+    ls = t_inf @ rows(k_end)
+    for k in range(k_end - 1, n_h - 1, -1):
+        ls = acl.T @ ls + m_rho @ np.vstack([rows(k), rows(k + 1)])
+
+    # v = [x0 (8), U (2N), R (2(N+1)), s (8)]
+    iu, ir, isv = 8, 8 + 2 * n_h, 8 + 2 * n_h + 2 * (n_h + 1)
+    nv = isv + 8
+    lx = np.zeros((8, nv))
+    lx[:, :8] = np.eye(8)
+    hess = np.zeros((nv, nv))
+    band = np.zeros((4 * n_h, nv))
+    for k in range(n_h):
+        zk = np.zeros((14, nv))
+        zk[:8] = lx
+        zk[8:10, iu + 2 * k: iu + 2 * k + 2] = np.eye(2)
+        zk[10:14, ir + 2 * k: ir + 2 * k + 4] = np.eye(4)
+        hess += zk.T @ w @ zk
+        band[4 * k: 4 * k + 4] = model.strokes @ lx
+        lx = a @ lx + b @ zk[8:10] + e @ zk[10:14]
+    es = np.zeros((8, nv))
+    es[:, isv:] = np.eye(8)
+    hess += lx.T @ p_ric @ lx + lx.T @ es + es.T @ lx
+    hess = 0.5 * (hess + hess.T)
+    # parameters p = [x0, b] -> [x0, R, s]
+    tp = np.zeros((nv - 2 * n_h, 8 + nb))
+    tp[:8, :8] = np.eye(8)
+    tp[8: 8 + 2 * (n_h + 1), 8:] = np.vstack([rows(k) for k in range(n_h + 1)])
+    tp[8 + 2 * (n_h + 1):, 8:] = ls
+    rest = np.r_[0:iu, ir:nv]
+    uu = np.r_[iu:ir]
+    h_uu = hess[np.ix_(uu, uu)]
+    scale = FORCE_SCALE
+    h_qp = 2.0 * h_uu * scale ** 2
+    q_map = 2.0 * hess[np.ix_(uu, rest)] @ tp * scale
+    norm = 1.0 / np.mean(np.diag(h_qp))
+    u_opt = -np.linalg.solve(h_qp, q_map)[:2] * scale
+    return MPCDesign(model=model, horizon=n_h, mode=mode, preview_distance=pd, P=p_ric, K=k_lq,
+                     H=h_qp * norm, q_map=q_map * norm, band_u=band[:, uu] * scale, band_p=band[:, rest] @ tp,
+                     lq_map=u_opt, road_steps=np.asarray(steps, dtype=np.intp),
+                     road_points=np.asarray(points, dtype=np.intp), road_distances=dist,
+                     wheel_road=rows(0), tail_steps=k_end)
+
+
+# ---------------------------------------------------------------------------- Kalman filter
+@dataclass(frozen=True, eq=False)
+class KalmanFilter:
+    """Steady-state Kalman filter ``x^ = x- + L (y - C x-)``, ``x-+ = A x^ + B u`` (10 states).
+
+    States: the 8 mechanical ones and h_f, h_r [m]; ``init`` maps a first measurement to the
+    stationary-prior estimate (Bayes with the passive car's covariance).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    L: np.ndarray
+    init: np.ndarray
+    measurements: tuple[str, ...]
+
+
+def _van_loan_noise(f: np.ndarray, qc: np.ndarray, dt: float) -> np.ndarray:
+    n = f.shape[0]
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -f
+    m[:n, n:] = qc
+    m[n:, n:] = f.T
+    ev = sla.expm(m * dt)
+    q = ev[n:, n:].T @ ev[:n, n:]
+    return 0.5 * (q + q.T)
+
+
+def kalman_filter(model: PredictionModel, *, feedback: str = "filter", road_measured: bool = False,
+                  vehicle: VehicleParams | None = None, road: RoadParams | None = None) -> KalmanFilter:
+    """The steady-state filter of the prediction model's car at its speed and period.
+
+    feedback "filter": strokes, stroke rates, body heave and pitch rates and tyre deflections are
+    measured; "state": the 8 mechanical states.  road_measured: the road under both wheels too.
+    ``vehicle`` (with its passive dampers) and ``road`` give the prior covariance.
+    """
+    if feedback not in FEEDBACKS:
+        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+    cm, dt = model.continuous, model.dt
+    f, g = cm.F, cm.G
+    nd = np.column_stack([cm.D1, cm.D2])
+    q_road = cm.noise_intensity
+    ev = sla.expm(np.block([[f, g], [np.zeros((2, 12))]]) * dt)
+    ad, bd = ev[:10, :10], ev[:10, 10:]
+    qd = _van_loan_noise(f, q_road * nd @ nd.T, dt) + _FORCE_SD ** 2 * bd @ bd.T
+    rows, sd, names = [], [], []
+    if feedback == "filter":
+        st = cm.C[[cm.output_index("stroke_front"), cm.output_index("stroke_rear")]]
+        tire = cm.C[[cm.output_index("tire_front"), cm.output_index("tire_rear")]]
+        rows += [st, st @ f, np.eye(10)[[1, 3]], tire]
+        sd += [_SENSOR_SD["stroke"]] * 2 + [_SENSOR_SD["stroke_rate"]] * 2 + [_SENSOR_SD["body_rate"]] * 2 \
+            + [_SENSOR_SD["tire"]] * 2
+        names += ["stroke_front", "stroke_rear", "stroke_rate_front", "stroke_rate_rear", "heave_rate",
+                  "pitch_rate", "tire_front", "tire_rear"]
+    else:
+        rows.append(np.eye(10)[:8])
+        sd += [_SENSOR_SD["position"], _SENSOR_SD["velocity"]] * 4
+        names += list(cm.state_names[:8])
+    if road_measured:
+        rows.append(np.eye(10)[8:])
+        sd += [_SENSOR_SD["road"]] * 2
+        names += ["h_f", "h_r"]
+    c = np.vstack(rows)
+    r = np.diag(np.square(sd))
+    pp = sla.solve_discrete_are(ad.T, c.T, qd, r)
+    gain = pp @ c.T @ np.linalg.inv(c @ pp @ c.T + r)
+    prior = active_model(cm.speed, vehicle=vehicle, road=road)
+    sig = sla.solve_continuous_lyapunov(prior.F, -q_road * nd @ nd.T)
+    init = sig @ c.T @ np.linalg.inv(c @ sig @ c.T + r)
+    return KalmanFilter(A=ad, B=bd, C=c, L=gain, init=init, measurements=tuple(names))
+
+
+# ---------------------------------------------------------------------------- MR damper
+def damper_vector(damper: MRDamperParams) -> np.ndarray:
+    """The damper's parameters as the vector the compiled functions below read."""
+    return np.array([float(getattr(damper, k)) for k in _DAMPER_FIELDS])
+
+
+@njit(cache=True, inline="always")
+def _force(e, de, y1, z, cur, d):
+    """MR force on the body [N] at stroke e [m], rate de [m/s], internal y1 - y_w [m], z [m].
+
+    Eqs. (8)-(11) solved for dy_1/dt: ``F = -K2 e - C2 (C1 de + K1 y1 + alpha z) / (C1 + C2)``.
+    """
+    c1 = d[4] + d[5] * cur
+    c2 = d[6] + d[7] * cur
+    al = d[2] + d[3] * cur
+    return -d[1] * e - c2 * (c1 * de + d[0] * y1 + al * z) / (c1 + c2)
+
+
+@njit(cache=True)
+def damper_force(e, de, y1, z, cur, d):
+    """:func:`_force` for scalars (for tests and tools)."""
+    return _force(e, de, y1, z, cur, d)
+
+
+@njit(cache=True, inline="always")
+def _band(e, de, y1, z, d):
+    """(lowest, highest) force over currents in [0, I_max] at one state."""
+    imax = d[12]
+    f0 = _force(e, de, y1, z, 0.0, d)
+    f1 = _force(e, de, y1, z, imax, d)
+    lo, hi = min(f0, f1), max(f0, f1)
+    # stationary point of g(I) = N(I) / D(I), N quadratic, D linear
+    s0 = d[4] * de + d[0] * y1 + d[2] * z
+    s1 = d[5] * de + d[3] * z
+    n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
+    d0, d1 = d[4] + d[6], d[5] + d[7]
+    qa, qb, qc = n2 * d1, 2.0 * n2 * d0, n1 * d0 - n0 * d1
+    if qa != 0.0:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            for r in ((-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)):
+                if 0.0 < r < imax:
+                    fr = _force(e, de, y1, z, r, d)
+                    lo, hi = min(lo, fr), max(hi, fr)
+    return lo, hi
+
+
+@njit(cache=True)
+def force_band(e, de, y1, z, d):
+    """The realisable force band (lowest, highest) [N] of one damper at one state."""
+    return _band(e, de, y1, z, d)
+
+
+@njit(cache=True, inline="always")
+def _current(force, e, de, y1, z, d):
+    """The current in [0, I_max] whose force is closest to ``force`` (the smallest on ties)."""
+    imax = d[12]
+    t = -d[1] * e - force               # g(I) = t
+    s0 = d[4] * de + d[0] * y1 + d[2] * z
+    s1 = d[5] * de + d[3] * z
+    n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
+    d0, d1 = d[4] + d[6], d[5] + d[7]
+    qa, qb, qc = n2, n1 - t * d1, n0 - t * d0
+    best = 0.0
+    err = abs(_force(e, de, y1, z, 0.0, d) - force)
+    cands = np.empty(3)
+    nc = 0
+    cands[nc] = imax
+    nc += 1
+    if qa != 0.0:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            cands[nc] = (-qb - sq) / (2.0 * qa)
+            cands[nc + 1] = (-qb + sq) / (2.0 * qa)
+            nc += 2
+    elif qb != 0.0:
+        cands[nc] = -qc / qb
+        nc += 1
+    for k in range(nc):
+        c = cands[k]
+        if 0.0 < c <= imax:
+            er = abs(_force(e, de, y1, z, c, d) - force)
+            if er < err or (er == err and c < best):
+                best, err = c, er
+    return best
+
+
+@njit(cache=True)
+def current_for_force(force, e, de, y1, z, d):
+    """Inverse damper model: the current [A] in [0, I_max] that delivers ``force`` [N] (or the
+    nearest realisable force) at stroke e, rate de and internal states y1, z."""
+    return _current(force, e, de, y1, z, d)
+
+
+@njit(cache=True, inline="always")
+def _advance_one(y1, z, e0, de0, e1, de1, cur, d, dt, n_sub):
+    """Damper internal states after dt along the cubic Hermite stroke through the end values."""
+    k1, k2, beta, gamma, a_bw, nexp = d[0], d[1], d[8], d[9], d[10], d[11]
+    al = d[2] + d[3] * cur
+    c1 = d[4] + d[5] * cur
+    c2 = d[6] + d[7] * cur
+    ic = 1.0 / (c1 + c2)
+    h = dt / n_sub
+    for j in range(n_sub):
+        y1k = y1
+        zk = z
+        ry = np.empty(4)
+        rz = np.empty(4)
+        for stage in range(4):
+            if stage == 0:
+                tau, ys, zs = j / n_sub, y1k, zk
+            elif stage == 1:
+                tau, ys, zs = (j + 0.5) / n_sub, y1k + 0.5 * h * ry[0], zk + 0.5 * h * rz[0]
+            elif stage == 2:
+                tau, ys, zs = (j + 0.5) / n_sub, y1k + 0.5 * h * ry[1], zk + 0.5 * h * rz[1]
+            else:
+                tau, ys, zs = (j + 1.0) / n_sub, y1k + h * ry[2], zk + h * rz[2]
+            t2 = tau * tau
+            t3 = t2 * tau
+            e = (2 * t3 - 3 * t2 + 1) * e0 + (t3 - 2 * t2 + tau) * dt * de0 + (-2 * t3 + 3 * t2) * e1 \
+                + (t3 - t2) * dt * de1
+            de = ((6 * t2 - 6 * tau) * e0 + (3 * t2 - 4 * tau + 1) * dt * de0 + (-6 * t2 + 6 * tau) * e1
+                  + (3 * t2 - 2 * tau) * dt * de1) / dt
+            _, dy1, dz = kernels.mr_damper(e, de, 0.0, 0.0, ys, zs, k1, k2, al, c1, c2, ic, beta, gamma,
+                                           a_bw, nexp)
+            ry[stage] = dy1
+            rz[stage] = dz
+        y1 = y1k + h / 6.0 * (ry[0] + 2.0 * (ry[1] + ry[2]) + ry[3])
+        z = zk + h / 6.0 * (rz[0] + 2.0 * (rz[1] + rz[2]) + rz[3])
+    return y1, z
+
+
+@njit(cache=True)
+def damper_advance(state, e0, de0, e1, de1, cur, dparams, dt, n_sub):
+    """Advance the internal states (N, 2, 2) = (y_1 - y_w, z) of both dampers of N cars by dt [s].
+
+    The stroke runs along the cubic Hermite curve through (e0, de0) and (e1, de1) (N, 2) [m, m/s];
+    ``cur`` (N, 2) the currents [A] over the period; RK4 with ``n_sub`` sub-steps.
+    """
+    for n in range(state.shape[0]):
+        for c in range(2):
+            state[n, c, 0], state[n, c, 1] = _advance_one(state[n, c, 0], state[n, c, 1], e0[n, c], de0[n, c],
+                                                          e1[n, c], de1[n, c], cur[n, c], dparams[c], dt, n_sub)
+
+
+@njit(cache=True)
+def _horizon_bands(state, pred, cur, dparams, dt, n_sub, lo, hi):
+    """Force bands (N_h, 2) of one car along predicted strokes/rates ``pred`` (N_h, 4)."""
+    n_h = pred.shape[0]
+    for c in range(2):
+        y1, z = state[c, 0], state[c, 1]
+        for k in range(n_h):
+            e, de = pred[k, c], pred[k, 2 + c]
+            lo[k, c], hi[k, c] = _band(e, de, y1, z, dparams[c])
+            if k + 1 < n_h:
+                y1, z = _advance_one(y1, z, e, de, pred[k + 1, c], pred[k + 1, 2 + c], cur[c], dparams[c], dt, n_sub)
+
+
+# ---------------------------------------------------------------------------- runtime
+class MPCController:
+    """The MPC of N cars at one speed: filter, damper observer, one warm-started OSQP per car.
+
+    ``dampers`` (front, rear) make the constraint the MR damper's band and the output currents
+    [A]; without them the output is the force [N], boxed to +-``force_max``.
+    """
+
+    def __init__(self, design: MPCDesign, kf: KalmanFilter, n: int, *,
+                 dampers: tuple[MRDamperParams, MRDamperParams] | None = None, force_max: float = math.inf,
+                 preview_points: int = 0, damper_substeps: int = 10, osqp_settings: dict | None = None):
+        import osqp
+
+        self.design, self.kf, self.n = design, kf, int(n)
+        self.semi_active = dampers is not None
+        self.dparams = np.stack([damper_vector(d) for d in dampers]) if dampers else np.zeros((2, 13))
+        self.force_max = float(force_max)
+        self.damper_substeps = int(damper_substeps)
+        self.n_points = int(preview_points)
+        nh = design.horizon
+        self.history = int(design.road_steps.max()) + 1 if design.mode == "preview" else 1
+        self._flat = design.road_steps * max(self.n_points, 1) + design.road_points
+        self._settings = dict(verbose=False, warm_starting=True, polishing=False, eps_abs=1e-6, eps_rel=1e-6,
+                              max_iter=400, adaptive_rho=1, adaptive_rho_interval=25, check_termination=10)
+        self._settings.update(osqp_settings or {})
+        self._p = sp.csc_matrix(np.triu(design.H))
+        self._a = sp.identity(2 * nh, format="csc")
+        self._osqp = osqp
+        self._solvers: list = [None] * self.n
+        self._xhat = np.zeros((self.n, 10))
+        self._u_last = np.zeros((self.n, 2))
+        self._f_prev = np.zeros((self.n, 2))
+        self._plan = np.zeros((self.n, 2 * nh))
+        self._dstate = np.zeros((self.n, 2, 2))
+        self._strokes = np.zeros((self.n, 4))
+        self._hist = np.zeros((self.n, self.history, max(self.n_points, 1)))
+        self._fresh = np.ones(self.n, dtype=bool)
+        self.status = np.zeros(self.n, dtype=np.int64)   # OSQP status value of each car's last solve
+
+    def reset(self, mask=None) -> None:
+        """Forget the estimates, damper states, road history and plans of all cars (or ``mask``)."""
+        rows = slice(None) if mask is None else np.asarray(mask, dtype=bool)
+        self._fresh[rows] = True
+
+    def _solver(self, i: int, q, lo, hi):
+        s = self._osqp.OSQP()
+        s.setup(P=self._p, q=q, A=self._a, l=lo, u=hi, **self._settings)
+        self._solvers[i] = s
+        return s
+
+    def __call__(self, rows, y, strokes, f_now=None, preview=None, applied=None) -> np.ndarray:
+        """Currents [A] (semi-active) or forces [N] (R, 2) of the cars ``rows``.
+
+        y (R, m): the filter's measurements (:attr:`KalmanFilter.measurements` without the road
+        ones, which come from the preview history); strokes (R, 4): front and rear strokes [m]
+        and stroke rates [m/s] now; f_now (R, 2): the damper forces measured now [N] (None: the
+        damper model's forces at the observed internal states); preview (R, P): the preview
+        samples [m]; applied (R, 2): the currents [A] or forces [N] of the last period.
+        """
+        d, kf = self.design, self.kf
+        idx = np.asarray(rows)
+        r = idx.size
+        fresh = self._fresh[idx]
+        strokes = np.asarray(strokes, dtype=float).reshape(r, 4)
+        applied = np.asarray(applied, dtype=float).reshape(r, 2)
+        # damper observer along the measured strokes
+        if self.semi_active:
+            ds = self._dstate[idx]
+            old = self._strokes[idx]
+            damper_advance(ds, old[:, :2], old[:, 2:], strokes[:, :2], strokes[:, 2:], applied, self.dparams,
+                           d.model.dt, self.damper_substeps)
+            ds[fresh] = 0.0
+            self._dstate[idx] = ds
+            if f_now is None:
+                f_now = np.array([[damper_force(strokes[t, c], strokes[t, 2 + c], ds[t, c, 0], ds[t, c, 1],
+                                                applied[t, c], self.dparams[c]) for c in range(2)]
+                                  for t in range(r)]).reshape(r, 2)
+            u_prev = 0.5 * (self._f_prev[idx] + f_now)
+            self._f_prev[idx] = f_now
+        else:
+            u_prev = applied
+        self._strokes[idx] = strokes
+        if d.mode == "preview":
+            h = np.asarray(preview, dtype=float).reshape(r, self.n_points)
+            hist = self._hist[idx]
+            hist[:, 1:] = hist[:, :-1]
+            hist[:, 0] = h
+            hist[fresh] = h[fresh][:, None, :]
+            self._hist[idx] = hist
+            basis = hist.reshape(r, -1)[:, self._flat]
+            y = np.hstack([y, matmul_rows(basis, d.wheel_road)])
+        # filter: predict with the mean force over the last period, then correct
+        xp = matmul_rows(self._xhat[idx], kf.A) + matmul_rows(u_prev, kf.B)
+        xh = xp + matmul_rows(y - matmul_rows(xp, kf.C), kf.L)
+        xh[fresh] = matmul_rows(y[fresh], kf.init)
+        self._xhat[idx] = xh
+        if d.mode == "mean":
+            basis = xh[:, 8:10]
+        par = np.hstack([xh[:, :8], basis])
+        q_all = matmul_rows(par, d.q_map)
+        nh = d.horizon
+        out = np.empty((r, 2))
+        lo = np.empty((nh, 2))
+        hi = np.empty((nh, 2))
+        for t, i in enumerate(idx):
+            plan = self._plan[i]
+            guess = np.zeros(2 * nh) if fresh[t] else np.r_[plan[2:], plan[-2:]]
+            if self.semi_active:
+                pred = matmul_rows(guess[None, :], d.band_u)[0] + matmul_rows(par[t:t + 1], d.band_p)[0]
+                pred = pred.reshape(nh, 4)
+                pred[0] = strokes[t]
+                _horizon_bands(self._dstate[i], pred, applied[t], self.dparams, d.model.dt, self.damper_substeps,
+                               lo, hi)
+                lo_s, hi_s = lo.ravel() / FORCE_SCALE, hi.ravel() / FORCE_SCALE
+            else:
+                lo_s = np.full(2 * nh, -self.force_max / FORCE_SCALE)
+                hi_s = -lo_s
+            s = self._solvers[i]
+            if s is None:
+                s = self._solver(i, q_all[t], lo_s, hi_s)
+            else:
+                s.update(q=q_all[t], l=lo_s, u=hi_s)
+            s.warm_start(x=np.clip(guess, lo_s, hi_s))
+            res = s.solve()
+            self.status[i] = res.info.status_val
+            sol = res.x if np.all(np.isfinite(res.x)) else guess
+            sol = np.clip(sol, lo_s, hi_s)
+            self._plan[i] = sol
+            u0 = sol[:2] * FORCE_SCALE
+            if self.semi_active:
+                for c in range(2):
+                    out[t, c] = current_for_force(u0[c], strokes[t, c], strokes[t, 2 + c], self._dstate[i, c, 0],
+                                                  self._dstate[i, c, 1], self.dparams[c])
+            else:
+                out[t] = u0
+        self._fresh[idx] = False
+        return out
