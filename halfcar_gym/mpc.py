@@ -407,26 +407,37 @@ def damper_force(e, de, y1, z, cur, d):
 
 
 @njit(cache=True, inline="always")
-def _band(e, de, y1, z, d):
-    """(lowest, highest) force over currents in [0, I_max] at one state."""
+def _stationary(e, de, y1, z, d, out):
+    """Currents in (0, I_max) where the force is stationary (g = N / D, N quadratic, D linear
+    in the current); writes them to ``out`` and returns their number (0-2)."""
     imax = d[12]
-    f0 = _force(e, de, y1, z, 0.0, d)
-    f1 = _force(e, de, y1, z, imax, d)
-    lo, hi = min(f0, f1), max(f0, f1)
-    # stationary point of g(I) = N(I) / D(I), N quadratic, D linear
     s0 = d[4] * de + d[0] * y1 + d[2] * z
     s1 = d[5] * de + d[3] * z
     n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
     d0, d1 = d[4] + d[6], d[5] + d[7]
     qa, qb, qc = n2 * d1, 2.0 * n2 * d0, n1 * d0 - n0 * d1
+    k = 0
     if qa != 0.0:
         disc = qb * qb - 4.0 * qa * qc
         if disc >= 0.0:
             sq = math.sqrt(disc)
             for r in ((-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)):
                 if 0.0 < r < imax:
-                    fr = _force(e, de, y1, z, r, d)
-                    lo, hi = min(lo, fr), max(hi, fr)
+                    out[k] = r
+                    k += 1
+    return k
+
+
+@njit(cache=True, inline="always")
+def _band(e, de, y1, z, d):
+    """(lowest, highest) force over currents in [0, I_max] at one state."""
+    f0 = _force(e, de, y1, z, 0.0, d)
+    f1 = _force(e, de, y1, z, d[12], d)
+    lo, hi = min(f0, f1), max(f0, f1)
+    st = np.empty(2)
+    for k in range(_stationary(e, de, y1, z, d, st)):
+        fr = _force(e, de, y1, z, st[k], d)
+        lo, hi = min(lo, fr), max(hi, fr)
     return lo, hi
 
 
@@ -446,12 +457,9 @@ def _current(force, e, de, y1, z, d):
     n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
     d0, d1 = d[4] + d[6], d[5] + d[7]
     qa, qb, qc = n2, n1 - t * d1, n0 - t * d0
-    best = 0.0
-    err = abs(_force(e, de, y1, z, 0.0, d) - force)
-    cands = np.empty(3)
-    nc = 0
-    cands[nc] = imax
-    nc += 1
+    cands = np.empty(5)
+    cands[0] = imax
+    nc = 1 + _stationary(e, de, y1, z, d, cands[1:])
     if qa != 0.0:
         disc = qb * qb - 4.0 * qa * qc
         if disc >= 0.0:
@@ -462,6 +470,8 @@ def _current(force, e, de, y1, z, d):
     elif qb != 0.0:
         cands[nc] = -qc / qb
         nc += 1
+    best = 0.0
+    err = abs(_force(e, de, y1, z, 0.0, d) - force)
     for k in range(nc):
         c = cands[k]
         if 0.0 < c <= imax:
@@ -542,6 +552,68 @@ def _horizon_bands(state, pred, cur, dparams, dt, n_sub, lo, hi):
                 y1, z = _advance_one(y1, z, e, de, pred[k + 1, c], pred[k + 1, 2 + c], cur[c], dparams[c], dt, n_sub)
 
 
+@njit(cache=True)
+def _filter_step(xh, u_prev, y, fresh, a, b, c, gain, init):
+    """Kalman filter update of N cars in place (every product summed in index order, per row)."""
+    n, nx = xh.shape
+    ny = y.shape[1]
+    xp = np.empty(nx)
+    inn = np.empty(ny)
+    for i in range(n):
+        if fresh[i]:
+            for j in range(nx):
+                acc = 0.0
+                for k in range(ny):
+                    acc += init[j, k] * y[i, k]
+                xh[i, j] = acc
+            continue
+        for j in range(nx):
+            acc = 0.0
+            for k in range(nx):
+                acc += a[j, k] * xh[i, k]
+            for k in range(b.shape[1]):
+                acc += b[j, k] * u_prev[i, k]
+            xp[j] = acc
+        for j in range(ny):
+            acc = 0.0
+            for k in range(nx):
+                acc += c[j, k] * xp[k]
+            inn[j] = y[i, j] - acc
+        for j in range(nx):
+            acc = 0.0
+            for k in range(ny):
+                acc += gain[j, k] * inn[k]
+            xh[i, j] = xp[j] + acc
+
+
+@njit(cache=True)
+def _qp_data(par, guess, q_map, band_u, band_p, strokes, dstate, cur, dparams, dt, n_sub, semi, q, lo, hi):
+    """q = q_map par and, for the MR car, the force bands along the predicted strokes (one car)."""
+    for j in range(q.shape[0]):
+        acc = 0.0
+        for k in range(par.shape[0]):
+            acc += q_map[j, k] * par[k]
+        q[j] = acc
+    if not semi:
+        return
+    n_h = lo.shape[0]
+    pred = np.empty((n_h, 4))
+    for j in range(4 * n_h):
+        acc = 0.0
+        for k in range(guess.shape[0]):
+            acc += band_u[j, k] * guess[k]
+        for k in range(par.shape[0]):
+            acc += band_p[j, k] * par[k]
+        pred[j // 4, j % 4] = acc
+    for k in range(4):
+        pred[0, k] = strokes[k]
+    _horizon_bands(dstate, pred, cur, dparams, dt, n_sub, lo, hi)
+    for j in range(n_h):
+        for c in range(2):
+            lo[j, c] /= FORCE_SCALE
+            hi[j, c] /= FORCE_SCALE
+
+
 # ---------------------------------------------------------------------------- runtime
 class MPCController:
     """The MPC of N cars at one speed: filter, damper observer, one warm-started OSQP per car.
@@ -564,7 +636,7 @@ class MPCController:
         nh = design.horizon
         self.history = int(design.road_steps.max()) + 1 if design.mode == "preview" else 1
         self._flat = design.road_steps * max(self.n_points, 1) + design.road_points
-        self._settings = dict(verbose=False, warm_starting=True, polishing=False, eps_abs=1e-6, eps_rel=1e-6,
+        self._settings = dict(verbose=False, warm_starting=True, polishing=False, eps_abs=1e-4, eps_rel=1e-4,
                               max_iter=400, adaptive_rho=1, adaptive_rho_interval=25, check_termination=10)
         self._settings.update(osqp_settings or {})
         self._p = sp.csc_matrix(np.triu(design.H))
@@ -634,38 +706,32 @@ class MPCController:
             basis = hist.reshape(r, -1)[:, self._flat]
             y = np.hstack([y, matmul_rows(basis, d.wheel_road)])
         # filter: predict with the mean force over the last period, then correct
-        xp = matmul_rows(self._xhat[idx], kf.A) + matmul_rows(u_prev, kf.B)
-        xh = xp + matmul_rows(y - matmul_rows(xp, kf.C), kf.L)
-        xh[fresh] = matmul_rows(y[fresh], kf.init)
+        xh = self._xhat[idx]
+        _filter_step(xh, np.ascontiguousarray(u_prev), np.ascontiguousarray(y), fresh, kf.A, kf.B, kf.C, kf.L,
+                     kf.init)
         self._xhat[idx] = xh
         if d.mode == "mean":
             basis = xh[:, 8:10]
-        par = np.hstack([xh[:, :8], basis])
-        q_all = matmul_rows(par, d.q_map)
+        par = np.ascontiguousarray(np.hstack([xh[:, :8], basis]))
         nh = d.horizon
         out = np.empty((r, 2))
+        q = np.empty(2 * nh)
         lo = np.empty((nh, 2))
         hi = np.empty((nh, 2))
+        box = np.full(2 * nh, self.force_max / FORCE_SCALE)
         for t, i in enumerate(idx):
             plan = self._plan[i]
             guess = np.zeros(2 * nh) if fresh[t] else np.r_[plan[2:], plan[-2:]]
-            if self.semi_active:
-                pred = matmul_rows(guess[None, :], d.band_u)[0] + matmul_rows(par[t:t + 1], d.band_p)[0]
-                pred = pred.reshape(nh, 4)
-                pred[0] = strokes[t]
-                _horizon_bands(self._dstate[i], pred, applied[t], self.dparams, d.model.dt, self.damper_substeps,
-                               lo, hi)
-                lo_s, hi_s = lo.ravel() / FORCE_SCALE, hi.ravel() / FORCE_SCALE
-            else:
-                lo_s = np.full(2 * nh, -self.force_max / FORCE_SCALE)
-                hi_s = -lo_s
+            _qp_data(par[t], guess, d.q_map, d.band_u, d.band_p, strokes[t], self._dstate[i], applied[t],
+                     self.dparams, d.model.dt, self.damper_substeps, self.semi_active, q, lo, hi)
+            lo_s, hi_s = (lo.ravel(), hi.ravel()) if self.semi_active else (-box, box)
             s = self._solvers[i]
             if s is None:
-                s = self._solver(i, q_all[t], lo_s, hi_s)
+                s = self._solver(i, q, lo_s, hi_s)
             else:
-                s.update(q=q_all[t], l=lo_s, u=hi_s)
+                s.update(q=q, l=lo_s, u=hi_s)
             s.warm_start(x=np.clip(guess, lo_s, hi_s))
-            res = s.solve()
+            res = s.solve(raise_error=False)
             self.status[i] = res.info.status_val
             sol = res.x if np.all(np.isfinite(res.x)) else guess
             sol = np.clip(sol, lo_s, hi_s)
