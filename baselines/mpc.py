@@ -10,8 +10,11 @@ each observed speed (cached).
 
 feedback: "filter" (default with measured observations; Kalman filter from strokes, stroke
 rates, body rates and accelerations) or "state" (default with full observations: the eight
-mechanical states).  horizon: the number of constrained control periods (20 = 0.1 s at 5 ms);
-the prediction continues unconstrained over the rest of the preview time and beyond.
+mechanical states).  horizon: the number of constrained control periods (10 = 50 ms at 5 ms);
+the prediction continues over the rest of the preview time and beyond with the cost-to-go of
+``tail_damping``: "auto" (default) is the passive law ``u = -c (stroke rate)`` with
+c = :data:`TAIL_DAMPING` on the MR car (a tail the damper can realise) and the unconstrained LQ
+tail on the active car; None forces the LQ tail, a number [N s/m] a passive tail.
 preview_distance: the look-ahead P_D used by ``mpc-preview`` [m] (default: the env's farthest
 preview point).  osqp_settings: overrides of the OSQP settings.
 """
@@ -27,16 +30,21 @@ from halfcar_gym.params import check_real
 
 from .base import Policy
 
-__all__ = ["MPC", "MPCPreview", "cached_controller_parts"]
+__all__ = ["MPC", "MPCPreview", "cached_controller_parts", "TAIL_DAMPING"]
+
+#: damping of the passive law assumed after the constrained horizon on the MR car [N s/m]
+#: (the best of 500, 700, 1000 and 2000 N s/m for J on four roads at 10 m/s; the LQ tail was worse)
+TAIL_DAMPING = 1000.0
 
 
 @functools.lru_cache(maxsize=128)
 def cached_controller_parts(speed: float, dt: float, vehicle, road, damper_input: bool, horizon: int, mode: str,
-                            preview_points: tuple[float, ...], preview_distance: float, feedback: str):
+                            preview_points: tuple[float, ...], preview_distance: float, feedback: str,
+                            tail_damping: float | None = None):
     """(MPCDesign, KalmanFilter) at one speed [m/s], cached."""
     model = mpc.prediction_model(speed, dt, vehicle=vehicle, road=road, damper_input=damper_input)
     design = mpc.mpc_design(model, horizon, mode=mode, preview_points=preview_points,
-                            preview_distance=preview_distance)
+                            preview_distance=preview_distance, tail_damping=tail_damping)
     kf = mpc.kalman_filter(model, feedback=feedback, road_measured=mode == "preview", vehicle=vehicle, road=road)
     return design, kf
 
@@ -48,9 +56,16 @@ class MPCPreview(Policy):
     needs_preview = True
     mode = "preview"
 
-    def __init__(self, env, *, horizon: int = 20, feedback: str | None = None, preview_distance: float | None = None,
-                 osqp_settings: dict | None = None):
+    def __init__(self, env, *, horizon: int = 10, feedback: str | None = None, preview_distance: float | None = None,
+                 tail_damping: float | str | None = "auto", osqp_settings: dict | None = None):
         super().__init__(env)
+        if isinstance(tail_damping, str):
+            if tail_damping != "auto":
+                raise ValueError(f"tail_damping must be 'auto', None or a damping >= 0 [N s/m], got {tail_damping!r}")
+            tail_damping = TAIL_DAMPING if self.config.model == "semi-active" else None
+        elif tail_damping is not None:
+            tail_damping = check_real("tail_damping", tail_damping, 0.0)
+        self.tail_damping = tail_damping
         cfg = self.config
         if feedback is None:
             feedback = "state" if cfg.observation == "full" else "filter"
@@ -93,7 +108,7 @@ class MPCPreview(Policy):
             cfg = self.config
             design, kf = cached_controller_parts(speed, cfg.control_period, cfg.vehicle, cfg.road, self.semi_active,
                                                  self.horizon, self.mode, tuple(cfg.preview),
-                                                 self.preview_distance, self.feedback)
+                                                 self.preview_distance, self.feedback, self.tail_damping)
             dampers = (cfg.damper_front, cfg.damper_rear) if self.semi_active else None
             self._ctl[speed] = mpc.MPCController(design, kf, n, dampers=dampers, force_max=cfg.force_max,
                                                  preview_points=len(cfg.preview), osqp_settings=self.osqp_settings)

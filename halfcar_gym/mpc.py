@@ -20,12 +20,15 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   first-order shaping filter of Eqs. 2-3).  Without preview (``mode="mean"``) both wheels'
   roads are predicted from the Kalman filter's estimates by the same exponential decay.
 * **Horizon** (dual mode): the first ``horizon`` steps are the QP's decision variables with
-  the force constraints; from then on the cost-to-go is the unconstrained LQ one, exact for the
-  known road: ``x' P x + 2 s' x`` with P from the discrete Riccati equation and s from a
-  backward sweep over the previewed road up to the step where the rear wheel passes P_D, then
-  the closed-form tail of the exponentially decaying mean.  The prediction therefore covers
-  the whole preview time (P_D + a + b) / V and beyond; without constraints and with
-  ``horizon`` -> infinity the controller is the sampled-data LQ regulator with preview.
+  the force constraints; from then on the cost-to-go is that of a fixed linear law, exact for
+  the known road: ``x' P x + 2 s' x`` with s from a backward sweep over the previewed road up to
+  the step where the rear wheel passes P_D, then the closed-form tail of the exponentially
+  decaying mean.  The law is the unconstrained LQ regulator (P from the discrete Riccati
+  equation; ``tail_damping=None``) or a passive damper ``u = -c (stroke rate)`` (P from a
+  Lyapunov equation), a tail the MR damper can realise: the LQ tail promises the energy
+  injection a semi-active damper cannot deliver, and the plans made on it are worse on the
+  MR car.  The prediction covers the whole preview time (P_D + a + b) / V and beyond; without
+  constraints and with the LQ tail the controller is the sampled-data LQ regulator with preview.
 * **Semi-active constraint**: the MR damper can only deliver forces between its forces at
   0 A and at I_max at its present stroke, stroke rate and internal state (modified Bouc-Wen
   model, Eqs. 8-13).  The non-convex passivity set is handled real-time-iteration style: the
@@ -182,14 +185,16 @@ class MPCDesign:
     stroke, rear stroke, front rate, rear rate per step) are ``band_u @ U + band_p @ p`` for the
     parameter vector ``p = [x (8); b]``, b the road basis (the road samples of the history
     entries ``road_steps``, ``road_points`` with mode "preview"; the estimated (h_f, h_r) with
-    mode "mean").  P, K: discrete Riccati solution and LQ gain; ``lq_map`` the unconstrained
-    optimum's first force, ``u_0 = lq_map @ p`` [N].
+    mode "mean").  P, K: the tail's cost-to-go matrix and gain (``u = -K x``; the LQ regulator's
+    with ``tail_damping=None``); ``lq_map`` the unconstrained optimum's first force,
+    ``u_0 = lq_map @ p`` [N].
     """
 
     model: PredictionModel
     horizon: int
     mode: str
     preview_distance: float
+    tail_damping: float | None
     P: np.ndarray
     K: np.ndarray
     H: np.ndarray
@@ -218,12 +223,14 @@ def _hat_row(x: np.ndarray, at: float) -> np.ndarray:
     return row
 
 
-def mpc_design(model: PredictionModel, horizon: int = 20, *, mode: str = "preview", preview_points=(),
-               preview_distance: float = 0.0) -> MPCDesign:
+def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "preview", preview_points=(),
+               preview_distance: float = 0.0, tail_damping: float | None = None) -> MPCDesign:
     """Assemble the QP of ``horizon`` constrained steps for ``model`` (see the module docstring).
 
     mode "preview": the road known on [-(a+b), P_D] from the history of the samples at
     ``preview_points`` [m]; "mean": the road's conditional mean from (h_f, h_r) estimates.
+    tail_damping: None, the cost-to-go after the horizon is the optimal (LQ) one; a damping
+    c [N s/m]: that of the passive law ``u = -c (stroke rate)`` (a realisable tail).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -237,12 +244,21 @@ def mpc_design(model: PredictionModel, horizon: int = 20, *, mode: str = "previe
     rho = model.decay
     wxx, wxu, wuu = w[:8, :8], w[:8, 8:10], w[8:10, 8:10]
     wxr, wur = w[:8, 10:14], w[8:10, 10:14]
-    p_ric = sla.solve_discrete_are(a, b, wxx, wuu, s=wxu)
-    p_ric = 0.5 * (p_ric + p_ric.T)
-    rbar = wuu + b.T @ p_ric @ b
-    k_lq = np.linalg.solve(rbar, wxu.T + b.T @ p_ric @ a)
-    acl = a - b @ k_lq
-    m_rho = wxr + a.T @ p_ric @ e - k_lq.T @ (wur + b.T @ p_ric @ e)       # s_k = Acl' s_k+1 + M [r_k; r_k+1]
+    if tail_damping is None:
+        p_ric = sla.solve_discrete_are(a, b, wxx, wuu, s=wxu)
+        p_ric = 0.5 * (p_ric + p_ric.T)
+        rbar = wuu + b.T @ p_ric @ b
+        k_lq = np.linalg.solve(rbar, wxu.T + b.T @ p_ric @ a)
+        acl = a - b @ k_lq
+    else:
+        c = check_real("tail_damping", tail_damping, 0.0)
+        k_lq = c * model.strokes[2:]
+        acl = a - b @ k_lq
+        ik = np.vstack([np.eye(8), -k_lq])
+        p_ric = sla.solve_discrete_lyapunov(acl.T, ik.T @ w[:10, :10] @ ik)
+        p_ric = 0.5 * (p_ric + p_ric.T)
+    # tail's linear term: s_k = Acl' s_k+1 + M [r_k; r_k+1] under u = -K x
+    m_rho = wxr - k_lq.T @ wur + acl.T @ p_ric @ e
     t_inf = np.linalg.solve(np.eye(8) - rho * acl.T, m_rho @ np.vstack([np.eye(2), rho * np.eye(2)]))
 
     if mode == "preview":
@@ -303,7 +319,8 @@ def mpc_design(model: PredictionModel, horizon: int = 20, *, mode: str = "previe
     q_map = 2.0 * hess[np.ix_(uu, rest)] @ tp * scale
     norm = 1.0 / np.mean(np.diag(h_qp))
     u_opt = -np.linalg.solve(h_qp, q_map)[:2] * scale
-    return MPCDesign(model=model, horizon=n_h, mode=mode, preview_distance=pd, P=p_ric, K=k_lq,
+    return MPCDesign(model=model, horizon=n_h, mode=mode, preview_distance=pd, tail_damping=tail_damping,
+                     P=p_ric, K=k_lq,
                      H=h_qp * norm, q_map=q_map * norm, band_u=band[:, uu] * scale, band_p=band[:, rest] @ tp,
                      lq_map=u_opt, road_steps=np.asarray(steps, dtype=np.intp),
                      road_points=np.asarray(points, dtype=np.intp), road_distances=dist,

@@ -146,11 +146,27 @@ def test_unconstrained_mpc_tends_to_the_continuous_lq_regulator_with_preview():
     assert errors[1] < 0.6 * errors[0]           # first-order convergence in dt
 
 
+def test_passive_tail_cost_to_go_is_the_simulated_cost_of_the_passive_law():
+    """x' P x of the passive tail = the sum of the period costs of u = -c (stroke rate), simulated."""
+    pm = mpc.prediction_model(10.0, 0.005)
+    d = mpc.mpc_design(pm, 3, mode="mean", tail_damping=1000.0)
+    k = 1000.0 * pm.strokes[2:]
+    x0 = np.array([0.01, 0.1, -0.005, 0.05, 0.002, -0.3, 0.0, 0.2])
+    x, total = x0.copy(), 0.0
+    for _ in range(40000):
+        u = -k @ x
+        zeta = np.r_[x, u, np.zeros(4)]
+        total += zeta @ pm.W @ zeta
+        x = pm.A @ x + pm.B @ u
+    assert x0 @ d.P @ x0 == pytest.approx(total, rel=1e-8)
+
+
 def _lq_preview_check(realizations: int, duration: float):
     speed = 10.0
     kw = dict(force_max=1e5, observation="full")
     env = gym.make(ACTIVE, **kw)
     pol = baselines.make("mpc-preview", env, horizon=5)
+    assert pol.tail_damping is None                                  # the LQ tail on the active car
     res = evaluate(pol, speed, env_id=ACTIVE, env_kwargs=kw, realizations=realizations, duration=duration)
     lq = hinf.closed_loop_rms(hinf.design(speed, gamma=math.inf, with_filter=False), 5.0, rear_preview=True,
                               feedback="state").J
