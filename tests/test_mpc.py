@@ -224,6 +224,27 @@ def test_a_car_gets_the_same_actions_alone_and_in_a_batch(name):
             o, *_ = env.step(a)
 
 
+def test_vector_env_with_speed_draws_and_resets_and_an_env_without_preview():
+    from halfcar_gym.envs.vector import HalfCarMRVectorEnv
+
+    env = HalfCarMRVectorEnv(num_envs=3, max_episode_steps=120, speed_range=(8.0, 16.0))
+    pol = baselines.make("mpc-preview", env)
+    obs, _ = env.reset(seed=2)
+    start = np.ones(3, dtype=bool)
+    for _ in range(300):
+        actions, _ = pol.predict(obs, episode_start=start)
+        assert actions.shape == (3, 2) and np.all(np.abs(actions) <= 1)
+        obs, r, term, trunc, info = env.step(actions)
+        start = term | trunc
+        assert np.all(np.isfinite(r)) and not info["diverged"].any()
+    single = gym.make(MR, preview_distance=0.0)
+    pol = baselines.make("mpc", single)
+    o, _ = single.reset(seed=1)
+    for _ in range(100):
+        o, r, *_ = single.step(pol.act(o))
+        assert np.isfinite(r)
+
+
 def test_bad_arguments_name_the_field():
     env = gym.make(MR)
     with pytest.raises(ValueError, match="horizon"):
