@@ -124,6 +124,29 @@ def test_damper_observer_follows_the_simulated_damper_forces():
     assert np.all(np.sqrt(np.mean(errs ** 2, axis=0)) < 0.03 * np.sqrt(np.mean(forces ** 2, axis=0)))
 
 
+@pytest.mark.parametrize("name", ["mpc-preview", "mpc"])
+def test_kalman_filter_tracks_the_simulated_states_from_the_measured_observation(name):
+    """The filter's estimate against the nonlinear simulator's true states (MR car, measured
+    observation); without the road preview the absolute heights are not observed, so there
+    the check is on the velocities and on the strokes derived from the estimate."""
+    env = gym.make(MR, speed=10.0)
+    pol = baselines.make(name, env)
+    obs, _ = env.reset(seed=3)
+    true, est = [], []
+    for k in range(800):
+        a = pol.act(obs)                          # the estimate at the observation's time
+        if k >= 200:
+            true.append(env.unwrapped._core.batch.state[0, :8].copy())
+            est.append(next(iter(pol._ctl.values()))._xhat[0, :8].copy())
+        obs, *_ = env.step(a)
+    true, est = np.array(true), np.array(est)
+    rows = next(iter(pol._ctl.values())).design.model.strokes[:2].T
+    if name == "mpc":
+        true, est = np.hstack([true[:, 1::2], true @ rows]), np.hstack([est[:, 1::2], est @ rows])
+    err = np.sqrt(np.mean((est - true) ** 2, axis=0))
+    assert np.all(err < 0.05 * np.sqrt(np.mean(true ** 2, axis=0))), err / np.sqrt(np.mean(true ** 2, axis=0))
+
+
 def test_unconstrained_mpc_tends_to_the_continuous_lq_regulator_with_preview():
     """First force of the unconstrained MPC = -K x + preview feedforward of the LQ design
     (hinf.design at Gamma = inf), to first order in the control period."""
