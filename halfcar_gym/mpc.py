@@ -35,9 +35,11 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   damper's internal states (y_1 relative to the wheel, z) are observed by integrating the
   damper model along the measured strokes (:func:`damper_advance`); along the strokes and
   stroke rates predicted by the previous solution (shifted by one step) they are propagated
-  over the horizon, giving per step a box ``F(0 A) <= u_k <= F(I_max)`` (both ends of the
-  realisable band, :func:`force_band`).  The QP is then convex (a box), its sparsity fixed;
-  only q, l and u change per step (OSQP ``update``, warm started from the shifted solution).
+  over the horizon, giving per step a box between the lowest and the highest force over
+  currents in [0, I_max] (the forces at 0 A and I_max, or an interior extremum: the force is
+  a ratio of a quadratic and a linear function of the current; :func:`force_band`).  The QP
+  is then convex (a box), its sparsity fixed; only q, l and u change per step (OSQP
+  ``update``, warm started from the shifted solution).
   The first force is clipped to the exact band at the present state and turned into a current
   by the inverse damper model (:func:`current_for_force`, a quadratic in the current).
 * **State estimation** (:func:`kalman_filter`): a steady-state Kalman filter on the active
@@ -48,7 +50,8 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   the suspension force on the body ``s`` from the body accelerations; with preview the road
   under the wheels from the preview history is measured too.  ``feedback="state"`` measures
   the eight mechanical states instead (full observation).  The input over the last period is
-  the mean of the damper forces measured at its ends (``s + K stroke``), or the applied
+  the mean of the damper forces at its ends (measured as ``s + K stroke``, or, without the
+  accelerations, the damper model's force at the observed internal states), or the applied
   actuator force.
 
 Every per-car computation is a fixed-order product (:func:`halfcar_gym.reproducible.matmul_rows`)
