@@ -16,7 +16,7 @@ CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() fo
 def test_registry_and_matrix():
     assert set(baselines.available()) == {
         "soft", "hard", "hinf-equivalent", "hinf-equivalent-preview", "el-optimal", "skyhook", "skyhook-continuous",
-        "groundhook", "hybrid", "clipped-optimal", "hinf-active", "hinf-active-preview"}
+        "groundhook", "hybrid", "clipped-optimal", "hinf-active", "hinf-active-preview", "mpc", "mpc-preview"}
     with pytest.raises(ValueError, match="name"):
         baselines.make("nope", gym.make("halfcar_gym/HalfCarMR-v0"))
     mr = gym.make("halfcar_gym/HalfCarActive-v0")
