@@ -22,13 +22,15 @@ import numpy as np
 from . import kernels
 from .params import MRDamperParams, VehicleParams, check_real
 
-__all__ = ["HysteresisLoops", "damper_force", "hysteresis_loops", "plot_loops", "write_csv",
-           "PAPER_AMPLITUDE", "PAPER_FREQUENCY", "PAPER_CURRENTS", "PAPER_CYCLES"]
+__all__ = ["HysteresisLoops", "damper_force", "hysteresis_loops", "plot_loops", "write_csv", "max_amplitude",
+           "PAPER_AMPLITUDE", "PAPER_FREQUENCY", "PAPER_CURRENTS", "PAPER_CYCLES", "RK4_STABILITY"]
 
 PAPER_AMPLITUDE = 0.015                  # stroke amplitude [m]
 PAPER_FREQUENCY = 1.67                   # [Hz]
 PAPER_CURRENTS = (0.0, 0.5, 1.0, 1.5)    # [A]
 PAPER_CYCLES = 6
+#: RK4's stability limit on the negative real axis, |lambda dt| <= 2.785.
+RK4_STABILITY = 2.785
 
 
 def _positive_int(name: str, value, low: int) -> int:
@@ -69,6 +71,19 @@ def damper_force(elongation, dt: float, current: float, damper: MRDamperParams |
             raise ValueError("velocity must be finite with the shape of elongation [m/s]")
     p = kernels.pack_params(VehicleParams(), damper, damper)
     return kernels.damper_response(e, v, dt, current, p, 0)
+
+
+def max_amplitude(steps_per_cycle: int = 2000, damper: MRDamperParams | None = None) -> float:
+    """Largest stroke amplitude [m] the sinusoidal test integrates stably with ``steps_per_cycle``.
+
+    Past yield the Bouc-Wen variable relaxes as dz/dx = -(beta + gamma) z (n = 1, Eq. 11): over a
+    stroke of 1 / (beta + gamma) = 0.84 mm for the paper's damper.  The stroke advances by up to
+    2 pi amplitude / steps_per_cycle per RK4 step whatever the frequency, and RK4 stays stable only
+    while that advance times (beta + gamma) is within :data:`RK4_STABILITY`: 0.74 m at 2000 steps
+    per cycle, fifty times the paper's 15 mm stroke (beyond it the force turns to NaN).
+    """
+    damper = damper or MRDamperParams()
+    return RK4_STABILITY * steps_per_cycle / (2.0 * math.pi * (damper.beta + damper.gamma))
 
 
 @dataclass(frozen=True)
@@ -118,13 +133,14 @@ def hysteresis_loops(amplitude: float = PAPER_AMPLITUDE, frequency: float = PAPE
     ``amplitude`` [m], ``frequency`` [Hz], ``currents`` [A] (each constant for its run),
     ``cycles`` recorded after ``settle_cycles`` unrecorded ones; the RK4 step is
     ``dt = 1 / (frequency steps_per_cycle)`` [s] (0.3 ms at the defaults).  The force uses the
-    exact stroke velocity (see :func:`damper_force`).
+    exact stroke velocity (see :func:`damper_force`).  ``amplitude`` is at most
+    :func:`max_amplitude` (the RK4 step's limit).
     """
     damper = damper or MRDamperParams()
-    amplitude = check_real("amplitude", amplitude, 0.0, strict_low=True)
     frequency = check_real("frequency", frequency, 0.0, strict_low=True)
     cycles = _positive_int("cycles", cycles, 1)
     steps_per_cycle = _positive_int("steps_per_cycle", steps_per_cycle, 8)
+    amplitude = check_real("amplitude", amplitude, 0.0, max_amplitude(steps_per_cycle, damper), strict_low=True)
     settle_cycles = _positive_int("settle_cycles", settle_cycles, 0)
     cur = _currents(damper, currents)
     dt = 1.0 / (frequency * steps_per_cycle)

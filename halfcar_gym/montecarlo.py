@@ -16,10 +16,16 @@ from scipy import stats
 
 from . import kernels
 from .metrics import METRIC_NAMES, performance_index
-from .params import MRDamperParams, RoadParams, VehicleParams, check_real
+from .envs.base import SPEED_LIMITS
+from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
 
-__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci"]
+__all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci",
+           "check_batch_memory", "MAX_BATCH_BYTES"]
+
+#: Most memory a batch of simulated cars may hold [bytes].  A batch keeps every car's state and
+#: road buffer at once (the record is accumulated in chunks, so its length costs no memory).
+MAX_BATCH_BYTES = 2 * 2**30
 
 
 @dataclass(frozen=True)
@@ -36,12 +42,30 @@ class MonteCarloResult:
     current_rear: float
     duration: float
     transient: float
-    realizations: int
+    realizations: int       # roads that ran to the end; the statistics are over these only
     rms: dict[str, float]
     ci95: dict[str, float]
     per_realization: np.ndarray = field(repr=False)
     J: float = math.nan
-    diverged: int = 0
+    diverged: int = 0       # roads whose solution blew up, left out of every statistic
+
+
+def check_batch_memory(name: str, realizations, speed: float, dt: float = 5e-4) -> int:
+    """``realizations`` as an int if a batch of that many cars at ``speed`` [m/s] with step ``dt``
+    [s] fits in :data:`MAX_BATCH_BYTES`, else ParameterError naming ``name``.
+
+    A car's share is measured on a batch of one (its road buffer spans the wheelbase at
+    ``speed``, so slow cars take more)."""
+    if isinstance(realizations, bool) or int(realizations) != realizations or realizations < 1:
+        raise ParameterError(f"{name} must be a positive integer, got {realizations!r}")
+    one = HalfCarBatch(1, min_speed=speed, dt=dt)
+    per_car = sum(a.nbytes for a in vars(one).values() if isinstance(a, np.ndarray))
+    fit = MAX_BATCH_BYTES // per_car
+    if realizations > fit:
+        raise ParameterError(f"{name} must be at most {fit} at {speed:g} m/s: {int(realizations)} roads x "
+                             f"{per_car / 1e3:.0f} kB each would hold {realizations * per_car / 2**30:.3g} GiB "
+                             f"at once (limit {MAX_BATCH_BYTES / 2**30:g} GiB); split the run over seeds")
+    return int(realizations)
 
 
 def mean_with_ci(samples: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
@@ -96,13 +120,14 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
     slow internal mode, about (C1 + C2) / K1 = 4-6 s, needs a transient of several of those.
-    Currents outside [0, current_max] are rejected here (the environments clip instead).
+    Currents outside [0, current_max] are rejected here (the environments clip instead), and
+    speeds outside the environments' :data:`~halfcar_gym.envs.base.SPEED_LIMITS`.  Roads whose
+    solution blows up are counted in ``diverged`` and left out of every statistic.
     """
-    speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
+    speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
     transient = check_real("transient", transient, 0.0)
-    if int(realizations) < 1:
-        raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
+    check_batch_memory("realizations", realizations, speed, dt)
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
                          road_source=road_source)

@@ -46,15 +46,18 @@ class ComparisonRow:
     iterations: int
     J_linear: float
     J_monte_carlo: float
+    diverged: int = 0          # Monte-Carlo roads that blew up, left out of monte_carlo and ci95
 
     def within(self, tolerance: dict[str, float] | None = None, include_ci: bool = True) -> dict[str, bool]:
-        """Per metric: |linear - MC| <= tol * MC (+ the 95 % CI half-width if include_ci)."""
+        """Per metric: |linear - MC| <= tol * MC (+ the 95 % CI half-width if include_ci).
+
+        False where the interval is not finite (fewer than two roads ran to the end)."""
         tol = ACCEPTANCE if tolerance is None else tolerance
         out = {}
         for k in METRIC_NAMES:
             mc = self.monte_carlo[k]
             slack = tol[k] * mc + (self.ci95[k] if include_ci else 0.0)
-            out[k] = abs(self.linear[k] - mc) <= slack
+            out[k] = bool(math.isfinite(slack) and abs(self.linear[k] - mc) <= slack)
         return out
 
 
@@ -76,9 +79,14 @@ class Verification:
         """Largest |relative error| of each metric over the rows."""
         return {k: max(abs(r.rel_error[k]) for r in self.rows) for k in METRIC_NAMES}
 
+    def diverged(self) -> int:
+        """Monte-Carlo roads left out over all rows because their solution blew up."""
+        return sum(r.diverged for r in self.rows)
+
     def passed(self, tolerance: dict[str, float] | None = None, include_ci: bool = True) -> bool:
-        """Every metric of every row inside its band."""
-        return all(all(r.within(tolerance, include_ci).values()) for r in self.rows)
+        """Every metric of every row inside its band, and no road left out (the survivors of a
+        row with diverged roads are its milder roads: its Monte-Carlo rms is biased low)."""
+        return self.diverged() == 0 and all(all(r.within(tolerance, include_ci).values()) for r in self.rows)
 
 
 def _pairs(currents) -> list[tuple[float, float]]:
@@ -102,10 +110,12 @@ def compare(speeds: Iterable[float] = (5.0, 10.0, 20.0), currents=(0.0, 1.5), *,
     ``currents``: values applied to both dampers, or (front, rear) pairs.  ``duration``,
     ``transient`` [s], ``realizations`` and ``seed`` go to
     :func:`halfcar_gym.montecarlo.simulate_rms` (each case gets its own seed, derived from
-    ``seed``).
+    ``seed``).  At least two realisations are needed for the confidence intervals.
     """
     from .montecarlo import simulate_rms
 
+    if isinstance(realizations, bool) or int(realizations) != realizations or realizations < 2:
+        raise ValueError(f"realizations must be an integer >= 2 for the confidence intervals, got {realizations!r}")
     vehicle = vehicle or VehicleParams()
     damper_front = damper_front or MRDamperParams()
     damper_rear = damper_rear or MRDamperParams()
@@ -124,7 +134,8 @@ def compare(speeds: Iterable[float] = (5.0, 10.0, 20.0), currents=(0.0, 1.5), *,
             rel = {k: lin.rms[k] / mc.rms[k] - 1.0 if mc.rms[k] > 0 else math.nan for k in METRIC_NAMES}
             rows.append(ComparisonRow(speed=v, current_front=cf, current_rear=cr, linear=dict(lin.rms),
                                       monte_carlo=dict(mc.rms), ci95=dict(mc.ci95), rel_error=rel,
-                                      iterations=lin.iterations, J_linear=lin.J, J_monte_carlo=mc.J))
+                                      iterations=lin.iterations, J_linear=lin.J, J_monte_carlo=mc.J,
+                                      diverged=mc.diverged))
     return Verification(rows=tuple(rows), duration=float(duration), transient=float(transient),
                         realizations=int(realizations), seed=int(seed), **params)
 
@@ -140,19 +151,26 @@ def format_table(result: Verification) -> str:
              f"{result.realizations} roads x {result.duration:g} s after {result.transient:g} s",
              "entries: (linear / Monte-Carlo - 1) in %, with the Monte-Carlo 95% CI half-width in %"]
     head = f"{'V [m/s]':>8}{'I_f/I_r [A]':>12}" + "".join(f"{_SHORT[k]:>15}" for k in METRIC_NAMES)
-    lines.append(head)
+    lines.append(head + f"{'diverged':>10}")
     for r in result.rows:
         cells = []
         for k in METRIC_NAMES:
             ci = 100.0 * r.ci95[k] / r.monte_carlo[k] if r.monte_carlo[k] > 0 else math.nan
-            cells.append(f"{100.0 * r.rel_error[k]:+7.1f} \u00b1{ci:4.1f}")
+            ci_text = f"{ci:4.1f}" if math.isfinite(ci) else "   -"
+            cells.append(f"{100.0 * r.rel_error[k]:+7.1f} \u00b1{ci_text}")
+        mark = "*" if r.diverged else ""
         lines.append(f"{r.speed:>8g}{f'{r.current_front:g}/{r.current_rear:g}':>12}"
-                     + "".join(f"{c:>15}" for c in cells))
+                     + "".join(f"{c:>15}" for c in cells) + f"{f'{r.diverged}{mark}':>10}")
     worst = result.max_abs_error()
     lines.append(f"{'max |err|':>20}" + "".join(f"{100.0 * worst[k]:>14.1f}%" for k in METRIC_NAMES))
     lines.append(f"{'band':>20}" + "".join(f"{100.0 * ACCEPTANCE[k]:>14.0f}%" for k in METRIC_NAMES))
+    lost = result.diverged()
+    if lost:
+        lines.append(f"* {lost} Monte-Carlo roads diverged and are left out of their rows (of "
+                     f"{result.realizations} per row): those rows' Monte-Carlo rms are over the milder roads only")
     ok = result.passed()
-    lines.append("every metric within its band (allowing the 95% CI): " + ("yes" if ok else "NO"))
+    verdict = "yes" if ok else ("NO (roads diverged)" if lost else "NO")
+    lines.append("every metric within its band (allowing the 95% CI): " + verdict)
     return "\n".join(lines)
 
 

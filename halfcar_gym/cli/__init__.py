@@ -12,9 +12,16 @@ import pkgutil
 import sys
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, ``halfcar-gym CMD: error: ...``, exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every subcommand module found in this package."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="halfcar-gym",
         description="Nonlinear half car with MR dampers on a random road (SI units throughout).",
     )

@@ -2,24 +2,28 @@
 
 from __future__ import annotations
 
-import json
+import math
 
 from ..metrics import METRIC_NAMES, METRIC_UNITS
+from . import _args
 
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="Monte-Carlo rms responses at constant damper currents",
                        description="Simulate independent random roads with the nonlinear MR half car "
                                    "and print the stationary rms of each response with a 95%% "
-                                   "confidence interval (SI units).")
-    p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
-    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A]")
-    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A]")
-    p.add_argument("--duration", type=float, default=100.0,
+                                   "confidence interval (SI units).  Roads whose solution blows up "
+                                   "are counted and left out of the statistics.")
+    p.add_argument("--speed", type=_args.speed, default=10.0, help="vehicle speed [m/s] (default 10)")
+    p.add_argument("--current-front", type=_args.current, default=0.0, help="front damper current [A]")
+    p.add_argument("--current-rear", type=_args.current, default=0.0, help="rear damper current [A]")
+    p.add_argument("--duration", type=_args.real(0.0, unit="s", strict_low=True), default=100.0,
                    help="recorded time per realisation after the transient [s] (default 100)")
-    p.add_argument("--transient", type=float, default=30.0, help="discarded start-up time [s] (default 30)")
-    p.add_argument("--realizations", type=int, default=20, help="independent roads (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the road realisations (default 0)")
+    p.add_argument("--transient", type=_args.real(0.0, unit="s"), default=30.0,
+                   help="discarded start-up time [s] (default 30)")
+    p.add_argument("--realizations", type=_args.integer(2), default=20,
+                   help="independent roads, >= 2 for the intervals (default 20)")
+    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the road realisations (default 0)")
     p.add_argument("--road-source", choices=("ou", "cosine"), default="ou",
                    help="road generator: exact AR(1) of Eq. (1) or the sum of cosines of Eq. (43) (default ou)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -29,21 +33,28 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..montecarlo import simulate_rms
 
+    _args.roads_in_memory(args.realizations, [args.speed])
     res = simulate_rms(args.speed, args.current_front, args.current_rear, duration=args.duration,
                        transient=args.transient, realizations=args.realizations, seed=args.seed,
                        road_source=args.road_source, progress=not args.json)
     if args.json:
-        print(json.dumps({
+        print(_args.dumps({
             "speed": res.speed, "current_front": res.current_front, "current_rear": res.current_rear,
             "duration": res.duration, "transient": res.transient, "realizations": res.realizations,
             "seed": args.seed, "road_source": args.road_source, "rms": res.rms, "ci95": res.ci95, "J": res.J,
             "diverged": res.diverged,
         }))
         return 0
+    mark = "*" if res.diverged else ""
     print(f"Nonlinear MR half car, V = {res.speed:g} m/s, currents {res.current_front:g} / "
-          f"{res.current_rear:g} A, {res.realizations} roads x {res.duration:g} s")
+          f"{res.current_rear:g} A, {res.realizations + res.diverged} roads x {res.duration:g} s, "
+          f"{res.diverged} diverged{mark}")
     print(f"{'metric':<14}{'rms':>12}{'95% CI':>12}  unit")
     for k in METRIC_NAMES:
-        print(f"{k:<14}{res.rms[k]:>12.5g}{res.ci95[k]:>12.2g}  {METRIC_UNITS[k]}")
-    print(f"{'J (Eq. 26)':<14}{res.J:>12.5g}")
+        ci = f"{res.ci95[k]:.2g}" if math.isfinite(res.ci95[k]) else "-"
+        print(f"{k:<14}{res.rms[k]:>12.5g}{mark:1}{ci:>11}  {METRIC_UNITS[k]}")
+    print(f"{'J (Eq. 26)':<14}{res.J:>12.5g}{mark}")
+    if res.diverged:
+        print(f"* {res.diverged} of {res.realizations + res.diverged} roads diverged and are left out: "
+              f"the statistics are over the {res.realizations} that ran to the end (biased towards the milder roads)")
     return 0
