@@ -15,8 +15,8 @@ import numpy as np
 from scipy import stats
 
 from . import kernels
-from .metrics import METRIC_NAMES, performance_index
 from .envs.base import SPEED_LIMITS
+from .metrics import METRIC_NAMES, performance_index
 from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
 
