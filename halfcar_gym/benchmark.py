@@ -9,6 +9,9 @@ them is stored in the cell), so a retrained agent under the same name is evaluat
 run in parallel over local processes or on a Dask cluster (``scheduler="tcp://host:port"`` or a
 ``distributed.Client``).
 Results depend only on the seeds: the same grid gives the same numbers locally and on Dask.
+
+A road on which the car diverged is left out of its cell's statistics and counted in the cell's
+``diverged``; every table marks such a cell and says how many roads (or road pairs) it lost.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -148,18 +152,44 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
              workers: int = 2, scheduler=None, progress: bool = True,
              on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Evaluate every (policy, speed) cell not yet on disk (or on disk from other roads, settings or
-    policy files); returns all records of the grid."""
-    cells_dir = Path(out) / "cells"
-    cells_dir.mkdir(parents=True, exist_ok=True)
+    policy files, or unreadable); returns all records of the grid.
+
+    Speeds [m/s] lie in the environments' range and are distinct as cell files name them
+    (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
+    on stderr and evaluated again."""
+    from .envs.base import SPEED_LIMITS
+    from .params import check_real
+
+    if not policies:
+        raise ValueError("policies must name at least one policy")
+    if not speeds:
+        raise ValueError("speeds must hold at least one speed [m/s]")
+    for v in speeds:
+        check_real("speeds", v, *SPEED_LIMITS)
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
             for p in policies for i, v in enumerate(speeds)]
+    files: dict[str, Cell] = {}
+    for c in grid:
+        if c.filename in files:
+            o = files[c.filename]
+            raise ValueError(f"policies and speeds must be distinct: {o.policy}@{o.speed!r} and "
+                             f"{c.policy}@{c.speed!r} would share the cell file {c.filename}")
+        files[c.filename] = c
+    cells_dir = Path(out) / "cells"
+    cells_dir.mkdir(parents=True, exist_ok=True)
     digests = {p: policy_digest(p) for p in policies}
 
     def finished(c: Cell) -> bool:
         path = cells_dir / c.filename
         if not path.exists():
             return False
-        rec = json.loads(path.read_text())
+        try:
+            rec = _read_cell(path)
+        except ValueError as exc:
+            print(f"warning: {exc}; evaluating it again", file=sys.stderr)
+            return False
         return rec.get("cell") == asdict(c) and rec.get("policy_digest") == digests[c.policy]
 
     todo = [c for c in grid if not finished(c)]
@@ -197,25 +227,59 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
     return [json.loads((cells_dir / c.filename).read_text()) for c in grid]
 
 
+def _read_cell(path: Path) -> dict[str, Any]:
+    """The record in a cell file; ValueError naming the file if it is not one."""
+    try:
+        rec = json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:      # JSONDecodeError is a ValueError
+        raise ValueError(f"cell file {path} is not valid JSON ({exc})") from None
+    if not isinstance(rec, dict) or not isinstance(rec.get("cell"), dict):
+        raise ValueError(f"cell file {path} is not a cell record (no 'cell' object)")
+    return rec
+
+
 def load_cells(out: str | os.PathLike) -> list[dict[str, Any]]:
-    """Every finished cell record under ``out``."""
-    return [json.loads(p.read_text()) for p in sorted((Path(out) / "cells").glob("*.json"))]
+    """Every finished cell record under ``out`` (ValueError naming a file that is not one)."""
+    return [_read_cell(p) for p in sorted((Path(out) / "cells").glob("*.json"))]
+
+
+DIVERGED_MARK = "†"      # marks a cell that lost roads in the Markdown tables
+
+
+def _lost_roads(rec: dict[str, Any]) -> str | None:
+    """The footnote of a cell in which the car diverged on some roads, else None."""
+    if not rec.get("diverged"):
+        return None
+    c = rec["cell"]
+    return (f"{DIVERGED_MARK} `{c['policy']}` at {c['speed']:g} m/s: the car diverged on {rec['diverged']} of "
+            f"{c['realizations']} roads; its J and rms are over the other {rec['realizations']} only "
+            "(the milder roads), not over the roads of the other cells")
 
 
 def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tuple[Path, Path]:
-    """``benchmark.csv`` and ``benchmark.md``: J and every rms with 95 % half-widths."""
+    """``benchmark.csv`` and ``benchmark.md``: J and every rms with 95 % half-widths.
+
+    Both give each cell's roads and how many of them diverged (left out of its statistics); in
+    the Markdown table such a cell's J carries :data:`DIVERGED_MARK` and a line under the table."""
     out = Path(out)
     cols = ["J", *METRIC_NAMES]
     rows = sorted(records, key=lambda r: (r["cell"]["speed"], r["J"]))
-    csv_lines = ["policy,speed," + ",".join(f"{c},{c}_ci95" for c in cols)]
+    csv_lines = ["policy,speed,roads,diverged," + ",".join(f"{c},{c}_ci95" for c in cols)]
     md = ["| speed [m/s] | policy | J | " + " | ".join(METRIC_NAMES) + " |",
           "|---|---|---|" + "---|" * len(METRIC_NAMES)]
+    notes = []
     for r in rows:
         vals = [(r["J"], r["J_ci95"])] + [(r["rms"][k], r["ci95"][k]) for k in METRIC_NAMES]
-        csv_lines.append(f"{r['cell']['policy']},{r['cell']['speed']:g}," +
-                         ",".join(f"{v:.6g},{h:.3g}" for v, h in vals))
-        md.append(f"| {r['cell']['speed']:g} | {r['cell']['policy']} | " +
-                  " | ".join(f"{v:.4g} ± {h:.2g}" for v, h in vals) + " |")
+        csv_lines.append(f"{r['cell']['policy']},{r['cell']['speed']:g},{r['cell']['realizations']},"
+                         f"{r.get('diverged', 0)}," + ",".join(f"{v:.6g},{h:.3g}" for v, h in vals))
+        texts = [f"{v:.4g} ± {h:.2g}" for v, h in vals]
+        note = _lost_roads(r)
+        if note is not None:
+            texts[0] += f" {DIVERGED_MARK}"
+            notes.append(note)
+        md.append(f"| {r['cell']['speed']:g} | {r['cell']['policy']} | " + " | ".join(texts) + " |")
+    if notes:
+        md += ["", *notes]
     csv_path, md_path = out / "benchmark.csv", out / "benchmark.md"
     for path, text in ((csv_path, "\n".join(csv_lines) + "\n"), (md_path, "\n".join(md) + "\n")):
         tmp = path.with_suffix(path.suffix + ".tmp")
@@ -251,6 +315,7 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
     lines = [f"J ratio to `{reference}` minus 1 (J over the same roads; ± 95 % half-width)", "",
              "| policy | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
              "|---|" + "---|" * len(speeds)]
+    notes = []
     for p in policies:
         row = []
         for v in speeds:
@@ -263,9 +328,22 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
                 raise ValueError(f"cells {p}@{v:g} and {reference}@{v:g} ran on different roads or settings")
             ja, jb = per_road(a), per_road(b)
             both = np.isfinite(ja) & np.isfinite(jb)
+            kept, dropped = int(both.sum()), int(both.size - both.sum())
+            if kept < 2:
+                row.append(f"– {DIVERGED_MARK}")
+                notes.append(f"{DIVERGED_MARK} `{p}` at {v:g} m/s: only {kept} of {both.size} road pairs ran to "
+                             "the end in both cars, too few for a ratio with an interval")
+                continue
             ratio, h = ratio_with_ci(ja[both], jb[both])
-            row.append(f"{100 * (ratio - 1):+.2f} ± {100 * h:.2f} %")
+            text = f"{100 * (ratio - 1):+.2f} ± {100 * h:.2f} %"
+            if dropped:
+                text += f" {DIVERGED_MARK}"
+                notes.append(f"{DIVERGED_MARK} `{p}` at {v:g} m/s: {dropped} of {both.size} road pairs dropped "
+                             f"(a car diverged); the ratio is over the other {kept} pairs")
+            row.append(text)
         lines.append(f"| `{p}` | " + " | ".join(row) + " |")
+    if notes:
+        lines += ["", *notes]
     path = Path(out) / "paired.md"
     tmp = path.with_suffix(".md.tmp")
     tmp.write_text("\n".join(lines) + "\n")

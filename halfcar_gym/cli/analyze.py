@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
 from ..metrics import METRIC_NAMES, METRIC_UNITS
+from . import _args
 
 
 def register(sub) -> None:
@@ -14,10 +13,10 @@ def register(sub) -> None:
                                    "(paper section 4, Eqs. 14-20) with the exact covariance of the "
                                    "delayed rear input; J is Eq. (26) with the paper's weights "
                                    "(SI units).")
-    p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
-                   help="vehicle speed [m/s] (> 0); repeat for several speeds")
-    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
-    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
+    p.add_argument("--speed", type=_args.speed, action="append", required=True, metavar="V",
+                   help="vehicle speed [m/s]; repeat for several distinct speeds")
+    p.add_argument("--current-front", type=_args.current, default=0.0, help="front damper current [A] (default 0)")
+    p.add_argument("--current-rear", type=_args.current, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list, one object per speed: speed, rms, J, iterations")
     p.set_defaults(func=run)
@@ -26,9 +25,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..linearization import linearization_sweep
 
+    _args.distinct_speeds("--speed", args.speed)
     results = linearization_sweep(args.speed, args.current_front, args.current_rear)
     if args.json:
-        print(json.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
+        print(_args.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
                           for r in results]))
         return 0
     print(f"Equivalent-linear MR half car, currents {args.current_front:g} / {args.current_rear:g} A")

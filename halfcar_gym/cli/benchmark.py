@@ -2,17 +2,10 @@
 
 from __future__ import annotations
 
-import json
+from . import _args
 
 DEFAULT_SPEEDS = (5.0, 10.0, 15.0, 20.0)
-
-
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.replace(",", " ").split()]
-
-
-def _names(text: str) -> list[str]:
-    return [x for x in text.replace(",", " ").split() if x]
+SCHEDULER_TIMEOUT = 5.0        # [s] to reach a Dask scheduler before giving up
 
 
 def register(sub) -> None:
@@ -22,17 +15,20 @@ def register(sub) -> None:
                                    "a Markdown and CSV table and PNG figures, resumes interrupted "
                                    "runs from the finished cells in --out (a cell of other roads or "
                                    "settings, or of a learned agent whose files changed, runs again).")
-    p.add_argument("--policies", type=_names, default=None,
+    p.add_argument("--policies", type=_args.names, default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
-    p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS),
-                   help="comma-separated speeds [m/s] (default 5,10,15,20); the roads at a speed are drawn "
-                        "from its position in this list, so runs compare road by road only with the same list")
-    p.add_argument("--realizations", type=int, default=10, help="roads per speed (default 10)")
-    p.add_argument("--duration", type=float, default=20.0, help="recorded time per road [s] (default 20)")
-    p.add_argument("--transient", type=float, default=2.0, help="discarded start-up time [s] (default 2)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the roads (default 0)")
+    p.add_argument("--speeds", type=_args.speed_list, default=list(DEFAULT_SPEEDS),
+                   help="comma-separated distinct speeds [m/s] (default 5,10,15,20); the roads at a speed are "
+                        "drawn from its position in this list, so runs compare road by road only with the same list")
+    p.add_argument("--realizations", type=_args.integer(2), default=10,
+                   help="roads per speed, >= 2 for the intervals (default 10)")
+    p.add_argument("--duration", type=_args.real(0.0, unit="s", strict_low=True), default=20.0,
+                   help="recorded time per road [s] (default 20)")
+    p.add_argument("--transient", type=_args.real(0.0, unit="s"), default=2.0,
+                   help="discarded start-up time [s] (default 2)")
+    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the roads (default 0)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
-    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--workers", type=_args.integer(1), default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--paired", default=None, metavar="POLICY",
                    help="also write paired.md: every policy's J over POLICY's on the same roads, "
@@ -53,27 +49,56 @@ def default_policies() -> list[str]:
     return names
 
 
-def run(args) -> int:
-    from ..benchmark import paired_table, plot_grid, run_grid, write_table
+def connect(address: str):
+    """A ``distributed.Client`` of the scheduler at ``address``; ValueError naming --scheduler if
+    none answers within :data:`SCHEDULER_TIMEOUT`."""
+    try:
+        from distributed import Client
+    except ImportError:        # pragma: no cover - depends on the installation
+        raise ValueError("--scheduler needs the dask 'distributed' package: pip install distributed") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(f"--scheduler {address!r}: no Dask scheduler answered within "
+                         f"{SCHEDULER_TIMEOUT:g} s ({reason})") from None
 
-    if args.realizations < 2:
-        raise ValueError(f"realizations must be >= 2 for confidence intervals, got {args.realizations}")
-    if not args.speeds or min(args.speeds) <= 0:
-        raise ValueError(f"speeds must be positive [m/s], got {args.speeds}")
+
+def run(args) -> int:
+    from ..benchmark import DIVERGED_MARK, paired_table, plot_grid, policy_env, run_grid, write_table
+
     policies = args.policies or default_policies()
+    if len(set(policies)) < len(policies):
+        raise ValueError(f"--policies must be distinct, got {policies}")
+    for name in policies:
+        try:
+            policy_env(name)
+        except ValueError as exc:
+            raise ValueError(f"--policies: {exc}") from None
     if args.paired is not None and args.paired not in policies:
         raise ValueError(f"--paired {args.paired!r} must be one of the benchmarked policies {policies}")
-    recs = run_grid(policies, args.speeds, args.out, realizations=args.realizations,
-                    duration=args.duration, transient=args.transient, seed=args.seed,
-                    workers=args.workers, scheduler=args.scheduler, progress=not args.json)
+    _args.roads_in_memory(args.realizations, args.speeds)
+    out = _args.output_folder("--out", args.out)
+    client = connect(args.scheduler) if args.scheduler else None
+    try:
+        recs = run_grid(policies, args.speeds, out, realizations=args.realizations,
+                        duration=args.duration, transient=args.transient, seed=args.seed,
+                        workers=args.workers, scheduler=client, progress=not args.json)
+    finally:
+        if client is not None:
+            client.close()
     csv_path, md_path = write_table(recs, args.out)
     figs = plot_grid(recs, args.out)
     paired = paired_table(recs, args.paired, args.out) if args.paired else None
     if args.json:
-        print(json.dumps(recs))
+        print(_args.dumps(recs))
     else:
         print(md_path.read_text())
         if paired is not None:
             print(paired.read_text())
+        lost = [r for r in recs if r.get("diverged")]
+        if lost:
+            print(f"{len(lost)} of {len(recs)} cells lost roads to divergence ({sum(r['diverged'] for r in lost)} "
+                  f"roads), marked {DIVERGED_MARK} above")
         print(f"wrote {csv_path}, {md_path}{f', {paired}' if paired else ''} and {len(figs)} figures in {args.out}")
     return 0

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import time
 
+from . import _args
+
 
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's results section with verdicts",
@@ -16,19 +18,18 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     p.add_argument("--quick", action="store_true",
                    help="coarse speed grid and short Monte-Carlo (about a minute)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Monte-Carlo roads (default 0)")
+    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the Monte-Carlo roads (default 0)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from pathlib import Path
-
     import numpy as np
 
     from ..reproduce import claims, write_figures, write_report
     from ..reproduce import run as reproduce
 
+    out = _args.output_folder("--out", args.out)
     t0 = time.perf_counter()
     if args.quick:
         rep = reproduce(np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]), mc_speeds=np.array([8.0, 20.0]),
@@ -36,7 +37,6 @@ def run(args) -> int:
     else:
         rep = reproduce(np.arange(2.0, 24.01, 2.0), mc_speeds=np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]),
                         realizations=12, duration=60.0, transient=20.0, seed=args.seed, progress=not args.json)
-    out = Path(args.out)
     figs = write_figures(rep, out)
     md, html, js = write_report(rep, out, figs)
     verdicts = claims(rep)

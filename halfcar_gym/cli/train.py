@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+from . import _args
 
 
 def register(sub) -> None:
@@ -18,14 +18,25 @@ def register(sub) -> None:
     p.add_argument("--algo", choices=("sac", "td3", "ppo", "cma-es"), default="sac",
                    help="algorithm (default sac)")
     p.add_argument("--config", help="JSON configuration file (overrides --algo)")
-    p.add_argument("--preview-distance", type=float, default=None,
+    p.add_argument("--preview-distance", type=_args.real(0.0, unit="m"), default=None,
                    help="road preview ahead of the front wheel [m]; 0 disables (default: config's)")
-    p.add_argument("--timesteps", type=int, default=None, help="environment steps (default: config's)")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: config's)")
+    p.add_argument("--timesteps", type=_args.integer(1), default=None,
+                   help="environment steps, >= 1 (default: config's)")
+    p.add_argument("--seed", type=_args.seed, default=None, help="seed (default: config's)")
     p.add_argument("--out", default=None, help="output folder (default runs/<name>)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
+
+
+def _check_env(env_id: str, kwargs: dict) -> None:
+    """ValueError naming --preview-distance if the environment refuses its options."""
+    import gymnasium as gym
+
+    try:
+        gym.make(env_id, **kwargs).close()
+    except ValueError as exc:
+        raise ValueError(f"--preview-distance: {exc}") from None
 
 
 def run(args) -> int:
@@ -37,24 +48,23 @@ def run(args) -> int:
     if args.preview_distance is not None:
         if cfg["algo"] == "schedule":
             raise ValueError("--preview-distance does not apply to a schedule: set it in its members' configs")
-        if args.preview_distance < 0:
-            raise ValueError(f"preview-distance must be >= 0 m, got {args.preview_distance}")
         kw = dict(cfg.get("env_kwargs", {}), preview_distance=args.preview_distance)
         if args.preview_distance == 0:             # no sensor: no preview and no stored road
             kw["preview_points"] = 0
             kw.pop("road_memory", None)
             if "law" in cfg:
                 cfg = dict(cfg, law=dict(cfg["law"], road_rates=0, memory_rates=0))
+        _check_env(cfg["env_id"], kw)
         stem = cfg.get("name", cfg["algo"]).removesuffix("-nopreview").removesuffix("-preview")
         cfg = dict(cfg, env_kwargs=kw, name=f"{stem}-" + ("nopreview" if args.preview_distance == 0
                                                           else f"preview{args.preview_distance:g}m"))
-    out = args.out or f"runs/{cfg.get('name', cfg['algo'])}"
+    out = _args.output_folder("--out", args.out or f"runs/{cfg.get('name', cfg['algo'])}")
     res = train(cfg, out, timesteps=args.timesteps, resume=args.resume, seed=args.seed,
                 progress=not args.json)
     summary = {"out": str(res.out), "timesteps": res.timesteps, "wall_time_s": res.wall_time,
                "learning_curve": res.curve}
     if args.json:
-        print(json.dumps(summary))
+        print(_args.dumps(summary))
     else:
         print(f"trained {res.timesteps} steps in {res.wall_time:.0f} s -> {res.out}")
         for c in res.curve:
