@@ -1,19 +1,18 @@
 """Argument checks shared by the subcommands: each names its flag and the allowed range.
 
-The ``type=`` factories (:func:`real`, :func:`integer`, :func:`speed_list`, :func:`names`) make
-argparse refuse a bad value while parsing, before any work; the checks that need several
-arguments (:func:`distinct_speeds`, :func:`output_folder`, :func:`roads_in_memory`) run at the
-top of a subcommand and raise ValueError, which the dispatcher prints as one line.
+argparse reads the formats (``type=float``, :func:`whole`, :func:`float_list`, :func:`name_list`);
+each subcommand's ``run`` first calls :func:`check` with a range check per flag (:func:`real`,
+:func:`integer`, :data:`speed`, ...), then :func:`output_folder`, before any work.  A bad value
+raises ValueError, which the dispatcher prints as one line ``halfcar-gym CMD: error: --flag ...``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ..envs.base import SPEED_LIMITS
@@ -22,46 +21,59 @@ from ..params import MRDamperParams
 CURRENT_MAX = MRDamperParams().current_max   # largest coil current of the paper's damper [A]
 
 
+def whole(text: str) -> int:
+    """argparse type: an integer, also written as ``1e6``."""
+    try:
+        return int(text)
+    except ValueError:
+        f = float(text)          # ValueError: argparse reports an invalid value
+        if not f.is_integer():
+            raise ValueError(text) from None
+        return int(f)
+
+
+whole.__name__ = "int"          # argparse: "invalid int value: 'x'"
+
+
+def float_list(text: str) -> list[float]:
+    """argparse type: comma- or space-separated numbers."""
+    return [float(x) for x in text.replace(",", " ").split()]
+
+
+float_list.__name__ = "number list"
+
+
+def name_list(text: str) -> list[str]:
+    """argparse type: comma- or space-separated names."""
+    return [x for x in text.replace(",", " ").split() if x]
+
+
 def _range(low: float, high: float, unit: str, strict_low: bool) -> str:
     lo = "-inf" if low == -math.inf else f"{low:g}"
-    hi = "inf" if high == math.inf else f"{high:g}"
-    return f"{'(' if strict_low else '['}{lo}, {hi}{')' if high == math.inf else ']'}" + (f" {unit}" if unit else "")
+    hi = "inf)" if high == math.inf else f"{high:g}]"
+    return f"{'(' if strict_low else '['}{lo}, {hi}" + (f" {unit}" if unit else "")
 
 
 def real(low: float = -math.inf, high: float = math.inf, unit: str = "", *, strict_low: bool = False):
-    """argparse type: a finite float in [low, high] (``(low, ...`` if strict_low) in ``unit``."""
+    """Check: a finite number in [low, high] (``(low, ...`` if strict_low) in ``unit``."""
     allowed = _range(low, high, unit, strict_low)
 
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a real number in {allowed}, got {text!r}") from None
+    def check(v: float) -> float:
         if not (math.isfinite(v) and (v > low if strict_low else v >= low) and v <= high):
-            raise argparse.ArgumentTypeError(f"must lie in {allowed}, got {text}")
+            raise ValueError(f"must lie in {allowed}, got {v:g}")
         return v
-    return parse
+    return check
 
 
 def integer(low: int, high: int | None = None):
-    """argparse type: an integer in [low, high]; ``1e6`` is read as 1000000."""
+    """Check: an integer in [low, high]."""
     allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
 
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            try:
-                f = float(text)
-            except ValueError:
-                f = math.nan
-            if not f.is_integer():
-                raise argparse.ArgumentTypeError(f"must be an integer {allowed}, got {text!r}") from None
-            v = int(f)
+    def check(v: int) -> int:
         if v < low or (high is not None and v > high):
-            raise argparse.ArgumentTypeError(f"must be an integer {allowed}, got {text}")
+            raise ValueError(f"must be an integer {allowed}, got {v}")
         return v
-    return parse
+    return check
 
 
 #: A vehicle speed in the environments' range [m/s].
@@ -72,41 +84,37 @@ seed = integer(0)
 current = real(0.0, CURRENT_MAX, "A")
 
 
-def _cell_key(v: float) -> str:
-    return f"{v:g}"          # how a speed names its benchmark cell file
+def check(args, **checks: Callable) -> None:
+    """Apply ``checks[dest]`` to ``args.<dest>`` (to each item of a list; None is left to the
+    command's default); ValueError ``--dest-name ...`` for the first value out of range."""
+    for dest, fn in checks.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        for v in (value if isinstance(value, list) else [value]):
+            try:
+                fn(v)
+            except ValueError as exc:
+                raise ValueError(f"--{dest.replace('_', '-')} {exc}") from None
+
+
+def nonempty(flag: str, values: Sequence) -> None:
+    """ValueError naming ``flag`` if ``values`` is empty (e.g. ``--policies ""``)."""
+    if not values:
+        raise ValueError(f"{flag} must list at least one value, got an empty list")
 
 
 def distinct_speeds(flag: str, speeds: Sequence[float]) -> list[float]:
-    """``speeds`` if no two print alike with ``:g`` (they would share a cell file and a table
-    column), else ValueError naming ``flag``."""
+    """``speeds`` if no two print alike with ``:g`` (they would share a benchmark cell file and
+    a table column), else ValueError naming ``flag``."""
     seen: dict[str, float] = {}
     for v in speeds:
-        key = _cell_key(v)
+        key = f"{v:g}"
         if key in seen:
-            raise ValueError(f"{flag} must be distinct speeds (to 6 significant digits), got {seen[key]!r} "
-                             f"and {v!r}, both {key} m/s")
+            raise ValueError(f"{flag} must be distinct to 6 significant digits, got {seen[key]!r} and {v!r} "
+                             f"(both {key} m/s)")
         seen[key] = v
     return list(speeds)
-
-
-def speed_list(text: str) -> list[float]:
-    """argparse type: comma- or space-separated distinct speeds in the environments' range."""
-    items = text.replace(",", " ").split()
-    if not items:
-        raise argparse.ArgumentTypeError(f"must list at least one speed in {_range(*SPEED_LIMITS, 'm/s', False)}")
-    values = [speed(x) for x in items]
-    try:
-        return distinct_speeds("speeds", values)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).removeprefix("speeds ")) from None
-
-
-def names(text: str) -> list[str]:
-    """argparse type: comma- or space-separated names, at least one."""
-    out = [x for x in text.replace(",", " ").split() if x]
-    if not out:
-        raise argparse.ArgumentTypeError("must name at least one policy, got an empty list")
-    return out
 
 
 def output_folder(flag: str, path: str | os.PathLike) -> Path:

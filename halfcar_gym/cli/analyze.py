@@ -13,10 +13,10 @@ def register(sub) -> None:
                                    "(paper section 4, Eqs. 14-20) with the exact covariance of the "
                                    "delayed rear input; J is Eq. (26) with the paper's weights "
                                    "(SI units).")
-    p.add_argument("--speed", type=_args.speed, action="append", required=True, metavar="V",
+    p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
                    help="vehicle speed [m/s]; repeat for several distinct speeds")
-    p.add_argument("--current-front", type=_args.current, default=0.0, help="front damper current [A] (default 0)")
-    p.add_argument("--current-rear", type=_args.current, default=0.0, help="rear damper current [A] (default 0)")
+    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
+    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list, one object per speed: speed, rms, J, iterations")
     p.set_defaults(func=run)
@@ -25,6 +25,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..linearization import linearization_sweep
 
+    _args.check(args, speed=_args.speed, current_front=_args.current, current_rear=_args.current)
     _args.distinct_speeds("--speed", args.speed)
     results = linearization_sweep(args.speed, args.current_front, args.current_rear)
     if args.json:

@@ -15,20 +15,20 @@ def register(sub) -> None:
                                    "a Markdown and CSV table and PNG figures, resumes interrupted "
                                    "runs from the finished cells in --out (a cell of other roads or "
                                    "settings, or of a learned agent whose files changed, runs again).")
-    p.add_argument("--policies", type=_args.names, default=None,
+    p.add_argument("--policies", type=_args.name_list, default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
-    p.add_argument("--speeds", type=_args.speed_list, default=list(DEFAULT_SPEEDS),
+    p.add_argument("--speeds", type=_args.float_list, default=list(DEFAULT_SPEEDS),
                    help="comma-separated distinct speeds [m/s] (default 5,10,15,20); the roads at a speed are "
                         "drawn from its position in this list, so runs compare road by road only with the same list")
-    p.add_argument("--realizations", type=_args.integer(2), default=10,
+    p.add_argument("--realizations", type=_args.whole, default=10,
                    help="roads per speed, >= 2 for the intervals (default 10)")
-    p.add_argument("--duration", type=_args.real(0.0, unit="s", strict_low=True), default=20.0,
+    p.add_argument("--duration", type=float, default=20.0,
                    help="recorded time per road [s] (default 20)")
-    p.add_argument("--transient", type=_args.real(0.0, unit="s"), default=2.0,
+    p.add_argument("--transient", type=float, default=2.0,
                    help="discarded start-up time [s] (default 2)")
-    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the roads (default 0)")
+    p.add_argument("--seed", type=_args.whole, default=0, help="seed of the roads (default 0)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
-    p.add_argument("--workers", type=_args.integer(1), default=2, help="local processes, >= 1 (default 2)")
+    p.add_argument("--workers", type=_args.whole, default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--paired", default=None, metavar="POLICY",
                    help="also write paired.md: every policy's J over POLICY's on the same roads, "
@@ -67,6 +67,13 @@ def connect(address: str):
 def run(args) -> int:
     from ..benchmark import DIVERGED_MARK, paired_table, plot_grid, policy_env, run_grid, write_table
 
+    _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
+                duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
+                seed=_args.seed, workers=_args.integer(1))
+    _args.nonempty("--speeds", args.speeds)
+    _args.distinct_speeds("--speeds", args.speeds)
+    if args.policies is not None:
+        _args.nonempty("--policies", args.policies)
     policies = args.policies or default_policies()
     if len(set(policies)) < len(policies):
         raise ValueError(f"--policies must be distinct, got {policies}")

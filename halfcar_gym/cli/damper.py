@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from . import _args
@@ -10,16 +9,16 @@ from . import _args
 MAX_CYCLES = 1000          # the CSV holds every sample: 2000 per cycle and current
 
 
-def _amplitude(text: str) -> float:
-    """A stroke amplitude [m] the test can integrate (see halfcar_gym.damper.max_amplitude)."""
+def _amplitude(v: float) -> float:
+    """Check: a stroke amplitude [m] the test can integrate (see halfcar_gym.damper.max_amplitude)."""
     from ..damper import RK4_STABILITY, max_amplitude
     from ..params import MRDamperParams
 
     d = MRDamperParams()
     try:
-        return _args.real(0.0, max_amplitude(), "m", strict_low=True)(text)
-    except argparse.ArgumentTypeError as exc:
-        raise argparse.ArgumentTypeError(
+        return _args.real(0.0, max_amplitude(), "m", strict_low=True)(v)
+    except ValueError as exc:
+        raise ValueError(
             f"{exc}: each RK4 step (1/2000 cycle) may advance the stroke by at most {RK4_STABILITY} / "
             f"(beta + gamma) = {1e3 * RK4_STABILITY / (d.beta + d.gamma):.2f} mm, RK4's stability bound times "
             f"the Bouc-Wen relaxation length, else the force turns to NaN (the paper's test: 0.015 m)") from None
@@ -32,13 +31,13 @@ def register(sub) -> None:
                                    "1.5 A) and write fig3_damper.png (force vs time, displacement, "
                                    "velocity) and fig3_damper.csv (SI units).")
     p.add_argument("--out", type=Path, default=Path("."), help="output directory (default: current)")
-    p.add_argument("--amplitude", type=_amplitude, default=0.015,
+    p.add_argument("--amplitude", type=float, default=0.015,
                    help="stroke amplitude [m], at most 0.74 (default 0.015)")
-    p.add_argument("--frequency", type=_args.real(0.0, unit="Hz", strict_low=True), default=1.67,
+    p.add_argument("--frequency", type=float, default=1.67,
                    help="stroke frequency [Hz] (default 1.67)")
-    p.add_argument("--cycles", type=_args.integer(1, MAX_CYCLES), default=6,
+    p.add_argument("--cycles", type=_args.whole, default=6,
                    help=f"recorded cycles, at most {MAX_CYCLES} (default 6)")
-    p.add_argument("--currents", type=_args.current, nargs="+", default=[0.0, 0.5, 1.0, 1.5],
+    p.add_argument("--currents", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5],
                    help=f"coil currents in [0, {_args.CURRENT_MAX:g}] A (default 0 0.5 1.0 1.5)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
@@ -47,6 +46,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..damper import hysteresis_loops, plot_loops, write_csv
 
+    _args.check(args, amplitude=_amplitude, frequency=_args.real(0.0, unit="Hz", strict_low=True),
+                cycles=_args.integer(1, MAX_CYCLES), currents=_args.current)
     out = _args.output_folder("--out", args.out)
     res = hysteresis_loops(amplitude=args.amplitude, frequency=args.frequency, currents=args.currents,
                            cycles=args.cycles)

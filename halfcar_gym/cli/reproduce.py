@@ -18,7 +18,7 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     p.add_argument("--quick", action="store_true",
                    help="coarse speed grid and short Monte-Carlo (about a minute)")
-    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the Monte-Carlo roads (default 0)")
+    p.add_argument("--seed", type=_args.whole, default=0, help="seed of the Monte-Carlo roads (default 0)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.set_defaults(func=run)
 
@@ -29,6 +29,7 @@ def run(args) -> int:
     from ..reproduce import claims, write_figures, write_report
     from ..reproduce import run as reproduce
 
+    _args.check(args, seed=_args.seed)
     out = _args.output_folder("--out", args.out)
     t0 = time.perf_counter()
     if args.quick:

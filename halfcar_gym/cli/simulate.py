@@ -14,16 +14,16 @@ def register(sub) -> None:
                                    "and print the stationary rms of each response with a 95%% "
                                    "confidence interval (SI units).  Roads whose solution blows up "
                                    "are counted and left out of the statistics.")
-    p.add_argument("--speed", type=_args.speed, default=10.0, help="vehicle speed [m/s] (default 10)")
-    p.add_argument("--current-front", type=_args.current, default=0.0, help="front damper current [A]")
-    p.add_argument("--current-rear", type=_args.current, default=0.0, help="rear damper current [A]")
-    p.add_argument("--duration", type=_args.real(0.0, unit="s", strict_low=True), default=100.0,
+    p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
+    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A]")
+    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A]")
+    p.add_argument("--duration", type=float, default=100.0,
                    help="recorded time per realisation after the transient [s] (default 100)")
-    p.add_argument("--transient", type=_args.real(0.0, unit="s"), default=30.0,
+    p.add_argument("--transient", type=float, default=30.0,
                    help="discarded start-up time [s] (default 30)")
-    p.add_argument("--realizations", type=_args.integer(2), default=20,
+    p.add_argument("--realizations", type=_args.whole, default=20,
                    help="independent roads, >= 2 for the intervals (default 20)")
-    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the road realisations (default 0)")
+    p.add_argument("--seed", type=_args.whole, default=0, help="seed of the road realisations (default 0)")
     p.add_argument("--road-source", choices=("ou", "cosine"), default="ou",
                    help="road generator: exact AR(1) of Eq. (1) or the sum of cosines of Eq. (43) (default ou)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -33,6 +33,9 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..montecarlo import simulate_rms
 
+    _args.check(args, speed=_args.speed, current_front=_args.current, current_rear=_args.current,
+                duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
+                realizations=_args.integer(2), seed=_args.seed)
     _args.roads_in_memory(args.realizations, [args.speed])
     res = simulate_rms(args.speed, args.current_front, args.current_rear, duration=args.duration,
                        transient=args.transient, realizations=args.realizations, seed=args.seed,

@@ -18,11 +18,11 @@ def register(sub) -> None:
     p.add_argument("--algo", choices=("sac", "td3", "ppo", "cma-es"), default="sac",
                    help="algorithm (default sac)")
     p.add_argument("--config", help="JSON configuration file (overrides --algo)")
-    p.add_argument("--preview-distance", type=_args.real(0.0, unit="m"), default=None,
+    p.add_argument("--preview-distance", type=float, default=None,
                    help="road preview ahead of the front wheel [m]; 0 disables (default: config's)")
-    p.add_argument("--timesteps", type=_args.integer(1), default=None,
+    p.add_argument("--timesteps", type=_args.whole, default=None,
                    help="environment steps, >= 1 (default: config's)")
-    p.add_argument("--seed", type=_args.seed, default=None, help="seed (default: config's)")
+    p.add_argument("--seed", type=_args.whole, default=None, help="seed (default: config's)")
     p.add_argument("--out", default=None, help="output folder (default runs/<name>)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -44,6 +44,7 @@ def run(args) -> int:
         from agents.train import load_config, train
     except ImportError as exc:      # pragma: no cover - depends on the installation
         raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
+    _args.check(args, preview_distance=_args.real(0.0, unit="m"), timesteps=_args.integer(1), seed=_args.seed)
     cfg = load_config(args.config or ("es" if args.algo == "cma-es" else args.algo) + "-preview")
     if args.preview_distance is not None:
         if cfg["algo"] == "schedule":

@@ -14,17 +14,17 @@ def register(sub) -> None:
                                    "section 7): relative error of each metric with the 95%% "
                                    "confidence interval, and a PNG of rms vs speed (SI units).  Roads "
                                    "whose solution blows up are counted per row and fail the check.")
-    p.add_argument("--speeds", type=_args.speed, nargs="+", default=[5.0, 10.0, 20.0],
+    p.add_argument("--speeds", type=float, nargs="+", default=[5.0, 10.0, 20.0],
                    help="distinct speeds [m/s] (default 5 10 20)")
-    p.add_argument("--currents", type=_args.current, nargs="+", default=[0.0, 1.5],
+    p.add_argument("--currents", type=float, nargs="+", default=[0.0, 1.5],
                    help="currents [A], each applied to both dampers (default 0 1.5)")
-    p.add_argument("--duration", type=_args.real(0.0, unit="s", strict_low=True), default=100.0,
+    p.add_argument("--duration", type=float, default=100.0,
                    help="recorded time per realisation [s] (default 100)")
-    p.add_argument("--transient", type=_args.real(0.0, unit="s"), default=40.0,
+    p.add_argument("--transient", type=float, default=40.0,
                    help="discarded start-up time [s] (default 40; the damper's slow mode is 4-7 s)")
-    p.add_argument("--realizations", type=_args.integer(2), default=20,
+    p.add_argument("--realizations", type=_args.whole, default=20,
                    help="independent roads per case, >= 2 for the intervals (default 20)")
-    p.add_argument("--seed", type=_args.seed, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=_args.whole, default=0, help="seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("."), help="directory of the PNG (default: current)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)
@@ -33,6 +33,9 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..verification import compare, format_table, plot_comparison
 
+    _args.check(args, speeds=_args.speed, currents=_args.current,
+                duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
+                realizations=_args.integer(2), seed=_args.seed)
     _args.distinct_speeds("--speeds", args.speeds)
     if len(set(args.currents)) < len(args.currents):
         raise ValueError(f"--currents must be distinct, got {args.currents}")

@@ -17,15 +17,15 @@ def register(sub) -> None:
                                    "the paper's rho evaluated alike) and fig05_pareto.png.  The "
                                    "algorithm is saved after every generation in --out; running the "
                                    "same command again continues an interrupted search.")
-    p.add_argument("--population", type=_args.integer(4), default=100,
+    p.add_argument("--population", type=_args.whole, default=100,
                    help="population size, >= 4 (default 100, the paper's)")
-    p.add_argument("--generations", type=_args.integer(1), default=150,
+    p.add_argument("--generations", type=_args.whole, default=150,
                    help="generations, >= 1 (default 150, the paper's)")
-    p.add_argument("--speeds", type=_args.speed, nargs="+", default=[10.0],
+    p.add_argument("--speeds", type=float, nargs="+", default=[10.0],
                    help="distinct design speeds [m/s], objectives summed over them (default 10)")
-    p.add_argument("--preview-distance", type=_args.real(0.0, unit="m"), default=5.0,
+    p.add_argument("--preview-distance", type=float, default=5.0,
                    help="preview P_D [m] (default 5)")
-    p.add_argument("--seed", type=_args.seed, default=0, help="seed of the search (default 0)")
+    p.add_argument("--seed", type=_args.whole, default=0, help="seed of the search (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
@@ -34,6 +34,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..weights import front_summary, plot_front, select_weights
 
+    _args.check(args, population=_args.integer(4), generations=_args.integer(1), speeds=_args.speed,
+                preview_distance=_args.real(0.0, unit="m"), seed=_args.seed)
     _args.distinct_speeds("--speeds", args.speeds)
     _args.output_folder("--out", args.out)
     search = select_weights(speeds=args.speeds, preview_distance=args.preview_distance,
