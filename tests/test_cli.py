@@ -36,16 +36,12 @@ def test_simulate_json_agrees_with_the_linearization(capsys):
 
 
 def test_bad_input_is_one_clear_line(capsys):
-    """Flags are checked while parsing: exit code 2 and one line naming the flag (more cases in
-    test_cli_errors.py)."""
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--speed", "-3", "--json"])
-    assert exc.value.code == 2
+    """Exit code 2 and one line naming the flag (more cases in test_cli_errors.py)."""
+    assert main(["simulate", "--speed", "-3", "--json"]) == 2
     err = capsys.readouterr().err
     assert "--speed" in err and "Traceback" not in err
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--current-front", "2.0", "--json"])
-    assert exc.value.code == 2 and "--current-front" in capsys.readouterr().err
+    assert main(["simulate", "--current-front", "2.0", "--json"]) == 2
+    assert "--current-front" in capsys.readouterr().err
 
 
 def test_weights_json_evaluates_the_compromise_and_the_paper_alike(capsys, tmp_path):
