@@ -115,14 +115,15 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
                  dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
-                 progress: bool = False) -> MonteCarloResult:
+                 state_bound: float = 100.0, progress: bool = False) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
     slow internal mode, about (C1 + C2) / K1 = 4-6 s, needs a transient of several of those.
     Currents outside [0, current_max] are rejected here (the environments clip instead), and
     speeds outside the environments' :data:`~halfcar_gym.envs.base.SPEED_LIMITS`.  Roads whose
-    solution blows up are counted in ``diverged`` and left out of every statistic.
+    solution blows up (a state entry non-finite or beyond ``state_bound``, SI units) are counted
+    in ``diverged`` and left out of every statistic.
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -130,7 +131,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     check_batch_memory("realizations", realizations, speed, dt)
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
-                         road_source=road_source)
+                         road_source=road_source, state_bound=state_bound)
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)

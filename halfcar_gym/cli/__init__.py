@@ -18,6 +18,14 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
+    def parse_args(self, args=None, namespace=None):
+        """As argparse's, but a stray argument is reported by the subcommand that was given it."""
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            cmd = getattr(parsed, "command", None)
+            self.exit(2, f"{self.prog}{f' {cmd}' if cmd else ''}: error: unrecognized arguments: {' '.join(extras)}\n")
+        return parsed
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every subcommand module found in this package."""

@@ -1,0 +1,184 @@
+"""Bad invocations of every subcommand: exit code 2, one stderr line naming the flag, nothing written.
+
+Each case runs in-process through ``halfcar_gym.cli.main``; a few run as real processes.  The
+expected range in a message comes from the constant the code uses (the environments' speed
+limits, the damper's integrable amplitude), not from numbers written again here.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from halfcar_gym.cli import main
+from halfcar_gym.damper import damper_force, hysteresis_loops, max_amplitude
+from halfcar_gym.envs.base import SPEED_LIMITS
+
+SPEED_RANGE = f"[{SPEED_LIMITS[0]:g}, {SPEED_LIMITS[1]:g}] m/s"
+
+# (argv, text the single error line must hold); "OUT" is replaced by a fresh output folder,
+# "FILE" by the path of an existing file.
+BAD = [
+    (["damper", "--amplitude", "2", "--out", "OUT"], f"--amplitude must lie in (0, {max_amplitude():g}] m"),
+    (["damper", "--amplitude", "3", "--out", "OUT"], "--amplitude"),
+    (["damper", "--amplitude", "5", "--out", "OUT"], "--amplitude"),
+    (["damper", "--amplitude", "10", "--json", "--out", "OUT"], "--amplitude"),
+    (["damper", "--amplitude", "0", "--out", "OUT"], "--amplitude"),
+    (["damper", "--currents", "3", "--out", "OUT"], "--currents must lie in [0, 1.5] A"),
+    (["damper", "--frequency", "0", "--out", "OUT"], "--frequency"),
+    (["damper", "--cycles", "0", "--out", "OUT"], "--cycles"),
+    (["damper", "--out", "FILE"], "--out"),
+    (["damper", "--out", "FILE/sub"], "--out"),
+    (["simulate", "--realizations", "1"], "--realizations must be an integer >= 2"),
+    (["simulate", "--realizations", "1e9"], "--realizations must be at most"),
+    (["simulate", "--realizations", "many"], "--realizations"),
+    (["simulate", "--speed", "1000"], f"--speed must lie in {SPEED_RANGE}"),
+    (["simulate", "--speed", "0.5"], "--speed"),
+    (["simulate", "--seed", "-1"], "--seed must be an integer >= 0"),
+    (["simulate", "--duration", "nan"], "--duration"),
+    (["simulate", "--transient", "-1"], "--transient"),
+    (["simulate", "--current-rear", "1.6"], "--current-rear"),
+    (["simulate", "--no-such-flag"], "--no-such-flag"),
+    (["analyze", "--speed", "1000"], f"--speed must lie in {SPEED_RANGE}"),
+    (["analyze", "--speed", "10", "--speed", "10"], "--speed must be distinct"),
+    (["analyze", "--current-front", "-0.1", "--speed", "10"], "--current-front"),
+    (["verify", "--realizations", "1", "--out", "OUT"], "--realizations must be an integer >= 2"),
+    (["verify", "--speeds", "5", "5.0000001", "--out", "OUT"], "--speeds must be distinct"),
+    (["verify", "--speeds", "60", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
+    (["verify", "--seed", "-1", "--out", "OUT"], "--seed"),
+    (["verify", "--out", "FILE"], "--out"),
+    (["benchmark", "--speeds", "10,10", "--out", "OUT"], "--speeds must be distinct"),
+    (["benchmark", "--speeds", "10,10.0000001", "--out", "OUT"], "--speeds must be distinct"),
+    (["benchmark", "--speeds", "", "--out", "OUT"], "--speeds"),
+    (["benchmark", "--speeds", "0.5,10", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
+    (["benchmark", "--policies", "", "--out", "OUT"], "--policies"),
+    (["benchmark", "--policies", ",", "--out", "OUT"], "--policies"),
+    (["benchmark", "--policies", "soft,soft", "--out", "OUT"], "--policies"),
+    (["benchmark", "--policies", "soft,nope", "--out", "OUT"], "--policies"),
+    (["benchmark", "--workers", "0", "--out", "OUT"], "--workers must be an integer >= 1"),
+    (["benchmark", "--workers", "-2", "--out", "OUT"], "--workers"),
+    (["benchmark", "--realizations", "1", "--out", "OUT"], "--realizations"),
+    (["benchmark", "--realizations", "1e9", "--out", "OUT"], "--realizations"),
+    (["benchmark", "--seed", "-1", "--out", "OUT"], "--seed"),
+    (["benchmark", "--policies", "soft", "--paired", "hard", "--out", "OUT"], "--paired"),
+    (["benchmark", "--policies", "soft", "--out", "FILE"], "--out"),
+    (["reproduce", "--out", "FILE"], "--out"),
+    (["reproduce", "--seed", "-1", "--out", "OUT"], "--seed"),
+    (["weights", "--population", "3", "--out", "OUT"], "--population"),
+    (["weights", "--generations", "0", "--out", "OUT"], "--generations"),
+    (["weights", "--speeds", "10", "10", "--out", "OUT"], "--speeds"),
+    (["weights", "--preview-distance", "-1", "--out", "OUT"], "--preview-distance"),
+    (["weights", "--out", "FILE"], "--out"),
+    (["train", "--seed", "-1", "--out", "OUT"], "--seed"),
+    (["train", "--timesteps", "0", "--out", "OUT"], "--timesteps"),
+    (["train", "--preview-distance", "-1", "--out", "OUT"], "--preview-distance"),
+    (["train", "--preview-distance", "60", "--out", "OUT"], "--preview-distance"),
+    (["train", "--out", "FILE"], "--out"),
+]
+
+
+def _code(argv) -> int:
+    try:
+        return main(argv)
+    except SystemExit as exc:         # argparse's own errors
+        return exc.code
+
+
+def _files(folder) -> list:
+    return [os.path.join(d, f) for d, _, fs in os.walk(folder) for f in fs]
+
+
+@pytest.mark.parametrize("argv, expected", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_invocation_is_one_line_naming_the_flag(argv, expected, tmp_path, capsys):
+    out, file = tmp_path / "out", tmp_path / "file"
+    file.write_text("not a folder")
+    argv = [a.replace("OUT", str(out)).replace("FILE", str(file)) for a in argv]
+    assert _code(argv) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith(f"halfcar-gym {argv[0]}: error: ") and expected in lines[0], lines[0]
+    assert cap.out == ""
+    assert _files(out) == [] and file.read_text() == "not a folder"
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes to read-only folders")
+def test_read_only_output_folder_is_refused_before_computing(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        assert main(["verify", "--out", str(ro)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--out" in err[0] and "writable" in err[0]
+    finally:
+        ro.chmod(0o700)
+
+
+def _cli(*argv, timeout=120):
+    return subprocess.run([sys.executable, "-m", "halfcar_gym.cli", *argv], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["damper", "--amplitude", "2", "--json"], "--amplitude"),
+    (["benchmark", "--speeds", "10,10", "--json"], "--speeds"),
+    (["simulate", "--realizations", "many"], "--realizations"),
+    (["simulate", "--realizations", "1000000000"], "--realizations"),
+])
+def test_a_real_process_exits_2_with_one_line(argv, flag, tmp_path):
+    res = _cli(*argv, "--out", str(tmp_path / "out")) if argv[0] != "simulate" else _cli(*argv)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and flag in lines[0] and res.stdout == ""
+    assert not (tmp_path / "out").exists() or _files(tmp_path / "out") == []
+
+
+def test_unreachable_scheduler_is_one_line_naming_the_flag(tmp_path):
+    pytest.importorskip("distributed")
+    import socket
+
+    with socket.socket() as s:                   # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    res = _cli("benchmark", "--policies", "soft", "--speeds", "10", "--realizations", "2", "--duration", "0.1",
+               "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "out"))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--scheduler" in lines[0] and "within 5 s" in lines[0], res.stderr
+    assert _files(tmp_path / "out") == []
+
+
+def test_json_of_a_valid_damper_run_is_strict_json(tmp_path, capsys):
+    """An amplitude just below the limit integrates to finite forces, and --json is strict JSON."""
+    amp = f"{math.floor(max_amplitude() * 1e4) / 1e4}"
+    assert main(["damper", "--amplitude", amp, "--cycles", "1", "--currents", "1.5", "--out", str(tmp_path),
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert all(f > 0 for f in out["peak_force"])
+
+
+def test_the_amplitude_limit_is_where_the_test_step_stops_converging():
+    """Below the limit the test's 2000 steps per cycle give the second cycle's forces of 8000 steps
+    per cycle (a second, finer integration); at twice the limit the 2000-step integration, run directly, does
+    not give the 16000-step forces (it gives NaN).  The limit does not depend on the frequency."""
+    lim = max_amplitude()
+    for freq in (1.67, 10.0):
+        coarse = hysteresis_loops(amplitude=0.99 * lim, frequency=freq, currents=[0.0, 1.5], cycles=2)
+        fine = hysteresis_loops(amplitude=0.99 * lim, frequency=freq, currents=[0.0, 1.5], cycles=2,
+                                steps_per_cycle=8000)
+        last = slice(coarse.steps_per_cycle, None)          # the second cycle, past the start-up
+        assert np.allclose(coarse.force[:, last], fine.force[:, 4 * coarse.steps_per_cycle::4], rtol=0,
+                           atol=1e-3 * fine.peak_force.max())
+        phase = 2 * np.pi * np.arange(2 * 2000 + 1) / 2000
+        x, v = 2 * lim * np.sin(phase), 2 * lim * 2 * np.pi * freq * np.cos(phase)
+        over = damper_force(x, 1 / (2000 * freq), 1.5, velocity=v)
+        true = hysteresis_loops(amplitude=2 * lim, frequency=freq, currents=[1.5], cycles=2, steps_per_cycle=16000)
+        assert 2 * lim < max_amplitude(16000)
+        assert not (np.isfinite(over).all() and abs(np.abs(over).max() / true.peak_force[0] - 1) < 0.01)
+    with pytest.raises(ValueError, match="amplitude"):
+        hysteresis_loops(amplitude=1.01 * lim)
