@@ -126,3 +126,91 @@ def test_a_retrained_agent_under_the_same_name_is_evaluated_again(tmp_path):
     train(cfg, policy, timesteps=300, progress=False, seed=1)
     second = run_grid([str(policy)], [10.0], tmp_path / "bench", workers=1, **SMALL)[0]
     assert second["policy_digest"] != first["policy_digest"] and second["J"] != first["J"]
+
+
+def _record(policy, speed, per_road, seed=3):
+    """A cell record as run_cell writes it, per-road J given (None: the car diverged on that road);
+    J is the mean over the roads that ran to the end (J is linear in the mean squares)."""
+    import numpy as np
+
+    from halfcar_gym.metrics import METRIC_NAMES
+
+    ok = [j for j in per_road if j is not None]
+    cell = {"policy": policy, "speed": speed, "speed_index": 0, "realizations": len(per_road),
+            "duration": 1.0, "transient": 0.2, "seed": seed}
+    return {"cell": cell, "policy_digest": None, "env_id": "halfcar_gym/HalfCarMR-v0",
+            "rms": {k: 0.1 for k in METRIC_NAMES}, "ci95": {k: 0.01 for k in METRIC_NAMES},
+            "J": float(np.mean(ok)), "J_ci95": 0.1, "realizations": len(ok),
+            "diverged": len(per_road) - len(ok), "J_per_road": list(per_road)}
+
+
+def test_tables_mark_a_cell_with_diverged_roads_and_count_dropped_pairs(tmp_path):
+    """benchmark.md/.csv give each cell's diverged roads, the marked cell's footnote says how many
+    of its roads its J leaves out; paired.md counts the dropped pairs and its ratio is that of the
+    J over the pairs kept, computed here directly."""
+    import numpy as np
+    from scipy import stats
+
+    from halfcar_gym.benchmark import DIVERGED_MARK, paired_table
+
+    ref = [2.0, 2.4, 1.8, 2.2]
+    other = [1.5, None, 1.4, 1.9]
+    recs = [_record("soft", 10.0, ref), _record("hard", 10.0, other), _record("skyhook", 10.0, [1.0, None, None, None])]
+    csv_path, md_path = write_table(recs, tmp_path)
+    csv = [line.split(",") for line in csv_path.read_text().splitlines()]
+    col = {name: i for i, name in enumerate(csv[0])}
+    rows = {r[0]: r for r in csv[1:]}
+    assert [rows[p][col["diverged"]] for p in ("soft", "hard", "skyhook")] == ["0", "1", "3"]
+    assert {rows[p][col["roads"]] for p in rows} == {"4"}
+    md = md_path.read_text()
+    table = [line for line in md.splitlines() if line.startswith("| 10 |")]
+    marked = {line.split(" | ")[1]: DIVERGED_MARK in line for line in table}
+    assert marked == {"soft": False, "hard": True, "skyhook": True}
+    notes = [line for line in md.splitlines() if line.startswith(DIVERGED_MARK)]
+    assert len(notes) == 2 and any("`hard` at 10 m/s" in n and "1 of 4 roads" in n for n in notes)
+
+    text = paired_table(recs, "soft", tmp_path).read_text()
+    kept = [i for i, j in enumerate(other) if j is not None]
+    a, b = np.array([other[i] for i in kept]), np.array([ref[i] for i in kept])
+    ratio = a.mean() / b.mean()
+    h = stats.t.ppf(0.975, len(kept) - 1) * (a - ratio * b).std(ddof=1) / np.sqrt(len(kept)) / b.mean()
+    hard = next(line for line in text.splitlines() if line.startswith("| `hard`"))
+    assert f"{100 * (ratio - 1):+.2f} ± {100 * h:.2f} % {DIVERGED_MARK}" in hard
+    assert "`hard` at 10 m/s: 1 of 4 road pairs dropped" in text
+    sky = next(line for line in text.splitlines() if line.startswith("| `skyhook`"))
+    assert "±" not in sky and DIVERGED_MARK in sky                # 1 pair kept: no ratio, never "inf"
+    assert "`skyhook` at 10 m/s: only 1 of 4 road pairs" in text
+    clean = paired_table([_record("soft", 10.0, ref), _record("hard", 10.0, [1.5, 2.0, 1.4, 1.9])], "soft",
+                         tmp_path).read_text()
+    assert DIVERGED_MARK not in clean
+
+
+def test_a_corrupt_cell_is_named_and_evaluated_again(tmp_path, capsys):
+    first = run_grid(["soft"], [8.0, 16.0], tmp_path, workers=1, **SMALL)
+    bad = tmp_path / "cells" / "soft@16.json"
+    bad.write_text('{"cell": ')                                   # cut short
+    with pytest.raises(ValueError, match="soft@16.json"):
+        load_cells(tmp_path)
+    done = []
+    again = run_grid(["soft"], [8.0, 16.0], tmp_path, workers=1, on_done=done.append, **SMALL)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "again" in err[0]
+    assert [d["cell"]["speed"] for d in done] == [16.0]            # only the corrupt cell
+    assert again == first                                          # same roads, same numbers
+    bad.write_text("[1, 2]")                                       # JSON, but not a record
+    run_grid(["soft"], [8.0, 16.0], tmp_path, workers=1, **SMALL)
+    assert "not a cell record" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(policies=[], speeds=[10.0]), "policies"),
+    (dict(policies=["soft"], speeds=[10.0, 10.0000001]), "share the cell file"),
+    (dict(policies=["soft", "soft"], speeds=[10.0]), "share the cell file"),
+    (dict(policies=["soft"], speeds=[]), "speeds"),
+    (dict(policies=["soft"], speeds=[60.0]), "speeds"),
+    (dict(policies=["soft"], speeds=[10.0], workers=0), "workers"),
+])
+def test_run_grid_refuses_a_grid_it_cannot_store(kwargs, match, tmp_path):
+    with pytest.raises(ValueError, match=match):
+        run_grid(out=tmp_path / "g", **{**SMALL, **kwargs})
+    assert not (tmp_path / "g").exists()
