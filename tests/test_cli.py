@@ -63,3 +63,76 @@ def test_weights_json_evaluates_the_compromise_and_the_paper_alike(capsys, tmp_p
     assert evaluate_weights(PAPER_WEIGHTS, preview_distance=0.0).objectives == pytest.approx(out["paper"], rel=1e-12)
     assert main(cmd) == 0                                          # resumes: nothing left to do
     assert json.loads(capsys.readouterr().out) == out
+
+
+def _diverging(monkeypatch, bound):
+    """Make every Monte-Carlo run of the CLI count a state entry beyond ``bound`` [SI] as a blow-up."""
+    import functools
+
+    import halfcar_gym.montecarlo as mc
+
+    monkeypatch.setattr(mc, "simulate_rms", functools.partial(mc.simulate_rms, state_bound=bound))
+
+
+def test_the_statistics_are_over_the_roads_that_ran_to_the_end():
+    """With a state bound some roads exceed, each survivor's rms is that of the same road in a run
+    where no road diverges, and the pooled rms is over the survivors only."""
+    import numpy as np
+
+    from halfcar_gym.montecarlo import simulate_rms
+
+    kw = dict(duration=3.0, transient=0.5, realizations=8, seed=1)
+    full = simulate_rms(10.0, 0.0, 0.0, **kw)
+    cut = simulate_rms(10.0, 0.0, 0.0, state_bound=1.5, **kw)
+    assert full.diverged == 0 and 2 <= cut.realizations < 8 and cut.realizations + cut.diverged == 8
+    match = [int(np.argmin(np.abs(full.per_realization - row).max(axis=1))) for row in cut.per_realization]
+    assert len(set(match)) == cut.realizations
+    assert np.allclose(cut.per_realization, full.per_realization[match], rtol=1e-12, atol=0)
+    pooled = np.sqrt(np.mean(full.per_realization[match] ** 2, axis=0))
+    assert np.allclose([cut.rms[k] for k in METRIC_NAMES], pooled, rtol=1e-12)
+
+
+def test_simulate_shows_the_diverged_roads(monkeypatch, capsys):
+    from halfcar_gym.montecarlo import simulate_rms
+
+    lib = simulate_rms(10.0, 0.0, 0.0, duration=3.0, transient=0.5, realizations=8, seed=1, state_bound=1.5)
+    assert lib.diverged > 0
+    _diverging(monkeypatch, 1.5)
+    cmd = ["simulate", "--speed", "10", "--duration", "3", "--transient", "0.5", "--realizations", "8",
+           "--seed", "1"]
+    assert main(cmd) == 0
+    text = capsys.readouterr().out
+    assert f"{lib.diverged} diverged*" in text and f"* {lib.diverged} of 8 roads diverged" in text
+    assert [line for line in text.splitlines() if line.startswith("J (Eq. 26)")][0].endswith("*")
+    assert main(cmd + ["--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["diverged"] == lib.diverged and out["realizations"] == 8 - lib.diverged
+
+
+def test_verify_table_marks_rows_with_diverged_roads_and_does_not_pass_them():
+    """A row whose Monte-Carlo lost roads is marked and fails the check, whatever its errors; a row
+    with fewer than two surviving roads (no interval) is not within its band."""
+    import math
+
+    from halfcar_gym.verification import ComparisonRow, Verification, format_table
+
+    same = {k: 1.0 for k in METRIC_NAMES}
+    ci = {k: 0.01 for k in METRIC_NAMES}
+    zero = {k: 0.0 for k in METRIC_NAMES}
+
+    def row(speed, diverged, ci95=ci):
+        return ComparisonRow(speed=speed, current_front=0.0, current_rear=0.0, linear=same, monte_carlo=same,
+                             ci95=ci95, rel_error=zero, iterations=3, J_linear=1.0, J_monte_carlo=1.0,
+                             diverged=diverged)
+
+    clean = Verification(rows=(row(5.0, 0),), duration=10.0, transient=1.0, realizations=4, seed=0)
+    assert clean.passed() and format_table(clean).endswith("yes")
+    lost = Verification(rows=(row(5.0, 0), row(10.0, 2)), duration=10.0, transient=1.0, realizations=4, seed=0)
+    text = format_table(lost)
+    assert not lost.passed() and lost.diverged() == 2 and text.endswith("NO (roads diverged)")
+    assert [line for line in text.splitlines() if line.strip().startswith("10 ")][0].endswith("2*")
+    assert "* 2 Monte-Carlo roads diverged" in text
+    alone = row(5.0, 3, ci95={k: math.inf for k in METRIC_NAMES})
+    assert not any(alone.within().values())
+    assert "inf" not in format_table(Verification(rows=(alone,), duration=10.0, transient=1.0, realizations=4,
+                                                  seed=0))
