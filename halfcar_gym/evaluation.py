@@ -32,7 +32,10 @@ _UNIT_WEIGHTS = {k: 1.0 for k in METRIC_NAMES}   # info terms are then the plain
 
 @dataclass(frozen=True)
 class EvalResult:
-    """rms [SI] and 95 % half-widths of every metric, J of Eq. (26) with the paper's weights."""
+    """rms [SI] and 95 % half-widths of every metric, J of Eq. (26) with the paper's weights.
+
+    Roads on which the car diverged or terminated early are counted in ``diverged`` and left
+    out of every statistic; ``realizations`` counts the roads that ran to the end."""
 
     speed: float
     realizations: int
