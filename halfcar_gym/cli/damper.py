@@ -11,7 +11,7 @@ MAX_CYCLES = 1000          # the CSV holds every sample: 2000 per cycle and curr
 
 def _amplitude(v: float) -> float:
     """Check: a stroke amplitude [m] the test can integrate (see halfcar_gym.damper.max_amplitude)."""
-    from ..damper import RK4_STABILITY, max_amplitude
+    from ..damper import PAPER_AMPLITUDE, RK4_STABILITY, max_amplitude
     from ..params import MRDamperParams
 
     d = MRDamperParams()
@@ -21,7 +21,7 @@ def _amplitude(v: float) -> float:
         raise ValueError(
             f"{exc}: each RK4 step (1/2000 cycle) may advance the stroke by at most {RK4_STABILITY} / "
             f"(beta + gamma) = {1e3 * RK4_STABILITY / (d.beta + d.gamma):.2f} mm, RK4's stability bound times "
-            f"the Bouc-Wen relaxation length, else the force turns to NaN (the paper's test: 0.015 m)") from None
+            f"the Bouc-Wen relaxation length, else the force turns to NaN (the paper's test: {PAPER_AMPLITUDE:g} m)") from None
 
 
 def register(sub) -> None:
