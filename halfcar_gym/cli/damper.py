@@ -20,8 +20,9 @@ def _amplitude(v: float) -> float:
     except ValueError as exc:
         raise ValueError(
             f"{exc}: each RK4 step (1/2000 cycle) may advance the stroke by at most {RK4_STABILITY} / "
-            f"(beta + gamma) = {1e3 * RK4_STABILITY / (d.beta + d.gamma):.2f} mm, RK4's stability bound times "
-            f"the Bouc-Wen relaxation length, else the force turns to NaN (the paper's test: {PAPER_AMPLITUDE:g} m)") from None
+            f"(beta + gamma) = {1e3 * RK4_STABILITY / (d.beta + d.gamma):.2f} mm, RK4's stability bound times the "
+            f"Bouc-Wen relaxation length, else the force turns to NaN (the paper's test: {PAPER_AMPLITUDE:g} m)"
+        ) from None
 
 
 def register(sub) -> None:
