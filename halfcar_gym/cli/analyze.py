@@ -24,10 +24,14 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..linearization import linearization_sweep
+    from ..params import ParameterError
 
-    _args.check(args, speed=_args.speed, current_front=_args.current, current_rear=_args.current)
+    _args.check(args, speed=_args.speed)
     _args.distinct_speeds("--speed", args.speed)
-    results = linearization_sweep(args.speed, args.current_front, args.current_rear)
+    try:
+        results = linearization_sweep(args.speed, args.current_front, args.current_rear)
+    except ParameterError as exc:     # the currents, checked by the model before any iteration
+        raise ValueError(f"--{str(exc).split()[0].replace('_', '-')}: {exc}") from None
     if args.json:
         print(_args.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
                           for r in results]))
