@@ -15,7 +15,6 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from ..envs.base import SPEED_LIMITS
 from ..params import MRDamperParams
 
 CURRENT_MAX = MRDamperParams().current_max   # largest coil current of the paper's damper [A]
@@ -76,8 +75,14 @@ def integer(low: int, high: int | None = None):
     return check
 
 
-#: A vehicle speed in the environments' range [m/s].
-speed = real(*SPEED_LIMITS, "m/s")
+def speed(v: float) -> float:
+    """Check: a vehicle speed in the environments' range [m/s] (imported here: the environments'
+    module loads the compiled kernels, which a command's parser does not need)."""
+    from ..envs.base import SPEED_LIMITS
+
+    return real(*SPEED_LIMITS, "m/s")(v)
+
+
 #: A seed of numpy's SeedSequence.
 seed = integer(0)
 #: A coil current of the paper's damper [A].

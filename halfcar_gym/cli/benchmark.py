@@ -65,6 +65,15 @@ def connect(address: str):
 
 
 def run(args) -> int:
+    client = connect(args.scheduler) if args.scheduler else None   # first: the heavy imports come after
+    try:
+        return _run(args, client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(args, client) -> int:
     from ..benchmark import DIVERGED_MARK, paired_table, plot_grid, policy_env, run_grid, write_table
 
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
@@ -86,14 +95,9 @@ def run(args) -> int:
         raise ValueError(f"--paired {args.paired!r} must be one of the benchmarked policies {policies}")
     _args.roads_in_memory(args.realizations, args.speeds)
     out = _args.output_folder("--out", args.out)
-    client = connect(args.scheduler) if args.scheduler else None
-    try:
-        recs = run_grid(policies, args.speeds, out, realizations=args.realizations,
-                        duration=args.duration, transient=args.transient, seed=args.seed,
-                        workers=args.workers, scheduler=client, progress=not args.json)
-    finally:
-        if client is not None:
-            client.close()
+    recs = run_grid(policies, args.speeds, out, realizations=args.realizations, duration=args.duration,
+                    transient=args.transient, seed=args.seed, workers=args.workers, scheduler=client,
+                    progress=not args.json)
     csv_path, md_path = write_table(recs, args.out)
     figs = plot_grid(recs, args.out)
     paired = paired_table(recs, args.paired, args.out) if args.paired else None
