@@ -25,6 +25,7 @@ __all__ = [
     "MRDamperParams",
     "RoadParams",
     "ISO8608_CLASSES",
+    "SPEED_LIMITS",
     "ISO8608_REFUSED",
 ]
 
@@ -146,6 +147,10 @@ class MRDamperParams(_Validated):
         """Saturated hysteretic force alpha * z_max, z_max = (A / (beta + gamma))^(1/n) [N]."""
         return self.alpha(current) * (self.a_bw / (self.beta + self.gamma)) ** (1.0 / self.n)
 
+
+#: Speeds the package accepts [m s^-1]: the environments, the benchmark, simulation and
+#: analysis; also the bounds of the speed observation.
+SPEED_LIMITS = (1.0, 50.0)
 
 # ISO 8608 displacement PSD G_d(n0) at n0 = 0.1 cycle/m, geometric mean of each class [m^3]:
 # the classes offered, A (very good) to F (very poor); G_d(n0) grows by 4 from one to the next.

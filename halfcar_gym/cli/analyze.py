@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
 from ..metrics import METRIC_NAMES, METRIC_UNITS
+from . import _args
 
 
 def register(sub) -> None:
@@ -15,7 +14,7 @@ def register(sub) -> None:
                                    "delayed rear input; J is Eq. (26) with the paper's weights "
                                    "(SI units).")
     p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
-                   help="vehicle speed [m/s] (> 0); repeat for several speeds")
+                   help="vehicle speed [m/s]; repeat for several distinct speeds")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
     p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--json", action="store_true",
@@ -25,10 +24,16 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..linearization import linearization_sweep
+    from ..params import ParameterError
 
-    results = linearization_sweep(args.speed, args.current_front, args.current_rear)
+    _args.check(args, speed=_args.speed)
+    _args.distinct_speeds("--speed", args.speed)
+    try:
+        results = linearization_sweep(args.speed, args.current_front, args.current_rear)
+    except ParameterError as exc:     # the currents, checked by the model before any iteration
+        raise ValueError(f"--{str(exc).split()[0].replace('_', '-')}: {exc}") from None
     if args.json:
-        print(json.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
+        print(_args.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
                           for r in results]))
         return 0
     print(f"Equivalent-linear MR half car, currents {args.current_front:g} / {args.current_rear:g} A")

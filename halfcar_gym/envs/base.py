@@ -28,7 +28,15 @@ from numba import njit
 
 from .. import kernels
 from ..metrics import METRIC_NAMES, PAPER_WEIGHTS
-from ..params import ISO8608_CLASSES, ISO8608_REFUSED, MRDamperParams, ParameterError, RoadParams, VehicleParams
+from ..params import (
+    ISO8608_CLASSES,
+    ISO8608_REFUSED,
+    SPEED_LIMITS,
+    MRDamperParams,
+    ParameterError,
+    RoadParams,
+    VehicleParams,
+)
 from ..simulator import INTEGRATORS, HalfCarBatch, SimulationDiverged
 
 __all__ = [
@@ -45,8 +53,6 @@ __all__ = [
     "SPEED_LIMITS",
 ]
 
-#: Speeds the environments accept [m s^-1]; also the bounds of the speed observation.
-SPEED_LIMITS = (1.0, 50.0)
 #: Standard deviation of the ISO 8608 class D road [m]; observation bounds are set for roads up
 #: to this roughness and scaled by sigma / SIGMA_CLASS_D on rougher roads.
 SIGMA_CLASS_D = math.sqrt(RoadParams.iso8608("D").variance)

@@ -1,0 +1,161 @@
+"""Argument checks shared by the subcommands: each names its flag and the allowed range.
+
+argparse reads the formats (``type=float``, :func:`whole`, :func:`float_list`, :func:`name_list`);
+each subcommand's ``run`` first calls :func:`check` with a range check per flag (:func:`real`,
+:func:`integer`, :data:`speed`, ...), then :func:`output_folder`, before any work.  A bad value
+raises ValueError, which the dispatcher prints as one line ``halfcar-gym CMD: error: --flag ...``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ..params import MRDamperParams
+
+CURRENT_MAX = MRDamperParams().current_max   # largest coil current of the paper's damper [A]
+
+
+def whole(text: str) -> int:
+    """argparse type: an integer, also written as ``1e6``."""
+    try:
+        return int(text)
+    except ValueError:
+        f = float(text)          # ValueError: argparse reports an invalid value
+        if not f.is_integer():
+            raise ValueError(text) from None
+        return int(f)
+
+
+whole.__name__ = "int"          # argparse: "invalid int value: 'x'"
+
+
+def float_list(text: str) -> list[float]:
+    """argparse type: comma- or space-separated numbers."""
+    return [float(x) for x in text.replace(",", " ").split()]
+
+
+float_list.__name__ = "number list"
+
+
+def name_list(text: str) -> list[str]:
+    """argparse type: comma- or space-separated names."""
+    return [x for x in text.replace(",", " ").split() if x]
+
+
+def _range(low: float, high: float, unit: str, strict_low: bool) -> str:
+    lo = "-inf" if low == -math.inf else f"{low:g}"
+    hi = "inf)" if high == math.inf else f"{high:g}]"
+    return f"{'(' if strict_low else '['}{lo}, {hi}" + (f" {unit}" if unit else "")
+
+
+def real(low: float = -math.inf, high: float = math.inf, unit: str = "", *, strict_low: bool = False):
+    """Check: a finite number in [low, high] (``(low, ...`` if strict_low) in ``unit``."""
+    allowed = _range(low, high, unit, strict_low)
+
+    def check(v: float) -> float:
+        if not (math.isfinite(v) and (v > low if strict_low else v >= low) and v <= high):
+            raise ValueError(f"must lie in {allowed}, got {v:g}")
+        return v
+    return check
+
+
+def integer(low: int, high: int | None = None):
+    """Check: an integer in [low, high]."""
+    allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
+
+    def check(v: int) -> int:
+        if v < low or (high is not None and v > high):
+            raise ValueError(f"must be an integer {allowed}, got {v}")
+        return v
+    return check
+
+
+def speed(v: float) -> float:
+    """Check: a vehicle speed in the environments' range [m/s] (imported here: the environments'
+    module loads the compiled kernels, which a command's parser does not need)."""
+    from ..params import SPEED_LIMITS
+
+    return real(*SPEED_LIMITS, "m/s")(v)
+
+
+#: A seed of numpy's SeedSequence.
+seed = integer(0)
+#: A coil current of the paper's damper [A].
+current = real(0.0, CURRENT_MAX, "A")
+
+
+def check(args, **checks: Callable) -> None:
+    """Apply ``checks[dest]`` to ``args.<dest>`` (to each item of a list; None is left to the
+    command's default); ValueError ``--dest-name ...`` for the first value out of range."""
+    for dest, fn in checks.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        for v in (value if isinstance(value, list) else [value]):
+            try:
+                fn(v)
+            except ValueError as exc:
+                raise ValueError(f"--{dest.replace('_', '-')} {exc}") from None
+
+
+def nonempty(flag: str, values: Sequence) -> None:
+    """ValueError naming ``flag`` if ``values`` is empty (e.g. ``--policies ""``)."""
+    if not values:
+        raise ValueError(f"{flag} must list at least one value, got an empty list")
+
+
+def distinct_speeds(flag: str, speeds: Sequence[float]) -> list[float]:
+    """``speeds`` if no two print alike with ``:g`` (they would share a benchmark cell file and
+    a table column), else ValueError naming ``flag``."""
+    seen: dict[str, float] = {}
+    for v in speeds:
+        key = f"{v:g}"
+        if key in seen:
+            raise ValueError(f"{flag} must be distinct to 6 significant digits, got {seen[key]!r} and {v!r} "
+                             f"(both {key} m/s)")
+        seen[key] = v
+    return list(speeds)
+
+
+def output_folder(flag: str, path: str | os.PathLike) -> Path:
+    """Create the folder ``path`` (and its parents) and check that files can be written in it,
+    else ValueError naming ``flag``: found out before the work, not after it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {str(path)!r} is a file; it must be a folder (created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"{flag} {str(path)!r} must be a writable folder: {exc.strerror or exc}") from None
+    return path
+
+
+def roads_in_memory(realizations: int, speeds: Sequence[float]) -> None:
+    """ValueError naming ``--realizations`` if a batch of that many roads does not fit in memory
+    at the slowest of ``speeds`` (whose road buffers are longest)."""
+    from ..montecarlo import check_batch_memory
+
+    check_batch_memory("--realizations", realizations, min(speeds))
+
+
+def _finite(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def dumps(obj) -> str:
+    """JSON text of ``obj`` with every non-finite float as null: NaN and inf are not JSON."""
+    return json.dumps(_finite(obj), allow_nan=False)
