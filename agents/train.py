@@ -312,13 +312,37 @@ def _set_initial_log_std(model, cfg: dict[str, Any]) -> None:
         layer.bias.fill_(value)
 
 
+def resume_hint(out: str | os.PathLike) -> str:
+    """What an interrupted run into ``out`` kept, and how to continue it."""
+    out = Path(out)
+    state = out / "checkpoints" / "state.json"
+    if state.exists():
+        saved = f"checkpoint at {json.loads(state.read_text())['timesteps']} steps saved in {state.parent}"
+    elif any(p.is_file() for p in out.glob("**/checkpoints/*")):
+        saved = f"checkpoints saved in {out}"
+    else:
+        return f"no checkpoint saved yet in {out}; run the same command again to start over"
+    return f"{saved}; run the same command with --resume to continue"
+
+
 def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
           progress: bool = True, seed: int | None = None) -> TrainResult:
     """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint.
 
-    ``timesteps`` overrides the config's budget (generations for ``cma-es``)."""
+    ``timesteps`` overrides the config's budget (generations for ``cma-es``).  Interrupted by
+    SIGINT or SIGTERM, it raises :class:`halfcar_gym.interrupt.Interrupted` with :func:`resume_hint`."""
+    from halfcar_gym.interrupt import on_interrupt
+
+    with on_interrupt(lambda: resume_hint(out)):
+        return _train(config, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
+
+
+def _train(config, out: str | os.PathLike, *, timesteps: int | None, resume: bool, progress: bool,
+           seed: int | None) -> TrainResult:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+
+    from halfcar_gym.interrupt import deferred
 
     cfg = load_config(config)
     if cfg["algo"] == "cma-es":
@@ -403,17 +427,18 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
         return nullcontext() if average is None else average.applied()
 
     def checkpoint() -> None:
-        if average is not None:
-            average.save(ckpt / "actor_average.pt")
-        model.save(ckpt / "model.tmp.zip")
-        os.replace(ckpt / "model.tmp.zip", ckpt / "model.zip")
-        venv.save(str(ckpt / "vecnormalize.pkl.tmp"))
-        os.replace(ckpt / "vecnormalize.pkl.tmp", ckpt / "vecnormalize.pkl")
-        if hasattr(model, "save_replay_buffer"):
-            model.save_replay_buffer(ckpt / "replay_buffer.tmp.pkl")
-            os.replace(ckpt / "replay_buffer.tmp.pkl", ckpt / "replay_buffer.pkl")
-        _write_atomic(state_path, json.dumps({"timesteps": int(model.num_timesteps),
-                                              "wall_time": wall0 + time.perf_counter() - t_start}))
+        with deferred():                       # a signal waits until the whole set is written
+            if average is not None:
+                average.save(ckpt / "actor_average.pt")
+            model.save(ckpt / "model.tmp.zip")
+            os.replace(ckpt / "model.tmp.zip", ckpt / "model.zip")
+            venv.save(str(ckpt / "vecnormalize.pkl.tmp"))
+            os.replace(ckpt / "vecnormalize.pkl.tmp", ckpt / "vecnormalize.pkl")
+            if hasattr(model, "save_replay_buffer"):
+                model.save_replay_buffer(ckpt / "replay_buffer.tmp.pkl")
+                os.replace(ckpt / "replay_buffer.tmp.pkl", ckpt / "replay_buffer.pkl")
+            _write_atomic(state_path, json.dumps({"timesteps": int(model.num_timesteps),
+                                                  "wall_time": wall0 + time.perf_counter() - t_start}))
 
     keep_best = bool(cfg.get("keep_best", False))
     best_dir = out / "best"

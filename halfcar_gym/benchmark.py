@@ -17,13 +17,14 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .interrupt import WorkerPool, deferred, on_interrupt
 from .metrics import METRIC_NAMES
 
 __all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table", "paired_table"]
@@ -176,22 +177,36 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         if on_done is not None:
             on_done(rec)
 
-    if scheduler is not None:
-        from distributed import Client
-        from distributed import as_completed as dask_completed
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-        futures = [client.submit(run_cell, c, pure=False) for c in todo]
-        for fut in dask_completed(futures):
-            finish(fut.result())
-        if client is not scheduler:
-            client.close()
-    elif workers > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(run_cell, c) for c in todo]):
-                finish(fut.result())
-    else:
-        for c in todo:
-            finish(run_cell(c))
+    def saved() -> str:
+        return (f"{sum(finished(c) for c in grid)} of {len(grid)} cells saved in {out}; "
+                "run the same command again to resume")
+
+    with on_interrupt(saved):          # SIGINT / SIGTERM: finished cells stay, running ones are dropped
+        if scheduler is not None:
+            from distributed import Client
+            from distributed import as_completed as dask_completed
+            client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+            futures = [client.submit(run_cell, c, pure=False) for c in todo]
+            try:
+                for fut in dask_completed(futures):
+                    with deferred():
+                        finish(fut.result())
+            except BaseException:
+                client.cancel(futures)
+                raise
+            finally:
+                if client is not scheduler:
+                    client.close()
+        elif workers > 1 and len(todo) > 1:
+            with WorkerPool(workers) as pool:        # an exception terminates the workers at once
+                for fut in as_completed([pool.submit(run_cell, c) for c in todo]):
+                    with deferred():
+                        finish(fut.result())
+        else:
+            for c in todo:
+                rec = run_cell(c)
+                with deferred():
+                    finish(rec)
     if bar is not None:
         bar.close()
     return [json.loads((cells_dir / c.filename).read_text()) for c in grid]

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .interrupt import on_interrupt
 from .metrics import METRIC_NAMES, METRIC_UNITS
 
 __all__ = ["Reproduction", "run", "claims", "write_report", "SCHEMES"]
@@ -67,13 +68,15 @@ def _stack(dicts: list[dict[str, float]], keys) -> dict[str, np.ndarray]:
     return {k: np.array([d[k] for d in dicts]) for k in keys}
 
 
+@on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
 def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float = 60.0,
         transient: float = 20.0, psd_speed: float = 20.0, seed: int = 0, progress: bool = True,
         preview_distance: float = PREVIEW_DISTANCE, nsga=(24, 8)) -> Reproduction:
     """Compute every scheme at ``speeds`` [m/s] and Monte-Carlo markers at ``mc_speeds``.
 
     ``nsga`` = (population, generations) of the NSGA-II weight search behind Fig. 5 (the
-    paper's 100 x 150 takes about an hour here; None skips the search).
+    paper's 100 x 150 takes about an hour here; None skips the search).  It keeps no partial
+    results: interrupted, it raises :class:`~halfcar_gym.interrupt.Interrupted` saying so.
     """
     from . import equivalence, hinf
     from .covariance import response_psd

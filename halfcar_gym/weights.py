@@ -32,6 +32,7 @@ import numpy as np
 from pymoo.core.problem import ElementwiseProblem
 
 from . import hinf
+from .interrupt import deferred, on_interrupt
 from .linearization import equivalent_linearization
 from .metrics import METRIC_NAMES, PAPER_WEIGHTS
 from .params import MRDamperParams, check_real
@@ -220,16 +221,27 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=int(generations), initial=int(algo.n_gen or 1) - 1, desc="NSGA-II", unit="gen")
-    while algo.has_next():
-        algo.next()
-        if checkpoint is not None:
-            tmp = Path(str(checkpoint) + ".tmp")
-            with open(tmp, "wb") as f:
-                pickle.dump({"settings": settings, "algorithm": algo, "numpy_rng": np.random.get_state(),
-                             "python_rng": random.getstate()}, f)
-            os.replace(tmp, checkpoint)
-        if bar is not None:
-            bar.update(1)
+    saved = [int(algo.n_gen or 1) - 1]          # generations in the checkpoint
+
+    def interrupted() -> str:
+        if checkpoint is None:
+            return f"{saved[0]} of {int(generations)} generations done, no checkpoint kept: a new search starts over"
+        return (f"{saved[0]} of {int(generations)} generations saved in {checkpoint}; "
+                "run the same command again to resume")
+
+    with on_interrupt(interrupted):
+        while algo.has_next():
+            algo.next()
+            if checkpoint is not None:
+                with deferred():                    # the generation's checkpoint is written whole
+                    tmp = Path(str(checkpoint) + ".tmp")
+                    with open(tmp, "wb") as f:
+                        pickle.dump({"settings": settings, "algorithm": algo, "numpy_rng": np.random.get_state(),
+                                     "python_rng": random.getstate()}, f)
+                    os.replace(tmp, checkpoint)
+                    saved[0] = int(algo.n_gen) - 1
+            if bar is not None:
+                bar.update(1)
     if bar is not None:
         bar.close()
     res = algo.result()

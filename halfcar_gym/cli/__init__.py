@@ -25,17 +25,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``halfcar-gym`` script."""
+    """Entry point of the ``halfcar-gym`` script.
+
+    SIGINT or SIGTERM stops a command with one line on stderr saying what is saved and how to
+    resume, and exit code 130 or 143.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
-        return int(args.func(args) or 0)
-    except ValueError as exc:     # bad input: one clear line, no traceback
-        print(f"halfcar-gym {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    from ..interrupt import Interrupted, close_progress_bars, exit_code, interruptible
+
+    with interruptible():         # SIGTERM stops a command as Ctrl-C does
+        try:
+            return int(args.func(args) or 0)
+        except ValueError as exc:     # bad input: one clear line, no traceback
+            print(f"halfcar-gym {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:      # one line saying how to resume, exit code 128 + signal
+            close_progress_bars()
+            how = str(exc) if isinstance(exc, Interrupted) else "run the same command again"
+            print(f"halfcar-gym {args.command}: interrupted; {how}", file=sys.stderr)
+            return exit_code()
 
 
 if __name__ == "__main__":
