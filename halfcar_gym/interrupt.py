@@ -102,10 +102,19 @@ def deferred() -> Iterator[None]:
             signal.raise_signal(held[0])
 
 
+def _killed_with_parent() -> None:
+    """Linux: the kernel kills this process when its parent dies (``prctl(PR_SET_PDEATHSIG)``)."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))      # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
 def _die_with_parent(creator: int) -> None:
     """Pool initializer: ignore SIGINT, and exit as soon as the parent process is gone.
 
-    On Linux the kernel kills the worker when its parent dies (``prctl(PR_SET_PDEATHSIG)``); on
+    On Linux the kernel kills the worker when its parent dies (:func:`_killed_with_parent`); on
     every POSIX system a daemon thread also polls the parent every :data:`PARENT_POLL` s (it
     needs the GIL, which the stepping loops give back at every step).
     """
@@ -113,11 +122,7 @@ def _die_with_parent(creator: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)      # a forked worker inherits the parent's handler
     if os.name != "posix":
         return
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))      # 1 = PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
+    _killed_with_parent()
     parent = os.getppid()             # the creator, or a fork server that exits with it
 
     def alive() -> bool:
