@@ -221,13 +221,12 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=int(generations), initial=int(algo.n_gen or 1) - 1, desc="NSGA-II", unit="gen")
-    saved = [int(algo.n_gen or 1) - 1]          # generations in the checkpoint
+    saved = int(algo.n_gen or 1) - 1          # generations in the checkpoint
 
     def interrupted() -> str:
         if checkpoint is None:
-            return f"{saved[0]} of {int(generations)} generations done, no checkpoint kept: a new search starts over"
-        return (f"{saved[0]} of {int(generations)} generations saved in {checkpoint}; "
-                "run the same command again to resume")
+            return "no checkpoint kept: a new search starts over"
+        return f"{saved} of {int(generations)} generations saved in {checkpoint}; run the same command again to resume"
 
     with on_interrupt(interrupted):
         while algo.has_next():
@@ -239,7 +238,7 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
                         pickle.dump({"settings": settings, "algorithm": algo, "numpy_rng": np.random.get_state(),
                                      "python_rng": random.getstate()}, f)
                     os.replace(tmp, checkpoint)
-                    saved[0] = int(algo.n_gen) - 1
+                    saved = int(algo.n_gen) - 1
             if bar is not None:
                 bar.update(1)
     if bar is not None:
