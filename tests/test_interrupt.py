@@ -27,7 +27,7 @@ pytestmark = pytest.mark.skipif(not any(Path("/proc/self/task").glob("*/children
                                 reason="needs Linux /proc/<pid>/task/<tid>/children")
 
 STOP_LIMIT = 5.0     # [s] the target is 2 s; slack for a loaded 2-core machine
-GRID = ["--policies", "soft,hard", "--speeds", "6,12", "--realizations", "2", "--duration", "60",
+GRID = ["--policies", "soft,hard", "--speeds", "6,12", "--realizations", "2", "--duration", "30",
         "--transient", "0.2", "--workers", "2"]
 CELLS = 4
 
