@@ -26,7 +26,7 @@ import numpy as np
 
 from .metrics import METRIC_NAMES
 
-__all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table", "paired_table"]
+__all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
@@ -143,6 +143,28 @@ def _write_atomic(path: Path, record: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[Any], None], *,
+              workers: int = 2, scheduler=None) -> None:
+    """``finish(fn(task))`` for every task, in the order they complete: on a Dask cluster
+    (``scheduler``), over ``workers`` local processes, or in this process."""
+    if scheduler is not None:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        futures = [client.submit(fn, t, pure=False) for t in tasks]
+        for fut in dask_completed(futures):
+            finish(fut.result())
+        if client is not scheduler:
+            client.close()
+    elif workers > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(fn, t) for t in tasks]):
+                finish(fut.result())
+    else:
+        for t in tasks:
+            finish(fn(t))
+
+
 def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.PathLike, *,
              realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
              workers: int = 2, scheduler=None, progress: bool = True,
@@ -176,22 +198,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         if on_done is not None:
             on_done(rec)
 
-    if scheduler is not None:
-        from distributed import Client
-        from distributed import as_completed as dask_completed
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-        futures = [client.submit(run_cell, c, pure=False) for c in todo]
-        for fut in dask_completed(futures):
-            finish(fut.result())
-        if client is not scheduler:
-            client.close()
-    elif workers > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(run_cell, c) for c in todo]):
-                finish(fut.result())
-    else:
-        for c in todo:
-            finish(run_cell(c))
+    run_tasks(run_cell, todo, finish, workers=workers, scheduler=scheduler)
     if bar is not None:
         bar.close()
     return [json.loads((cells_dir / c.filename).read_text()) for c in grid]

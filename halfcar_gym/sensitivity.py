@@ -1,0 +1,378 @@
+"""Gradient of the benchmark's J with respect to the whole current history: a discrete adjoint.
+
+The forward pass repeats the integrator of :func:`halfcar_gym.kernels.advance` for one car on
+a known road: RK4 sub-steps of ``dt`` (0.5 ms by default), the currents held over each control
+period of ``substeps`` sub-steps (no current lag), the right-hand side of Eqs. (4)-(13) with the
+modified Bouc-Wen dampers (n = 1).  J is Eq. (26) with the paper's weights over the recorded
+window, each metric sampled at the start of every sub-step as the kernel samples it:
+``J = sum_q rho_q mean_j m_q(x_j)^2`` over the sub-steps j of the last ``n_record`` control
+periods.
+
+The backward pass is the exact adjoint of those arithmetic steps (reverse-mode, hand-derived
+vector-Jacobian products of the right-hand side), so the gradient is that of the discrete J,
+not of a continuous-time approximation.  The Bouc-Wen law has |v| and |z|, which have no
+derivative at 0; here (and only here, for the optimiser) they are smoothed as
+``sqrt(v^2 + eps_v^2)`` and ``sqrt(z^2 + eps_z^2)``.  With ``eps_v = eps_z = 0`` the forward
+pass is the project's model again (sqrt(v^2) = |v| exactly in IEEE arithmetic).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import kernels
+from .metrics import weight_vector
+from .params import MRDamperParams, ParameterError, VehicleParams
+
+__all__ = ["RoadProblem", "DEFAULT_EPS_V", "DEFAULT_EPS_Z"]
+
+#: Smoothing of |v| in the optimiser [m s^-1]: far below the damper's typical internal rates (0.1 m/s).
+DEFAULT_EPS_V = 1e-3
+#: Smoothing of |z| in the optimiser [m]: far below z's saturation A / (beta + gamma) = 0.063 m.
+DEFAULT_EPS_Z = 1e-5
+
+_FAST = {"contract", "arcp", "nsz"}
+_DF, _DR, _INV = kernels._DF, kernels._DR, kernels._INV
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, eps_v, eps_z):
+    """Eqs. (8)-(13) with n = 1 and smoothed |v|, |z|: force on the body [N], dy1/dt, dz/dt."""
+    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) * ic
+    v = dy1 - vw
+    av = math.sqrt(v * v + eps_v * eps_v)
+    az = math.sqrt(z * z + eps_z * eps_z)
+    dz = -gamma * av * z - beta * v * az + a_bw * v
+    force = k2 * (yw - yb) + c2 * (dy1 - vb)
+    return force, dy1, dz
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _damper_vjp(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, eps_v, eps_z,
+                g_force, g_dy1, g_dz, g):
+    """Pull the gradients of (force, dy1, dz) back to the inputs.
+
+    Returns (g_yb, g_vb, g_yw, g_vw, g_y1, g_z); adds those of alpha, C1, C2 to g[0:3].
+    """
+    num = k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z
+    dy1 = num * ic
+    v = dy1 - vw
+    av = math.sqrt(v * v + eps_v * eps_v)
+    az = math.sqrt(z * z + eps_z * eps_z)
+    dav = v / av if av > 0.0 else 0.0
+    daz = z / az if az > 0.0 else 0.0
+    # force = k2 (yw - yb) + c2 (dy1 - vb)
+    g_yw = k2 * g_force
+    g_yb = -k2 * g_force
+    g[2] += (dy1 - vb) * g_force
+    g_dy1 = g_dy1 + c2 * g_force
+    g_vb = -c2 * g_force
+    # dz = -gamma av z - beta v az + a_bw v
+    g_v = g_dz * (-gamma * dav * z - beta * az + a_bw)
+    g_z = g_dz * (-gamma * av - beta * v * daz)
+    g_dy1 += g_v
+    g_vw = -g_v
+    # dy1 = num ic, ic = 1 / (c1 + c2)
+    g_num = g_dy1 * ic
+    g_ic = g_dy1 * num
+    g_yw += k1 * g_num
+    g_y1 = -k1 * g_num
+    g_vw += c1 * g_num
+    g_vb += c2 * g_num
+    g_z -= alpha * g_num
+    g[0] -= z * g_num
+    g[1] += vw * g_num - ic * ic * g_ic
+    g[2] += vb * g_num - ic * ic * g_ic
+    return g_yb, g_vb, g_yw, g_vw, g_y1, g_z
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _rhs(x, hf, hr, p, cof, eps_v, eps_z, dx):
+    """dx/dt of the semi-active half car, Eqs. (4)-(13) (as kernels._rhs); returns (uf, ur)."""
+    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
+    kf, kr, ktf, ktr, a, b = p[4], p[5], p[8], p[9], p[10], p[11]
+    yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    ybf = yc + a * th
+    vbf = vc + a * om
+    ybr = yc - b * th
+    vbr = vc - b * om
+    uf, dy1f, dzf = _damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1], cof[2], cof[6],
+                            p[_DF + 8], p[_DF + 9], p[_DF + 10], eps_v, eps_z)
+    ur, dy1r, dzr = _damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4], cof[5], cof[7],
+                            p[_DR + 8], p[_DR + 9], p[_DR + 10], eps_v, eps_z)
+    sf = -kf * (ybf - yf) + uf
+    sr = -kr * (ybr - yr) + ur
+    dx[0] = vc
+    dx[1] = (sf + sr) * im
+    dx[2] = om
+    dx[3] = (a * sf - b * sr) * iinertia
+    dx[4] = vf
+    dx[5] = (-ktf * (yf - hf) - sf) * imf
+    dx[6] = vr
+    dx[7] = (-ktr * (yr - hr) - sr) * imr
+    dx[8] = dy1f
+    dx[9] = dzf
+    dx[10] = dy1r
+    dx[11] = dzr
+    return uf, ur
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _rhs_vjp(x, p, cof, eps_v, eps_z, gdx, g_uf, g_ur, gx, gcof):
+    """Add ``(d dx/dx)' gdx`` (plus the force outputs' gradients g_uf, g_ur) to gx, and the
+    gradients of the coefficients (alpha, C1, C2 front, then rear) to gcof[0:6]."""
+    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
+    kf, kr, ktf, ktr, a, b = p[4], p[5], p[8], p[9], p[10], p[11]
+    yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    ybf = yc + a * th
+    vbf = vc + a * om
+    ybr = yc - b * th
+    vbr = vc - b * om
+    g_sf = im * gdx[1] + a * iinertia * gdx[3] - imf * gdx[5]
+    g_sr = im * gdx[1] - b * iinertia * gdx[3] - imr * gdx[7]
+    gx[1] += gdx[0]
+    gx[3] += gdx[2]
+    gx[4] += -ktf * imf * gdx[5] + kf * g_sf
+    gx[5] += gdx[4]
+    gx[6] += -ktr * imr * gdx[7] + kr * g_sr
+    gx[7] += gdx[6]
+    g_ybf = -kf * g_sf
+    g_ybr = -kr * g_sr
+    gb, gvb, gw, gvw, gy1, gz = _damper_vjp(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1],
+                                            cof[2], cof[6], p[_DF + 8], p[_DF + 9], p[_DF + 10], eps_v, eps_z,
+                                            g_sf + g_uf, gdx[8], gdx[9], gcof[0:3])
+    g_ybf += gb
+    g_vbf = gvb
+    gx[4] += gw
+    gx[5] += gvw
+    gx[8] += gy1
+    gx[9] += gz
+    gb, gvb, gw, gvw, gy1, gz = _damper_vjp(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4],
+                                            cof[5], cof[7], p[_DR + 8], p[_DR + 9], p[_DR + 10], eps_v, eps_z,
+                                            g_sr + g_ur, gdx[10], gdx[11], gcof[3:6])
+    g_ybr += gb
+    g_vbr = gvb
+    gx[6] += gw
+    gx[7] += gvw
+    gx[10] += gy1
+    gx[11] += gz
+    gx[0] += g_ybf + g_ybr
+    gx[2] += a * g_ybf - b * g_ybr
+    gx[1] += g_vbf + g_vbr
+    gx[3] += a * g_vbf - b * g_vbr
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _heights(row, i, nl, fr):
+    """Front and rear road heights at sub-step start, middle and end, as kernels.advance reads them."""
+    hf0 = row[i]
+    hf1 = row[i + 1]
+    hr0 = kernels._road_at(row, i - nl - 1, 1.0 - fr)
+    hr1 = kernels._road_at(row, i - nl, 1.0 - fr)
+    return hf0, hf1, 0.5 * (hf0 + hf1), hr0, hr1, 0.5 * (hr0 + hr1)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient, w, eps_v, eps_z, states, grad,
+               want_grad):
+    """J over the recorded window and, if ``want_grad``, its gradient (T, 2) in ``grad``.
+
+    currents (T, 2) [A], one row per control period; states (T * substeps, 12) receives the
+    state at every sub-step start.  Returns J, or NaN if the state left |x| < 100.
+    """
+    n_steps = currents.shape[0]
+    n_tot = n_steps * substeps
+    j_rec = n_transient * substeps
+    scale = 1.0 / ((n_tot - j_rec) * 1.0)
+    nl = int(math.floor(lag))
+    fr = lag - nl
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    a, b = p[10], p[11]
+    x = x0.copy()
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    xs = np.empty(12)
+    cof = np.zeros(8)
+    total = 0.0
+    for t in range(n_steps):
+        kernels._coefficients(p, kernels.SEMI_ACTIVE, currents[t, 0], currents[t, 1], cof)
+        for s in range(substeps):
+            j = t * substeps + s
+            for q in range(12):
+                states[j, q] = x[q]
+            hf0, hf1, hfm, hr0, hr1, hrm = _heights(road, i0 + j, nl, fr)
+            uf, ur = _rhs(x, hf0, hr0, p, cof, eps_v, eps_z, k1)
+            if j >= j_rec:
+                m2 = x[0] + a * x[2] - x[4]
+                m3 = x[0] - b * x[2] - x[6]
+                m4 = x[4] - hf0
+                m5 = x[6] - hr0
+                total += (w[0] * k1[1] * k1[1] + w[1] * k1[3] * k1[3] + w[2] * m2 * m2 + w[3] * m3 * m3
+                          + w[4] * m4 * m4 + w[5] * m5 * m5 + w[6] * uf * uf + w[7] * ur * ur)
+            for q in range(12):
+                xs[q] = x[q] + half * k1[q]
+            _rhs(xs, hfm, hrm, p, cof, eps_v, eps_z, k2)
+            for q in range(12):
+                xs[q] = x[q] + half * k2[q]
+            _rhs(xs, hfm, hrm, p, cof, eps_v, eps_z, k3)
+            for q in range(12):
+                xs[q] = x[q] + dt * k3[q]
+            _rhs(xs, hf1, hr1, p, cof, eps_v, eps_z, k4)
+            for q in range(12):
+                x[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+        for q in range(12):
+            if not abs(x[q]) < 100.0:
+                return np.nan
+    J = total * scale
+    if not want_grad:
+        return J
+    lam = np.zeros(12)
+    gx = np.empty(12)
+    g1 = np.empty(12)
+    g2 = np.empty(12)
+    g3 = np.empty(12)
+    g4 = np.empty(12)
+    gx2 = np.empty(12)
+    x2 = np.empty(12)
+    x3 = np.empty(12)
+    x4 = np.empty(12)
+    gcof = np.zeros(6)
+    for t in range(n_steps - 1, -1, -1):
+        kernels._coefficients(p, kernels.SEMI_ACTIVE, currents[t, 0], currents[t, 1], cof)
+        gcof[:] = 0.0
+        for s in range(substeps - 1, -1, -1):
+            j = t * substeps + s
+            xj = states[j]
+            hf0, hf1, hfm, hr0, hr1, hrm = _heights(road, i0 + j, nl, fr)
+            uf, ur = _rhs(xj, hf0, hr0, p, cof, eps_v, eps_z, k1)
+            for q in range(12):
+                x2[q] = xj[q] + half * k1[q]
+            _rhs(x2, hfm, hrm, p, cof, eps_v, eps_z, k2)
+            for q in range(12):
+                x3[q] = xj[q] + half * k2[q]
+            _rhs(x3, hfm, hrm, p, cof, eps_v, eps_z, k3)
+            for q in range(12):
+                x4[q] = xj[q] + dt * k3[q]
+            # x' = x + dt/6 (k1 + 2 k2 + 2 k3 + k4): gradients of the stage rates
+            for q in range(12):
+                gx[q] = lam[q]
+                g4[q] = sixth * lam[q]
+                g3[q] = 2.0 * sixth * lam[q]
+                g2[q] = 2.0 * sixth * lam[q]
+                g1[q] = sixth * lam[q]
+            gx2[:] = 0.0
+            _rhs_vjp(x4, p, cof, eps_v, eps_z, g4, 0.0, 0.0, gx2, gcof)       # k4 = f(x + dt k3)
+            for q in range(12):
+                gx[q] += gx2[q]
+                g3[q] += dt * gx2[q]
+            gx2[:] = 0.0
+            _rhs_vjp(x3, p, cof, eps_v, eps_z, g3, 0.0, 0.0, gx2, gcof)       # k3 = f(x + dt/2 k2)
+            for q in range(12):
+                gx[q] += gx2[q]
+                g2[q] += half * gx2[q]
+            gx2[:] = 0.0
+            _rhs_vjp(x2, p, cof, eps_v, eps_z, g2, 0.0, 0.0, gx2, gcof)       # k2 = f(x + dt/2 k1)
+            for q in range(12):
+                gx[q] += gx2[q]
+                g1[q] += half * gx2[q]
+            guf = 0.0
+            gur = 0.0
+            if j >= j_rec:                                                    # the running cost at x_j
+                c = 2.0 * scale
+                g1[1] += c * w[0] * k1[1]
+                g1[3] += c * w[1] * k1[3]
+                g_m2 = c * w[2] * (xj[0] + a * xj[2] - xj[4])
+                g_m3 = c * w[3] * (xj[0] - b * xj[2] - xj[6])
+                g_m4 = c * w[4] * (xj[4] - hf0)
+                g_m5 = c * w[5] * (xj[6] - hr0)
+                gx[0] += g_m2 + g_m3
+                gx[2] += a * g_m2 - b * g_m3
+                gx[4] += -g_m2 + g_m4
+                gx[6] += -g_m3 + g_m5
+                guf = c * w[6] * uf
+                gur = c * w[7] * ur
+            _rhs_vjp(xj, p, cof, eps_v, eps_z, g1, guf, gur, gx, gcof)          # k1 = f(x)
+            for q in range(12):
+                lam[q] = gx[q]
+        # alpha, C1, C2 are linear in the current (section 4.3)
+        grad[t, 0] = p[_DF + 3] * gcof[0] + p[_DF + 5] * gcof[1] + p[_DF + 7] * gcof[2]
+        grad[t, 1] = p[_DR + 3] * gcof[3] + p[_DR + 5] * gcof[4] + p[_DR + 7] * gcof[5]
+    return J
+
+
+@dataclass
+class RoadProblem:
+    """J of one car on one known road as a function of its current history, with the gradient.
+
+    ``road`` is the profile grid (spacing V dt [m]) with the front wheel at grid point
+    ``i0 + j`` at sub-step j and the rear ``lag`` grid points behind (as
+    :func:`halfcar_gym.kernels.advance` reads it); ``x0`` the state at the start (12 entries,
+    kernels' order); ``n_steps`` control periods of ``substeps`` sub-steps of ``dt`` [s], the
+    first ``n_transient`` of them not counted in J.
+    """
+
+    road: np.ndarray
+    i0: int
+    lag: float
+    x0: np.ndarray
+    n_steps: int
+    n_transient: int
+    substeps: int = 10
+    dt: float = 5e-4
+    vehicle: VehicleParams | None = None
+    damper_front: MRDamperParams | None = None
+    damper_rear: MRDamperParams | None = None
+    eps_v: float = DEFAULT_EPS_V
+    eps_z: float = DEFAULT_EPS_Z
+
+    def __post_init__(self):
+        front = self.damper_front or MRDamperParams()
+        rear = self.damper_rear or MRDamperParams()
+        for name, d in (("damper_front", front), ("damper_rear", rear)):
+            if d.n != 1.0:
+                raise ParameterError(f"{name}.n must be 1 for the adjoint (Eqs. 12-13 with n = 1), got {d.n}")
+            if d.current_time_constant != 0.0:
+                raise ParameterError(f"{name}.current_time_constant must be 0 (no current lag) for the "
+                                     f"adjoint, got {d.current_time_constant}")
+        if not 0 <= self.n_transient < self.n_steps:
+            raise ParameterError(f"n_transient must lie in [0, n_steps) = [0, {self.n_steps}), "
+                                 f"got {self.n_transient}")
+        self.current_max = np.array([front.current_max, rear.current_max])
+        self.params = kernels.pack_params(self.vehicle or VehicleParams(), front, rear)
+        self.road = np.ascontiguousarray(self.road, dtype=np.float64)
+        need = self.i0 + self.n_steps * self.substeps + 1
+        if self.road.shape[0] < need or self.i0 - math.floor(self.lag) - 1 < 0:
+            raise ParameterError(f"road must cover grid points {self.i0 - math.floor(self.lag) - 1} to {need - 1}, "
+                                 f"got {self.road.shape[0]} points")
+        self.x0 = np.ascontiguousarray(self.x0, dtype=np.float64)
+        self._states = np.empty((self.n_steps * self.substeps, kernels.N_STATES))
+        self._w = weight_vector()
+
+    def _check(self, currents) -> np.ndarray:
+        c = np.ascontiguousarray(np.reshape(np.asarray(currents, dtype=np.float64), (self.n_steps, 2)))
+        if not np.all(np.isfinite(c)):
+            raise ValueError("currents must be finite")
+        return c
+
+    def J(self, currents, *, smooth: bool = True) -> float:
+        """J of Eq. (26) over the recorded window for currents (n_steps, 2) [A] (NaN if it blew up);
+        ``smooth=False``: with the exact |v|, |z| of the model."""
+        c = self._check(currents)
+        ev, ez = (self.eps_v, self.eps_z) if smooth else (0.0, 0.0)
+        return float(_objective(c, self.x0, self.params, self.road, self.i0, self.lag, self.substeps, self.dt,
+                                self.n_transient, self._w, ev, ez, self._states, np.empty((0, 2)), False))
+
+    def J_and_gradient(self, currents) -> tuple[float, np.ndarray]:
+        """Smoothed J and dJ/d currents (n_steps, 2) [1/A]."""
+        c = self._check(currents)
+        grad = np.zeros((self.n_steps, 2))
+        j = _objective(c, self.x0, self.params, self.road, self.i0, self.lag, self.substeps, self.dt,
+                       self.n_transient, self._w, self.eps_v, self.eps_z, self._states, grad, True)
+        return float(j), grad
