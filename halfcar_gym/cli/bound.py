@@ -1,0 +1,62 @@
+"""``halfcar-gym bound``: the clairvoyant optimum of J on the benchmark's roads, and the active car's limit."""
+
+from __future__ import annotations
+
+import json
+
+from .benchmark import DEFAULT_SPEEDS, _floats, _names
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bound", help="clairvoyant lower bound of J on the benchmark's roads",
+                       description="For every benchmark road (same seeds and settings as `benchmark`) the two "
+                                   "current histories that minimise J (Eq. 26) with the whole road known in "
+                                   "advance, on the nonlinear MR car: L-BFGS-B with an adjoint gradient, started "
+                                   "from policies' histories on the same road and from constant currents. A local "
+                                   "optimum of a non-convex problem, hence an upper estimate of the true clairvoyant "
+                                   "optimum; its J is re-measured by the environment. Written as benchmark cells of "
+                                   "policy 'clairvoyant' (out/cells/), each road as soon as it is done "
+                                   "(out/bound/), resuming from finished roads; plus the active car's LQ preview "
+                                   "limit per speed (out/limits/, policy 'lq-preview-limit', stationary analysis).")
+    p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS),
+                   help="comma-separated speeds [m/s] (default 5,10,15,20); the roads follow a speed's position "
+                        "in the list, as in `benchmark`")
+    p.add_argument("--realizations", type=int, default=10, help="roads per speed (default 10)")
+    p.add_argument("--duration", type=float, default=20.0, help="recorded time per road [s] (default 20)")
+    p.add_argument("--transient", type=float, default=2.0, help="discarded start-up time [s] (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the roads (default 0)")
+    p.add_argument("--start-from", type=_names, default=[], metavar="POLICIES",
+                   help="comma-separated MR policies whose current histories also start the optimiser "
+                        "(skyhook-continuous always does)")
+    p.add_argument("--max-iter", type=int, default=400, help="L-BFGS-B iterations per road (default 400)")
+    p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
+    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--json", action="store_true", help="print the records as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..bound import run_bound
+
+    if args.realizations < 2:
+        raise ValueError(f"realizations must be >= 2 for confidence intervals, got {args.realizations}")
+    if not args.speeds or min(args.speeds) <= 0:
+        raise ValueError(f"speeds must be positive [m/s], got {args.speeds}")
+    if args.duration <= 0 or args.transient < 0:
+        raise ValueError(f"duration must be > 0 and transient >= 0 [s], got {args.duration} and {args.transient}")
+    if args.max_iter < 1:
+        raise ValueError(f"max-iter must be a positive integer, got {args.max_iter}")
+    recs = run_bound(args.speeds, args.out, realizations=args.realizations, duration=args.duration,
+                     transient=args.transient, seed=args.seed, start_from=args.start_from, workers=args.workers,
+                     scheduler=args.scheduler, progress=not args.json, max_iter=args.max_iter)
+    if args.json:
+        print(json.dumps(recs))
+        return 0
+    for r in recs:
+        c = r["cell"]
+        extra = (f", preview {r['preview_distance']:g} m (stationary analysis)" if "preview_distance" in r
+                 else f" ± {r['J_ci95']:.2g}, per road " + ", ".join(f"{j:.4g}" for j in r["J_per_road"]))
+        print(f"{c['policy']} @ {c['speed']:g} m/s: J = {r['J']:.4g}{extra}")
+    print(f"wrote {args.out}/cells, {args.out}/bound and {args.out}/limits")
+    return 0
