@@ -147,8 +147,8 @@ def resimulate(currents: np.ndarray, speed: float, *, speed_index: int, duration
                     duration=duration, transient=transient, seed=seed, speed_index=speed_index)
 
 
-def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, max_iter: int = 400,
-                      probe_iter: int = 40, tol: float = 1e-9) -> dict[str, Any]:
+def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, max_iter: int = 1500,
+                      probe_iter: int = 100, tol: float = 1e-13) -> dict[str, Any]:
     """Minimise the smoothed J over the box [0, I_max] from several starting histories (T, 2) [A].
 
     Each start gets ``probe_iter`` L-BFGS-B iterations; the best then continues up to
@@ -167,6 +167,7 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
         return minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=bounds,
                         options={"maxiter": iters, "ftol": tol, "gtol": 1e-12, "maxcor": 20})
 
+    probe_iter = min(probe_iter, max_iter)
     start_J = {name: problem.J(u, smooth=False) for name, u in starts.items()}
     probes = {}
     n_fev = 0
@@ -197,26 +198,28 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
 # ---------------------------------------------------------------------------- one road
 def _road_task(task: dict[str, Any]) -> dict[str, Any]:
     """Optimise one road (a task of :func:`run_bound`); returns its JSON-ready record."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cell = Cell(**task["cell"])
     n_trans, n_rec = _steps(cell.duration, cell.transient)
     k = task["road"]
     problem = road_problem(cell.speed, task["road_seed"], n_trans + n_rec, n_trans)
     starts = {name: np.asarray(u, dtype=np.float64) for name, u in task["starts"].items()}
     starts.update({name: np.full((problem.n_steps, 2), c) for name, c in CONSTANT_STARTS.items()})
-    res = optimise_currents(problem, starts, max_iter=task.get("max_iter", 400), probe_iter=task.get("probe_iter", 40))
-    t_opt = time.perf_counter() - t0
+    res = optimise_currents(problem, starts, max_iter=task["max_iter"], probe_iter=task["probe_iter"])
+    t_opt, c_opt = time.perf_counter() - t0, time.process_time() - c0
     # the benchmark's measurement: the environment on roads 0..k, the others at constant currents
     cur = np.full((k + 1, problem.n_steps, 2), 0.75)
     cur[k] = res["currents"]
     j_env = float(resimulate(cur, cell.speed, speed_index=cell.speed_index, duration=cell.duration,
                              transient=cell.transient, seed=cell.seed).J_per_road[k])
     return {"cell": asdict(cell), "road": k, "road_seed": task["road_seed"], "starts": sorted(starts),
+            "iteration_limits": [task["max_iter"], task["probe_iter"]],
             "J": j_env, "J_optimiser": res["J_smoothed"], "J_optimiser_exact_model": res["J_exact"],
             "optimiser_vs_env": res["J_smoothed"] / j_env - 1.0, "best_start": res["best_start"],
             "start_J": {**res["start_J"], **task["start_J_env"]}, "probe_J": res["probe_J"],
             "iterations": res["iterations"], "evaluations": res["evaluations"], "message": res["message"],
-            "seconds_optimiser": t_opt, "seconds": time.perf_counter() - t0, "currents": res["currents"].tolist()}
+            "seconds_optimiser": t_opt, "seconds": time.perf_counter() - t0, "cpu_seconds_optimiser": c_opt,
+            "cpu_seconds": time.process_time() - c0, "currents": res["currents"].tolist()}
 
 
 # ---------------------------------------------------------------------------- the grid
@@ -226,13 +229,13 @@ def _road_path(out: Path, cell: Cell, k: int) -> Path:
 
 def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: int = 10, duration: float = 20.0,
               transient: float = 2.0, seed: int = 0, start_from: Sequence[str] = DEFAULT_STARTS, workers: int = 2,
-              scheduler=None, progress: bool = True, max_iter: int = 400,
-              probe_iter: int = 40) -> list[dict[str, Any]]:
+              scheduler=None, progress: bool = True, max_iter: int = 1500,
+              probe_iter: int = 100) -> list[dict[str, Any]]:
     """The clairvoyant bound on every benchmark road of the grid, and the active car's limit per speed.
 
     Each road's optimum is written to ``out/bound/clairvoyant@<speed>/road_<k>.json`` as soon as
     it is found (atomic rename); a run resumes from the roads on disk computed for the same
-    cell and starting policies.  Roads run in parallel like the benchmark's cells (local
+    cell, starting policies and iteration limits.  Roads run in parallel like the benchmark's cells (local
     processes or Dask).  When every road of a speed is done, all optimal histories are played
     together by the environment (the benchmark's measurement) into ``out/cells/clairvoyant@<speed>.json``,
     a benchmark cell record (plus the optimiser's J, the starts and the timings per road); the
@@ -252,7 +255,8 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         if not path.exists():
             return False
         rec = json.loads(path.read_text())
-        return rec.get("cell") == asdict(cell) and rec.get("starts") == names
+        return (rec.get("cell") == asdict(cell) and rec.get("starts") == names
+                and rec.get("iteration_limits") == [max_iter, probe_iter])
 
     tasks = []
     for cell in cells:
@@ -304,6 +308,7 @@ def _cell_record(out: Path, cell: Cell) -> dict[str, Any]:
            "start_J_per_road": {n: [r["start_J"][n] for r in roads] for n in roads[0]["start_J"]},
            "best_start_per_road": [r["best_start"] for r in roads],
            "seconds_per_road": [r["seconds"] for r in roads],
+           "cpu_seconds_per_road": [r["cpu_seconds"] for r in roads],
            "note": "local optimum of a non-convex problem: an upper estimate of the clairvoyant optimum"}
     _write_atomic(out / "cells" / cell.filename, rec)
     return rec

@@ -92,7 +92,7 @@ def test_optimiser_beats_every_combination_of_a_brute_force_grid():
                    options={"ftol": 1e-14, "gtol": 1e-12, "maxiter": 500})
     j_opt = prob.J(currents(res.x)[0], smooth=False)
     assert j_opt <= grid_J[best]
-    assert j_opt >= 0.8 * grid_J[best], "the grid's best lies close to the optimum of the same parametrisation"
+    assert j_opt >= 0.95 * grid_J[best], "the grid's best lies close to the optimum of the same parametrisation"
     # free currents per control period can only do better still
     free = bound.optimise_currents(prob, {"grid-best": currents(combos[best])[0]}, max_iter=200, probe_iter=20)
     assert free["J_exact"] <= j_opt * (1 + 1e-9)

@@ -28,7 +28,9 @@ def register(sub) -> None:
     p.add_argument("--start-from", type=_names, default=[], metavar="POLICIES",
                    help="comma-separated MR policies whose current histories also start the optimiser "
                         "(skyhook-continuous always does)")
-    p.add_argument("--max-iter", type=int, default=400, help="L-BFGS-B iterations per road (default 400)")
+    p.add_argument("--max-iter", type=int, default=1500,
+                   help="L-BFGS-B iterations per road, at most (default 1500; 100 from each start, then the best "
+                        "one continues)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
