@@ -31,6 +31,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from .benchmark import ACTIVE_ENV, MR_ENV, Cell, _write_atomic, resolve_policy, run_tasks
 from .envs.base import at_fixed_speed
@@ -164,8 +165,10 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
         return j, g.ravel()
 
     def run(u0, iters):
-        return minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=bounds,
-                        options={"maxiter": iters, "ftol": tol, "gtol": 1e-12, "maxcor": 20})
+        # one BLAS thread: on vectors of a few thousand entries more threads only add CPU time (x2 measured)
+        with threadpool_limits(limits=1, user_api="blas"):
+            return minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=bounds,
+                            options={"maxiter": iters, "ftol": tol, "gtol": 1e-12, "maxcor": 20})
 
     probe_iter = min(probe_iter, max_iter)
     start_J = {name: problem.J(u, smooth=False) for name, u in starts.items()}
