@@ -1,0 +1,51 @@
+"""Speed of the clairvoyant bound: one adjoint gradient and one road's whole optimisation.
+
+CPU times on one core (best of several repeats for the gradient, one run for the road) of the
+benchmark's record at 10 m/s, 2 s transient + 10 s (2400 control periods, 24,000 RK4 sub-steps),
+and the same as ratios to one ``Pendulum-v1`` step measured in this process.  The target is at
+most 60 s per road.  Usage: ``python benchmarks/bench_bound.py [--json] [--repeats N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from timing import best_of, pendulum_stepper
+
+from halfcar_gym.bound import CONSTANT_STARTS, optimise_currents, policy_currents, road_problem
+from halfcar_gym.evaluation import road_seeds
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeats", type=int, default=5, help="repeats of the gradient, best taken (default 5)")
+    args = ap.parse_args(argv)
+
+    speed, n_trans, n_rec = 10.0, 400, 2000
+    problem = road_problem(speed, road_seeds(0, 0, 1)[0], n_trans + n_rec, n_trans)
+    u = np.full((problem.n_steps, 2), 0.75)
+    problem.J_and_gradient(u)                                   # compile
+    t_grad = best_of(lambda: problem.J_and_gradient(u), args.repeats, 5)[1]
+    sky, _ = policy_currents("skyhook-continuous", speed, speed_index=0, realizations=1, duration=10.0,
+                             transient=2.0, seed=0)
+    starts = {"skyhook-continuous": sky[0]}
+    starts.update({n: np.full((problem.n_steps, 2), c) for n, c in CONSTANT_STARTS.items()})
+    res = {}
+    t_road = best_of(lambda: res.update(optimise_currents(problem, starts)), 1)[1]
+    t_ref = best_of(pendulum_stepper(), args.repeats, 2000)[1]
+    out = {"gradient_s": t_grad, "road_s": t_road, "road_evaluations": res["evaluations"],
+           "gradient_over_pendulum_step": t_grad / t_ref, "road_over_pendulum_step": t_road / t_ref,
+           "pendulum_step_s": t_ref, "J_start": res["start_J"]["skyhook-continuous"], "J_bound": res["J_exact"]}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:30s} {v:.4g}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
