@@ -145,3 +145,13 @@ def test_bad_arguments_are_named(capsys):
     assert "realizations" in capsys.readouterr().err
     with pytest.raises(ValueError, match="n_transient"):
         batch_problem(10, 10)
+
+
+def test_processes_and_dask_give_the_same_bound(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    tiny = dict(realizations=2, duration=0.3, transient=0.05, seed=2, progress=False, max_iter=20, probe_iter=5)
+    local = bound.run_bound([SPEED], tmp_path / "local", workers=2, **tiny)[0]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = bound.run_bound([SPEED], tmp_path / "dask", scheduler=client, **tiny)[0]
+    assert remote["J_per_road"] == pytest.approx(local["J_per_road"], rel=1e-9)
