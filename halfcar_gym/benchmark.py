@@ -31,7 +31,7 @@ import numpy as np
 from .interrupt import WorkerPool, deferred, on_interrupt
 from .metrics import METRIC_NAMES
 
-__all__ = ["Cell", "resolve_policy", "run_cell", "run_grid", "load_cells", "write_table", "paired_table"]
+__all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
@@ -148,6 +148,41 @@ def _write_atomic(path: Path, record: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[Any], None], *,
+              workers: int = 2, scheduler=None) -> None:
+    """``finish(fn(task))`` for every task, in the order they complete: on a Dask cluster
+    (``scheduler``), over ``workers`` local processes, or in this process.
+
+    ``finish`` runs with signals held (:func:`~halfcar_gym.interrupt.deferred`), so a result is
+    written whole or not at all; an interruption cancels the Dask futures or terminates the
+    workers at once (:class:`~halfcar_gym.interrupt.WorkerPool`)."""
+    if scheduler is not None:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        futures = [client.submit(fn, t, pure=False) for t in tasks]
+        try:
+            for fut in dask_completed(futures):
+                with deferred():
+                    finish(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+        finally:
+            if client is not scheduler:
+                client.close()
+    elif workers > 1 and len(tasks) > 1:
+        with WorkerPool(workers) as pool:        # an exception terminates the workers at once
+            for fut in as_completed([pool.submit(fn, t) for t in tasks]):
+                with deferred():
+                    finish(fut.result())
+    else:
+        for t in tasks:
+            res = fn(t)
+            with deferred():
+                finish(res)
+
+
 def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.PathLike, *,
              realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
              workers: int = 2, scheduler=None, progress: bool = True,
@@ -211,31 +246,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
                 "run the same command again to resume")
 
     with on_interrupt(saved):          # SIGINT / SIGTERM: finished cells stay, running ones are dropped
-        if scheduler is not None:
-            from distributed import Client
-            from distributed import as_completed as dask_completed
-            client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-            futures = [client.submit(run_cell, c, pure=False) for c in todo]
-            try:
-                for fut in dask_completed(futures):
-                    with deferred():
-                        finish(fut.result())
-            except BaseException:
-                client.cancel(futures)
-                raise
-            finally:
-                if client is not scheduler:
-                    client.close()
-        elif workers > 1 and len(todo) > 1:
-            with WorkerPool(workers) as pool:        # an exception terminates the workers at once
-                for fut in as_completed([pool.submit(run_cell, c) for c in todo]):
-                    with deferred():
-                        finish(fut.result())
-        else:
-            for c in todo:
-                rec = run_cell(c)
-                with deferred():
-                    finish(rec)
+        run_tasks(run_cell, todo, finish, workers=workers, scheduler=scheduler)
     if bar is not None:
         bar.close()
     return [json.loads((cells_dir / c.filename).read_text()) for c in grid]
