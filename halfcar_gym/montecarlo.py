@@ -135,9 +135,10 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
         bar.close()
     ok = ~batch.diverged
     if not ok.any():
+        hint = ("use integrator='adaptive' or a smaller integration step" if integrator == "fixed" else
+                "the road may be too rough for the model at this speed; else use a smaller integration step")
         raise SimulationDiverged(f"all {batch.n} realisations diverged at speed {speed} m/s with "
-                                 f"dt = {dt} s ({integrator} integrator); use integrator='adaptive' or a smaller "
-                                 "integration step")
+                                 f"dt = {dt} s ({integrator} integrator): {hint}")
     ms = total[ok] / n_rec
     rms, half = rms_with_ci(ms)
     rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
