@@ -194,7 +194,8 @@ def test_a_car_gets_the_same_bits_alone_and_in_a_batch():
         ms, last = np.zeros((k, 8)), np.zeros((k, 8))
         kernels.advance(x, np.zeros((k, 2)), act[rows], np.zeros(2), np.full(2, 1.5), np.zeros((k, 2)),
                         np.zeros(k, dtype=bool), P, kernels.SEMI_ACTIVE, np.ascontiguousarray(grid[rows]), i0,
-                        lag[rows], n_sub, DT, np.ones(2), ms, last, np.zeros(k, dtype=bool), 100.0)
+                        lag[rows], n_sub, DT, np.ones(2), ms, last, np.zeros(k, dtype=bool), 100.0,
+                        kernels.STIFF_STEP)
         return x, ms, last
 
     xb, sb, lb = go(list(range(n)))
