@@ -278,7 +278,7 @@ def test_rear_wheel_lags_front_by_wheelbase():
 
 # ---------------------------------------------------------------- ISO 8608
 def test_iso8608_classes_step_by_four_and_class_d_holds_paper_road():
-    classes = "ABCDEFGH"
+    classes = "ABCDEF"                                 # G and H are refused (ISO8608_REFUSED)
     v = np.array([RoadParams.iso8608(c).variance for c in classes])
     np.testing.assert_allclose(v[1:] / v[:-1], 4.0, rtol=1e-12)
     n0 = 0.1

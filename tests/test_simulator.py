@@ -88,7 +88,7 @@ def test_speed_out_of_range_is_rejected():
 
 def test_diverging_simulation_stops_with_a_clear_message():
     with pytest.raises(SimulationDiverged, match="smaller integration step"):
-        simulate_rms(20.0, 1.5, 1.5, duration=2.0, transient=0.0, realizations=2, dt=0.01)
+        simulate_rms(20.0, 1.5, 1.5, duration=2.0, transient=0.0, realizations=2, dt=0.01, integrator="fixed")
 
 
 def test_confidence_interval_of_rms_covers_known_variance():

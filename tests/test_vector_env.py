@@ -122,7 +122,7 @@ def test_invalid_vector_arguments():
 
 def test_divergence_in_one_car_leaves_the_others():
     n = 3
-    kw = {"sub_step": 0.01, "control_period": 0.01, "max_episode_steps": None}
+    kw = {"sub_step": 0.01, "control_period": 0.01, "integrator": "fixed", "max_episode_steps": None}
     venv, single = native(MR, n, **kw), gym.make(MR, **kw)
     venv.reset(seed=0)
     single.reset(seed=0)
