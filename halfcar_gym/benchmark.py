@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -31,7 +32,8 @@ import numpy as np
 from .interrupt import WorkerPool, deferred, on_interrupt
 from .metrics import METRIC_NAMES
 
-__all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table"]
+__all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
+           "share_of_improvement", "share_table"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
@@ -305,12 +307,37 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
         md.append(f"| {r['cell']['speed']:g} | {r['cell']['policy']} | " + " | ".join(texts) + " |")
     if notes:
         md += ["", *notes]
-    csv_path, md_path = out / "benchmark.csv", out / "benchmark.md"
-    for path, text in ((csv_path, "\n".join(csv_lines) + "\n"), (md_path, "\n".join(md) + "\n")):
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    return csv_path, md_path
+    return (_write_text(out / "benchmark.csv", "\n".join(csv_lines) + "\n"),
+            _write_text(out / "benchmark.md", "\n".join(md) + "\n"))
+
+
+def _per_road(rec: dict[str, Any]) -> np.ndarray:
+    """(R,) J of a cell on each road, NaN where the car diverged."""
+    if "J_per_road" not in rec:
+        c = rec["cell"]
+        raise ValueError(f"cell {c['policy']}@{c['speed']:g} has no per-road J (written by an older "
+                         "version); delete it from cells/ to recompute")
+    return np.array([np.nan if j is None else j for j in rec["J_per_road"]], dtype=float)
+
+
+def _paired(recs: Sequence[dict[str, Any]]) -> tuple[list[np.ndarray], np.ndarray]:
+    """The per-road J of cells that ran the same roads and settings, and the mask of the roads
+    on which every one of them ran to the end (ValueError if the cells' roads differ)."""
+    first = {k: x for k, x in recs[0]["cell"].items() if k != "policy"}
+    for r in recs[1:]:
+        if {k: x for k, x in r["cell"].items() if k != "policy"} != first:
+            c = r["cell"]
+            raise ValueError(f"cells {recs[0]['cell']['policy']}@{c['speed']:g} and {c['policy']}@{c['speed']:g} "
+                             "ran on different roads or settings")
+    js = [_per_road(r) for r in recs]
+    return js, np.logical_and.reduce([np.isfinite(j) for j in js])
+
+
+def _write_text(path: Path, text: str) -> Path:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | os.PathLike) -> Path:
@@ -330,13 +357,6 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
     if not any(p == reference for p, _ in cells):
         raise ValueError(f"reference {reference!r} is not among the benchmarked policies")
 
-    def per_road(rec):
-        if "J_per_road" not in rec:
-            c = rec["cell"]
-            raise ValueError(f"cell {c['policy']}@{c['speed']:g} has no per-road J (written by an older "
-                             "version); delete it from cells/ to recompute")
-        return np.array([np.nan if j is None else j for j in rec["J_per_road"]], dtype=float)
-
     lines = [f"J ratio to `{reference}` minus 1 (J over the same roads; ± 95 % half-width)", "",
              "| policy | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |",
              "|---|" + "---|" * len(speeds)]
@@ -348,11 +368,7 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
             if a is None or b is None:
                 row.append("")
                 continue
-            if {k: x for k, x in a["cell"].items() if k != "policy"} != \
-                    {k: x for k, x in b["cell"].items() if k != "policy"}:
-                raise ValueError(f"cells {p}@{v:g} and {reference}@{v:g} ran on different roads or settings")
-            ja, jb = per_road(a), per_road(b)
-            both = np.isfinite(ja) & np.isfinite(jb)
+            (ja, jb), both = _paired([a, b])
             kept, dropped = int(both.sum()), int(both.size - both.sum())
             if kept < 2:
                 row.append(f"– {DIVERGED_MARK}")
@@ -369,15 +385,98 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
         lines.append(f"| `{p}` | " + " | ".join(row) + " |")
     if notes:
         lines += ["", *notes]
-    path = Path(out) / "paired.md"
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    return path
+    return _write_text(Path(out) / "paired.md", "\n".join(lines) + "\n")
 
 
-def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> list[Path]:
-    """PNG figures of J and of every metric against speed, one line per policy, 95 % bands."""
+SHARE_REFERENCE = "el-optimal"     # the best constant currents: 0 % of the attainable improvement
+BOUND_POLICY = "clairvoyant"       # halfcar_gym.bound: 100 %
+
+
+def share_of_improvement(records: Sequence[dict[str, Any]], *, reference: str = SHARE_REFERENCE,
+                         bound: str = BOUND_POLICY) -> list[dict[str, Any]]:
+    """Each policy's share of the attainable improvement, road by road paired, per speed.
+
+    ``share = (J_ref - J) / (J_ref - J_bound)`` with J the mean over the roads on which the
+    policy, the reference (the best constant currents) and the clairvoyant bound all ran to the
+    end: 0 for the reference, 1 for the bound (an upper estimate of the optimum, so the share of
+    the true attainable improvement is at most this).  The 95 % half-width is the delta method's
+    of :func:`~halfcar_gym.montecarlo.ratio_with_ci` on the paired differences.  Records with the
+    MR car only (the active car's J is not bounded by the MR optimum).  Returns one row per
+    (policy, speed): ``policy``, ``speed``, ``share``, ``share_ci95``, ``J``, ``roads``, ``dropped``.
+    """
+    from .montecarlo import ratio_with_ci
+
+    cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
+    rows = []
+    for (p, v), rec in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[1]["J"])):
+        ref, low = cells.get((reference, v)), cells.get((bound, v))
+        if ref is None or low is None or rec.get("env_id", MR_ENV) != MR_ENV:
+            continue
+        (j, jr, jb), ok = _paired([rec, ref, low])
+        kept = int(ok.sum())
+        share, half = (ratio_with_ci(jr[ok] - j[ok], jr[ok] - jb[ok]) if kept >= 2 else (math.nan, math.nan))
+        rows.append({"policy": p, "speed": v, "share": share, "share_ci95": half, "J": float(j[ok].mean()),
+                     "roads": kept, "dropped": int(ok.size - kept)})
+    return rows
+
+
+def bound_cells(out: str | os.PathLike, records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The clairvoyant cells (``halfcar-gym bound``) in ``out/cells`` that ran the same roads and
+    settings as some cell of ``records``."""
+    settings = [{k: x for k, x in r["cell"].items() if k != "policy"} for r in records]
+    found = []
+    for s in {json.dumps(x, sort_keys=True): x for x in settings}.values():
+        path = Path(out) / "cells" / Cell(BOUND_POLICY, **s).filename
+        if path.exists():
+            rec = _read_cell(path)
+            if {k: x for k, x in rec["cell"].items() if k != "policy"} == s:
+                found.append(rec)
+    return found
+
+
+def share_table(records: Sequence[dict[str, Any]], out: str | os.PathLike, **kw) -> tuple[Path, Path]:
+    """``share.md`` (policies x speeds, in %) and ``share.csv`` (one row per policy and speed) of
+    :func:`share_of_improvement`."""
+    rows = share_of_improvement(records, **kw)
+    if not rows:
+        raise ValueError(f"share of improvement needs cells of {kw.get('reference', SHARE_REFERENCE)!r} and "
+                         f"{kw.get('bound', BOUND_POLICY)!r} at a common speed")
+    speeds = sorted({r["speed"] for r in rows})
+    by = {(r["policy"], r["speed"]): r for r in rows}
+    policies = sorted({r["policy"] for r in rows}, key=lambda p: -np.nanmean([by[p, v]["share"] for v in speeds
+                                                                              if (p, v) in by]))
+    md = [f"Share of the attainable improvement, (J_ref - J) / (J_ref - J_bound) in %, with J_ref the "
+          f"best constant currents (`{kw.get('reference', SHARE_REFERENCE)}`) and J_bound the clairvoyant "
+          f"optimum (`{kw.get('bound', BOUND_POLICY)}`, an upper estimate), on the same roads; ± 95 % half-width",
+          "", "| policy | " + " | ".join(f"{v:g} m/s" for v in speeds) + " |", "|---|" + "---|" * len(speeds)]
+    notes = []
+    for p in policies:
+        cols = []
+        for v in speeds:
+            r = by.get((p, v))
+            if r is None:
+                cols.append("")
+                continue
+            text = "–" if math.isnan(r["share"]) else f"{100 * r['share']:.1f} ± {100 * r['share_ci95']:.1f}"
+            if r["dropped"]:
+                text += f" {DIVERGED_MARK}"
+                notes.append(f"{DIVERGED_MARK} `{p}` at {v:g} m/s: {r['dropped']} roads dropped (a car diverged); "
+                             f"the share is over the other {r['roads']}")
+            cols.append(text)
+        md.append(f"| `{p}` | " + " | ".join(cols) + " |")
+    if notes:
+        md += ["", *notes]
+    csv = ["policy,speed,share,share_ci95,J,roads,dropped"]
+    csv += [f"{r['policy']},{r['speed']:g},{r['share']:.6g},{r['share_ci95']:.3g},{r['J']:.6g},{r['roads']},"
+            f"{r['dropped']}" for r in rows]
+    out = Path(out)
+    return (_write_text(out / "share.md", "\n".join(md) + "\n"), _write_text(out / "share.csv", "\n".join(csv) + "\n"))
+
+
+def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
+              bounds: Sequence[dict[str, Any]] = ()) -> list[Path]:
+    """PNG figures of J and of every metric against speed, one line per policy, 95 % bands;
+    ``bounds`` (clairvoyant cells, :func:`bound_cells`) shade the region of J below the bound."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -400,6 +499,14 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> list
             line, = ax.plot(v, y, marker="os^Dv"[k % 5], ms=3, ls=("-", "--", "-.")[k % 3],
                             color=colors[(2 * k) % 20 + (k // 10) % 2], label=name)
             ax.fill_between(v, y - h, y + h, color=line.get_color(), alpha=0.2, lw=0)
+        if key == "J" and bounds:
+            b = sorted(bounds, key=lambda r: r["cell"]["speed"])
+            v = np.array([r["cell"]["speed"] for r in b])
+            y, h = np.array([r["J"] for r in b]), np.array([r["J_ci95"] for r in b])
+            ax.fill_between(v, 0.0, y, color="0.85", lw=0, label="below the clairvoyant bound")
+            ax.fill_between(v, y - h, y + h, color="0.55", alpha=0.5, lw=0)
+            ax.plot(v, y, color="k", lw=1.2, label=f"{BOUND_POLICY} (upper estimate of the optimum)")
+            ax.set_ylim(bottom=0.0)
         ax.set_xlabel("speed V [m/s]")
         ax.set_ylabel("J (Eq. 26) [-]" if key == "J" else f"rms {key} [{unit}]")
         ax.set_title("Performance index J" if key == "J" else f"rms {key}")

@@ -214,3 +214,46 @@ def test_run_grid_refuses_a_grid_it_cannot_store(kwargs, match, tmp_path):
     with pytest.raises(ValueError, match=match):
         run_grid(out=tmp_path / "g", **{**SMALL, **kwargs})
     assert not (tmp_path / "g").exists()
+
+
+def _record(policy, per_road, speed=10.0):
+    cell = dict(policy=policy, speed=speed, speed_index=0, realizations=len(per_road), duration=1.0,
+                transient=0.2, seed=3)
+    finite = [j for j in per_road if j is not None]
+    return {"cell": cell, "J": sum(finite) / len(finite), "J_per_road": per_road, "env_id": "halfcar_gym/HalfCarMR-v0"}
+
+
+def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
+    """(mean J_ref - mean J) / (mean J_ref - mean J_bound) on the roads all three ran; 0 for the
+    reference, 1 for the bound, by hand for a policy with a diverged road."""
+    from halfcar_gym.benchmark import share_of_improvement
+
+    ref = _record("el-optimal", [4.0, 5.0, 6.0, 5.5])
+    low = _record("clairvoyant", [2.0, 2.5, 3.5, 3.0])
+    pol = _record("skyhook-continuous", [3.0, None, 4.5, 4.0])
+    rows = {r["policy"]: r for r in share_of_improvement([ref, low, pol])}
+    assert rows["el-optimal"]["share"] == 0.0 and rows["clairvoyant"]["share"] == pytest.approx(1.0)
+    kept = [0, 2, 3]
+    gain = sum(ref["J_per_road"][k] - pol["J_per_road"][k] for k in kept)
+    attainable = sum(ref["J_per_road"][k] - low["J_per_road"][k] for k in kept)
+    assert rows["skyhook-continuous"]["share"] == pytest.approx(gain / attainable)
+    assert rows["skyhook-continuous"]["roads"] == 3 and rows["skyhook-continuous"]["dropped"] == 1
+    assert rows["skyhook-continuous"]["share_ci95"] > 0
+
+
+def test_benchmark_writes_the_share_table_when_the_bound_ran_on_the_same_roads(tmp_path):
+    from halfcar_gym.benchmark import bound_cells, share_table
+    from halfcar_gym.bound import run_bound
+
+    tiny = dict(realizations=2, duration=0.3, transient=0.05, seed=2)
+    run_bound([10.0], tmp_path, progress=False, max_iter=20, probe_iter=5, workers=1, **tiny)
+    recs = run_grid(["el-optimal", "soft", "skyhook-continuous"], [10.0], tmp_path, workers=1, progress=False, **tiny)
+    bounds = bound_cells(tmp_path, recs)
+    assert [b["cell"]["policy"] for b in bounds] == ["clairvoyant"]
+    assert bound_cells(tmp_path / "elsewhere", recs) == []
+    md, csv = share_table(recs + bounds, tmp_path)
+    rows = {line.split(",")[0]: line.split(",") for line in csv.read_text().splitlines()[1:]}
+    assert float(rows["el-optimal"][2]) == 0.0 and float(rows["clairvoyant"][2]) == pytest.approx(1.0)
+    for p in ("soft", "skyhook-continuous"):           # both start the optimiser: the bound is below them
+        assert float(rows[p][2]) <= 1.0 + 1e-9
+    assert "`skyhook-continuous`" in md.read_text()

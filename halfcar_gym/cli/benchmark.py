@@ -14,7 +14,12 @@ def register(sub) -> None:
                                    "speeds x road realisations with common random numbers; writes "
                                    "a Markdown and CSV table and PNG figures, resumes interrupted "
                                    "runs from the finished cells in --out (a cell of other roads or "
-                                   "settings, or of a learned agent whose files changed, runs again).")
+                                   "settings, or of a learned agent whose files changed, runs again). "
+                                   "When `halfcar-gym bound` has written the clairvoyant cells of the "
+                                   "same roads into --out and el-optimal is benchmarked, also writes "
+                                   "share.md and share.csv: each policy's share of the attainable "
+                                   "improvement (J_el-optimal - J) / (J_el-optimal - J_clairvoyant), "
+                                   "and shades the region below the bound in the J figure.")
     p.add_argument("--policies", type=_args.name_list, default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
     p.add_argument("--speeds", type=_args.float_list, default=list(DEFAULT_SPEEDS),
@@ -74,7 +79,17 @@ def run(args) -> int:
 
 
 def _run(args, client) -> int:
-    from ..benchmark import DIVERGED_MARK, paired_table, plot_grid, policy_env, run_grid, write_table
+    from ..benchmark import (
+        DIVERGED_MARK,
+        SHARE_REFERENCE,
+        bound_cells,
+        paired_table,
+        plot_grid,
+        policy_env,
+        run_grid,
+        share_table,
+        write_table,
+    )
 
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
@@ -99,17 +114,21 @@ def _run(args, client) -> int:
                     transient=args.transient, seed=args.seed, workers=args.workers, scheduler=client,
                     progress=not args.json)
     csv_path, md_path = write_table(recs, args.out)
-    figs = plot_grid(recs, args.out)
+    bounds = bound_cells(out, recs)
+    figs = plot_grid(recs, args.out, bounds=bounds)
     paired = paired_table(recs, args.paired, args.out) if args.paired else None
+    share = share_table(recs + bounds, args.out)[0] if bounds and SHARE_REFERENCE in policies else None
     if args.json:
         print(_args.dumps(recs))
     else:
         print(md_path.read_text())
-        if paired is not None:
-            print(paired.read_text())
+        for extra in (paired, share):
+            if extra is not None:
+                print(extra.read_text())
         lost = [r for r in recs if r.get("diverged")]
         if lost:
             print(f"{len(lost)} of {len(recs)} cells lost roads to divergence ({sum(r['diverged'] for r in lost)} "
                   f"roads), marked {DIVERGED_MARK} above")
-        print(f"wrote {csv_path}, {md_path}{f', {paired}' if paired else ''} and {len(figs)} figures in {args.out}")
+        written = "".join(f", {x}" for x in (paired, share) if x is not None)
+        print(f"wrote {csv_path}, {md_path}{written} and {len(figs)} figures in {args.out}")
     return 0
