@@ -155,3 +155,16 @@ def test_processes_and_dask_give_the_same_bound(tmp_path):
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         remote = bound.run_bound([SPEED], tmp_path / "dask", scheduler=client, **tiny)[0]
     assert remote["J_per_road"] == pytest.approx(local["J_per_road"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_benchmark_record_bound_below_the_baselines(tmp_path):
+    """A full benchmark record (2 s + 10 s at 10 m/s): below skyhook-continuous and the H-infinity
+    equivalent on every road, the optimiser's J within 0.5 % of the environment's."""
+    settings = dict(realizations=2, duration=10.0, transient=2.0, seed=0)
+    cell = bound.run_bound([10.0], tmp_path, workers=2, progress=False,
+                           start_from=["hinf-equivalent-preview"], **settings)[0]
+    for name in ("skyhook-continuous", "hinf-equivalent-preview"):
+        assert all(a < b for a, b in zip(cell["J_per_road"], cell["start_J_per_road"][name]))
+    for j_opt, j in zip(cell["J_optimiser_per_road"], cell["J_per_road"]):
+        assert abs(j_opt / j - 1) < 0.005
