@@ -13,7 +13,7 @@ vector-Jacobian products of the right-hand side), so the gradient is that of the
 not of a continuous-time approximation.  The Bouc-Wen law has |v| and |z|, which have no
 derivative at 0; here (and only here, for the optimiser) they are smoothed as
 ``sqrt(v^2 + eps_v^2)`` and ``sqrt(z^2 + eps_z^2)``.  With ``eps_v = eps_z = 0`` the forward
-pass is the project's model again (sqrt(v^2) = |v| exactly in IEEE arithmetic).
+pass is the project's model again (sqrt(v^2) = |v| exactly in IEEE arithmetic, barring underflow).
 """
 
 from __future__ import annotations

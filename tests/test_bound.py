@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 
 from halfcar_gym import bound, hinf
 from halfcar_gym.benchmark import run_grid
+from halfcar_gym.evaluation import road_seeds
 from halfcar_gym.metrics import weight_vector
 from halfcar_gym.reproducible import weighted_sum
 from halfcar_gym.sensitivity import RoadProblem
@@ -65,6 +66,15 @@ def test_unsmoothed_forward_pass_is_the_batch_kernel():
     for k in range(3):
         assert prob.J(u[k], smooth=False) == pytest.approx(direct[k], rel=1e-12)
         assert prob.J(u[k]) == pytest.approx(direct[k], rel=1e-3)      # the smoothing changes J little
+
+
+def test_recorded_road_is_the_one_the_benchmark_policies_meet():
+    n_trans, n_rec = 20, 100
+    cur, j_env = bound.policy_currents("skyhook-continuous", SPEED, speed_index=0, realizations=2,
+                                       duration=n_rec * 0.005, transient=n_trans * 0.005, seed=5)
+    for k, s in enumerate(road_seeds(5, 0, 2)):
+        prob = bound.road_problem(SPEED, s, n_trans + n_rec, n_trans)
+        assert prob.J(cur[k], smooth=False) == pytest.approx(j_env[k], rel=1e-12)
 
 
 def test_optimiser_beats_every_combination_of_a_brute_force_grid():
