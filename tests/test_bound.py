@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 
 from halfcar_gym import bound, hinf
 from halfcar_gym.benchmark import run_grid
+from halfcar_gym.evaluation import road_seeds
 from halfcar_gym.metrics import weight_vector
 from halfcar_gym.reproducible import weighted_sum
 from halfcar_gym.sensitivity import RoadProblem
@@ -65,6 +66,15 @@ def test_unsmoothed_forward_pass_is_the_batch_kernel():
     for k in range(3):
         assert prob.J(u[k], smooth=False) == pytest.approx(direct[k], rel=1e-12)
         assert prob.J(u[k]) == pytest.approx(direct[k], rel=1e-3)      # the smoothing changes J little
+
+
+def test_recorded_road_is_the_one_the_benchmark_policies_meet():
+    n_trans, n_rec = 20, 100
+    cur, j_env = bound.policy_currents("skyhook-continuous", SPEED, speed_index=0, realizations=2,
+                                       duration=n_rec * 0.005, transient=n_trans * 0.005, seed=5)
+    for k, s in enumerate(road_seeds(5, 0, 2)):
+        prob = bound.road_problem(SPEED, s, n_trans + n_rec, n_trans)
+        assert prob.J(cur[k], smooth=False) == pytest.approx(j_env[k], rel=1e-12)
 
 
 def test_optimiser_beats_every_combination_of_a_brute_force_grid():
@@ -155,3 +165,16 @@ def test_processes_and_dask_give_the_same_bound(tmp_path):
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         remote = bound.run_bound([SPEED], tmp_path / "dask", scheduler=client, **tiny)[0]
     assert remote["J_per_road"] == pytest.approx(local["J_per_road"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_benchmark_record_bound_below_the_baselines(tmp_path):
+    """A full benchmark record (2 s + 10 s at 10 m/s): below skyhook-continuous and the H-infinity
+    equivalent on every road, the optimiser's J within 0.5 % of the environment's."""
+    settings = dict(realizations=2, duration=10.0, transient=2.0, seed=0)
+    cell = bound.run_bound([10.0], tmp_path, workers=2, progress=False,
+                           start_from=["hinf-equivalent-preview"], **settings)[0]
+    for name in ("skyhook-continuous", "hinf-equivalent-preview"):
+        assert all(a < b for a, b in zip(cell["J_per_road"], cell["start_J_per_road"][name]))
+    for j_opt, j in zip(cell["J_optimiser_per_road"], cell["J_per_road"]):
+        assert abs(j_opt / j - 1) < 0.005
