@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
+import signal
 import sys
 
 
@@ -65,5 +67,17 @@ def main(argv: list[str] | None = None) -> int:
             return exit_code()
 
 
+def script() -> None:
+    """The console script: :func:`main`, then exit.  After an interruption every result is
+    already on disk (written whole, with signals held), so the process ends at once instead of
+    tearing the interpreter down (torch alone takes seconds)."""
+    code = main()
+    if code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    script()

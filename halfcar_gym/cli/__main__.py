@@ -1,7 +1,5 @@
 """``python -m halfcar_gym.cli``: the same as the ``halfcar-gym`` script."""
 
-import sys
+from . import script
 
-from . import main
-
-sys.exit(main())
+script()
