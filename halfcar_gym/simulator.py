@@ -99,7 +99,7 @@ class HalfCarBatch:
             raise ParameterError(f"substeps must be a positive integer, got {substeps!r}")
         if road_source not in ROAD_SOURCES:
             raise ParameterError(f"road_source must be one of {sorted(ROAD_SOURCES)}, got {road_source!r}")
-        if integrator not in INTEGRATORS:
+        if not isinstance(integrator, str) or integrator not in INTEGRATORS:
             raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.n = int(n)
         self.integrator = integrator

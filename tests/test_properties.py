@@ -154,6 +154,7 @@ VALID = {
     "damper_front": _scaled(MRDamperParams, current_time_constant=0.01),
     "damper_rear": _scaled(MRDamperParams),
     "force_max": st.floats(1.0, 1e5),
+    "integrator": st.sampled_from(["adaptive", "fixed"]),
 }
 KEYWORDS = {env_id: [k for k in inspect.signature(cls.__init__).parameters if k != "self"]
             for env_id, cls in ENV_CLASSES.items()}

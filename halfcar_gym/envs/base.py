@@ -264,7 +264,7 @@ def build_config(model: str, *, speed: float | None = None,
     damper_rear = damper_rear or MRDamperParams()
 
     sub = _real("sub_step", sub_step, MIN_SUB_STEP, 0.01, "s")
-    if integrator not in INTEGRATORS:
+    if not isinstance(integrator, str) or integrator not in INTEGRATORS:
         raise EnvArgumentError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     period = _real("control_period", control_period, 0.0, 1.0, "s", strict_low=True)
     substeps = int(round(period / sub))
