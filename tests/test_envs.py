@@ -223,7 +223,8 @@ def test_step_before_reset_raises():
     (MR, {"road_memory": 2.0, "preview_distance": 1e-3}, "road_memory"),      # 20001 stored points
     (MR, {"observation": "pixels"}, "observation"),
     (MR, {"reward_weights": "uniform"}, "reward_weights"),
-    (MR, {"reward_weights": "normalized", "sub_step": 0.01, "control_period": 0.01, "integrator": "fixed"}, "reward_weights"),  # diverges
+    (MR, {"reward_weights": "normalized", "sub_step": 0.01, "control_period": 0.01, "integrator": "fixed"},
+     "reward_weights"),                                                                       # diverges
     (MR, {"reward_weights": {"heave_acc": 1.0}}, "reward_weights"),
     (MR, {"reward_weights": dict.fromkeys(METRIC_NAMES, -1.0)}, "reward_weights"),
     (MR, {"stroke_limit": 0.0}, "stroke_limit"),
