@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .comfort import stationary_comfort_rms
 from .covariance import UnstableSystemError, delayed_lyapunov, stationary_response
 from .linear import BoucWenCoefficients, LinearModel, SemiActiveFamily, semi_active_family
 from .params import MRDamperParams, RoadParams, VehicleParams
@@ -54,7 +55,9 @@ class LinearizationResult:
 
     coefficients: the equivalent C_h [-], K_h [s^-1] per damper; iterations: evaluations of
     the covariance (Lyapunov solves) used; residual: final relative fixed-point residual;
-    rms: metric name -> rms of the equivalent linear model; J: Eq. (26) (paper weights unless
+    rms: metric name -> rms of the equivalent linear model, the METRIC_NAMES and the
+    COMFORT_METRIC_NAMES (ISO 2631-1 weighted accelerations, exact: the weighting filters'
+    states appended to the model); J: Eq. (26) over METRIC_NAMES (paper weights unless
     given); sigma_v [m/s], sigma_z [m], corr_vz [-]: Gaussian moments of the Bouc-Wen
     variables (front, rear); model, state_covariance: the final linear model and its P.
     """
@@ -162,8 +165,8 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
         n = model.n_states
         resp = stationary_response(model, weights, P=np.zeros((n, n)))
         return LinearizationResult(fam.template.speed, fam.current_front, fam.current_rear, coef,
-                                   0, True, 0.0, resp.rms, resp.J, (0.0, 0.0), (0.0, 0.0),
-                                   (0.0, 0.0), model, resp.state_covariance)
+                                   0, True, 0.0, {**resp.rms, **stationary_comfort_rms(model)}, resp.J,
+                                   (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), model, resp.state_covariance)
     gmap = _Map(fam)
     if initial is None:
         a_f, a_r = fam.damper_front.a_bw, fam.damper_rear.a_bw
@@ -219,7 +222,7 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
     return LinearizationResult(
         speed=fam.template.speed, current_front=fam.current_front, current_rear=fam.current_rear,
         coefficients=coef, iterations=gmap.evaluations, converged=converged, residual=residual,
-        rms={k: resp.rms[k] for k in model.output_names}, J=resp.J,
+        rms={**{k: resp.rms[k] for k in model.output_names}, **stationary_comfort_rms(model)}, J=resp.J,
         sigma_v=(mom[0][0], mom[1][0]), sigma_z=(mom[0][1], mom[1][1]), corr_vz=rho,
         model=model, state_covariance=resp.state_covariance)
 

@@ -18,6 +18,15 @@ name                      quantity                                    unit
 
 The paper's performance index, Eq. (26), is ``J = sum_i rho_i E[m_i^2]`` over these eight
 metrics in this order (J2 is the *pitch acceleration*; the printed E[dtheta^2] is a misprint).
+
+Ride comfort by ISO 2631-1 (:mod:`halfcar_gym.comfort`) adds :data:`COMFORT_METRIC_NAMES` to
+the ``rms`` mappings of the analysis and the Monte-Carlo simulation; they are not part of J:
+
+========================  ==========================================  ==========
+``heave_acc_wk``          Wk-weighted body vertical acceleration at   m s^-2
+                          the centre of gravity
+``pitch_acc_we``          We-weighted body pitch acceleration         rad s^-2
+========================  ==========================================  ==========
 """
 
 from __future__ import annotations
@@ -47,6 +56,11 @@ METRIC_UNITS: dict[str, str] = {
     "force_front": "N",
     "force_rear": "N",
 }
+
+#: ISO 2631-1 frequency-weighted accelerations (not in J); see :mod:`halfcar_gym.comfort`.
+COMFORT_METRIC_NAMES: tuple[str, ...] = ("heave_acc_wk", "pitch_acc_we")
+
+COMFORT_METRIC_UNITS: dict[str, str] = {"heave_acc_wk": "m/s^2", "pitch_acc_we": "rad/s^2"}
 
 #: rho_1 .. rho_8 of Eq. (26), paper section 5.3.
 PAPER_WEIGHTS: dict[str, float] = dict(
