@@ -15,7 +15,8 @@ import numpy as np
 from scipy import stats
 
 from . import kernels
-from .metrics import METRIC_NAMES, performance_index
+from .comfort import RowFilter, discretize
+from .metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
 from .params import SPEED_LIMITS, MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from .simulator import HalfCarBatch, SimulationDiverged
 
@@ -31,9 +32,11 @@ MAX_BATCH_BYTES = 2 * 2**30
 class MonteCarloResult:
     """Stationary statistics from ``realizations`` independent roads.
 
-    rms: pooled rms of each metric [SI]; ci95: half-width of its 95 % confidence interval;
+    rms: pooled rms of each metric [SI] (METRIC_NAMES, and COMFORT_METRIC_NAMES when the
+    simulation computed them); ci95: half-width of its 95 % confidence interval;
     per_realization: (R, 8) rms of each realisation (METRIC_NAMES order); J: Eq. (26) with
-    the paper's weights, from the pooled rms.
+    the paper's weights, from the pooled rms of METRIC_NAMES; comfort_per_realization: (R, 2)
+    rms of COMFORT_METRIC_NAMES per realisation, or None.
     """
 
     speed: float
@@ -47,6 +50,7 @@ class MonteCarloResult:
     per_realization: np.ndarray = field(repr=False)
     J: float = math.nan
     diverged: int = 0       # roads whose solution blew up, left out of every statistic
+    comfort_per_realization: np.ndarray | None = field(default=None, repr=False)
 
 
 def check_batch_memory(name: str, realizations, speed: float, dt: float = 5e-4) -> int:
@@ -115,7 +119,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
                  dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
-                 integrator: str = "adaptive") -> MonteCarloResult:
+                 integrator: str = "adaptive", comfort: bool = True) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
@@ -125,6 +129,14 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     solution blows up (a state entry non-finite or beyond ``state_bound``, SI units) are counted
     in ``diverged`` and left out of every statistic.  ``integrator``: "adaptive" (default) or
     "fixed" RK4 sub-steps of ``dt`` [s], see :class:`halfcar_gym.simulator.HalfCarBatch`.
+
+    With ``comfort`` (default) the rms also holds the ISO 2631-1 weighted accelerations of
+    :data:`~halfcar_gym.metrics.COMFORT_METRIC_NAMES`: the heave and pitch accelerations are
+    sampled at the end of every sub-step ``dt`` and filtered per car from the start (the
+    filters' states carried across chunks) with the weightings discretised at ``dt``
+    (first-order hold, :func:`halfcar_gym.comfort.discretize`; its response is within 0.03 %
+    of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
+    time costs about twice the run time of ``comfort=False``.
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -132,7 +144,8 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     check_batch_memory("realizations", realizations, speed, dt)
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
-                         road_source=road_source, state_bound=state_bound, integrator=integrator)
+                         road_source=road_source, state_bound=state_bound, integrator=integrator,
+                         substeps=1 if comfort else 10)
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
@@ -141,21 +154,14 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     act = np.array([current_front, current_rear], dtype=float)
     n_trans = int(round(transient / dt))
     n_rec = int(round(duration / dt))
-    chunk = 20_000
-    total = np.zeros((batch.n, len(METRIC_NAMES)))
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n_trans + n_rec, unit="step", unit_scale=True, desc=f"V={speed:g} m/s")
-    done = 0
-    while done < n_trans + n_rec:
-        m = min(chunk, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
-        ms = batch.run(act, m)
-        if done >= n_trans:
-            total += ms * m
-        done += m
-        if bar is not None:
-            bar.update(m)
+    if comfort:
+        total, weighted = _run_with_comfort(batch, act, n_trans, n_rec, dt, bar)
+    else:
+        total, weighted = _run(batch, act, n_trans, n_rec, bar), None
     if bar is not None:
         bar.close()
     ok = ~batch.diverged
@@ -165,10 +171,62 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
         raise SimulationDiverged(f"all {batch.n} realisations diverged at speed {speed} m/s with "
                                  f"dt = {dt} s ({integrator} integrator): {hint}")
     ms = total[ok] / n_rec
+    names = METRIC_NAMES
+    if weighted is not None:
+        ms = np.column_stack([ms, weighted[ok] / n_rec])
+        names = METRIC_NAMES + COMFORT_METRIC_NAMES
     rms, half = rms_with_ci(ms)
-    rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
+    rms_d = dict(zip(names, map(float, rms)))
+    per = np.sqrt(ms)
     return MonteCarloResult(
         speed=speed, current_front=float(current_front), current_rear=float(current_rear),
         duration=duration, transient=transient, realizations=int(ok.sum()), rms=rms_d,
-        ci95=dict(zip(METRIC_NAMES, map(float, half))), per_realization=np.sqrt(ms),
-        J=performance_index(rms_d), diverged=int((~ok).sum()))
+        ci95=dict(zip(names, map(float, half))), per_realization=per[:, :len(METRIC_NAMES)],
+        J=performance_index(rms_d), diverged=int((~ok).sum()),
+        comfort_per_realization=None if weighted is None else per[:, len(METRIC_NAMES):])
+
+
+def _run(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec: int, bar) -> np.ndarray:
+    """Sums over the recorded sub-steps of each squared metric (N, 8), in chunks of sub-steps."""
+    chunk = 20_000
+    total = np.zeros((batch.n, len(METRIC_NAMES)))
+    done = 0
+    while done < n_trans + n_rec:
+        m = min(chunk, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
+        ms = batch.run(act, m)
+        if done >= n_trans:
+            total += ms * m
+        done += m
+        if bar is not None:
+            bar.update(m)
+    return total
+
+
+def _run_with_comfort(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec: int, dt: float,
+                      bar) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`_run`, one sub-step at a time, plus the sums of the squared Wk-weighted heave and
+    We-weighted pitch accelerations (N, 2) over the recorded samples.
+
+    The accelerations are the metrics at the end of each sub-step (``StepResult.last``); each
+    car's filters run in time order from rest at the start of the transient.
+    """
+    filters = (RowFilter(discretize("Wk", dt), batch.n), RowFilter(discretize("We", dt), batch.n))
+    block = 4_000
+    buf = np.empty((2, batch.n, block))
+    total = np.zeros((batch.n, len(METRIC_NAMES)))
+    done = 0
+    while done < n_trans + n_rec:
+        m = min(block, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
+        record = done >= n_trans
+        for j in range(m):
+            res = batch.step(act)             # batch.substeps == 1: one sub-step of dt
+            if record:
+                total += res.mean_square
+            buf[0, :, j] = res.last[:, 0]
+            buf[1, :, j] = res.last[:, 1]
+        for q, f in enumerate(filters):
+            f.push(buf[q, :, :m], start=0 if record else m)
+        done += m
+        if bar is not None:
+            bar.update(m)
+    return total, np.column_stack([filters[0].sum_squares, filters[1].sum_squares])

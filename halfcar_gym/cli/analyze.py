@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..metrics import METRIC_NAMES, METRIC_UNITS
+from ..metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
 from . import _args
 
 
@@ -11,8 +11,9 @@ def register(sub) -> None:
                        description="Stationary rms of every response of the semi-active half car on "
                                    "the random road, by equivalent linearization of the MR dampers "
                                    "(paper section 4, Eqs. 14-20) with the exact covariance of the "
-                                   "delayed rear input; J is Eq. (26) with the paper's weights "
-                                   "(SI units).")
+                                   "delayed rear input; J is Eq. (26) with the paper's weights; "
+                                   "heave_acc_wk and pitch_acc_we are the ISO 2631-1 Wk / We weighted "
+                                   "accelerations, not part of J (SI units).")
     p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
                    help="vehicle speed [m/s]; repeat for several distinct speeds")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
@@ -39,8 +40,9 @@ def run(args) -> int:
     print(f"Equivalent-linear MR half car, currents {args.current_front:g} / {args.current_rear:g} A")
     head = f"{'metric':<14}{'unit':<9}" + "".join(f"{f'V={r.speed:g} m/s':>14}" for r in results)
     print(head)
-    for k in METRIC_NAMES:
-        print(f"{k:<14}{METRIC_UNITS[k]:<9}" + "".join(f"{r.rms[k]:>14.5g}" for r in results))
+    units = {**METRIC_UNITS, **COMFORT_METRIC_UNITS}
+    for k in METRIC_NAMES + COMFORT_METRIC_NAMES:
+        print(f"{k:<14}{units[k]:<9}" + "".join(f"{r.rms[k]:>14.5g}" for r in results))
     print(f"{'J (Eq. 26)':<14}{'':<9}" + "".join(f"{r.J:>14.5g}" for r in results))
     print(f"{'iterations':<14}{'':<9}" + "".join(f"{r.iterations:>14d}" for r in results))
     if not all(r.converged for r in results):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ..metrics import METRIC_NAMES, METRIC_UNITS
+from ..metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
 from . import _args
 
 
@@ -12,7 +12,8 @@ def register(sub) -> None:
     p = sub.add_parser("simulate", help="Monte-Carlo rms responses at constant damper currents",
                        description="Simulate independent random roads with the nonlinear MR half car "
                                    "and print the stationary rms of each response with a 95%% "
-                                   "confidence interval (SI units).  Roads whose solution blows up "
+                                   "confidence interval (SI units), with the ISO 2631-1 Wk / We weighted "
+                                   "heave and pitch accelerations (not part of J).  Roads whose solution blows up "
                                    "are counted and left out of the statistics.")
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A]")
@@ -53,9 +54,10 @@ def run(args) -> int:
           f"{res.current_rear:g} A, {res.realizations + res.diverged} roads x {res.duration:g} s, "
           f"{res.diverged} diverged{mark}")
     print(f"{'metric':<14}{'rms':>12}{'95% CI':>12}  unit")
-    for k in METRIC_NAMES:
+    units = {**METRIC_UNITS, **COMFORT_METRIC_UNITS}
+    for k in METRIC_NAMES + COMFORT_METRIC_NAMES:
         ci = f"{res.ci95[k]:.2g}" if math.isfinite(res.ci95[k]) else "-"
-        print(f"{k:<14}{res.rms[k]:>12.5g}{mark:1}{ci:>11}  {METRIC_UNITS[k]}")
+        print(f"{k:<14}{res.rms[k]:>12.5g}{mark:1}{ci:>11}  {units[k]}")
     print(f"{'J (Eq. 26)':<14}{res.J:>12.5g}{mark}")
     if res.diverged:
         print(f"* {res.diverged} of {res.realizations + res.diverged} roads diverged and are left out: "
