@@ -144,8 +144,8 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     check_batch_memory("realizations", realizations, speed, dt)
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
-                         road_source=road_source, state_bound=state_bound, integrator=integrator,
-                         substeps=1 if comfort else 10)
+                         road_source=road_source, state_bound=math.inf if comfort else state_bound,
+                         integrator=integrator, substeps=1 if comfort else 10)
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
@@ -159,7 +159,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
         from tqdm import tqdm
         bar = tqdm(total=n_trans + n_rec, unit="step", unit_scale=True, desc=f"V={speed:g} m/s")
     if comfort:
-        total, weighted = _run_with_comfort(batch, act, n_trans, n_rec, dt, bar)
+        total, weighted = _run_with_comfort(batch, act, n_trans, n_rec, dt, bar, state_bound)
     else:
         total, weighted = _run(batch, act, n_trans, n_rec, bar), None
     if bar is not None:
@@ -203,29 +203,34 @@ def _run(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec: int, bar) ->
 
 
 def _run_with_comfort(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec: int, dt: float,
-                      bar) -> tuple[np.ndarray, np.ndarray]:
+                      bar, state_bound: float) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`_run`, one sub-step at a time, plus the sums of the squared Wk-weighted heave and
     We-weighted pitch accelerations (N, 2) over the recorded samples.
 
     The accelerations are the metrics at the end of each sub-step (``StepResult.last``); each
-    car's filters run in time order from rest at the start of the transient.
+    car's filters run in time order from rest at the start of the transient.  ``batch`` is built
+    without a state bound (non-finite states still stop a car); ``state_bound`` is checked at
+    the ends of the same chunks as in :func:`_run`, so the same roads count as diverged.
     """
     filters = (RowFilter(discretize("Wk", dt), batch.n), RowFilter(discretize("We", dt), batch.n))
-    block = 4_000
+    chunk, block = 20_000, 4_000
     buf = np.empty((2, batch.n, block))
     total = np.zeros((batch.n, len(METRIC_NAMES)))
     done = 0
     while done < n_trans + n_rec:
-        m = min(block, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
+        m = min(chunk, (n_trans - done) if done < n_trans else (n_trans + n_rec - done))
         record = done >= n_trans
-        for j in range(m):
-            res = batch.step(act)             # batch.substeps == 1: one sub-step of dt
-            if record:
-                total += res.mean_square
-            buf[0, :, j] = res.last[:, 0]
-            buf[1, :, j] = res.last[:, 1]
-        for q, f in enumerate(filters):
-            f.push(buf[q, :, :m], start=0 if record else m)
+        for b0 in range(0, m, block):
+            mb = min(block, m - b0)
+            for j in range(mb):
+                res = batch.step(act)             # batch.substeps == 1: one sub-step of dt
+                if record:
+                    total += res.mean_square
+                buf[0, :, j] = res.last[:, 0]
+                buf[1, :, j] = res.last[:, 1]
+            for q, f in enumerate(filters):
+                f.push(buf[q, :, :mb], start=0 if record else mb)
+        batch.diverged |= ~(np.abs(batch.state) < state_bound).all(axis=1)
         done += m
         if bar is not None:
             bar.update(m)

@@ -6,7 +6,7 @@ import pytest
 
 from halfcar_gym.cli import build_parser, main
 from halfcar_gym.linearization import equivalent_linearization
-from halfcar_gym.metrics import METRIC_NAMES
+from halfcar_gym.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
 SUBCOMMANDS = ("analyze", "benchmark", "damper", "reproduce", "simulate", "train", "verify", "weights")
 
@@ -28,7 +28,7 @@ def test_simulate_json_agrees_with_the_linearization(capsys):
     assert main(["simulate", "--speed", "10", "--realizations", "8", "--duration", "40",
                  "--transient", "10", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["rms"]) == set(METRIC_NAMES) == set(out["ci95"])
+    assert set(out["rms"]) == set(METRIC_NAMES + COMFORT_METRIC_NAMES) == set(out["ci95"])
     lin = equivalent_linearization(10.0, 0.0, 0.0).rms
     for k in METRIC_NAMES:
         tol = 0.12 if k.startswith("force") else 0.08

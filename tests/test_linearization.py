@@ -18,7 +18,7 @@ from halfcar_gym.linearization import (
     equivalent_linearization,
     linearization_sweep,
 )
-from halfcar_gym.metrics import METRIC_NAMES, performance_index
+from halfcar_gym.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
 from halfcar_gym.params import MRDamperParams, RoadParams, VehicleParams
 
 SPEEDS = np.geomspace(0.5, 30.0, 9)
@@ -135,7 +135,7 @@ def test_not_converging_warns():
 
 def test_result_fields():
     r = equivalent_linearization(10.0, 1.5, 1.5)
-    assert set(r.rms) == set(METRIC_NAMES)
+    assert set(r.rms) == set(METRIC_NAMES + COMFORT_METRIC_NAMES)
     assert r.J == pytest.approx(performance_index(r.rms))
     c = r.coefficients
     assert c.kh_front > 0 and c.kh_rear > 0 and c.ch_front < 0 and c.ch_rear < 0
@@ -170,7 +170,7 @@ def test_analyze_cli_json(capsys):
     assert [o["speed"] for o in out] == [5.0, 12.0]
     ref = equivalent_linearization(12.0, 1.5, 0.5)
     assert set(out[1]) == {"speed", "rms", "J", "iterations"}
-    assert set(out[1]["rms"]) == set(METRIC_NAMES)
+    assert set(out[1]["rms"]) == set(METRIC_NAMES + COMFORT_METRIC_NAMES)
     assert out[1]["J"] == pytest.approx(ref.J, rel=1e-6)
     assert out[1]["rms"]["force_rear"] == pytest.approx(ref.rms["force_rear"], rel=1e-6)
     assert all(1 <= o["iterations"] <= 15 for o in out)
