@@ -209,11 +209,12 @@ def _run_with_comfort(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec:
 
     The accelerations are the metrics at the end of each sub-step (``StepResult.last``); each
     car's filters run in time order from rest at the start of the transient.  ``batch`` is built
-    without a state bound (non-finite states still stop a car); ``state_bound`` is checked at
-    the ends of the same chunks as in :func:`_run`, so the same roads count as diverged.
+    without a state bound (non-finite states still stop a car); ``state_bound`` is checked where
+    the kernel checks it in :func:`_run`, after each of its calls of up to ``batch._chunk``
+    sub-steps within a chunk, so the same roads count as diverged.
     """
     filters = (RowFilter(discretize("Wk", dt), batch.n), RowFilter(discretize("We", dt), batch.n))
-    chunk, block = 20_000, 4_000
+    chunk, block = 20_000, batch._chunk
     buf = np.empty((2, batch.n, block))
     total = np.zeros((batch.n, len(METRIC_NAMES)))
     done = 0
@@ -230,7 +231,7 @@ def _run_with_comfort(batch: HalfCarBatch, act: np.ndarray, n_trans: int, n_rec:
                 buf[1, :, j] = res.last[:, 1]
             for q, f in enumerate(filters):
                 f.push(buf[q, :, :mb], start=0 if record else mb)
-        batch.diverged |= ~(np.abs(batch.state) < state_bound).all(axis=1)
+            batch.diverged |= ~(np.abs(batch.state) < state_bound).all(axis=1)
         done += m
         if bar is not None:
             bar.update(m)
