@@ -136,7 +136,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     filters' states carried across chunks) with the weightings discretised at ``dt``
     (first-order hold, :func:`halfcar_gym.comfort.discretize`; its response is within 0.03 %
     of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
-    time costs about twice the run time of ``comfort=False``.
+    time costs about four times the run time of ``comfort=False`` (the chunked run).
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
