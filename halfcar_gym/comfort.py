@@ -49,6 +49,7 @@ __all__ = [
     "DiscreteWeighting",
     "discretize",
     "discretization_error",
+    "RowFilter",
     "filter_signal",
     "weighted_rms",
     "vdv",
@@ -335,7 +336,7 @@ def running_rms(x, dt: float, weighting: str | None = None, transient: float = 0
     """Running rms over the last ``window`` [s] at every sample with a full window (ISO Eq. 6)."""
     if not (math.isfinite(window) and window > 0):
         raise ValueError(f"window must be a positive time [s], got {window!r}")
-    m = int(round(window / dt)) if dt > 0 else 0
+    m = max(int(round(window / dt)), 1) if isinstance(dt, int | float) and dt > 0 else 1
     y = _weighted(x, dt, weighting, transient, min_samples=max(m, 2))
     c = np.concatenate([[0.0], np.cumsum(y * y)])
     return np.sqrt(np.maximum(c[m:] - c[:-m], 0.0) / m)
