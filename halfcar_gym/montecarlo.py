@@ -119,7 +119,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
                  dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
-                 integrator: str = "adaptive", comfort: bool = True) -> MonteCarloResult:
+                 integrator: str = "adaptive", comfort: bool = False) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
@@ -130,13 +130,13 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     in ``diverged`` and left out of every statistic.  ``integrator``: "adaptive" (default) or
     "fixed" RK4 sub-steps of ``dt`` [s], see :class:`halfcar_gym.simulator.HalfCarBatch`.
 
-    With ``comfort`` (default) the rms also holds the ISO 2631-1 weighted accelerations of
+    With ``comfort=True`` the rms also holds the ISO 2631-1 weighted accelerations of
     :data:`~halfcar_gym.metrics.COMFORT_METRIC_NAMES`: the heave and pitch accelerations are
     sampled at the end of every sub-step ``dt`` and filtered per car from the start (the
     filters' states carried across chunks) with the weightings discretised at ``dt``
     (first-order hold, :func:`halfcar_gym.comfort.discretize`; its response is within 0.03 %
     of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
-    time costs about four times the run time of ``comfort=False`` (the chunked run).
+    time costs about four times the run time of the default chunked run, which is unchanged.
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)

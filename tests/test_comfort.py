@@ -184,10 +184,11 @@ def test_monte_carlo_weighted_accelerations_agree_with_the_linearization(capsys)
 
 
 def test_monte_carlo_weighted_accelerations_do_not_depend_on_the_batch():
-    runs = [simulate_rms(12.0, 0.5, 1.0, duration=1.0, transient=0.5, realizations=n, seed=2) for n in (1, 3)]
+    runs = [simulate_rms(12.0, 0.5, 1.0, duration=1.0, transient=0.5, realizations=n, seed=2, comfort=True)
+            for n in (1, 3)]
     assert runs[0].comfort_per_realization[0].tobytes() == runs[1].comfort_per_realization[0].tobytes()
     assert runs[0].per_realization[0].tobytes() == runs[1].per_realization[0].tobytes()
-    off = simulate_rms(12.0, 0.5, 1.0, duration=1.0, transient=0.5, realizations=1, seed=2, comfort=False)
+    off = simulate_rms(12.0, 0.5, 1.0, duration=1.0, transient=0.5, realizations=1, seed=2)
     assert set(off.rms) == set(METRIC_NAMES) and off.comfort_per_realization is None
     assert off.per_realization[0] == pytest.approx(runs[0].per_realization[0], rel=1e-12)
 
@@ -196,7 +197,7 @@ def test_the_weighted_simulation_counts_the_same_roads_as_diverged():
     """With a state bound some roads exceed, the one-sub-step-at-a-time run flags the same roads as
     the chunked run and gives the survivors the same unweighted statistics."""
     kw = dict(duration=3.0, transient=0.5, realizations=8, seed=1, state_bound=1.5)
-    on, off = simulate_rms(10.0, 0.0, 0.0, **kw), simulate_rms(10.0, 0.0, 0.0, comfort=False, **kw)
+    on, off = simulate_rms(10.0, 0.0, 0.0, comfort=True, **kw), simulate_rms(10.0, 0.0, 0.0, **kw)
     assert 0 < on.diverged == off.diverged < 8
     assert np.allclose(on.per_realization, off.per_realization, rtol=1e-12, atol=0)
     assert all(math.isfinite(on.rms[k]) for k in COMFORT_METRIC_NAMES)

@@ -40,7 +40,7 @@ def run(args) -> int:
     _args.roads_in_memory(args.realizations, [args.speed])
     res = simulate_rms(args.speed, args.current_front, args.current_rear, duration=args.duration,
                        transient=args.transient, realizations=args.realizations, seed=args.seed,
-                       road_source=args.road_source, progress=not args.json)
+                       road_source=args.road_source, progress=not args.json, comfort=True)
     if args.json:
         print(_args.dumps({
             "speed": res.speed, "current_front": res.current_front, "current_rear": res.current_rear,
