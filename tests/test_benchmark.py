@@ -216,7 +216,7 @@ def test_run_grid_refuses_a_grid_it_cannot_store(kwargs, match, tmp_path):
     assert not (tmp_path / "g").exists()
 
 
-def _record(policy, per_road, speed=10.0):
+def _share_record(policy, per_road, speed=10.0):
     cell = dict(policy=policy, speed=speed, speed_index=0, realizations=len(per_road), duration=1.0,
                 transient=0.2, seed=3)
     finite = [j for j in per_road if j is not None]
@@ -228,9 +228,9 @@ def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
     reference, 1 for the bound, by hand for a policy with a diverged road."""
     from halfcar_gym.benchmark import share_of_improvement
 
-    ref = _record("el-optimal", [4.0, 5.0, 6.0, 5.5])
-    low = _record("clairvoyant", [2.0, 2.5, 3.5, 3.0])
-    pol = _record("skyhook-continuous", [3.0, None, 4.5, 4.0])
+    ref = _share_record("el-optimal", [4.0, 5.0, 6.0, 5.5])
+    low = _share_record("clairvoyant", [2.0, 2.5, 3.5, 3.0])
+    pol = _share_record("skyhook-continuous", [3.0, None, 4.5, 4.0])
     rows = {r["policy"]: r for r in share_of_improvement([ref, low, pol])}
     assert rows["el-optimal"]["share"] == 0.0 and rows["clairvoyant"]["share"] == pytest.approx(1.0)
     kept = [0, 2, 3]
