@@ -30,9 +30,14 @@ road states h_f, h_r; inputs: actuator forces [N]):
   ``dx^/dt = F x^ + G u + L (psi - C_m x^)``, ``L = P C_m' R^-1``, from the measured front and
   rear suspension strokes and stroke rates (``R = 1e-3 I``), P from
   ``F P + P F' - P (C_m' R^-1 C_m - Gamma^-2 C_yu' C_yu) P + Q (D1 D1' + D2 D2') = 0``.
-  The filter treats w(t) and w(t - t_w) as independent white noises (the cross terms
-  printed in Eq. 35 belong to the state covariance, not to a filter).  The control is
-  ``u = -C_a x^ + u_ff``.
+  By default (``filter_noise="delayed"``) the noise term of Eq. (35) keeps the delayed cross
+  terms: ``Q (D1 D1' + D2 D2') + Q (Phi D1 D2' + D2 D1' Phi')``, ``Phi = exp((F - G C_a) t_w)``
+  (Eq. 36), the exact driving term of the covariance of the loop without preview (A.13).
+  ``filter_noise="appendix-c"`` adds Appendix C's ``P1 D1' + D1 P1' + P2 D2' + D2 P2'`` for the
+  preview ``filter_preview`` (:func:`delayed_noise_term`); with the paper's data Eq. (35) then has
+  no positive semi-definite stabilising solution (the term is indefinite), and the design says
+  so.  ``filter_noise="independent"`` treats w(t) and w(t - t_w) as
+  independent white noises.  The control is ``u = -C_a x^ + u_ff``.
 * **Closed-loop stationary rms** (section 6, Eq. 42) in the frequency domain for the augmented
   loop (plant, filter, preview, wheelbase delay), plus the measurement noise's share from a
   Lyapunov equation.
@@ -63,6 +68,8 @@ __all__ = [
     "measurement_matrix",
     "solve_control_riccati",
     "solve_filter_riccati",
+    "delayed_noise_term",
+    "design_filter",
     "gamma_min",
     "design",
     "closed_loop_rms",
@@ -72,6 +79,7 @@ __all__ = [
 MEASUREMENT_NAMES: tuple[str, ...] = ("stroke_front", "stroke_rear", "stroke_rate_front",
                                       "stroke_rate_rear")
 ADJOINTS = ("closed-loop", "worst-case")
+FILTER_NOISES = ("delayed", "appendix-c", "independent")
 FEEDBACKS = ("filter", "state")
 OUTPUT_NAMES: tuple[str, ...] = METRIC_NAMES + COMBINED_FORCE_NAMES
 
@@ -178,15 +186,64 @@ def solve_control_riccati(model: LinearModel, gamma: float, weights=None) -> np.
 
 
 def _filter_riccati(model: LinearModel, ix: IndexMatrices, cm: np.ndarray, r: np.ndarray,
-                    gamma: float) -> np.ndarray | None:
-    q = model.noise_intensity * (np.outer(model.D1, model.D1) + np.outer(model.D2, model.D2))
+                    gamma: float, q: np.ndarray | None = None) -> np.ndarray | None:
+    if q is None:
+        q = model.noise_intensity * (np.outer(model.D1, model.D1) + np.outer(model.D2, model.D2))
     m = cm.T @ np.linalg.solve(r, cm) - _gamma_term(gamma) * ix.A          # Eq. (35)
-    return _stabilising_solution(model.F.T, 0.5 * (m + m.T), q)
+    return _stabilising_solution(model.F.T, 0.5 * (m + m.T), 0.5 * (q + q.T))
+
+
+def _integral_exp_sandwich(a: np.ndarray, m: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
+    """``int_0^t exp(a s) m exp(b s) ds`` via the Kronecker sum (vec(e^(as) m e^(bs)) = e^(Ks) vec m)."""
+    if t <= 0:
+        return np.zeros_like(m)
+    n, k = m.shape
+    ks = np.kron(np.eye(k), a) + np.kron(b.T, np.eye(n))
+    big = np.zeros((2 * n * k, 2 * n * k))
+    big[:n * k, :n * k] = ks
+    big[:n * k, n * k:] = np.eye(n * k)
+    e = sla.expm(big * t)
+    return (e[:n * k, n * k:] @ m.reshape(-1, order="F")).reshape(n, k, order="F")
+
+
+def delayed_noise_term(model: LinearModel, K: np.ndarray, S: np.ndarray, Ac: np.ndarray, B: np.ndarray,
+                       preview_distance: float = 0.0, rear_preview: bool = True) -> np.ndarray:
+    """Noise term of Eq. (35) with the delayed cross terms (n, n) [SI]: the driving term of the
+    state covariance of the loop ``x' = (F - G C_a) x + G u_ff + D1 w(t) + D2 w(t - t_w)``.
+
+    ``Q (D1 D1' + D2 D2') + Q (Phi D1 D2' + D2 D1' Phi') + P1 D1' + D1 P1' + P2 D2' + D2 P2'``,
+    ``Phi(s) = exp((F - G C_a) s)`` (Eq. 36).  Appendix C: the feedforward at t - s holds w(t)
+    through the kernel ``C_b exp(Ac' s) S D1`` (front, s <= tp) or, for the rear term,
+    ``C_b exp(Ac' (s + t_w)) S D2``; so ``P1 = Q [Y(tp) S D1 + Y(T2 - t_w) exp(Ac' t_w) S D2]`` and
+    ``P2 = Q [Phi(t_w) Y(tp) S D1 + Y(T2) S D2]`` with ``Y(T) = int_0^T Phi(s) G C_b exp(Ac' s) ds``,
+    ``C_b = -B^-1 G'``, tp = P_D / V, T2 = tp + t_w (tp without the rear's wheelbase preview).
+    Without preview (P_D = 0, ``rear_preview=False``) the Lyapunov equation with this term gives
+    the exact state covariance; with preview the feedforward is a coloured input and P1, P2 do
+    not account for it (tests measure the gap).
+    """
+    q, d1, d2, tw = model.noise_intensity, model.D1, model.D2, model.delay
+    acl = model.F - model.G @ K
+    phi_w = sla.expm(acl * tw)
+    term = q * (np.outer(d1, d1) + np.outer(d2, d2) + np.outer(phi_w @ d1, d2) + np.outer(d2, phi_w @ d1))
+    tp = float(preview_distance) / model.speed
+    t2 = tp + tw if rear_preview else tp
+    if tp <= 0 and t2 <= 0:
+        return term
+    gcb = -model.G @ np.linalg.solve(B, model.G.T)
+    sd1, sd2 = S @ d1, S @ d2
+    y_tp = _integral_exp_sandwich(acl, gcb, Ac.T, tp)
+    p1 = y_tp @ sd1
+    p2 = phi_w @ (y_tp @ sd1) + _integral_exp_sandwich(acl, gcb, Ac.T, t2) @ sd2
+    if t2 > tw:
+        p1 = p1 + _integral_exp_sandwich(acl, gcb, Ac.T, t2 - tw) @ (sla.expm(Ac.T * tw) @ sd2)
+    p1, p2 = q * p1, q * p2
+    return term + np.outer(p1, d1) + np.outer(d1, p1) + np.outer(p2, d2) + np.outer(d2, p2)
 
 
 def solve_filter_riccati(model: LinearModel, gamma: float, weights=None,
                          noise: float = 1e-3) -> np.ndarray:
-    """P of Eq. (35) with R = noise * I [SI]; ValueError if no stabilising P >= 0 exists."""
+    """P of Eq. (35) with R = noise * I [SI] and independent w(t), w(t - t_w); ValueError if
+    no stabilising P >= 0 exists."""
     gamma = _check_gamma(gamma)
     noise = check_real("noise", noise, 0.0, strict_low=True)
     cm = measurement_matrix(model)
@@ -229,7 +286,8 @@ class HinfFilter:
     """The H-infinity filter of Eqs. (33)-(35).
 
     P (n, n) error covariance bound, L (n, 4) gain, Cm (4, n), R (4, 4) [SI];
-    gamma_min: smallest bound for which Eq. (35) has a solution.
+    gamma_min: smallest bound for which Eq. (35) has a solution; noise_model: one of
+    FILTER_NOISES; preview: (P_D [m], rear_preview) of the "appendix-c" terms.
     """
 
     P: np.ndarray
@@ -239,6 +297,8 @@ class HinfFilter:
     gamma: float
     gamma_min: float
     measurement_names: tuple[str, ...] = MEASUREMENT_NAMES
+    noise_model: str = "delayed"
+    preview: tuple[float, bool] = (0.0, True)
 
     def discretize(self, model: LinearModel, dt: float):
         """Zero-order-hold discretisation over ``dt`` [s] of Eq. (33) with ``u`` and ``psi`` held.
@@ -386,15 +446,49 @@ class HinfController:
                                   rear_preview=bool(rear_preview))
 
 
+def design_filter(ctrl: HinfController, *, noise: float = 1e-3, filter_noise: str = "delayed",
+                  filter_preview: tuple[float, bool] = (0.0, True), rtol: float = 1e-4) -> HinfController:
+    """``ctrl`` with the H-infinity filter of Eqs. (33)-(35) (re)designed at its bound.
+
+    noise: measurement noise intensity R [SI] (R = noise * I); filter_noise: "delayed" (Eq. 35
+    with the wheelbase-delay cross terms), "appendix-c" (also Appendix C's P1, P2 for the
+    preview ``filter_preview`` = (P_D [m], rear_preview)) or "independent" (w(t), w(t - t_w)
+    uncorrelated).  ValueError when Eq. (35) has no stabilising solution at the bound.
+    """
+    if filter_noise not in FILTER_NOISES:
+        raise ValueError(f"filter_noise must be one of {FILTER_NOISES}, got {filter_noise!r}")
+    noise = check_real("noise", noise, 0.0, strict_low=True)
+    pd, rear = filter_preview
+    pd = check_real("filter_preview distance", pd, 0.0)
+    model, ix = ctrl.model, ctrl.index
+    cm = measurement_matrix(model)
+    r = noise * np.eye(len(cm))
+    q = None
+    if filter_noise == "delayed":
+        q = delayed_noise_term(model, ctrl.K, ctrl.S, ctrl.Ac, ix.B, 0.0, False)
+    elif filter_noise == "appendix-c":
+        q = delayed_noise_term(model, ctrl.K, ctrl.S, ctrl.Ac, ix.B, pd, bool(rear))
+    p = _filter_riccati(model, ix, cm, r, ctrl.gamma, q)
+    if p is None:
+        raise ValueError(f"gamma = {ctrl.gamma}: the filter Riccati equation (35) has no solution "
+                         f"(filter_noise={filter_noise!r})")
+    fmin = _bisect(lambda g: _filter_riccati(model, ix, cm, r, g, q) is not None, rtol)
+    filt = HinfFilter(P=p, L=p @ cm.T @ np.linalg.inv(r), Cm=cm, R=r, gamma=ctrl.gamma,
+                      gamma_min=fmin, noise_model=filter_noise, preview=(pd, bool(rear)))  # Eq. (34)
+    return replace(ctrl, filter=filt)
+
+
 def design(speed: float, *, weights=None, gamma: float | None = None, margin: float = 1.1,
            adjoint: str = "closed-loop", noise: float = 1e-3, with_filter: bool = True,
+           filter_noise: str = "delayed", filter_preview: tuple[float, bool] = (0.0, True),
            vehicle: VehicleParams | None = None, road: RoadParams | None = None,
            rtol: float = 1e-4, discount_rate: float = 0.0) -> HinfController:
     """H-infinity design at speed V [m s^-1] (section 5.2; the paper's rho by default).
 
     gamma: the bound (None: ``margin * Gamma_min``; ``math.inf``: the LQ regulator).
-    noise: the measurement noise intensity R of the filter [SI].  ValueError for a bound below
-    Gamma_min or a filter Riccati equation without solution at that bound.
+    noise: the measurement noise intensity R of the filter [SI]; filter_noise, filter_preview:
+    see :func:`design_filter`.  ValueError for a bound below Gamma_min or a filter Riccati
+    equation without solution at that bound.
     discount_rate: beta [1/s] >= 0; the state feedback then minimises the discounted index
     ``int e^(-beta t) z'z dt`` (Eq. 32 with F - beta/2 I), the index a reinforcement-learning agent
     with discount gamma per decision period dt optimises (beta = -ln(gamma) / dt); 0 (default) is
@@ -421,19 +515,13 @@ def design(speed: float, *, weights=None, gamma: float | None = None, margin: fl
     if adjoint == "worst-case":
         d = np.column_stack([model.D1, model.D2])
         ac = ac + _gamma_term(gam) * d @ d.T @ s
-    filt = None
-    if with_filter:
-        noise = check_real("noise", noise, 0.0, strict_low=True)
-        cm = measurement_matrix(model)
-        r = noise * np.eye(len(cm))
-        p = _filter_riccati(model, ix, cm, r, gam)
-        if p is None:
-            raise ValueError(f"gamma = {gam}: the filter Riccati equation (35) has no solution")
-        fmin = _bisect(lambda g: _filter_riccati(model, ix, cm, r, g) is not None, rtol)
-        filt = HinfFilter(P=p, L=p @ cm.T @ np.linalg.inv(r), Cm=cm, R=r, gamma=gam,
-                          gamma_min=fmin)                                    # Eq. (34)
-    return HinfController(model=model, index=ix, gamma=gam, gamma_min=gmin, margin=margin, S=s,
-                          K=k, Ac=ac, adjoint=adjoint, filter=filt)
+    if filter_noise not in FILTER_NOISES:
+        raise ValueError(f"filter_noise must be one of {FILTER_NOISES}, got {filter_noise!r}")
+    ctrl = HinfController(model=model, index=ix, gamma=gam, gamma_min=gmin, margin=margin, S=s,
+                          K=k, Ac=ac, adjoint=adjoint, filter=None)
+    if not with_filter:
+        return ctrl
+    return design_filter(ctrl, noise=noise, filter_noise=filter_noise, filter_preview=filter_preview, rtol=rtol)
 
 
 # ---------------------------------------------------------------------------- closed-loop rms
