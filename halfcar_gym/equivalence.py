@@ -28,7 +28,10 @@ from .linearization import LinearizationResult, equivalent_linearization
 from .params import MRDamperParams, RoadParams, VehicleParams, check_real
 
 __all__ = ["EquivalentCurrents", "ForceConstraint", "equivalent_currents", "equivalent_current_sweep",
-           "force_constraints"]
+           "force_constraints", "MATCHED_FORCES"]
+
+#: Which H-infinity force the currents match: the combined force CF of Eqs. (39)-(40) or u alone.
+MATCHED_FORCES = ("combined", "actuator")
 
 
 @dataclass(frozen=True)
@@ -118,19 +121,28 @@ def equivalent_currents(speed: float, preview_distance: float = 0.0, *, rear_pre
                         vehicle: VehicleParams | None = None,
                         damper_front: MRDamperParams | None = None,
                         damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
-                        weights=None, xtol: float = 1e-6, max_sweeps: int = 30) -> EquivalentCurrents:
+                        weights=None, xtol: float = 1e-6, max_sweeps: int = 30,
+                        closed_loop: hinf.ClosedLoopRMS | None = None,
+                        matched_force: str = "combined") -> EquivalentCurrents:
     """Front and rear currents [A] with ``E[U_MR^2] = E[CF_Hinf^2]`` at speed V [m s^-1].
 
     preview_distance: P_D [m] of the H-infinity design (0: "without preview"); feedback,
     measurement_noise: as in :func:`halfcar_gym.hinf.closed_loop_rms`; controller: a ready
-    :class:`halfcar_gym.hinf.HinfController` (default: the paper's design at ``speed``).
+    :class:`halfcar_gym.hinf.HinfController` (default: the paper's design at ``speed``);
+    closed_loop: its ready closed-loop rms (then the preceding loop settings are not used);
+    matched_force: "combined" (the paper's CF) or "actuator" (the H-infinity force u alone).
     """
     speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
     xtol = check_real("xtol", xtol, 0.0, strict_low=True)
-    ctrl = controller or hinf.design(speed, weights=weights, vehicle=vehicle, road=road)
-    cl = hinf.closed_loop_rms(ctrl, preview_distance, rear_preview=rear_preview, feedback=feedback,
-                              measurement_noise=measurement_noise)
-    target = (cl.rms["combined_front"], cl.rms["combined_rear"])
+    if matched_force not in MATCHED_FORCES:
+        raise ValueError(f"matched_force must be one of {MATCHED_FORCES}, got {matched_force!r}")
+    cl = closed_loop
+    if cl is None:
+        ctrl = controller or hinf.design(speed, weights=weights, vehicle=vehicle, road=road)
+        cl = hinf.closed_loop_rms(ctrl, preview_distance, rear_preview=rear_preview, feedback=feedback,
+                                  measurement_noise=measurement_noise)
+    prefix = "combined_" if matched_force == "combined" else "force_"
+    target = (cl.rms[prefix + "front"], cl.rms[prefix + "rear"])
     df = damper_front or MRDamperParams()
     dr = damper_rear or MRDamperParams()
     imax = (df.current_max, dr.current_max)
@@ -143,7 +155,7 @@ def equivalent_currents(speed: float, preview_distance: float = 0.0, *, rear_pre
         for c in range(2):
             def gap(i, c=c):
                 pair = (i, cur[1]) if c == 0 else (cur[0], i)
-                return _mr_rms(ctrl.speed, *pair, kw, cache)[c] - target[c]
+                return _mr_rms(cl.speed, *pair, kw, cache)[c] - target[c]
             g0, g1 = gap(0.0), gap(imax[c])
             if g0 >= 0:
                 cur[c], side[c] = 0.0, "low"
@@ -155,8 +167,8 @@ def equivalent_currents(speed: float, preview_distance: float = 0.0, *, rear_pre
             break
     else:
         raise RuntimeError(f"equivalent currents did not settle at V = {speed} m/s")
-    f, r, lin = _mr_rms(ctrl.speed, cur[0], cur[1], kw, cache)
-    return EquivalentCurrents(speed=ctrl.speed, preview_distance=cl.preview_distance,
+    f, r, lin = _mr_rms(cl.speed, cur[0], cur[1], kw, cache)
+    return EquivalentCurrents(speed=cl.speed, preview_distance=cl.preview_distance,
                               rear_preview=bool(rear_preview), current_front=float(cur[0]),
                               current_rear=float(cur[1]), target_rms=target, achieved_rms=(f, r),
                               clipped=(side[0] != "", side[1] != ""), clip_side=(side[0], side[1]),

@@ -33,6 +33,8 @@ road states h_f, h_r; inputs: actuator forces [N]):
   By default (``filter_noise="delayed"``) the noise term of Eq. (35) keeps the delayed cross
   terms: ``Q (D1 D1' + D2 D2') + Q (Phi D1 D2' + D2 D1' Phi')``, ``Phi = exp((F - G C_a) t_w)``
   (Eq. 36), the exact driving term of the covariance of the loop without preview (A.13).
+  That term is indefinite, so P is the stabilising solution of Eq. (35) without the
+  requirement P >= 0, provided the error dynamics F - L C_m are stable.
   ``filter_noise="appendix-c"`` adds Appendix C's ``P1 D1' + D1 P1' + P2 D2' + D2 P2'`` for the
   preview ``filter_preview`` (:func:`delayed_noise_term`); with the paper's data Eq. (35) then has
   no positive semi-definite stabilising solution (the term is indefinite), and the design says
@@ -121,11 +123,12 @@ def measurement_matrix(model: LinearModel) -> np.ndarray:
     return np.vstack([cs, cs @ model.F])
 
 
-def _stabilising_solution(a: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+def _stabilising_solution(a: np.ndarray, m: np.ndarray, q: np.ndarray, psd: bool = True) -> np.ndarray | None:
     """Stabilising X >= 0 of ``X a + a' X - X m X + q = 0`` via the Hamiltonian, or None.
 
     None when the Hamiltonian has eigenvalues on the imaginary axis, the stable subspace is
-    not a graph, or X is not positive semi-definite (the H-infinity bound is then too small).
+    not a graph, or X is not positive semi-definite (the H-infinity bound is then too small;
+    ``psd=False`` skips that last test, for an indefinite q).
     """
     n = a.shape[0]
     ham = np.block([[a, -m], [-q, -a.T]])
@@ -147,7 +150,7 @@ def _stabilising_solution(a: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.nda
     x = np.linalg.solve(u11.T, u21.T).T
     x = 0.5 * (x + x.T)
     e = np.linalg.eigvalsh(x)
-    if e.min() < -1e-8 * max(abs(e.max()), 1e-300):
+    if psd and e.min() < -1e-8 * max(abs(e.max()), 1e-300):
         return None
     resid = x @ a + a.T @ x - x @ m @ x + q
     if np.abs(resid).max() > 1e-6 * max(np.abs(q).max(), np.abs(x @ m @ x).max(), 1e-300):
@@ -187,10 +190,20 @@ def solve_control_riccati(model: LinearModel, gamma: float, weights=None) -> np.
 
 def _filter_riccati(model: LinearModel, ix: IndexMatrices, cm: np.ndarray, r: np.ndarray,
                     gamma: float, q: np.ndarray | None = None) -> np.ndarray | None:
+    """P of Eq. (35) for the noise term q (None: independent w(t), w(t - t_w)), or None.
+
+    A given q holds the delayed cross terms and is indefinite: P need not be positive
+    semi-definite then, but the estimation error dynamics F - L C_m must be stable.
+    """
+    indefinite = q is not None
     if q is None:
         q = model.noise_intensity * (np.outer(model.D1, model.D1) + np.outer(model.D2, model.D2))
     m = cm.T @ np.linalg.solve(r, cm) - _gamma_term(gamma) * ix.A          # Eq. (35)
-    return _stabilising_solution(model.F.T, 0.5 * (m + m.T), 0.5 * (q + q.T))
+    p = _stabilising_solution(model.F.T, 0.5 * (m + m.T), 0.5 * (q + q.T), psd=not indefinite)
+    if p is not None and indefinite:
+        if np.linalg.eigvals(model.F - p @ cm.T @ np.linalg.solve(r, cm)).real.max() >= 0:
+            return None
+    return p
 
 
 def _integral_exp_sandwich(a: np.ndarray, m: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:

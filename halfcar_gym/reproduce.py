@@ -39,16 +39,77 @@ SCHEMES = {
 PREVIEW_DISTANCE = 5.0     # [m]; not printed in the paper
 
 
+@dataclass(frozen=True)
+class Choices:
+    """The reproduction's choices the paper leaves unstated (SI units).
+
+    preview_distance: P_D [m] of scheme (c); margin: Gamma = margin * Gamma_min (inf: the LQ
+    regulator); adjoint: the preview kernel's Ac (:data:`halfcar_gym.hinf.ADJOINTS`);
+    feedback: "filter" (limited state feedback, Eqs. 33-35) or "state" (full state);
+    noise: the filter's measurement noise intensity R [SI]; filter_noise: Eq. (35)'s noise
+    term (:data:`halfcar_gym.hinf.FILTER_NOISES`); rear_preview_at_zero: scheme (b) keeps the
+    rear's wheelbase preview; combined_sign: "physical" (CF = u - C x stroke rate, the
+    damper's force on the body) or "printed" (the paper's CF = u + C x stroke rate);
+    matched_force: the H-infinity force the MR currents match, "combined" or "actuator";
+    road_source: the Monte-Carlo road generator ("ou": exact Ornstein-Uhlenbeck, "cosine":
+    the paper's Eq. 43).
+    """
+
+    preview_distance: float = PREVIEW_DISTANCE
+    margin: float = 1.1
+    adjoint: str = "closed-loop"
+    feedback: str = "filter"
+    noise: float = 1e-3
+    filter_noise: str = "delayed"
+    rear_preview_at_zero: bool = True
+    combined_sign: str = "physical"
+    matched_force: str = "combined"
+    road_source: str = "ou"
+
+
+#: Each unstated choice: (field, what it is, the default's description, alternatives as (label, value)).
+CHOICES = (
+    ("preview_distance", "preview distance P_D of scheme (c)", "5 m",
+     (("P_D = 2.5 m", 2.5), ("P_D = 10 m", 10.0))),
+    ("margin", "H-infinity bound Gamma", "1.1 Gamma_min",
+     (("Gamma = 2 Gamma_min", 2.0), ("Gamma = inf (LQ)", math.inf))),
+    ("adjoint", "adjoint Ac of the preview kernel", "closed loop F - G C_a as Eq. (30) prints it",
+     (("worst-case adjoint", "worst-case"),)),
+    ("noise", "filter measurement noise R", "1e-3 (section 5.3)", (("R = 2e-4", 2e-4),)),
+    ("feedback", "feedback", "H-infinity filter from strokes and stroke rates (Eqs. 33-35)",
+     (("full-state feedback", "state"),)),
+    ("filter_noise", "noise term of the filter (Eq. 35)", "with the wheelbase-delay cross terms",
+     (("independent w(t), w(t - t_w) in the filter", "independent"),)),
+    ("rear_preview_at_zero", "rear wheelbase preview of scheme (b), P_D = 0", "kept (Eq. 42 with t_p = 0)",
+     (("no rear preview at P_D = 0", False),)),
+    ("combined_sign", "sign of the combined force", "physical, CF = U - C x stroke rate",
+     (("printed sign CF = U + C x stroke rate", "printed"),)),
+    ("matched_force", "force matched by the MR currents (d), (e)", "combined force CF",
+     (("actuator force matched", "actuator"),)),
+    ("road_source", "Monte-Carlo road generator", "exact Ornstein-Uhlenbeck (AR(1)) samples",
+     (("Eq. (43) cosine-sum road", "cosine"),)),
+)
+_MC_ONLY = ("road_source",)        # choices that change only the Monte-Carlo markers
+
+
+def variants() -> list[tuple[str, str, dict[str, Any]]]:
+    """(name, choice field, overrides) of the default and of each alternative, one at a time."""
+    out = [("default", "", {})]
+    for fld, _, _, alts in CHOICES:
+        out += [(label, fld, {fld: value}) for label, value in alts]
+    return out
+
+
 @dataclass
 class Reproduction:
     """Numbers behind the figures: per scheme, per speed (SI units)."""
 
     speeds: np.ndarray
-    rms: dict[str, dict[str, np.ndarray]]          # scheme -> metric -> (S,)
+    rms: dict[str, dict[str, np.ndarray]]          # scheme -> metric -> (S,); "b0": (b) with no preview at all
     J: dict[str, np.ndarray]                       # scheme -> (S,)
     currents: dict[str, np.ndarray]                # "d"/"e" -> (S, 2) [A]
     clipped: dict[str, np.ndarray]                 # "d"/"e" -> (S, 2) bool
-    target_force: dict[str, np.ndarray]            # "d"/"e" -> (S, 2) rms combined H-inf force [N]
+    target_force: dict[str, np.ndarray]            # "d"/"e" -> (S, 2) rms matched H-inf force [N]
     mc_speeds: np.ndarray
     mc_rms: dict[str, dict[str, np.ndarray]]       # "a"/"d"/"e" -> metric -> (M,)
     mc_ci: dict[str, dict[str, np.ndarray]]
@@ -62,91 +123,113 @@ class Reproduction:
     gamma: np.ndarray | None = None                # (S, 2): Gamma_min, Gamma used
     constraints: np.ndarray | None = None          # (S, 2, 2) bool: (39)-(40) hold for (b), (c)
     settings: dict[str, Any] = field(default_factory=dict)
+    sensitivity: list[dict[str, Any]] = field(default_factory=list)   # rows of sensitivity_table
 
 
 def _stack(dicts: list[dict[str, float]], keys) -> dict[str, np.ndarray]:
     return {k: np.array([d[k] for d in dicts]) for k in keys}
 
 
-@on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
-def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float = 60.0,
-        transient: float = 20.0, psd_speed: float = 20.0, seed: int = 0, progress: bool = True,
-        preview_distance: float = PREVIEW_DISTANCE, nsga=(24, 8)) -> Reproduction:
-    """Compute every scheme at ``speeds`` [m/s] and Monte-Carlo markers at ``mc_speeds``.
+def _printed_sign(ctrl):
+    """``ctrl`` whose combined-force outputs carry the printed sign, CF = u + C x stroke rate."""
+    from dataclasses import replace
 
-    ``nsga`` = (population, generations) of the NSGA-II weight search behind Fig. 5 (the
-    paper's 100 x 150 takes about an hour here; None skips the search).  It keeps no partial
-    results: interrupted, it raises :class:`~halfcar_gym.interrupt.Interrupted` saying so.
+    from .linear import COMBINED_FORCE_NAMES
+    m = ctrl.model
+    c = m.C.copy()
+    for name in COMBINED_FORCE_NAMES:
+        c[m.output_index(name)] *= -1.0        # the row holds -C x stroke rate; u enters through D
+    return replace(ctrl, model=replace(m, C=c))
+
+
+def analyse(speeds, choices: Choices = Choices(), psd_speed: float = 20.0, *, progress: bool = False,
+            _bounds: dict | None = None) -> dict[str, Any]:
+    """The analytic part of the reproduction (no Monte-Carlo) under ``choices``.
+
+    Returns rms, J, currents, clipped, target_force, gamma, constraints, omega, psd (see
+    :class:`Reproduction`), at ``speeds`` [m/s] and the PSDs at ``psd_speed`` [m/s].
     """
     from . import equivalence, hinf
     from .covariance import response_psd
     from .linearization import equivalent_linearization
-    from .montecarlo import simulate_rms
-    from .params import RoadParams
+    from .metrics import performance_index
+    from .params import MRDamperParams
 
-    speeds = np.asarray(speeds if speeds is not None else np.arange(2.0, 24.01, 2.0), dtype=float)
-    mc_speeds = np.asarray(mc_speeds if mc_speeds is not None else speeds[1::2], dtype=float)
-    if speeds.size == 0 or speeds.min() <= 0:
-        raise ValueError(f"speeds must be positive [m/s], got {speeds}")
-    keys = METRIC_NAMES
-    rows = {s: [] for s in SCHEMES}
-    cur = {"d": [], "e": []}
-    clip = {"d": [], "e": []}
-    target = {"d": [], "e": []}
-    gam, cons = [], []
-    lin_models: dict[str, Any] = {}
-    ctrl_psd = None
-    it = speeds
+    ch = choices
+    speeds = np.asarray(speeds, dtype=float)
+    grid = np.unique(np.append(speeds, psd_speed))
+    bounds = {} if _bounds is None else _bounds
+    rows = {s: [] for s in (*SCHEMES, "b0")}
+    cur, clip, target = ({"d": [], "e": []} for _ in range(3))
+    gam, cons, lin_models = [], [], {}
+    psd_loops: dict[str, Any] = {}
+    imax = MRDamperParams().current_max
+    it = grid
     if progress:
         from tqdm import tqdm
-        it = tqdm(speeds, desc="analysis", unit="speed")
+        it = tqdm(grid, desc="analysis", unit="speed")
     for v in it:
-        lin_a = equivalent_linearization(v, 0.0, 0.0)
-        rows["a"].append(lin_a.rms)
-        ctrl = hinf.design(v)
-        gam.append((ctrl.gamma_min, ctrl.gamma))
-        cl_b = hinf.closed_loop_rms(ctrl, 0.0, rear_preview=True)
-        cl_c = hinf.closed_loop_rms(ctrl, preview_distance, rear_preview=True)
-        rows["b"].append(cl_b.rms)
-        rows["c"].append(cl_c.rms)
-        row = []
-        for s, pd, rp in (("d", 0.0, True), ("e", preview_distance, True)):
-            eq = equivalence.equivalent_currents(v, pd, rear_preview=rp, controller=ctrl)
-            rows[s].append(eq.linearization.rms)
-            cur[s].append((eq.current_front, eq.current_rear))
-            clip[s].append(eq.clipped)
-            target[s].append(eq.target_rms)
-            fc = equivalence.force_constraints(v, pd, rear_preview=rp, controller=ctrl)
-            row.append([fc.mr_low_ms[k] <= fc.combined_ms[k] <= fc.mr_high_ms[k] for k in range(2)])
-            if abs(v - psd_speed) < 1e-9:
-                lin_models[s] = eq.linearization.model
-        cons.append(row)
+        on_grid = bool(np.any(np.abs(speeds - v) < 1e-9))
+        if v not in bounds:                        # MR force range of (39)-(40): 0 A and I_max
+            bounds[v] = (equivalent_linearization(v, 0.0, 0.0), equivalent_linearization(v, imax, imax))
+        lin_a, lin_hi = bounds[v]
+        ctrl = hinf.design(v, gamma=math.inf if math.isinf(ch.margin) else None,
+                           margin=1.1 if math.isinf(ch.margin) else ch.margin, adjoint=ch.adjoint,
+                           noise=ch.noise, filter_noise=ch.filter_noise)
+        if ch.combined_sign == "printed":
+            ctrl = _printed_sign(ctrl)
+        loops = {"b": (0.0, ch.rear_preview_at_zero), "c": (ch.preview_distance, True), "b0": (0.0, False)}
+        cl = {s: hinf.closed_loop_rms(ctrl, pd, rear_preview=rp, feedback=ch.feedback) for s, (pd, rp) in loops.items()}
         if abs(v - psd_speed) < 1e-9:
             lin_models["a"] = lin_a.model
-            ctrl_psd = ctrl
-    if ctrl_psd is None:                       # PSD speed not on the grid: compute it there
-        ctrl_psd = hinf.design(psd_speed)
-        lin_models["a"] = equivalent_linearization(psd_speed, 0.0, 0.0).model
-        for s, pd, rp in (("d", 0.0, True), ("e", preview_distance, True)):
-            lin_models[s] = equivalence.equivalent_currents(psd_speed, pd, rear_preview=rp,
-                                                            controller=ctrl_psd).linearization.model
+            psd_loops = {"ctrl": ctrl, "loops": loops}
+        row = []
+        for s, b in (("d", "b"), ("e", "c")):
+            eq = equivalence.equivalent_currents(v, closed_loop=cl[b], matched_force=ch.matched_force)
+            if abs(v - psd_speed) < 1e-9:
+                lin_models[s] = eq.linearization.model
+            if not on_grid:
+                continue
+            rows[s].append(eq.linearization.rms)
+            cur[s].append(eq.currents)
+            clip[s].append(eq.clipped)
+            target[s].append(eq.target_rms)
+            row.append([lin_a.rms[f"force_{k}"] <= t <= lin_hi.rms[f"force_{k}"] * (1 + 1e-12)
+                        for k, t in zip(("front", "rear"), eq.target_rms)])
+        if not on_grid:
+            continue
+        rows["a"].append(lin_a.rms)
+        for s in ("b", "c", "b0"):
+            rows[s].append(cl[s].rms)
+        gam.append((ctrl.gamma_min, ctrl.gamma))
+        cons.append(row)
     omega = 2 * math.pi * np.logspace(-1, np.log10(30.0), 400)
-    psd = {s: {k: response_psd(lin_models[s], k, omega) for k in ("heave_acc", "pitch_acc")}
-           for s in ("a", "d", "e")}
-    for s, pd, rp in (("b", 0.0, True), ("c", preview_distance, True)):
-        psd[s] = {k: hinf.closed_loop_psd(ctrl_psd, k, omega, preview_distance=pd, rear_preview=rp)
-                  for k in ("heave_acc", "pitch_acc")}
-    rms = {s: _stack(rows[s], keys + (("combined_front", "combined_rear") if s in "bc" else ()))
-           for s in SCHEMES}
-    from .metrics import performance_index
-    J = {s: np.array([performance_index(r) for r in rows[s]]) for s in SCHEMES}
-    # Monte-Carlo markers for the MR schemes (nonlinear car)
-    mc_rms, mc_ci, mc_J, lin_mc = {}, {}, {}, {}
+    psd = {s: {k: response_psd(lin_models[s], k, omega) for k in ("heave_acc", "pitch_acc")} for s in ("a", "d", "e")}
+    for s in ("b", "c"):
+        pd, rp = psd_loops["loops"][s]
+        psd[s] = {k: hinf.closed_loop_psd(psd_loops["ctrl"], k, omega, preview_distance=pd, rear_preview=rp,
+                                          feedback=ch.feedback) for k in ("heave_acc", "pitch_acc")}
+    extra = ("combined_front", "combined_rear")
+    rms = {s: _stack(rows[s], METRIC_NAMES + (extra if s in ("b", "c", "b0") else ())) for s in rows}
+    return {"rms": rms, "J": {s: np.array([performance_index(r) for r in rows[s]]) for s in SCHEMES},
+            "currents": {s: np.array(cur[s]) for s in cur}, "clipped": {s: np.array(clip[s]) for s in clip},
+            "target_force": {s: np.array(target[s]) for s in target}, "gamma": np.array(gam),
+            "constraints": np.array(cons), "omega": omega, "psd": psd}
+
+
+def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transient, seed, road_source="ou",
+                 progress=False) -> dict[str, Any]:
+    """Monte-Carlo markers of the MR schemes (a, d, e) on the nonlinear car, with the linearization there."""
+    from . import equivalence
+    from .linearization import equivalent_linearization
+    from .montecarlo import simulate_rms
+
+    keys = METRIC_NAMES
     jobs = [(s, i, float(v)) for s in ("a", "d", "e") for i, v in enumerate(mc_speeds)]
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(jobs), desc="Monte-Carlo", unit="run")
+        bar = tqdm(total=len(jobs), desc=f"Monte-Carlo ({road_source})", unit="run")
     res: dict[str, list] = {s: [] for s in ("a", "d", "e")}
     lin_rows: dict[str, list] = {s: [] for s in ("a", "d", "e")}
     for s, i, v in jobs:
@@ -154,23 +237,50 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
         if s == "a":
             i_f, i_r = 0.0, 0.0
         elif abs(speeds[k] - v) < 1e-9:
-            i_f, i_r = cur[s][k]
+            i_f, i_r = currents[s][k]
         else:
-            eq = equivalence.equivalent_currents(v, 0.0 if s == "d" else preview_distance)
+            eq = equivalence.equivalent_currents(v, 0.0 if s == "d" else PREVIEW_DISTANCE)
             i_f, i_r = eq.current_front, eq.current_rear
         r = simulate_rms(v, i_f, i_r, duration=duration, transient=transient, realizations=realizations,
-                         seed=seed + 1000 * i)
+                         seed=seed + 1000 * i, road_source=road_source)
         res[s].append(r)
         lin_rows[s].append(equivalent_linearization(v, i_f, i_r).rms)
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
-    for s in res:
-        mc_rms[s] = _stack([r.rms for r in res[s]], keys)
-        mc_ci[s] = _stack([r.ci95 for r in res[s]], keys)
-        mc_J[s] = np.array([r.J for r in res[s]])
-        lin_mc[s] = _stack(lin_rows[s], keys)
+    return {"mc_rms": {s: _stack([r.rms for r in res[s]], keys) for s in res},
+            "mc_ci": {s: _stack([r.ci95 for r in res[s]], keys) for s in res},
+            "mc_J": {s: np.array([r.J for r in res[s]]) for s in res},
+            "lin_at_mc": {s: _stack(lin_rows[s], keys) for s in res}}
+
+
+@on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
+def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float = 60.0,
+        transient: float = 20.0, psd_speed: float = 20.0, seed: int = 0, progress: bool = True,
+        preview_distance: float = PREVIEW_DISTANCE, nsga=(24, 8), sensitivity: bool = True,
+        mode: str = "custom", choices: Choices | None = None) -> Reproduction:
+    """Compute every scheme at ``speeds`` [m/s] and Monte-Carlo markers at ``mc_speeds``.
+
+    ``nsga`` = (population, generations) of the NSGA-II weight search behind Fig. 5 (the
+    paper's 100 x 150 takes about an hour here; None skips the search).  ``sensitivity``: also
+    judge every claim under each alternative choice (:func:`sensitivity_table`).  ``mode``
+    names the run in the report ("quick", "default" or "custom").  It keeps no partial
+    results: interrupted, it raises :class:`~halfcar_gym.interrupt.Interrupted` saying so.
+    """
+    from dataclasses import replace
+
+    from .params import RoadParams
+
+    speeds = np.asarray(speeds if speeds is not None else np.arange(2.0, 24.01, 2.0), dtype=float)
+    mc_speeds = np.asarray(mc_speeds if mc_speeds is not None else speeds[1::2], dtype=float)
+    if speeds.size == 0 or speeds.min() <= 0:
+        raise ValueError(f"speeds must be positive [m/s], got {speeds}")
+    base = choices or Choices(preview_distance=preview_distance)
+    bounds: dict = {}
+    ana = analyse(speeds, base, psd_speed, progress=progress, _bounds=bounds)
+    mc_kw = dict(realizations=realizations, duration=duration, transient=transient, seed=seed)
+    mc = _monte_carlo(speeds, mc_speeds, ana["currents"], road_source=base.road_source, progress=progress, **mc_kw)
     # road PSD (paper Fig. 6): Welch estimate of a simulated profile against Eq. (1)
     road = RoadParams()
     from scipy.signal import welch
@@ -193,15 +303,31 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
                   "compromise": np.array(search.compromise.objectives), "paper": np.array(paper.objectives),
                   "paper_feasible": paper.feasible, "evaluations": search.evaluations,
                   "population": int(nsga[0]), "generations": int(nsga[1])}
-    return Reproduction(
-        pareto=pareto,
-        speeds=speeds, rms=rms, J=J, currents={s: np.array(cur[s]) for s in cur},
-        clipped={s: np.array(clip[s]) for s in clip}, target_force={s: np.array(target[s]) for s in target},
-        mc_speeds=mc_speeds, mc_rms=mc_rms, mc_ci=mc_ci, mc_J=mc_J, lin_at_mc=lin_mc,
-        psd_speed=float(psd_speed), omega=omega, psd=psd, road_psd=road_psd, gamma=np.array(gam),
-        constraints=np.array(cons),
-        settings={"preview_distance": preview_distance, "realizations": realizations, "duration": duration,
-                  "transient": transient, "seed": seed, "road_psd_speed": v6})
+    rep = Reproduction(
+        pareto=pareto, speeds=speeds, mc_speeds=mc_speeds, psd_speed=float(psd_speed), road_psd=road_psd,
+        **ana, **mc,
+        settings={"preview_distance": base.preview_distance, "realizations": realizations, "duration": duration,
+                  "transient": transient, "seed": seed, "road_psd_speed": v6, "mode": mode,
+                  "choices": asdict(base)})
+    if sensitivity:
+        results = {"default": rep}
+        for name, fld, over in variants()[1:]:
+            ch = replace(base, **over)
+            if fld in _MC_ONLY:
+                alt_mc = _monte_carlo(speeds, mc_speeds, ana["currents"], road_source=ch.road_source,
+                                      progress=progress, **mc_kw)
+                results[name] = replace(rep, **alt_mc)
+            else:
+                results[name] = replace(rep, **analyse(speeds, ch, psd_speed, _bounds=bounds))
+        fav = favourable_choices(results, base)
+        fav_mc = {}
+        if fav.road_source != base.road_source:
+            other = next(n for n, f, o in variants() if o.get("road_source") == fav.road_source)
+            fav_mc = {k: getattr(results[other], k) for k in mc}
+        results[FAVOURABLE] = replace(rep, **analyse(speeds, fav, psd_speed, _bounds=bounds), **fav_mc)
+        rep.settings["favourable_choices"] = asdict(fav)
+        rep.sensitivity = sensitivity_table(results)
+    return rep
 
 
 # ---------------------------------------------------------------------------- figures
@@ -313,12 +439,17 @@ class Claim:
 
 def _verdict(ok: np.ndarray, speeds: np.ndarray, what: str) -> tuple[str, str]:
     ok = np.asarray(ok, dtype=bool)
+    span = f"{speeds.min():g}-{speeds.max():g} m/s"
     if ok.all():
-        return "reproduced", f"{what} at every speed ({speeds.min():g}-{speeds.max():g} m/s)"
+        return "reproduced", f"{what} holds at every speed ({span})"
     if not ok.any():
-        return "not reproduced", f"{what} at no speed"
+        return "not reproduced", f"{what} holds at no speed ({span})"
     good = ", ".join(f"{v:g}" for v in speeds[ok])
-    return "partly", f"{what} only at {good} m/s"
+    return "partly", f"{what} holds only at {good} m/s (of {span})"
+
+
+#: The two readings of "without preview" at P_D = 0: with or without the rear's wheelbase preview.
+_B_READINGS = (("b", "(b) as computed"), ("b0", "read as no preview at either wheel"))
 
 
 def _pct(x: np.ndarray) -> str:
@@ -339,12 +470,14 @@ def claims(rep: Reproduction) -> list[Claim]:
         ratio = rep.target_force["e"][:, k] / rep.target_force["d"][:, k] - 1
         add(f"Fig. {7 + k}", f"{side} current matching H-inf with preview exceeds that without preview",
             ce > cd + 1e-6, "I(e) > I(d)",
-            f"I(e) - I(d) from {np.min(ce - cd):+.2f} to {np.max(ce - cd):+.2f} A, because the rms combined "
-            f"H-inf force with preview differs by {_pct(ratio)}")
-    fc = r["c"]["combined_front"] > r["b"]["combined_front"]
-    frr = r["c"]["combined_rear"] > r["b"]["combined_rear"]
-    add("Sec. 8", "the H-inf control force with preview exceeds the force without preview", fc & frr,
-        "rms combined force (c) > (b), front and rear")
+            f"I(e) - I(d) lies between {np.min(ce - cd):+.2f} and {np.max(ce - cd):+.2f} A, because the rms "
+            f"matched H-inf force with preview differs from the one without by {_pct(ratio)}")
+    for force, reading in (("combined", "combined force U + damper force"), ("force", "actuator force U alone")):
+        up = [r["c"][f"{force}_{k}"] > r["b"][f"{force}_{k}"] for k in ("front", "rear")]
+        add("Sec. 8", f"the H-inf control force with preview exceeds the force without preview (read as the "
+            f"{reading})", up[0] & up[1], f"rms {reading} of (c) > (b), front and rear",
+            f"front {_pct(r['c'][force + '_front'] / r['b'][force + '_front'] - 1)}, "
+            f"rear {_pct(r['c'][force + '_rear'] / r['b'][force + '_rear'] - 1)}")
     for s in ("d", "e"):
         for k, side in ((0, "front"), (1, "rear")):
             ach = r[s]["force_" + side]
@@ -352,7 +485,7 @@ def claims(rep: Reproduction) -> list[Claim]:
             match = np.abs(ach / tgt - 1) < 0.01
             short = ~match & rep.clipped[s][:, k]
             add(f"Fig. {9 + k}", f"MR force of scheme ({s}) agrees with the H-inf force, {side}", match,
-                "rms MR force within 1 % of the H-inf combined force",
+                "rms MR force within 1 % of the matched H-inf force",
                 f"elsewhere the force is out of the damper's reach and the current is clipped at 0 or I_max "
                 f"({', '.join(f'{x:g}' for x in v[short])} m/s)" if short.any() else "")
     add("Fig. 11", "MR with ms-equivalent currents performs much better than passive (d, e vs a)",
@@ -379,7 +512,9 @@ def claims(rep: Reproduction) -> list[Claim]:
     add("Fig. 15", "rear stroke: MR much better than H-inf and passive",
         (r["d"][k] < r["b"][k]) & (r["e"][k] < r["c"][k]) & (r["d"][k] < r["a"][k]) & (r["e"][k] < r["a"][k]),
         "rms(d) < rms(b), rms(a) and rms(e) < rms(c), rms(a)")
-    add("Fig. 15", "rear stroke: H-inf without preview worse than passive", r["b"][k] > r["a"][k], "rms(b) > rms(a)")
+    for b, reading in _B_READINGS:
+        add("Fig. 15", f"rear stroke: H-inf without preview worse than passive ({reading})",
+            r[b][k] > r["a"][k], f"rms({b}) > rms(a)")
     for fig, k in ((16, "tire_front"), (17, "tire_rear")):
         add(f"Fig. {fig}", f"{k}: MR with preview better than MR without", r["e"][k] < r["d"][k], "rms(e) < rms(d)")
         add(f"Fig. {fig}", f"{k}: every control scheme better than passive",
@@ -392,19 +527,23 @@ def claims(rep: Reproduction) -> list[Claim]:
     k = "tire_rear"
     add("Fig. 17", "rear road holding: MR without preview better than H-inf without preview",
         r["d"][k] < r["b"][k], "rms(d) < rms(b)")
-    add("Fig. 17", "rear road holding: H-inf without preview only marginally better than passive",
-        (r["b"][k] < r["a"][k]) & (r["b"][k] > 0.9 * r["a"][k]), "0.9 rms(a) < rms(b) < rms(a)",
-        f"b/a - 1: {_pct(r['b'][k] / r['a'][k] - 1)}")
+    for b, reading in _B_READINGS:
+        add("Fig. 17", f"rear road holding: H-inf without preview only marginally better than passive ({reading})",
+            (r[b][k] < r["a"][k]) & (r[b][k] > 0.9 * r["a"][k]), f"0.9 rms(a) < rms({b}) < rms(a)",
+            f"{b}/a - 1: {_pct(r[b][k] / r['a'][k] - 1)}")
     w = rep.omega
     pa = rep.psd["a"]["heave_acc"]
     peaks = np.flatnonzero((pa[1:-1] > pa[:-2]) & (pa[1:-1] > pa[2:])) + 1
     peaks = np.sort(peaks[np.argsort(pa[peaks])[::-1][:4]])      # the four predominant ones
-    above = [f"{w[i] / (2 * math.pi):.2f} Hz: " + ",".join(s for s in "bcde" if rep.psd[s]["heave_acc"][i] >= pa[i])
-             for i in peaks]
-    below = all(txt.endswith(": ") for txt in above)
+    at_peak = []
+    for i in peaks:
+        up = [f"({s})" for s in "bcde" if rep.psd[s]["heave_acc"][i] >= pa[i]]
+        at_peak.append(f"at {w[i] / (2 * math.pi):.2f} Hz " + (f"{' and '.join(up)} reach or exceed (a)" if up
+                                                              else "every scheme lies below (a)"))
+    below = all(txt.endswith("below (a)") for txt in at_peak)
     out.append(Claim("Fig. 18", "heave acceleration PSD of (b)-(e) below passive at the predominant frequencies",
                      "reproduced" if below else "not reproduced",
-                     f"schemes at or above (a) at its four peaks ({rep.psd_speed:g} m/s): " + "; ".join(above)))
+                     f"at the four peaks of the passive PSD ({rep.psd_speed:g} m/s): " + "; ".join(at_peak)))
     pp = rep.psd["a"]["pitch_acc"]
     share = np.mean(np.all([rep.psd[s]["pitch_acc"] < pp for s in "bcde"], axis=0))
     out.append(Claim("Fig. 19", "pitch acceleration PSD of (b)-(e) below passive at all frequencies",
@@ -429,6 +568,94 @@ def claims(rep: Reproduction) -> list[Claim]:
     return out
 
 
+# ---------------------------------------------------------------------------- sensitivity
+FAVOURABLE = "most favourable to the paper"
+_SCORE = {"reproduced": 1.0, "partly": 0.5, "not reproduced": 0.0}
+
+
+def _score(rep: Reproduction) -> float:
+    return sum(_SCORE[c.verdict] for c in claims(rep))
+
+
+def favourable_choices(results: dict[str, Reproduction], base: Choices) -> Choices:
+    """Per choice, the value (default or alternative) whose one-at-a-time verdicts score best
+    (reproduced 1, partly 0.5); ties keep the default."""
+    from dataclasses import replace
+    best = {}
+    scores = {name: _score(r) for name, r in results.items()}
+    for fld, _, _, alts in CHOICES:
+        top, value = scores["default"], getattr(base, fld)
+        for label, alt in alts:
+            if scores[label] > top:
+                top, value = scores[label], alt
+        best[fld] = value
+    return replace(base, **best)
+
+
+def sensitivity_table(results: dict[str, Reproduction]) -> list[dict[str, Any]]:
+    """One row per claim x variant: verdict, reason and the claim's robustness.
+
+    A claim is "robust" when its verdict is the same under every variant, else "hinging on"
+    the choices whose alternative changes it (or on the combination only).
+    """
+    field_of = {name: fld for name, fld, _ in variants()}
+    field_of[FAVOURABLE] = "combination"
+    judged = {name: claims(r) for name, r in results.items()}
+    base = judged["default"]
+    rows = []
+    for i, c in enumerate(base):
+        verdicts = {name: cl[i].verdict for name, cl in judged.items()}
+        movers = [field_of[n] for n, v in verdicts.items() if v != c.verdict]
+        mark = "robust" if not movers else "hinging on " + ", ".join(dict.fromkeys(movers))
+        for name, cl in judged.items():
+            rows.append({"claim_id": i + 1, "where": c.where, "claim": c.text, "variant": name,
+                         "choice": field_of[name], "verdict": cl[i].verdict, "reason": cl[i].reason,
+                         "robustness": mark})
+    return rows
+
+
+def sensitivity_summary(rows: list[dict[str, Any]]) -> list[str]:
+    """Three or four sentences: which claims stand, depend or fall whatever the choices."""
+    by = {}
+    for r in rows:
+        if r["variant"] == "default":
+            by[r["claim_id"]] = r
+    stand = [r for r in by.values() if r["robustness"] == "robust" and r["verdict"] == "reproduced"]
+    part = [r for r in by.values() if r["robustness"] == "robust" and r["verdict"] == "partly"]
+    fall = [r for r in by.values() if r["robustness"] == "robust" and r["verdict"] == "not reproduced"]
+    hinge = [r for r in by.values() if r["robustness"] != "robust"]
+
+    def names(rs):
+        return "; ".join(f"{r['where']} {r['claim']}" for r in rs) or "none"
+
+    def refs(rs):
+        return ", ".join(f"#{r['claim_id']} ({r['where']})" for r in rs) or "none"
+
+    count: dict[str, int] = {}
+    for r in hinge:
+        for c in r["robustness"][len("hinging on "):].split(", "):
+            count[c] = count.get(c, 0) + 1
+    often = ", ".join(f"{c} ({n})" for c, n in sorted(count.items(), key=lambda x: -x[1]))
+    return [f"Stand under every choice ({len(stand)} claims): {names(stand)}.",
+            *([f"Hold partly under every choice ({len(part)}): {names(part)}."] if part else []),
+            f"Depend on the unstated choices ({len(hinge)} claims: {refs(hinge)}); the choices that move most "
+            f"verdicts: {often or 'none'}.",
+            f"Fall under every choice ({len(fall)} claims): {names(fall)}."]
+
+
+def write_sensitivity_csv(rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """The sensitivity table as CSV (header row; readable by pandas.read_csv without arguments)."""
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    path = Path(path)
+    _write_text(path, buf.getvalue())
+    return path
+
+
 # ---------------------------------------------------------------------------- report
 def _write_text(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
@@ -447,25 +674,121 @@ def _table(rep: Reproduction, speeds_shown) -> list[str]:
     return lines
 
 
+_CODE = {"reproduced": "R", "partly": "P", "not reproduced": "N"}
+
+USAGE_NOTES = (
+    "The MR damper model, its equivalent linearization and the covariance analysis are checked against "
+    "Monte-Carlo simulation of the nonlinear car (the linearization claims above); use them with confidence.",
+    "The mean-square-equivalent constant currents of schemes (d) and (e) are a weak semi-active scheme: one "
+    "current per speed, clipped where the H-infinity force is out of the damper's reach; for control use the "
+    "package's semi-active policies and benchmarks instead.",
+    "The paper's preview claims for MR dampers do not hold with the printed model and weights: with preview "
+    "the H-infinity combined force is lower, so are the equivalent currents, and (e) does not beat (d).",
+    "Verdicts that hinge on an unstated choice (table below) are a property of the paper's gaps, not of the "
+    "package; state the choice whenever quoting one of them.",
+)
+
+
+def choices_markdown(rep: Reproduction) -> list[str]:
+    """The unstated choices, the sensitivity table of the verdicts and its summary (Markdown lines)."""
+    ch = rep.settings.get("choices", asdict(Choices()))
+    lines = ["## The paper's unstated choices", "",
+             "| choice | value used (default) | alternatives judged |", "|---|---|---|"]
+    for fld, what, default, alts in CHOICES:
+        lines.append(f"| {what} (`{fld}`) | {default} (`{ch[fld]}`) | {'; '.join(a for a, _ in alts)} |")
+    fav = rep.settings.get("favourable_choices")
+    if fav:
+        diff = ", ".join(f"{k} = {v}" for k, v in fav.items() if v != ch[k]) or "the defaults"
+        lines += ["", f"Combination most favourable to the paper (per choice the value with the most reproduced "
+                  f"verdicts, one at a time): {diff}."]
+    if not rep.sensitivity:
+        return lines
+    names = list(dict.fromkeys(r["variant"] for r in rep.sensitivity))
+    lines += ["", "## Sensitivity of the verdicts to the choices", "",
+              "R reproduced, P partly, N not reproduced. Columns: " +
+              "; ".join(f"{i}: {n}" for i, n in enumerate(names)) + ". "
+              "The Monte-Carlo claims are recomputed only for the road generator (the other choices move the "
+              "currents of (d), (e), not the model checked there).", "",
+              "| # | where | claim | " + " | ".join(str(i) for i in range(len(names))) + " | robustness |",
+              "|---|---|---|" + "---|" * len(names) + "---|"]
+    claims_ = {}
+    for r in rep.sensitivity:
+        claims_.setdefault(r["claim_id"], []).append(r)
+    for cid, rs in claims_.items():
+        lines.append(f"| {cid} | {rs[0]['where']} | {rs[0]['claim']} | " +
+                     " | ".join(_CODE[r["verdict"]] for r in rs) + f" | {rs[0]['robustness']} |")
+    lines += ["", "### Summary", "", *sensitivity_summary(rep.sensitivity)]
+    return lines
+
+
+def _header(rep: Reproduction, counts: dict[str, int]) -> list[str]:
+    st = rep.settings
+    mode = st.get("mode", "custom")
+    return [
+        f"Mode: **{mode}** (`halfcar-gym reproduce{' --quick' if mode == 'quick' else ''}`). Analysis at "
+        f"{', '.join(f'{v:g}' for v in rep.speeds)} m/s; Monte-Carlo of the nonlinear car at "
+        f"{', '.join(f'{v:g}' for v in rep.mc_speeds)} m/s on {st['realizations']} random roads of "
+        f"{st['duration']:g} s (after {st['transient']:g} s start-up), ISO 8608 class D road "
+        f"(alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2), seed {st['seed']}.",
+        "",
+        f"Verdicts: {counts['reproduced']} reproduced, {counts['partly']} partly, {counts['not reproduced']} not "
+        "reproduced. A claim is *reproduced* when it holds at every speed judged, *partly* when at some speeds "
+        "only (the reason names them), *not reproduced* when at none. The quick mode judges the same analysis "
+        "speeds as the default; only the Monte-Carlo claims (linearization against simulation) can change "
+        "with its fewer, shorter roads.",
+    ]
+
+
+def _md_to_html(lines: list[str]) -> str:
+    """The few Markdown forms of :func:`choices_markdown` (headings, tables, paragraphs) as HTML."""
+    out, in_table = [], False
+    for line in lines:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if set("".join(cells)) <= set("-"):
+                continue
+            if not in_table:
+                out.append("<table border=1 cellpadding=3>")
+                in_table = True
+            out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            out.append("</table>")
+            in_table = False
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            out.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
+        elif line:
+            out.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        out.append("</table>")
+    return "\n".join(out)
+
+
 def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path]) -> tuple[Path, Path, Path]:
-    """``report.md``, ``report.html`` (figures embedded) and ``reproduction.json`` in ``out``."""
+    """``report.md``, ``report.html`` (figures embedded), ``reproduction.json``,
+    ``sensitivity.csv`` and ``paper_choices.md`` in ``out``."""
     out = Path(out)
     cl = claims(rep)
     units = ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items())
     counts = {v: sum(c.verdict == v for c in cl) for v in ("reproduced", "partly", "not reproduced")}
     g = rep.gamma
+    ch = rep.settings.get("choices", asdict(Choices()))
+    head = _header(rep, counts)
+    choice_md = choices_markdown(rep)
     md = [
-        "# Reproduction of the paper's results (section 8)", "",
+        "# Reproduction of the paper's results (section 8)", "", *head, "",
         f"Schemes: {'; '.join(SCHEMES.values())}. Preview distance P_D = {rep.settings['preview_distance']:g} m "
-        "(not printed in the paper); (b) has P_D = 0 but, as Eq. (42) with t_p = 0, keeps the rear's wheelbase "
-        "preview; (c) adds the look-ahead. H-infinity bound Gamma = 1.1 Gamma_min "
-        f"(Gamma_min {g[:, 0].min():.3g}-{g[:, 0].max():.3g} over the speeds). Monte-Carlo: nonlinear car, "
-        f"{rep.settings['realizations']} roads x {rep.settings['duration']:g} s after "
-        f"{rep.settings['transient']:g} s, markers with 95 % intervals.", "",
-        f"Verdicts: {counts['reproduced']} reproduced, {counts['partly']} partly, "
-        f"{counts['not reproduced']} not reproduced.", "",
+        "(not printed in the paper); (b) has P_D = 0 and " +
+        ("keeps the rear's wheelbase preview (Eq. 42 with t_p = 0)" if ch["rear_preview_at_zero"] else
+         "no rear preview") + "; (c) adds the look-ahead. H-infinity bound Gamma = "
+        f"{ch['margin']:g} Gamma_min (Gamma_min {g[:, 0].min():.3g}-{g[:, 0].max():.3g} over the speeds). "
+        "Every other choice the paper leaves open is listed below with the alternatives judged.", "",
+        "## What this means when you use the package", "", *[f"- {t}" for t in USAGE_NOTES], "",
+        "## Verdicts", "",
         "| where | paper's claim | verdict | reason |", "|---|---|---|---|",
-        *[f"| {c.where} | {c.text} | **{c.verdict}** | {c.reason} |" for c in cl], "",
+        *[f"| {c.where} | {c.text} | **{c.verdict}** | {c.reason}. |" for c in cl], "",
+        *choice_md, "",
         f"## rms responses ({units})", "",
         *_table(rep, [v for v in (5, 10, 15, 20) if np.min(np.abs(rep.speeds - v)) < 1.01]), "",
         "## MR currents of schemes (d) and (e) [A]", "",
@@ -474,13 +797,22 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
           f"{rep.currents['e'][i, 0]:.3f} | {rep.currents['e'][i, 1]:.3f} |" for i, v in enumerate(rep.speeds)],
         "", "## Figures", "", *[f"![{p.stem}]({p.name})" for p in figures], "",
     ]
+    if rep.sensitivity:
+        write_sensitivity_csv(rep.sensitivity, out / "sensitivity.csv")
+    _write_text(out / "paper_choices.md", "\n".join(
+        ["# The paper's unstated choices and the verdicts that hinge on them", "",
+         "Generated by `halfcar-gym reproduce` (out/reproduce/paper_choices.md; per-variant reasons in "
+         "sensitivity.csv).", "", *head, "", *choice_md, ""]))
     md_path = out / "report.md"
     _write_text(md_path, "\n".join(md))
-    body = [f"<h1>Reproduction of the paper's results (section 8)</h1><p>{html.escape(md[2])}</p>",
-            f"<p>{html.escape(md[4])}</p><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
+    body = ["<h1>Reproduction of the paper's results (section 8)</h1>",
+            *[f"<p>{html.escape(t)}</p>" for t in (*head, md[2 + len(head) + 1]) if t],
+            "<h2>What this means when you use the package</h2><ul>",
+            *[f"<li>{html.escape(t)}</li>" for t in USAGE_NOTES],
+            "</ul><h2>Verdicts</h2><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
             "<th>verdict</th><th>reason</th></tr>",
             *[f"<tr><td>{html.escape(c.where)}</td><td>{html.escape(c.text)}</td><td><b>{c.verdict}</b></td>"
-              f"<td>{html.escape(c.reason)}</td></tr>" for c in cl], "</table>"]
+              f"<td>{html.escape(c.reason)}.</td></tr>" for c in cl], "</table>", _md_to_html(choice_md)]
     for p in figures:
         data = base64.b64encode(p.read_bytes()).decode()
         body.append(f'<figure><img src="data:image/png;base64,{data}"><figcaption>{p.stem}</figcaption></figure>')
@@ -497,6 +829,7 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
 
     data = {k: plain(v) for k, v in rep.__dict__.items() if k not in ("psd", "road_psd")}
     data["claims"] = [asdict(c) for c in cl]
+    data["sensitivity_summary"] = sensitivity_summary(rep.sensitivity) if rep.sensitivity else []
     json_path = out / "reproduction.json"
     _write_text(json_path, json.dumps(data))
     return md_path, html_path, json_path

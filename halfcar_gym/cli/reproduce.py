@@ -14,10 +14,13 @@ def register(sub) -> None:
                                    "MR with the mean-square-equivalent currents without / with preview) "
                                    "over speed: linearization and frequency-domain curves, Monte-Carlo "
                                    "markers, PNG equivalents of Figs. 6-19, and report.md / report.html "
-                                   "listing each claim of the paper with a verdict.")
+                                   "listing each claim of the paper with a verdict, the paper's unstated "
+                                   "choices and how each verdict depends on them (sensitivity.csv, "
+                                   "paper_choices.md).")
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     p.add_argument("--quick", action="store_true",
-                   help="coarse speed grid and short Monte-Carlo (about a minute)")
+                   help="short Monte-Carlo (fewer, shorter roads at two speeds); same analysis speeds and "
+                        "sensitivity table as the default")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the Monte-Carlo roads (default 0)")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.set_defaults(func=run)
@@ -32,12 +35,14 @@ def run(args) -> int:
     _args.check(args, seed=_args.seed)
     out = _args.output_folder("--out", args.out)
     t0 = time.perf_counter()
+    # both modes judge the same analysis speeds; quick shortens the Monte-Carlo only
     if args.quick:
-        rep = reproduce(np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]), mc_speeds=np.array([8.0, 20.0]),
+        rep = reproduce(np.arange(2.0, 24.01, 2.0), mc_speeds=np.array([8.0, 20.0]), mode="quick",
                         realizations=6, duration=30.0, transient=10.0, seed=args.seed, progress=not args.json)
     else:
         rep = reproduce(np.arange(2.0, 24.01, 2.0), mc_speeds=np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]),
-                        realizations=12, duration=60.0, transient=20.0, seed=args.seed, progress=not args.json)
+                        mode="default", realizations=12, duration=60.0, transient=20.0, seed=args.seed,
+                        progress=not args.json)
     figs = write_figures(rep, out)
     md, html, js = write_report(rep, out, figs)
     verdicts = claims(rep)
