@@ -161,14 +161,15 @@ def test_preview_lowers_J_and_longer_preview_never_raises_it():
         assert np.all(np.diff(js) <= 1e-9 * js[0]), (speed, js)
 
 
-def _simulate(speed, preview_distance, control_period, seconds, cars, seed, noise):
+def _simulate(speed, preview_distance, control_period, seconds, cars, seed, noise, **design_kw):
+    """Monte-Carlo of the sampled H-infinity loop (design ``hinf.design(speed, **design_kw)``) and its analysis."""
     from halfcar_gym.envs.vector import HalfCarActiveVectorEnv
 
     ones = {k: 1.0 for k in METRIC_NAMES}
     env = HalfCarActiveVectorEnv(num_envs=cars, max_episode_steps=None, speed=speed,
                                  control_period=control_period, force_max=1e5, preview_distance=5.0,
                                  preview_points=10, reward_weights=ones)
-    d = hinf.design(speed)
+    d = hinf.design(speed, **design_kw)
     cfg = env.config
     ctl = hinf.SampledController(d, control_period, cars, preview_points=cfg.preview,
                                  preview_distance=preview_distance,
