@@ -146,6 +146,8 @@ def analyse(speeds, choices: Choices = Choices(), psd_speed: float = 20.0, *, pr
             _bounds: dict | None = None) -> dict[str, Any]:
     """The analytic part of the reproduction (no Monte-Carlo) under ``choices``.
 
+    ``_bounds``: a cache shared between calls (MR force ranges, designs, loops, currents).
+
     Returns rms, J, currents, clipped, target_force, gamma, constraints, omega, psd (see
     :class:`Reproduction`), at ``speeds`` [m/s] and the PSDs at ``psd_speed`` [m/s].
     """
@@ -173,19 +175,29 @@ def analyse(speeds, choices: Choices = Choices(), psd_speed: float = 20.0, *, pr
         if v not in bounds:                        # MR force range of (39)-(40): 0 A and I_max
             bounds[v] = (equivalent_linearization(v, 0.0, 0.0), equivalent_linearization(v, imax, imax))
         lin_a, lin_hi = bounds[v]
-        ctrl = hinf.design(v, gamma=math.inf if math.isinf(ch.margin) else None,
-                           margin=1.1 if math.isinf(ch.margin) else ch.margin, adjoint=ch.adjoint,
-                           noise=ch.noise, filter_noise=ch.filter_noise)
-        if ch.combined_sign == "printed":
-            ctrl = _printed_sign(ctrl)
+        key = (v, ch.margin, ch.adjoint, ch.noise, ch.filter_noise, ch.combined_sign)
+        if key not in bounds:
+            ctrl = hinf.design(v, gamma=math.inf if math.isinf(ch.margin) else None,
+                               margin=1.1 if math.isinf(ch.margin) else ch.margin, adjoint=ch.adjoint,
+                               noise=ch.noise, filter_noise=ch.filter_noise)
+            bounds[key] = _printed_sign(ctrl) if ch.combined_sign == "printed" else ctrl
+        ctrl = bounds[key]
         loops = {"b": (0.0, ch.rear_preview_at_zero), "c": (ch.preview_distance, True), "b0": (0.0, False)}
-        cl = {s: hinf.closed_loop_rms(ctrl, pd, rear_preview=rp, feedback=ch.feedback) for s, (pd, rp) in loops.items()}
+        cl = {}
+        for s, (pd, rp) in loops.items():              # variants share designs and loops
+            if (key, pd, rp, ch.feedback) not in bounds:
+                bounds[key, pd, rp, ch.feedback] = hinf.closed_loop_rms(ctrl, pd, rear_preview=rp,
+                                                                        feedback=ch.feedback)
+            cl[s] = bounds[key, pd, rp, ch.feedback]
         if abs(v - psd_speed) < 1e-9:
             lin_models["a"] = lin_a.model
             psd_loops = {"ctrl": ctrl, "loops": loops}
         row = []
         for s, b in (("d", "b"), ("e", "c")):
-            eq = equivalence.equivalent_currents(v, closed_loop=cl[b], matched_force=ch.matched_force)
+            eq_key = ("currents", id(cl[b]), ch.matched_force)
+            if eq_key not in bounds:
+                bounds[eq_key] = equivalence.equivalent_currents(v, closed_loop=cl[b], matched_force=ch.matched_force)
+            eq = bounds[eq_key]
             if abs(v - psd_speed) < 1e-9:
                 lin_models[s] = eq.linearization.model
             if not on_grid:
@@ -311,7 +323,11 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
                   "choices": asdict(base)})
     if sensitivity:
         results = {"default": rep}
-        for name, fld, over in variants()[1:]:
+        todo = variants()[1:]
+        if progress:
+            from tqdm import tqdm
+            todo = tqdm(todo, desc="sensitivity", unit="variant")
+        for name, fld, over in todo:
             ch = replace(base, **over)
             if fld in _MC_ONLY:
                 alt_mc = _monte_carlo(speeds, mc_speeds, ana["currents"], road_source=ch.road_source,

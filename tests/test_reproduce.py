@@ -46,3 +46,64 @@ def test_schemes_are_ordered_as_physics_demands(rep):
     for s in "de":
         assert np.all(J[s] < J["a"]) and np.all(J[s] > J["c"])
     assert set(rep.J) == set(SCHEMES)
+
+
+def test_sensitivity_table_has_every_claim_and_variant(rep):
+    from halfcar_gym.reproduce import FAVOURABLE, variants
+    cl = claims(rep)
+    names = [n for n, _, _ in variants()] + [FAVOURABLE]
+    cells = {(r["claim_id"], r["variant"]) for r in rep.sensitivity}
+    assert len(rep.sensitivity) == len(cl) * len(names) == len(cells)
+    assert cells == {(i + 1, n) for i in range(len(cl)) for n in names}
+    default = [r for r in rep.sensitivity if r["variant"] == "default"]
+    assert [(r["claim"], r["verdict"], r["reason"]) for r in default] == [(c.text, c.verdict, c.reason) for c in cl]
+
+
+def test_robust_and_hinging_marks_follow_the_table(rep):
+    from halfcar_gym.reproduce import CHOICES
+    fields = {f for f, *_ in CHOICES} | {"combination"}
+    by = {}
+    for r in rep.sensitivity:
+        by.setdefault(r["claim_id"], []).append(r)
+    for rows in by.values():
+        base = next(r for r in rows if r["variant"] == "default")["verdict"]
+        movers = {r["choice"] for r in rows if r["verdict"] != base}
+        marks = {r["robustness"] for r in rows}
+        assert len(marks) == 1
+        mark = marks.pop()
+        if movers:
+            named = set(mark.removeprefix("hinging on ").split(", "))
+            assert mark.startswith("hinging on ") and named == movers and named <= fields
+        else:
+            assert mark == "robust"
+
+
+def test_sensitivity_csv_parses_and_the_report_names_choices_and_mode(rep, tmp_path):
+    import csv
+    write_report(rep, tmp_path, [])
+    with open(tmp_path / "sensitivity.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == list(rep.sensitivity[0])
+    assert [(int(r["claim_id"]), r["variant"], r["verdict"]) for r in rows] == \
+        [(r["claim_id"], r["variant"], r["verdict"]) for r in rep.sensitivity]
+    text = (tmp_path / "report.md").read_text()
+    head = text.splitlines()[2]
+    assert head.startswith("Mode: **custom**") and "m/s" in head
+    assert "What this means when you use the package" in text and "Sensitivity of the verdicts" in text
+    for fld in ("preview_distance", "margin", "adjoint", "noise", "feedback", "filter_noise",
+                "rear_preview_at_zero", "combined_sign", "matched_force", "road_source"):
+        assert f"(`{fld}`)" in text
+    assert "Stand under every choice" in text and "Fall under every choice" in text
+    assert (tmp_path / "paper_choices.md").read_text().count("| # | where | claim |") == 1
+    assert "Sensitivity" in (tmp_path / "report.html").read_text()
+
+
+def test_reasons_are_sentences_and_both_readings_are_judged(rep):
+    cl = claims(rep)
+    for c in cl:
+        assert ": ;" not in c.reason and not c.reason.endswith(":") and len(c.reason.split()) >= 4, c
+    fig18 = next(c for c in cl if c.where == "Fig. 18")
+    assert fig18.reason.count(" Hz ") == 4
+    texts = [c.text for c in cl]
+    assert any("combined force" in t for t in texts) and any("actuator force U alone" in t for t in texts)
+    assert sum("no preview at either wheel" in t for t in texts) == 2
