@@ -692,17 +692,24 @@ def _table(rep: Reproduction, speeds_shown) -> list[str]:
 
 _CODE = {"reproduced": "R", "partly": "P", "not reproduced": "N"}
 
-USAGE_NOTES = (
-    "The MR damper model, its equivalent linearization and the covariance analysis are checked against "
-    "Monte-Carlo simulation of the nonlinear car (the linearization claims above); use them with confidence.",
-    "The mean-square-equivalent constant currents of schemes (d) and (e) are a weak semi-active scheme: one "
-    "current per speed, clipped where the H-infinity force is out of the damper's reach; for control use the "
-    "package's semi-active policies and benchmarks instead.",
-    "The paper's preview claims for MR dampers do not hold with the printed model and weights: with preview "
-    "the H-infinity combined force is lower, so are the equivalent currents, and (e) does not beat (d).",
-    "Verdicts that hinge on an unstated choice (table below) are a property of the paper's gaps, not of the "
-    "package; state the choice whenever quoting one of them.",
-)
+def usage_notes(rep: Reproduction) -> list[str]:
+    """What the verdicts mean for a user of the package, with this run's numbers."""
+    r, J = rep.rms, rep.J
+    cf = r["c"]["combined_front"] / r["b"]["combined_front"] - 1
+    ed = J["e"] / J["d"] - 1
+    da = J["d"] / J["a"] - 1
+    return [
+        "The MR damper model, its equivalent linearization and the covariance analysis are checked against "
+        "Monte-Carlo simulation of the nonlinear car (the two linearization claims); use them with confidence.",
+        f"The mean-square-equivalent constant currents of schemes (d) and (e) are a weak semi-active scheme: one "
+        f"current per speed, clipped where the H-infinity force is out of the damper's reach; here J(d) is "
+        f"{_pct(da)} from passive. For control use the package's semi-active policies and benchmarks.",
+        f"The paper's preview claims for MR dampers do not hold with the printed model and weights: with preview "
+        f"the rms front combined H-infinity force changes by {_pct(cf)}, so the equivalent currents drop, and "
+        f"J(e)/J(d) - 1 is only {_pct(ed)}. H-infinity itself gains from preview (claims on (c) vs (b)).",
+        "Verdicts that hinge on an unstated choice (sensitivity table) are a property of the paper's gaps, not "
+        "of the package; name the choice whenever quoting one of them.",
+    ]
 
 
 def choices_markdown(rep: Reproduction) -> list[str]:
@@ -800,7 +807,7 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
          "no rear preview") + "; (c) adds the look-ahead. H-infinity bound Gamma = "
         f"{ch['margin']:g} Gamma_min (Gamma_min {g[:, 0].min():.3g}-{g[:, 0].max():.3g} over the speeds). "
         "Every other choice the paper leaves open is listed below with the alternatives judged.", "",
-        "## What this means when you use the package", "", *[f"- {t}" for t in USAGE_NOTES], "",
+        "## What this means when you use the package", "", *[f"- {t}" for t in usage_notes(rep)], "",
         "## Verdicts", "",
         "| where | paper's claim | verdict | reason |", "|---|---|---|---|",
         *[f"| {c.where} | {c.text} | **{c.verdict}** | {c.reason}. |" for c in cl], "",
@@ -824,7 +831,7 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
     body = ["<h1>Reproduction of the paper's results (section 8)</h1>",
             *[f"<p>{html.escape(t)}</p>" for t in (*head, md[2 + len(head) + 1]) if t],
             "<h2>What this means when you use the package</h2><ul>",
-            *[f"<li>{html.escape(t)}</li>" for t in USAGE_NOTES],
+            *[f"<li>{html.escape(t)}</li>" for t in usage_notes(rep)],
             "</ul><h2>Verdicts</h2><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
             "<th>verdict</th><th>reason</th></tr>",
             *[f"<tr><td>{html.escape(c.where)}</td><td>{html.escape(c.text)}</td><td><b>{c.verdict}</b></td>"
