@@ -148,3 +148,46 @@ def load(name: str):
     model = _algo_class(cfg["algo"]).load(folder / "model.zip", device="cpu")
     return LearnedPolicy(model, norm["mean"], norm["var"], norm["clip_obs"], norm["epsilon"],
                          name=folder.name, residual=residual_spec(cfg), features=feature_map(cfg))
+
+
+#: the files of a policy folder that define its behaviour (hashed by :func:`policy_digest`)
+POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json", "average.json")
+
+
+def policy_digest(folder: Path) -> str:
+    """SHA-256 over a policy folder's :data:`POLICY_FILES`, with those of the members of a speed
+    schedule or an average (:mod:`agents.scheduled`, :mod:`agents.averaged`)."""
+    import hashlib
+
+    folder = Path(folder)
+    h = hashlib.sha256()
+    for sub in (folder, *member_folders(folder)):
+        for fname in POLICY_FILES:
+            if (sub / fname).exists():
+                key = fname if sub == folder else f"{sub.relative_to(folder)}/{fname}"
+                h.update(key.encode())
+                h.update((sub / fname).read_bytes())
+    return h.hexdigest()
+
+
+def _spec(name: str, folder: Path):
+    from halfcar_gym.registry import PolicySpec
+
+    cfg = json.loads((folder / "config.json").read_text())
+    return PolicySpec(name=name, factory=lambda env, _name=name: load(_name), env_id=cfg["env_id"],
+                      env_kwargs=dict(cfg.get("env_kwargs", {})), summary=cfg.get("description", ""),
+                      source="halfcar_gym.agents", digest=lambda _f=folder: policy_digest(_f))
+
+
+def policy_specs():
+    """The shipped learned policies as :class:`halfcar_gym.registry.PolicySpec` (entry point of
+    the group ``halfcar_gym.policies``), each with the environment it was trained on.  Listing
+    them needs no torch; building one needs the ``[rl]`` extra."""
+    return [_spec(name, POLICY_DIR / name) for name in available()]
+
+
+def spec_for_path(name: str):
+    """The spec of a training output folder given by its path, None if ``name`` is none
+    (entry point of the group ``halfcar_gym.policy_resolvers``)."""
+    folder = Path(name)
+    return _spec(name, folder) if _is_policy(folder) else None

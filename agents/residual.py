@@ -57,7 +57,7 @@ class ResidualSpec:
     """The reference policy and authority of a residual configuration, built for one env layout."""
 
     def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
-        import baselines
+        from halfcar_gym import baselines
 
         self.name = str(spec.get("base", ""))
         self.law = spec.get("law") or base_law(self.name)      # a structured law's gains, or None

@@ -148,9 +148,9 @@ def train_schedule(cfg: dict[str, Any], out: str | Path, *, timesteps: int | Non
 def load_schedule(folder: str | Path) -> ScheduledPolicy:
     """The :class:`ScheduledPolicy` of a composed folder (``schedule.json`` and member folders)."""
     import gymnasium as gym
+    from halfcar_gym.baselines.base import ObservationLayout, env_config
 
     import halfcar_gym  # noqa: F401  (registers the environments)
-    from baselines.base import ObservationLayout, env_config
 
     from . import load
 

@@ -7,7 +7,7 @@ and the agents drift towards soft dampers.  Shaping (Ng, Harada and Russell, 199
 ``gamma Phi(s') - Phi(s)`` to each reward, which leaves the optimal policy unchanged for any
 potential Phi, and with a potential close to the true value function leaves the critic little
 to learn.  Here ``Phi(x) = -x' S x / dt``: S is the Riccati solution of the LQ regulator
-(:func:`halfcar_gym.hinf.design` with Gamma = inf) of the same index on the active model, whose
+(:func:`halfcar_gym.control.hinf.design` with Gamma = inf) of the same index on the active model, whose
 integral cost ``int z'z dt = x' S x`` [s] for the state x = (8 vehicle states, h_f, h_r), and dt
 [s] is the agent's decision period (the reward is a mean cost rate per decision).
 
@@ -28,7 +28,7 @@ __all__ = ["LQPotentialShaping", "lq_value_matrix"]
 
 def lq_value_matrix(speed: float, vehicle=None, road=None) -> np.ndarray:
     """S (10, 10) of the LQ regulator at ``speed`` [m/s]: cost-to-go x' S x [s x index units]."""
-    from halfcar_gym import hinf
+    from halfcar_gym.control import hinf
 
     return hinf.design(speed, vehicle=vehicle, road=road, gamma=math.inf, with_filter=False).S
 

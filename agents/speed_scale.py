@@ -4,7 +4,7 @@ J of Eq. (26) grows with the speed (the soft car's J is 2.5 at 5 m/s and 9.6 at 
 speeds drawn from 5-24 m/s the fast episodes dominate the critic's errors and the policy's
 gradient, and the agent learns the slow speeds last.  :class:`SpeedScaledReward` divides each
 reward by ``J_soft(V)``, the equivalent-linearization J of the car at 0 A
-(:func:`halfcar_gym.linearization.equivalent_linearization`) at the speed of the episode the
+(:func:`halfcar_gym.analysis.linearization.equivalent_linearization`) at the speed of the episode the
 reward belongs to.  The speed is constant within an episode, so this is a positive constant
 per episode and leaves each speed's optimal policy unchanged.  Training only; configuration
 key ``"reward_scale": "soft-J"``.
@@ -20,7 +20,7 @@ __all__ = ["SpeedScaledReward", "soft_J"]
 
 def soft_J(speed: float, config) -> float:
     """J (Eq. 26, paper's weights) of the car at 0 A and ``speed`` [m/s], equivalent linearization."""
-    from halfcar_gym.linearization import equivalent_linearization
+    from halfcar_gym.analysis.linearization import equivalent_linearization
 
     return float(equivalent_linearization(speed, 0.0, 0.0, vehicle=config.vehicle, road=config.road,
                                           damper_front=config.damper_front, damper_rear=config.damper_rear).J)

@@ -38,10 +38,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from halfcar_gym.baselines.base import Policy
 
-from baselines.base import Policy
 from halfcar_gym.envs.base import at_fixed_speed
-from halfcar_gym.reproducible import matmul_rows, weighted_sum
+from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 
 __all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
            "warm_gains"]
@@ -230,9 +230,9 @@ class _Arena:
 
     def __init__(self, cfg: dict[str, Any], law: StructuredLaw, popsize: int):
         import gymnasium as gym
+        from halfcar_gym.evaluation.evaluate import road_seeds
 
-        from halfcar_gym.evaluation import road_seeds
-        from halfcar_gym.metrics import METRIC_NAMES, weight_vector
+        from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
 
         s = cfg["search"]
         self.law, self.p, self.r = law, popsize, int(s["realizations"])

@@ -182,7 +182,7 @@ def held_out_J(model, venv_norm, cfg: dict[str, Any], residual=None, features=No
 
 def held_out_J_of(policy, cfg: dict[str, Any]) -> float:
     """Mean over ``cfg["eval"]["speeds"]`` of ``policy``'s J on the held-out roads."""
-    from halfcar_gym.evaluation import evaluate
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     ev = cfg["eval"]
     js = [evaluate(policy, v, env_id=cfg["env_id"], env_kwargs=cfg.get("env_kwargs", {}),
@@ -330,8 +330,8 @@ def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resum
     """Train per ``config`` into ``out``; ``resume`` continues from the newest checkpoint.
 
     ``timesteps`` overrides the config's budget (generations for ``cma-es``).  Interrupted by
-    SIGINT or SIGTERM, it raises :class:`halfcar_gym.interrupt.Interrupted` with :func:`resume_hint`."""
-    from halfcar_gym.interrupt import on_interrupt
+    SIGINT or SIGTERM, it raises :class:`halfcar_gym.support.interrupt.Interrupted` with :func:`resume_hint`."""
+    from halfcar_gym.support.interrupt import on_interrupt
 
     with on_interrupt(lambda: resume_hint(out)):
         return _train(config, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
@@ -342,7 +342,7 @@ def _train(config, out: str | os.PathLike, *, timesteps: int | None, resume: boo
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from halfcar_gym.interrupt import deferred
+    from halfcar_gym.support.interrupt import deferred
 
     cfg = load_config(config)
     if cfg["algo"] == "cma-es":
@@ -524,7 +524,7 @@ def relative_curve(folder: str | os.PathLike, reference: str = "skyhook-continuo
     on its held-out roads."""
     import gymnasium as gym
 
-    import baselines
+    from halfcar_gym import baselines
 
     folder = Path(folder)
     cfg = json.loads((folder / "config.json").read_text())

@@ -36,7 +36,7 @@ from .equivalent import ELOptimal, HinfEquivalent, HinfEquivalentPreview
 from .mpc import MPC, MPCPreview
 from .passive import Hard, Soft
 
-__all__ = ["make", "available", "support_matrix", "supports", "Policy", "REGISTRY"]
+__all__ = ["make", "available", "support_matrix", "supports", "policy_specs", "Policy", "REGISTRY"]
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"
@@ -100,3 +100,24 @@ def make(name: str, env, **kwargs) -> Policy:
     """Policy ``name`` for ``env``; keyword arguments go to the policy's constructor."""
     return _cls(name)(env, **kwargs)
 
+
+
+def _checker(name: str):
+    def check(env) -> None:
+        if not supports(name, env):
+            raise ValueError(f"policy {name!r} runs on {support_matrix()[name]}; the env has the {env_config(env).model} "
+                             f"car, {env_config(env).observation} observation and "
+                             f"{len(env_config(env).preview)} preview points")
+    return check
+
+
+def policy_specs():
+    """The reference controllers as :class:`halfcar_gym.registry.PolicySpec` (entry point of the
+    group ``halfcar_gym.policies``): each made for its environment with the default options."""
+    from halfcar_gym.registry import PolicySpec
+
+    for name, cls in REGISTRY.items():
+        (env_id, _), = support_matrix()[name].items()
+        summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+        yield PolicySpec(name=name, factory=cls, env_id=env_id, summary=summary,
+                         source="halfcar_gym.baselines", check=_checker(name))

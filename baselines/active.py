@@ -2,7 +2,7 @@
 
 ``hinf-active`` is the design without look-ahead (P_D = 0) and ``hinf-active-preview`` with
 look-ahead P_D (5 m by default, at most the environment's preview distance), both run by
-:class:`halfcar_gym.hinf.SampledController` at the environment's control period.  With the
+:class:`halfcar_gym.control.hinf.SampledController` at the environment's control period.  With the
 "measured" observation the feedback acts on the H-infinity filter's estimate from the strokes
 and stroke rates (limited state feedback, Eqs. 33-35); with the "full" observation on the
 observed states and the road under the wheels.  The road samples of the observation (and
@@ -17,8 +17,8 @@ import functools
 
 import numpy as np
 
-from halfcar_gym import hinf
-from halfcar_gym.params import check_real
+from halfcar_gym.control import hinf
+from halfcar_gym.physics.params import check_real
 
 from .base import Policy
 

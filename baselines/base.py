@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from halfcar_gym.envs.base import EnvConfig, observation_entries
+from halfcar_gym.envs.base import EnvConfig, env_config, observation_entries
 
 __all__ = ["Policy", "ObservationLayout", "env_config", "env_id"]
 
@@ -37,15 +37,6 @@ _KEYS = {
     "rear actuator force": "applied_rear",
     "speed V": "speed",
 }
-
-
-def env_config(env) -> EnvConfig:
-    """The EnvConfig of a half-car environment (single, wrapped or vector)."""
-    for obj in (env, getattr(env, "unwrapped", None)):
-        cfg = getattr(obj, "config", None)
-        if isinstance(cfg, EnvConfig):
-            return cfg
-    raise ValueError(f"env must be a halfcar_gym environment, got {type(env).__name__}")
 
 
 def env_id(env) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from halfcar_gym.params import check_real
+from halfcar_gym.physics.params import check_real
 
 from .active import HinfTracker
 from .base import Policy

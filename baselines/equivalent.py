@@ -1,7 +1,7 @@
 """Constant currents tabulated in speed: H-infinity mean-square equivalents and EL-optimal.
 
 * ``hinf-equivalent`` / ``hinf-equivalent-preview``: the currents of
-  :func:`halfcar_gym.equivalence.equivalent_currents` (paper section 8, Figs. 7-8) without
+  :func:`halfcar_gym.control.equivalence.equivalent_currents` (paper section 8, Figs. 7-8) without
   preview (P_D = 0) and with the preview distance ``preview_distance`` (5 m by default);
 * ``el-optimal``: the constant currents minimising the equivalent-linearization J of Eq. (26)
   at each speed (not in the paper; the best passive-adaptive setting for a known speed).
@@ -18,9 +18,9 @@ import warnings
 import numpy as np
 from scipy.optimize import minimize
 
-from halfcar_gym.equivalence import equivalent_currents
-from halfcar_gym.linearization import LinearizationWarning, equivalent_linearization
-from halfcar_gym.params import MRDamperParams, RoadParams, VehicleParams, check_real
+from halfcar_gym.analysis.linearization import LinearizationWarning, equivalent_linearization
+from halfcar_gym.control.equivalence import equivalent_currents
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 
 from .base import Policy
 

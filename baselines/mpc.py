@@ -1,4 +1,4 @@
-"""Model predictive control with and without road preview (:mod:`halfcar_gym.mpc`) as policies.
+"""Model predictive control with and without road preview (:mod:`halfcar_gym.control.mpc`) as policies.
 
 ``mpc-preview`` uses the preview samples of the observation (and their history, so that the
 rear wheel's road is known a + b further ahead); ``mpc`` ignores them and predicts the road by
@@ -25,8 +25,8 @@ import functools
 
 import numpy as np
 
-from halfcar_gym import mpc
-from halfcar_gym.params import check_real
+from halfcar_gym.control import mpc
+from halfcar_gym.physics.params import check_real
 
 from .base import Policy
 

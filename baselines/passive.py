@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from halfcar_gym.params import check_real
+from halfcar_gym.physics.params import check_real
 
 from .base import Policy
 

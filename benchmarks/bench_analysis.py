@@ -14,8 +14,8 @@ import json
 import numpy as np
 from timing import best_of
 
-from halfcar_gym.covariance import state_covariance
-from halfcar_gym.linearization import equivalent_linearization, linearization_sweep
+from halfcar_gym.analysis.covariance import state_covariance
+from halfcar_gym.analysis.linearization import equivalent_linearization, linearization_sweep
 
 SWEEP_SPEEDS = np.linspace(0.5, 24.0, 48)
 

@@ -11,7 +11,7 @@ Four measurements, each printed as a table (``--json``: one JSON object):
   measured in this process (best of ``--repeats``);
 * divergence: blown-up cars in 20,000 control steps of 5 ms (10 cars x 2000 steps, a diverged
   car restarts on a new road) with currents drawn uniformly in [0, 1.5] A every control step,
-  through :class:`halfcar_gym.simulator.HalfCarBatch` with each integrator;
+  through :class:`halfcar_gym.physics.simulator.HalfCarBatch` with each integrator;
 * classes: how physical each ISO 8608 class is for this model: rms dynamic tyre force over the
   static wheel load, the share of time a tyre would pull on the road (dynamic force beyond the
   static load: the wheel would leave the ground, which the linear tyre cannot), rms stroke.
@@ -30,11 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from halfcar_gym import kernels
-from halfcar_gym.metrics import weight_vector
-from halfcar_gym.params import ISO8608_CLASSES, MRDamperParams, RoadParams, VehicleParams
-from halfcar_gym.road import ou_profile
-from halfcar_gym.simulator import INTEGRATORS, HalfCarBatch, static_equilibrium
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import weight_vector
+from halfcar_gym.physics.params import ISO8608_CLASSES, MRDamperParams, RoadParams, VehicleParams
+from halfcar_gym.physics.road import ou_profile
+from halfcar_gym.physics.simulator import INTEGRATORS, HalfCarBatch, static_equilibrium
 
 DT = 5e-4                    # default sub-step [s]
 SUBSTEPS = 10                # sub-steps per 5 ms control step

@@ -15,9 +15,9 @@ import json
 import numpy as np
 from timing import best_of, pendulum_stepper
 
-from halfcar_gym import kernels
-from halfcar_gym.params import MRDamperParams, VehicleParams
-from halfcar_gym.simulator import HalfCarBatch
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams
+from halfcar_gym.physics.simulator import HalfCarBatch
 
 
 def kernel_args(n: int, n_sub: int):

@@ -23,8 +23,8 @@ import gymnasium as gym
 import numpy as np
 from timing import pendulum_stepper
 
-import baselines
 import halfcar_gym
+from halfcar_gym import baselines
 
 MR = "halfcar_gym/HalfCarMR-v0"
 

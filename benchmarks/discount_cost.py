@@ -2,7 +2,7 @@
 
 An agent with discount gamma per decision period dt optimises ``int e^(-beta t) z'z dt`` with
 ``beta = -ln(gamma) / dt``, not J of Eq. (26).  For the linear active car the optimum of each
-index is an LQ regulator (:func:`halfcar_gym.hinf.design` with ``discount_rate``); this prints
+index is an LQ regulator (:func:`halfcar_gym.control.hinf.design` with ``discount_rate``); this prints
 the stationary J of the discounted design relative to the undiscounted one (full-state
 feedback, no preview; Lyapunov method with the wheelbase delay): what the discount alone costs
 a linear controller.  The LQ design takes the rear road input as independent of the front's, so
@@ -16,7 +16,7 @@ import argparse
 import json
 import math
 
-from halfcar_gym import hinf
+from halfcar_gym.control import hinf
 
 SPEEDS = (5.0, 10.0, 15.0, 20.0)
 

@@ -12,7 +12,7 @@ vectorization_mode="vector_entry_point")``.
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs import registration as _gym_registration
 
 __version__ = "0.1.0"
 
@@ -25,8 +25,8 @@ _ENVS = {
 }
 
 for _id, (_single, _vector) in _ENVS.items():
-    if _id not in registry:
-        register(
+    if _id not in _gym_registration.registry:
+        _gym_registration.register(
             id=_id,
             entry_point=f"halfcar_gym.envs.{_single}",
             vector_entry_point=f"halfcar_gym.envs.{_vector}",

@@ -7,10 +7,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from halfcar_gym.agents import LearnedPolicy, load  # noqa: E402
+from halfcar_gym.agents.train import load_config, train  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
-
-from agents import LearnedPolicy, load  # noqa: E402
-from agents.train import load_config, train  # noqa: E402
 
 pytestmark = pytest.mark.rl
 
@@ -112,12 +111,12 @@ def test_unknown_config_is_a_clear_error():
     assert isinstance(LearnedPolicy, type)
 
 
-@pytest.mark.parametrize("name", __import__("agents").available())
+@pytest.mark.parametrize("name", __import__("halfcar_gym.agents", fromlist=["x"]).available())
 def test_shipped_policy_loads_and_drives_its_environment_deterministically(name):
     import gymnasium as gym
+    from halfcar_gym.evaluation.benchmark import policy_env
 
     import halfcar_gym  # noqa: F401
-    from halfcar_gym.benchmark import policy_env
 
     pol = load(name)
     env_id, kwargs = policy_env(name)
@@ -160,12 +159,13 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
     """On fresh roads (seed 99: neither training's nor the benchmark's), the 95 % interval of the
     J ratio policy / reference on the same roads lies below 1 (README and docs/learned_agents.md,
     100 roads: 2.8, 6.0, 0.9, 4.4, 1.8, 2.6, 1.2 and 3.0 % lower)."""
-    import agents
-    from halfcar_gym.benchmark import resolve_policy
-    from halfcar_gym.evaluation import evaluate
-    from halfcar_gym.montecarlo import ratio_with_ci
+    from halfcar_gym.evaluation.benchmark import resolve_policy
+    from halfcar_gym.evaluation.evaluate import evaluate
 
-    if not {policy, reference} - set(__import__("baselines").available()) <= set(agents.available()):
+    from halfcar_gym import agents
+    from halfcar_gym.analysis.montecarlo import ratio_with_ci
+
+    if not {policy, reference} - set(__import__("halfcar_gym.baselines", fromlist=["x"]).available()) <= set(agents.available()):
         pytest.skip("the force-residual agents are not shipped")
     J = {}
     for name in (policy, reference):
@@ -178,7 +178,7 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
 
 
 def test_actor_phases_alternate_after_the_delay(tmp_path):
-    from agents.train import actor_schedule
+    from halfcar_gym.agents.train import actor_schedule
 
     learns = actor_schedule({"actor_phases": {"actor": 3, "critic": 2}}, delay=4)
     assert [learns(n) for n in range(14)] == [False] * 4 + [True] * 3 + [False] * 2 + [True] * 3 + [False] * 2
@@ -208,7 +208,7 @@ def test_actor_stays_fixed_in_its_critic_phase_while_the_critic_learns(tmp_path)
 def test_keep_best_writes_the_policy_with_the_lowest_held_out_J(tmp_path):
     """The written policy, evaluated afresh on the held-out roads, has the curve's lowest J
     (a learning rate of 1e-2 makes the curve rise again before the end)."""
-    from agents.train import held_out_J_of
+    from halfcar_gym.agents.train import held_out_J_of
 
     cfg = dict(small_config("sac"), keep_best=True, eval=dict(small_config("sac")["eval"], every=100),
                hyperparams=dict(OFF_POLICY, learning_rate=1e-2))
@@ -222,8 +222,7 @@ def test_keep_best_writes_the_policy_with_the_lowest_held_out_J(tmp_path):
 
 def test_actor_average_is_the_polyak_average_and_is_put_back():
     import torch
-
-    from agents.train import ActorAverage
+    from halfcar_gym.agents.train import ActorAverage
 
     net = torch.nn.Linear(2, 1)
     with torch.no_grad():
@@ -272,7 +271,7 @@ def test_keep_best_remembers_the_best_across_resume(tmp_path):
 def test_learning_curve_relative_to_the_reference_starts_at_one_for_a_residual_on_it(tmp_path):
     """An untrained residual agent is its reference law exactly, so its first held-out J, on
     the run's own roads and environment, equals the reference's J there."""
-    from agents.train import plot_learning_curves, relative_curve
+    from halfcar_gym.agents.train import plot_learning_curves, relative_curve
 
     cfg = dict(small_config("sac"), residual={"base": "skyhook-continuous", "authority": 2.0, "repeat": 2,
                                               "space": "force"})

@@ -8,9 +8,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents import load  # noqa: E402
-from agents.averaged import AveragedPolicy  # noqa: E402
-from agents.train import train  # noqa: E402
+from halfcar_gym.agents import load  # noqa: E402
+from halfcar_gym.agents.averaged import AveragedPolicy  # noqa: E402
+from halfcar_gym.agents.train import train  # noqa: E402
 
 pytestmark = pytest.mark.rl
 
@@ -106,10 +106,9 @@ def test_members_that_differ_in_their_residual_are_refused(tmp_path):
 
 
 def test_an_average_is_a_schedule_member_and_its_seeds_belong_to_the_policy(tmp_path):
+    from halfcar_gym.agents.scheduled import ScheduledPolicy
+    from halfcar_gym.evaluation.benchmark import policy_digest
     from test_scheduled import _member
-
-    from agents.scheduled import ScheduledPolicy
-    from halfcar_gym.benchmark import policy_digest
 
     slow = _write(tmp_path, "slow-average", {"name": "slow-average", "algo": "average",
                                              "member": _member(tmp_path, "slow", (5.0, 12.5)), "seeds": [0, 1]})

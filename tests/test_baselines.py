@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
 import halfcar_gym  # noqa: F401  (registers the environments)
+from halfcar_gym import baselines
 from halfcar_gym.envs.vector import HalfCarActiveVectorEnv, HalfCarMRVectorEnv
 
 CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() for env_id in envs]
@@ -77,7 +77,7 @@ def test_semi_active_actions_map_to_currents():
 
 
 def test_equivalent_policy_interpolates_node_currents():
-    from halfcar_gym.equivalence import equivalent_currents
+    from halfcar_gym.control.equivalence import equivalent_currents
 
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.5)
     p = baselines.make("hinf-equivalent-preview", env, grid=(10.0, 11.0))

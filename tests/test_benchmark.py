@@ -6,8 +6,7 @@ import sys
 import time
 
 import pytest
-
-from halfcar_gym.benchmark import load_cells, run_grid, write_table
+from halfcar_gym.evaluation.benchmark import load_cells, run_grid, write_table
 
 SMALL = dict(realizations=3, duration=1.0, transient=0.2, seed=3, progress=False)
 
@@ -73,11 +72,11 @@ def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
     """paired.md gives J_soft / J_skyhook - 1 with J from evaluate() directly (pooled rms, Eq. 26)
     and the delta-method half-width of the per-road J; a policy against its twin is 0 +- 0."""
     import gymnasium as gym
+    from halfcar_gym.evaluation.benchmark import paired_table
+    from halfcar_gym.evaluation.evaluate import evaluate
     from scipy import stats
 
-    import baselines
-    from halfcar_gym.benchmark import paired_table
-    from halfcar_gym.evaluation import evaluate
+    from halfcar_gym import baselines
 
     kw = dict(realizations=4, duration=1.0, transient=0.2, seed=3)
     recs = run_grid(["soft", "skyhook", "hard"], [8.0, 16.0], tmp_path, workers=1, progress=False, **kw)
@@ -113,7 +112,7 @@ def test_a_cell_from_other_settings_is_evaluated_again(tmp_path):
 def test_a_retrained_agent_under_the_same_name_is_evaluated_again(tmp_path):
     """Cells of a learned agent carry a digest of its files; new files, a new evaluation."""
     pytest.importorskip("stable_baselines3")
-    from agents.train import load_config, train
+    from halfcar_gym.agents.train import load_config, train
 
     cfg = load_config("sac-preview")
     cfg.update(n_envs=2, policy_kwargs={"net_arch": [16, 16]}, checkpoint_every=0, eval={},
@@ -133,7 +132,7 @@ def _record(policy, speed, per_road, seed=3):
     J is the mean over the roads that ran to the end (J is linear in the mean squares)."""
     import numpy as np
 
-    from halfcar_gym.metrics import METRIC_NAMES
+    from halfcar_gym.physics.metrics import METRIC_NAMES
 
     ok = [j for j in per_road if j is not None]
     cell = {"policy": policy, "speed": speed, "speed_index": 0, "realizations": len(per_road),
@@ -149,9 +148,8 @@ def test_tables_mark_a_cell_with_diverged_roads_and_count_dropped_pairs(tmp_path
     of its roads its J leaves out; paired.md counts the dropped pairs and its ratio is that of the
     J over the pairs kept, computed here directly."""
     import numpy as np
+    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, paired_table
     from scipy import stats
-
-    from halfcar_gym.benchmark import DIVERGED_MARK, paired_table
 
     ref = [2.0, 2.4, 1.8, 2.2]
     other = [1.5, None, 1.4, 1.9]
@@ -226,7 +224,7 @@ def _share_record(policy, per_road, speed=10.0):
 def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
     """(mean J_ref - mean J) / (mean J_ref - mean J_bound) on the roads all three ran; 0 for the
     reference, 1 for the bound, by hand for a policy with a diverged road."""
-    from halfcar_gym.benchmark import share_of_improvement
+    from halfcar_gym.evaluation.benchmark import share_of_improvement
 
     ref = _share_record("el-optimal", [4.0, 5.0, 6.0, 5.5])
     low = _share_record("clairvoyant", [2.0, 2.5, 3.5, 3.0])
@@ -242,8 +240,8 @@ def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
 
 
 def test_benchmark_writes_the_share_table_when_the_bound_ran_on_the_same_roads(tmp_path):
-    from halfcar_gym.benchmark import bound_cells, share_table
-    from halfcar_gym.bound import run_bound
+    from halfcar_gym.evaluation.benchmark import bound_cells, share_table
+    from halfcar_gym.evaluation.bound import run_bound
 
     tiny = dict(realizations=2, duration=0.3, transient=0.05, seed=2)
     run_bound([10.0], tmp_path, progress=False, max_iter=20, probe_iter=5, workers=1, **tiny)

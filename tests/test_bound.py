@@ -6,15 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from halfcar_gym.evaluation.benchmark import run_grid
+from halfcar_gym.evaluation.evaluate import road_seeds
 from scipy.optimize import minimize
 
-from halfcar_gym import bound, hinf
-from halfcar_gym.benchmark import run_grid
-from halfcar_gym.evaluation import road_seeds
-from halfcar_gym.metrics import weight_vector
-from halfcar_gym.reproducible import weighted_sum
-from halfcar_gym.sensitivity import RoadProblem
-from halfcar_gym.simulator import HalfCarBatch
+from halfcar_gym.analysis.sensitivity import RoadProblem
+from halfcar_gym.control import hinf
+from halfcar_gym.evaluation import bound
+from halfcar_gym.physics.metrics import weight_vector
+from halfcar_gym.physics.simulator import HalfCarBatch
+from halfcar_gym.support.reproducible import weighted_sum
 
 SPEED = 12.0
 SMALL = dict(realizations=2, duration=0.5, transient=0.1, seed=5)

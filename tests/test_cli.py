@@ -4,9 +4,9 @@ import json
 
 import pytest
 
+from halfcar_gym.analysis.linearization import equivalent_linearization
 from halfcar_gym.cli import build_parser, main
-from halfcar_gym.linearization import equivalent_linearization
-from halfcar_gym.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
 SUBCOMMANDS = ("analyze", "benchmark", "damper", "reproduce", "simulate", "train", "verify", "weights")
 
@@ -47,8 +47,8 @@ def test_bad_input_is_one_clear_line(capsys):
 def test_weights_json_evaluates_the_compromise_and_the_paper_alike(capsys, tmp_path):
     """weights --json: a front of non-dominated points, the compromise and the paper's rho with
     objectives re-evaluated independently by evaluate_weights; a rerun resumes the finished search."""
-    from halfcar_gym.metrics import PAPER_WEIGHTS
-    from halfcar_gym.weights import dominates, evaluate_weights
+    from halfcar_gym.control.weights import dominates, evaluate_weights
+    from halfcar_gym.physics.metrics import PAPER_WEIGHTS
 
     cmd = ["weights", "--population", "6", "--generations", "2", "--preview-distance", "0",
            "--out", str(tmp_path), "--json"]
@@ -69,7 +69,7 @@ def _diverging(monkeypatch, bound):
     """Make every Monte-Carlo run of the CLI count a state entry beyond ``bound`` [SI] as a blow-up."""
     import functools
 
-    import halfcar_gym.montecarlo as mc
+    import halfcar_gym.analysis.montecarlo as mc
 
     monkeypatch.setattr(mc, "simulate_rms", functools.partial(mc.simulate_rms, state_bound=bound))
 
@@ -79,7 +79,7 @@ def test_the_statistics_are_over_the_roads_that_ran_to_the_end():
     where no road diverges, and the pooled rms is over the survivors only."""
     import numpy as np
 
-    from halfcar_gym.montecarlo import simulate_rms
+    from halfcar_gym.analysis.montecarlo import simulate_rms
 
     kw = dict(duration=3.0, transient=0.5, realizations=8, seed=1)
     full = simulate_rms(10.0, 0.0, 0.0, **kw)
@@ -93,7 +93,7 @@ def test_the_statistics_are_over_the_roads_that_ran_to_the_end():
 
 
 def test_simulate_shows_the_diverged_roads(monkeypatch, capsys):
-    from halfcar_gym.montecarlo import simulate_rms
+    from halfcar_gym.analysis.montecarlo import simulate_rms
 
     lib = simulate_rms(10.0, 0.0, 0.0, duration=3.0, transient=0.5, realizations=8, seed=1, state_bound=1.5)
     assert lib.diverged > 0
@@ -114,7 +114,7 @@ def test_verify_table_marks_rows_with_diverged_roads_and_does_not_pass_them():
     with fewer than two surviving roads (no interval) is not within its band."""
     import math
 
-    from halfcar_gym.verification import ComparisonRow, Verification, format_table
+    from halfcar_gym.analysis.verification import ComparisonRow, Verification, format_table
 
     same = {k: 1.0 for k in METRIC_NAMES}
     ci = {k: 0.01 for k in METRIC_NAMES}

@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from halfcar_gym import comfort
+from halfcar_gym.analysis import comfort
+from halfcar_gym.analysis.covariance import response_psd
+from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.analysis.montecarlo import simulate_rms
+from halfcar_gym.analysis.verification import ACCEPTANCE
 from halfcar_gym.cli import main
-from halfcar_gym.covariance import response_psd
-from halfcar_gym.linearization import equivalent_linearization
-from halfcar_gym.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
-from halfcar_gym.montecarlo import simulate_rms
-from halfcar_gym.verification import ACCEPTANCE
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
 
 # One-third-octave band centres (nominal) 0.5 .. 80 Hz and the weighting factors x 1000 of
 # ISO 2631-1:1997, Table 3 (Wk) and Table 4 (We), as published.

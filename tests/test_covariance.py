@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from halfcar_gym import covariance as cv
-from halfcar_gym import linear
-from halfcar_gym.linearization import equivalent_linearization
-from halfcar_gym.metrics import METRIC_NAMES, performance_index
-from halfcar_gym.params import RoadParams, VehicleParams
+from halfcar_gym.analysis import covariance as cv
+from halfcar_gym.analysis import linear
+from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index
+from halfcar_gym.physics.params import RoadParams, VehicleParams
 
 
 def scalar_model(a: float, q: float, tau: float) -> linear.LinearModel:

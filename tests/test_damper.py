@@ -16,9 +16,9 @@ import math
 import numpy as np
 import pytest
 
+from halfcar_gym.analysis.damper_rig import damper_force, hysteresis_loops, plot_loops, write_csv
 from halfcar_gym.cli import main
-from halfcar_gym.damper import damper_force, hysteresis_loops, plot_loops, write_csv
-from halfcar_gym.params import MRDamperParams
+from halfcar_gym.physics.params import MRDamperParams
 
 D = MRDamperParams()
 Z_MAX = D.a_bw / (D.beta + D.gamma)          # saturated Bouc-Wen variable, n = 1 [m]

@@ -12,12 +12,12 @@ from gymnasium.utils.env_checker import check_env
 from scipy import stats
 
 import halfcar_gym
+from halfcar_gym.analysis.montecarlo import simulate_rms
 from halfcar_gym.envs.base import EnvArgumentError, observation_entries
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
-from halfcar_gym.metrics import METRIC_NAMES
-from halfcar_gym.montecarlo import simulate_rms
-from halfcar_gym.params import RoadParams, VehicleParams
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import RoadParams, VehicleParams
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"
@@ -67,7 +67,7 @@ def test_import_is_light():
     import subprocess
     import sys
     code = ("import sys, halfcar_gym; heavy = [m for m in ('numba', 'torch', 'matplotlib', "
-            "'stable_baselines3', 'halfcar_gym.kernels', 'halfcar_gym.envs.base') if m in sys.modules]; "
+            "'stable_baselines3', 'halfcar_gym.physics.kernels', 'halfcar_gym.envs.base') if m in sys.modules]; "
             "print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
@@ -324,8 +324,9 @@ def test_speed_choices_draw_each_listed_speed_alike():
 
 
 def test_evaluation_runs_a_speed_drawing_env_at_the_speed_asked():
+    from halfcar_gym.evaluation.evaluate import evaluate
+
     from halfcar_gym.envs.base import at_fixed_speed
-    from halfcar_gym.evaluation import evaluate
 
     kw = {"speed_choices": (5.0, 20.0), "speed_range": (5.0, 20.0), "preview_points": 4}
     assert at_fixed_speed(kw) == {"preview_points": 4}

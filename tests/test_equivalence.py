@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from halfcar_gym import equivalence, hinf
-from halfcar_gym.linearization import equivalent_linearization
-from halfcar_gym.params import MRDamperParams
+from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.control import equivalence, hinf
+from halfcar_gym.physics.params import MRDamperParams
 
 CASES = [(speed, pd, noise) for speed in (5.0, 20.0) for pd in (0.0, 5.0) for noise in (True, False)]
 

@@ -8,8 +8,8 @@ import scipy.linalg as sla
 from scipy.integrate import quad_vec
 from test_hinf import _check_agreement, _simulate
 
-from halfcar_gym import hinf
-from halfcar_gym.covariance import delayed_lyapunov
+from halfcar_gym.analysis.covariance import delayed_lyapunov
+from halfcar_gym.control import hinf
 
 
 @pytest.fixture(scope="module")

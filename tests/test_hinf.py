@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from halfcar_gym import hinf
-from halfcar_gym.covariance import delayed_lyapunov
-from halfcar_gym.linear import active_model
-from halfcar_gym.metrics import METRIC_NAMES, PAPER_WEIGHTS
-from halfcar_gym.montecarlo import rms_with_ci
+from halfcar_gym.analysis.covariance import delayed_lyapunov
+from halfcar_gym.analysis.linear import active_model
+from halfcar_gym.analysis.montecarlo import rms_with_ci
+from halfcar_gym.control import hinf
+from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
 
 
 @pytest.fixture(scope="module")

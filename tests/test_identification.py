@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from halfcar_gym import identification as idf
-from halfcar_gym.params import MRDamperParams
+from halfcar_gym.analysis import identification as idf
+from halfcar_gym.physics.params import MRDamperParams
 
 
 @pytest.fixture(scope="module")

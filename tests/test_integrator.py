@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from halfcar_gym import kernels
+from halfcar_gym.analysis.montecarlo import simulate_rms
 from halfcar_gym.envs.base import EnvArgumentError, HalfCarEnv, build_config
-from halfcar_gym.metrics import METRIC_NAMES
-from halfcar_gym.montecarlo import simulate_rms
-from halfcar_gym.params import (
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import (
     ISO8608_CLASSES,
     ISO8608_REFUSED,
     MRDamperParams,
@@ -23,8 +23,8 @@ from halfcar_gym.params import (
     RoadParams,
     VehicleParams,
 )
-from halfcar_gym.road import ou_profile
-from halfcar_gym.simulator import HalfCarBatch, static_equilibrium
+from halfcar_gym.physics.road import ou_profile
+from halfcar_gym.physics.simulator import HalfCarBatch, static_equilibrium
 
 VEH = VehicleParams()
 DMP = MRDamperParams()

@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 
 import pytest
+from halfcar_gym.evaluation.benchmark import run_grid
 
-from halfcar_gym.benchmark import run_grid
-from halfcar_gym.interrupt import Interrupted, deferred, exit_code, interruptible
+from halfcar_gym.support.interrupt import Interrupted, deferred, exit_code, interruptible
 
 pytestmark = pytest.mark.skipif(not any(Path("/proc/self/task").glob("*/children")),
                                 reason="needs Linux /proc/<pid>/task/<tid>/children")

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from halfcar_gym import kernels
-from halfcar_gym.params import MRDamperParams, VehicleParams
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams
 
 VEH = VehicleParams()
 P = kernels.pack_params(VEH, MRDamperParams(), MRDamperParams())
@@ -118,9 +118,9 @@ def test_blow_up_is_flagged_not_returned_as_nan():
 def test_tiny_excitation_matches_linear_frequency_response(freq_hz):
     """At micrometre road amplitude the Bouc-Wen element stays pre-yield, dz/dt = A_bw v
     (C_h = -A_bw, K_h = 0), so the nonlinear car must follow the linear model's frequency
-    response, derived independently in ``halfcar_gym.linear``, with the rear input delayed by t_w.
+    response, derived independently in ``halfcar_gym.analysis.linear``, with the rear input delayed by t_w.
     """
-    from halfcar_gym.linear import semi_active_model
+    from halfcar_gym.analysis.linear import semi_active_model
 
     speed, cur, amp, dt, n_sub = 10.0, (0.5, 1.0), 1e-6, 5e-4, 10
     lin = semi_active_model(speed, *cur)

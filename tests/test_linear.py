@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from halfcar_gym import kernels, linear
-from halfcar_gym.metrics import METRIC_NAMES
-from halfcar_gym.params import MRDamperParams, VehicleParams
+from halfcar_gym.analysis import linear
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams
 
 ROAD = (12, 13)          # road columns in the semi-active state vector
 

@@ -10,16 +10,17 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from halfcar_gym import covariance as cv
-from halfcar_gym import kernels, linear
-from halfcar_gym.linearization import (
+from halfcar_gym.analysis import covariance as cv
+from halfcar_gym.analysis import linear
+from halfcar_gym.analysis.linearization import (
     LinearizationWarning,
     equivalent_coefficients,
     equivalent_linearization,
     linearization_sweep,
 )
-from halfcar_gym.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
-from halfcar_gym.params import MRDamperParams, RoadParams, VehicleParams
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams
 
 SPEEDS = np.geomspace(0.5, 30.0, 9)
 CURRENTS = (0.0, 0.5, 1.0, 1.5)

@@ -1,11 +1,11 @@
-"""Model predictive control (halfcar_gym.mpc, baselines mpc-preview / mpc) against independent results.
+"""Model predictive control (halfcar_gym.control.mpc, baselines mpc-preview / mpc) against independent results.
 
 * the prediction model against a numerical integration of the continuous active model
-  (halfcar_gym.linear) with the road linear in time, state and the index of Eq. (26);
+  (halfcar_gym.analysis.linear) with the road linear in time, state and the index of Eq. (26);
 * the MR damper's force, band and inverse against the simulator's damper kernel, and the
   damper observer against the forces measured from the body accelerations of the simulation;
 * without constraints the MPC tends to the continuous LQ regulator with preview (Riccati
-  design of halfcar_gym.hinf with Gamma = inf) as the control period shrinks, and its closed-loop
+  design of halfcar_gym.control.hinf with Gamma = inf) as the control period shrinks, and its closed-loop
   J on HalfCarActive-v0 matches the LQ preview J from the covariance analysis;
 * currents always in [0, I_max]; a car's actions do not depend on its batch.
 """
@@ -17,15 +17,16 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from halfcar_gym.evaluation.evaluate import evaluate, road_seeds
 from scipy.integrate import solve_ivp
 
-import baselines
 import halfcar_gym  # noqa: F401  (registers the environments)
-from halfcar_gym import hinf, kernels, mpc
-from halfcar_gym.evaluation import evaluate, road_seeds
-from halfcar_gym.linear import active_model
-from halfcar_gym.metrics import METRIC_NAMES, PAPER_WEIGHTS
-from halfcar_gym.params import MRDamperParams, VehicleParams
+from halfcar_gym import baselines
+from halfcar_gym.analysis.linear import active_model
+from halfcar_gym.control import hinf, mpc
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"

@@ -7,11 +7,11 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import torch  # noqa: E402
+from halfcar_gym.agents import load  # noqa: E402
+from halfcar_gym.agents.privileged import N_PRIVILEGED, ObservationActorSACPolicy, PrivilegedObservation  # noqa: E402
+from halfcar_gym.agents.train import load_config, train  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
-from agents import load  # noqa: E402
-from agents.privileged import N_PRIVILEGED, ObservationActorSACPolicy, PrivilegedObservation  # noqa: E402
-from agents.train import load_config, train  # noqa: E402
 from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402
 
 pytestmark = pytest.mark.rl
@@ -133,8 +133,9 @@ def test_actor_delay_keeps_the_actor_fixed_while_the_critic_learns(tmp_path):
 def test_speed_scaled_reward_divides_by_the_soft_J_of_the_episode_speed():
     """Against the unscaled rewards of an identical env, also on steps that end an episode
     (the next episode's speed is already drawn then); J_soft from the linearization directly."""
-    from agents.speed_scale import SpeedScaledReward
-    from halfcar_gym.linearization import equivalent_linearization
+    from halfcar_gym.agents.speed_scale import SpeedScaledReward
+
+    from halfcar_gym.analysis.linearization import equivalent_linearization
 
     kw = dict(num_envs=3, seed=8, info_keys=(), max_episode_steps=5, **KW)
     plain = make_sb3_vec_env(ENV, **kw)

@@ -25,8 +25,8 @@ import halfcar_gym  # noqa: F401
 from halfcar_gym.envs.base import EnvArgumentError
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
-from halfcar_gym.metrics import METRIC_NAMES
-from halfcar_gym.params import ISO8608_CLASSES, MRDamperParams, ParameterError, RoadParams, VehicleParams
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import ISO8608_CLASSES, MRDamperParams, ParameterError, RoadParams, VehicleParams
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"

@@ -6,7 +6,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from halfcar_gym.reproduce import SCHEMES, claims, run, write_figures, write_report
+from halfcar_gym.paper.reproduce import SCHEMES, claims, run, write_figures, write_report
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,7 @@ def test_schemes_are_ordered_as_physics_demands(rep):
 
 
 def test_sensitivity_table_has_every_claim_and_variant(rep):
-    from halfcar_gym.reproduce import FAVOURABLE, variants
+    from halfcar_gym.paper.reproduce import FAVOURABLE, variants
     cl = claims(rep)
     names = [n for n, _, _ in variants()] + [FAVOURABLE]
     cells = {(r["claim_id"], r["variant"]) for r in rep.sensitivity}
@@ -60,7 +60,7 @@ def test_sensitivity_table_has_every_claim_and_variant(rep):
 
 
 def test_robust_and_hinging_marks_follow_the_table(rep):
-    from halfcar_gym.reproduce import CHOICES
+    from halfcar_gym.paper.reproduce import CHOICES
     fields = {f for f, *_ in CHOICES} | {"combination"}
     by = {}
     for r in rep.sensitivity:

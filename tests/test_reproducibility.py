@@ -2,17 +2,17 @@
 
 The k-th road of a cell is seeded by its index alone (``road_seeds``), the kernel integrates
 each car on its own, and J and the mean squares are summed in a fixed order
-(:mod:`halfcar_gym.reproducible`), so the same road run alone or among 2, 3 or 6 others gives
+(:mod:`halfcar_gym.support.reproducible`), so the same road run alone or among 2, 3 or 6 others gives
 the same bits.
 """
 
 import numpy as np
 import pytest
+from halfcar_gym.evaluation.benchmark import policy_env
+from halfcar_gym.evaluation.evaluate import evaluate
 
-import baselines
-from halfcar_gym.benchmark import policy_env
-from halfcar_gym.evaluation import evaluate
-from halfcar_gym.reproducible import matmul_rows, weighted_sum
+from halfcar_gym import baselines
+from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 
 SIZES = (1, 3, 4, 7)
 

@@ -6,11 +6,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import baselines  # noqa: E402
-from agents import load  # noqa: E402
-from agents.residual import HeldLaw, ResidualSpec, ResidualVecEnv, compose  # noqa: E402
-from agents.shaping import LQPotentialShaping, lq_value_matrix  # noqa: E402
-from agents.train import load_config, train  # noqa: E402
+from halfcar_gym.agents import load  # noqa: E402
+from halfcar_gym.agents.residual import HeldLaw, ResidualSpec, ResidualVecEnv, compose  # noqa: E402
+from halfcar_gym.agents.shaping import LQPotentialShaping, lq_value_matrix  # noqa: E402
+from halfcar_gym.agents.train import load_config, train  # noqa: E402
+
+from halfcar_gym import baselines  # noqa: E402
 from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402
 
 pytestmark = pytest.mark.rl

@@ -21,15 +21,8 @@ import pytest
 from scipy.signal import get_window, welch
 from scipy.stats import chi2, t
 
-from halfcar_gym.params import ISO8608_CLASSES, RoadParams
-from halfcar_gym.road import (
-    ROAD_SOURCES,
-    CosineRoad,
-    OURoad,
-    ou_profile,
-    profile_at,
-    wheel_inputs,
-)
+from halfcar_gym.physics.params import ISO8608_CLASSES, RoadParams
+from halfcar_gym.physics.road import ROAD_SOURCES, CosineRoad, OURoad, ou_profile, profile_at, wheel_inputs
 
 ROAD = RoadParams()            # paper: alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2
 A, S2 = ROAD.alpha_r, ROAD.variance

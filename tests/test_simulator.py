@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from halfcar_gym.montecarlo import ratio_with_ci, rms_with_ci, simulate_rms
-from halfcar_gym.params import VehicleParams
-from halfcar_gym.simulator import HalfCarBatch, SimulationDiverged
+from halfcar_gym.analysis.montecarlo import ratio_with_ci, rms_with_ci, simulate_rms
+from halfcar_gym.physics.params import VehicleParams
+from halfcar_gym.physics.simulator import HalfCarBatch, SimulationDiverged
 
 WB = VehicleParams().wheelbase
 
@@ -154,7 +154,7 @@ def test_partial_reset_later_gives_the_same_episode_as_a_fresh_start():
 
 def test_current_lag_is_first_order_with_the_given_time_constant():
     """MRDamperParams.current_time_constant tau: a step command gives I(t) = I_c (1 - exp(-t / tau))."""
-    from halfcar_gym.params import MRDamperParams
+    from halfcar_gym.physics.params import MRDamperParams
 
     tau = 0.02
     lagged = MRDamperParams(current_time_constant=tau)

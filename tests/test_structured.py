@@ -8,10 +8,11 @@ import pytest
 
 pytest.importorskip("cma")
 
-import baselines  # noqa: E402
+from halfcar_gym.agents.structured import StructuredLaw, feature_names, start_gains, warm_gains  # noqa: E402
+from halfcar_gym.agents.train import load_config, train  # noqa: E402
+
 import halfcar_gym  # noqa: E402, F401
-from agents.structured import StructuredLaw, feature_names, start_gains, warm_gains  # noqa: E402
-from agents.train import load_config, train  # noqa: E402
+from halfcar_gym import baselines  # noqa: E402
 
 pytestmark = pytest.mark.rl
 
@@ -135,7 +136,7 @@ def test_search_is_reproducible_resumable_and_never_worse_than_its_start(tmp_pat
     assert all(points_b[c["generation"]] == (c["objective"], c["J"]) for c in a.curve)
     assert all(c["objective"] <= 1.0 for c in a.curve)
     assert a.curve[0]["generation"] == 0 and a.curve[-1]["generation"] == 3
-    from agents import load
+    from halfcar_gym.agents import load
     law = load(str(tmp_path / "a"))
     np.testing.assert_array_equal(law.gains, law_a["gains"])
 
@@ -143,8 +144,9 @@ def test_search_is_reproducible_resumable_and_never_worse_than_its_start(tmp_pat
 def test_search_from_a_shipped_law_saves_it_and_starts_there(tmp_path):
     """A search started from es-preview on the stored-road env saves that law in its config,
     and its generation-0 held-out J is es-preview's own on the env without stored road."""
-    import agents
-    from agents.train import held_out_J_of
+    from halfcar_gym.agents.train import held_out_J_of
+
+    from halfcar_gym import agents
 
     if "es-preview" not in agents.available():
         pytest.skip("es-preview is not shipped")
@@ -166,8 +168,9 @@ def test_search_from_a_shipped_law_saves_it_and_starts_there(tmp_path):
 
 def test_residual_agent_on_a_structured_law_starts_as_the_law():
     """A residual of 0 on a searched law reproduces that law (agents.residual)."""
-    import agents
-    from agents.residual import ResidualSpec
+    from halfcar_gym.agents.residual import ResidualSpec
+
+    from halfcar_gym import agents
 
     if "es-preview" not in agents.available():
         pytest.skip("es-preview is not shipped")
@@ -179,8 +182,9 @@ def test_residual_agent_on_a_structured_law_starts_as_the_law():
 
 def test_residual_training_keeps_its_structured_base(tmp_path):
     """The base law is copied into the saved configuration, and loading uses that copy."""
-    import agents
-    from agents.train import load_config
+    from halfcar_gym.agents.train import load_config
+
+    from halfcar_gym import agents
 
     if "es-nopreview" not in agents.available():
         pytest.skip("es-nopreview is not shipped")
@@ -201,10 +205,10 @@ def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_informa
     """On fresh roads (seed 99: neither the search's nor the benchmark's), paired per-road J
     ratios: the 95 % t-interval lies below 1 for es-preview / skyhook-continuous, es-preview /
     es-nopreview and es-preview-memory / es-preview."""
+    from halfcar_gym.evaluation.evaluate import evaluate
     from scipy import stats
 
-    import agents
-    from halfcar_gym.evaluation import evaluate
+    from halfcar_gym import agents
 
     laws = {"es-preview-memory", "es-preview", "es-nopreview"}
     if not laws <= set(agents.available()):

@@ -14,8 +14,8 @@ import json
 import numpy as np
 import pytest
 
-from halfcar_gym.metrics import METRIC_NAMES
-from halfcar_gym.verification import ACCEPTANCE, compare, format_table, plot_comparison
+from halfcar_gym.analysis.verification import ACCEPTANCE, compare, format_table, plot_comparison
+from halfcar_gym.physics.metrics import METRIC_NAMES
 
 
 def _check(res):

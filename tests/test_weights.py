@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from halfcar_gym import weights as W
-from halfcar_gym.metrics import PAPER_WEIGHTS
+from halfcar_gym.control import weights as W
+from halfcar_gym.physics.metrics import PAPER_WEIGHTS
 
 
 def _violation(e) -> float:

@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from ..interrupt import Interrupted, close_progress_bars, exit_code, interruptible
+    from halfcar_gym.support.interrupt import Interrupted, close_progress_bars, exit_code, interruptible
 
     with interruptible():         # SIGTERM stops a command as Ctrl-C does
         try:

@@ -15,7 +15,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from ..params import MRDamperParams
+from halfcar_gym.physics.params import MRDamperParams
 
 CURRENT_MAX = MRDamperParams().current_max   # largest coil current of the paper's damper [A]
 
@@ -78,7 +78,7 @@ def integer(low: int, high: int | None = None):
 def speed(v: float) -> float:
     """Check: a vehicle speed in the environments' range [m/s] (imported here: the environments'
     module loads the compiled kernels, which a command's parser does not need)."""
-    from ..params import SPEED_LIMITS
+    from halfcar_gym.physics.params import SPEED_LIMITS
 
     return real(*SPEED_LIMITS, "m/s")(v)
 
@@ -141,7 +141,7 @@ def output_folder(flag: str, path: str | os.PathLike) -> Path:
 def roads_in_memory(realizations: int, speeds: Sequence[float]) -> None:
     """ValueError naming ``--realizations`` if a batch of that many roads does not fit in memory
     at the slowest of ``speeds`` (whose road buffers are longest)."""
-    from ..montecarlo import check_batch_memory
+    from halfcar_gym.analysis.montecarlo import check_batch_memory
 
     check_batch_memory("--realizations", realizations, min(speeds))
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ..metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
+
 from . import _args
 
 
@@ -24,8 +25,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..linearization import linearization_sweep
-    from ..params import ParameterError
+    from halfcar_gym.analysis.linearization import linearization_sweep
+    from halfcar_gym.physics.params import ParameterError
 
     _args.check(args, speed=_args.speed)
     _args.distinct_speeds("--speed", args.speed)

@@ -43,15 +43,14 @@ def register(sub) -> None:
 
 
 def default_policies() -> list[str]:
-    """Every registered baseline, and every shipped learned policy when the [rl] extra is installed."""
+    """Every registered policy (:mod:`halfcar_gym.registry`); the learned ones only when the
+    [rl] extra is installed."""
     import importlib.util
 
-    import agents
-    import baselines
-    names = list(baselines.available())
-    if importlib.util.find_spec("stable_baselines3") is not None:
-        names += agents.available()
-    return names
+    from halfcar_gym import registry
+
+    rl = importlib.util.find_spec("stable_baselines3") is not None
+    return [n for n, s in registry.specs().items() if rl or s.source != "halfcar_gym.agents"]
 
 
 def connect(address: str):
@@ -79,7 +78,7 @@ def run(args) -> int:
 
 
 def _run(args, client) -> int:
-    from ..benchmark import (
+    from halfcar_gym.evaluation.benchmark import (
         DIVERGED_MARK,
         SHARE_REFERENCE,
         bound_cells,

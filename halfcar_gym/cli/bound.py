@@ -46,7 +46,7 @@ def run(args) -> int:
     out = _args.output_folder("--out", args.out)
     client = connect(args.scheduler) if args.scheduler else None
     try:
-        from ..bound import run_bound
+        from halfcar_gym.evaluation.bound import run_bound
 
         recs = run_bound(args.speeds, out, realizations=args.realizations, duration=args.duration,
                          transient=args.transient, seed=args.seed, start_from=args.start_from,

@@ -10,9 +10,9 @@ MAX_CYCLES = 1000          # the CSV holds every sample: 2000 per cycle and curr
 
 
 def _amplitude(v: float) -> float:
-    """Check: a stroke amplitude [m] the test can integrate (see halfcar_gym.damper.max_amplitude)."""
-    from ..damper import PAPER_AMPLITUDE, RK4_STABILITY, max_amplitude
-    from ..params import MRDamperParams
+    """Check: a stroke amplitude [m] the test can integrate (see halfcar_gym.analysis.damper_rig.max_amplitude)."""
+    from halfcar_gym.analysis.damper_rig import PAPER_AMPLITUDE, RK4_STABILITY, max_amplitude
+    from halfcar_gym.physics.params import MRDamperParams
 
     d = MRDamperParams()
     try:
@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..damper import hysteresis_loops, plot_loops, write_csv
+    from halfcar_gym.analysis.damper_rig import hysteresis_loops, plot_loops, write_csv
 
     _args.check(args, amplitude=_amplitude, frequency=_args.real(0.0, unit="Hz", strict_low=True),
                 cycles=_args.integer(1, MAX_CYCLES), currents=_args.current)

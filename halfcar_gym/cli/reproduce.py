@@ -29,8 +29,8 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from ..reproduce import claims, write_figures, write_report
-    from ..reproduce import run as reproduce
+    from halfcar_gym.paper.reproduce import claims, write_figures, write_report
+    from halfcar_gym.paper.reproduce import run as reproduce
 
     _args.check(args, seed=_args.seed)
     out = _args.output_folder("--out", args.out)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
+
 from . import _args
 
 
@@ -32,7 +33,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..montecarlo import simulate_rms
+    from halfcar_gym.analysis.montecarlo import simulate_rms
 
     _args.check(args, speed=_args.speed, current_front=_args.current, current_rear=_args.current,
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),

@@ -31,7 +31,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..verification import compare, format_table, plot_comparison
+    from halfcar_gym.analysis.verification import compare, format_table, plot_comparison
 
     _args.check(args, speeds=_args.speed, currents=_args.current,
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),

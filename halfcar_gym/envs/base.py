@@ -1,7 +1,7 @@
 """Machinery shared by the single and the vector half-car environments.
 
 Nothing here integrates the vehicle: :class:`HalfCarCore` drives one
-:class:`halfcar_gym.simulator.HalfCarBatch` (N = 1 for a single environment, N for a vector
+:class:`halfcar_gym.physics.simulator.HalfCarBatch` (N = 1 for a single environment, N for a vector
 environment) and turns its state into observations, rewards and terminations with two compiled
 helpers, so that a control step costs one call of the batch kernel plus two small compiled calls.
 
@@ -26,9 +26,9 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from .. import kernels
-from ..metrics import METRIC_NAMES, PAPER_WEIGHTS
-from ..params import (
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
+from halfcar_gym.physics.params import (
     ISO8608_CLASSES,
     ISO8608_REFUSED,
     SPEED_LIMITS,
@@ -37,7 +37,7 @@ from ..params import (
     RoadParams,
     VehicleParams,
 )
-from ..simulator import INTEGRATORS, HalfCarBatch, SimulationDiverged
+from halfcar_gym.physics.simulator import INTEGRATORS, HalfCarBatch, SimulationDiverged
 
 __all__ = [
     "EnvArgumentError",
@@ -236,7 +236,7 @@ def build_config(model: str, *, speed: float | None = None,
     argument and its allowed range.  ``damper_front`` / ``damper_rear`` apply to the
     semi-active model only, ``force_max`` to the active model only.  ``integrator``:
     "adaptive" (default; RK4 sub-steps split where the MR dampers are stiff) or "fixed" (one
-    RK4 step per ``sub_step``), see :class:`halfcar_gym.simulator.HalfCarBatch`.
+    RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
     """
     if model not in _MODELS:
         raise EnvArgumentError(f"model must be one of {_MODELS}, got {model!r}")
@@ -368,7 +368,7 @@ def passive_mean_squares(model: str, speed: float, vehicle: VehicleParams, dampe
     standard error on each mean square), cached per configuration: it only scales the reward
     terms.
     """
-    from ..montecarlo import simulate_rms
+    from halfcar_gym.analysis.montecarlo import simulate_rms
 
     res = simulate_rms(speed, 0.0, 0.0, duration=30.0, transient=10.0, realizations=16, seed=0,
                        vehicle=vehicle, damper_front=damper_front, damper_rear=damper_rear,
@@ -399,6 +399,15 @@ _FULL = (
     ObsEntry("rear wheel position y_r", -1.0, 1.0, "m"),
     ObsEntry("rear wheel velocity dy_r", -50.0, 50.0, "m/s"),
 )
+
+
+def env_config(env) -> EnvConfig:
+    """The EnvConfig of a half-car environment (single, wrapped or vector)."""
+    for obj in (env, getattr(env, "unwrapped", None)):
+        cfg = getattr(obj, "config", None)
+        if isinstance(cfg, EnvConfig):
+            return cfg
+    raise ValueError(f"env must be a halfcar_gym environment, got {type(env).__name__}")
 
 
 def observation_entries(config: EnvConfig) -> list[ObsEntry]:
@@ -637,7 +646,7 @@ class HalfCarCore:
                  c.divergence_penalty, self.reward, self.terms, self.terminated)
 
     def full_state(self) -> np.ndarray:
-        """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.kernels`) and the
+        """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the
         road heights h_f, h_r under the front and rear wheels [SI]: what the observation omits."""
         b = self.batch
         road = np.array([b.wheel_road(i) for i in range(self.n)])

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from ..params import RoadParams, VehicleParams
+from halfcar_gym.physics.params import RoadParams, VehicleParams
+
 from .base import HalfCarEnv, build_config
 
 __all__ = ["HalfCarActiveEnv"]
@@ -19,7 +20,7 @@ class HalfCarActiveEnv(HalfCarEnv):
     dampers C_f, C_r) and an ideal force actuator in parallel with each, on the same random
     road (Eq. 1) at speed V.  The agent sets the two actuator forces; the same preview sensor
     reports the road ahead of the front wheel.  Integrated by the compiled kernel of
-    :mod:`halfcar_gym.kernels` through :class:`halfcar_gym.simulator.HalfCarBatch` (RK4,
+    :mod:`halfcar_gym.physics.kernels` through :class:`halfcar_gym.physics.simulator.HalfCarBatch` (RK4,
     0.5 ms sub-steps).
 
     ## Action Space
@@ -93,7 +94,7 @@ class HalfCarActiveEnv(HalfCarEnv):
 
     Minus the paper's performance index, Eq. (26), over the step, ``r = -sum_i rho_i E[m_i^2]``
     with E the mean over the step's sub-steps, for the metrics of
-    :data:`halfcar_gym.metrics.METRIC_NAMES`; here ``force_front`` / ``force_rear`` are the
+    :data:`halfcar_gym.physics.metrics.METRIC_NAMES`; here ``force_front`` / ``force_rear`` are the
     actuator forces.  Each term is in ``info`` under the metric's name.  Paper weights by
     default, rho = (1, 1, 31.623, 98.958, 5551.6, 1224.1, 1.64e-6, 2.11e-8);
     ``reward_weights="normalized"`` uses ``1 / E_passive[m_i^2]`` of the passive car (0 N) at

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from ..params import MRDamperParams, RoadParams, VehicleParams
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams
+
 from .base import HalfCarEnv, build_config
 
 __all__ = ["HalfCarMREnv"]
@@ -21,8 +22,8 @@ class HalfCarMREnv(HalfCarEnv):
     correlated process of Eq. (1) (ISO 8608 class D by default).  The rear wheel meets the
     front wheel's road (a + b) / V seconds later.  The agent sets the two coil currents; a
     preview sensor reports the road ahead of the front wheel.  The physics is integrated by the
-    compiled kernel of :mod:`halfcar_gym.kernels` (RK4, 0.5 ms sub-steps) through
-    :class:`halfcar_gym.simulator.HalfCarBatch`; this class adds nothing to it.
+    compiled kernel of :mod:`halfcar_gym.physics.kernels` (RK4, 0.5 ms sub-steps) through
+    :class:`halfcar_gym.physics.simulator.HalfCarBatch`; this class adds nothing to it.
 
     ## Action Space
 
@@ -107,7 +108,7 @@ class HalfCarMREnv(HalfCarEnv):
     are, in order, the body heave acceleration [m/s^2], the body pitch acceleration [rad/s^2]
     (the printed E[dtheta^2] is a misprint), the front and rear suspension strokes [m], the
     front and rear tyre deflections y_f - h_f, y_r - h_r [m] and the front and rear damper
-    forces on the body [N] (the names of :data:`halfcar_gym.metrics.METRIC_NAMES`).  Each term
+    forces on the body [N] (the names of :data:`halfcar_gym.physics.metrics.METRIC_NAMES`).  Each term
     ``rho_i E[m_i^2]`` is in ``info`` under the metric's name.  The paper's weights (section 5.3)
     are the default: rho = (1, 1, 31.623, 98.958, 5551.6, 1224.1, 1.64e-6, 2.11e-8).
     ``reward_weights="normalized"`` uses ``rho_i = 1 / E_passive[m_i^2]``, the passive car's
@@ -148,10 +149,10 @@ class HalfCarMREnv(HalfCarEnv):
     - ``speed_range``: ``(low, high)`` in [1, 50] [m/s]: a speed drawn per episode.
     - ``speed_choices``: speeds in [1, 50] [m/s], one drawn per episode with equal chances
       (instead of ``speed`` or ``speed_range``).
-    - ``road``: :class:`halfcar_gym.params.RoadParams` (alpha_r [rad/m], variance in [0, 1]
+    - ``road``: :class:`halfcar_gym.physics.params.RoadParams` (alpha_r [rad/m], variance in [0, 1]
       [m^2]); default the paper's road (alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2).
     - ``road_class``: an ISO 8608 class "A" to "F" instead of ``road`` (G and H are refused:
-      the wheels would leave the ground, see ``halfcar_gym.params.ISO8608_REFUSED``), in either case ("d" is
+      the wheels would leave the ground, see ``halfcar_gym.physics.params.ISO8608_REFUSED``), in either case ("d" is
       class D).
     - ``control_period``: time an action is held, in (0, 1] [s] and a whole multiple of
       ``sub_step`` (default 0.005).
@@ -172,9 +173,9 @@ class HalfCarMREnv(HalfCarEnv):
       metric names to weights >= 0.
     - ``stroke_limit``: stroke in (0, 1] [m] beyond which the episode terminates (default None).
     - ``divergence_penalty``: minus the reward of a step that blows up (default 1000).
-    - ``vehicle``: :class:`halfcar_gym.params.VehicleParams` (paper's values by default;
+    - ``vehicle``: :class:`halfcar_gym.physics.params.VehicleParams` (paper's values by default;
       wheelbase a + b up to 20 m).
-    - ``damper_front``, ``damper_rear``: :class:`halfcar_gym.params.MRDamperParams` (paper's
+    - ``damper_front``, ``damper_rear``: :class:`halfcar_gym.physics.params.MRDamperParams` (paper's
       values; ``current_max`` sets I_max [A], ``current_time_constant`` a current lag [s]).
 
     Every invalid argument raises :class:`halfcar_gym.envs.base.EnvArgumentError` (a

@@ -27,7 +27,8 @@ except ImportError as exc:   # pragma: no cover - depends on the installation
     raise DependencyNotInstalled(
         'stable-baselines3 is not installed, run `pip install "halfcar-gym[rl]"`') from exc
 
-from ..metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import METRIC_NAMES
+
 from .vector import HalfCarVectorEnv
 
 __all__ = ["HalfCarSB3VecEnv", "make_sb3_vec_env"]

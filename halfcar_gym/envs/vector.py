@@ -20,7 +20,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import METRIC_NAMES
+
 from .base import EnvArgumentError, EnvConfig, HalfCarCore, build_config
 
 __all__ = ["HalfCarVectorEnv", "HalfCarMRVectorEnv", "HalfCarActiveVectorEnv"]
@@ -172,7 +173,7 @@ class HalfCarVectorEnv(VectorEnv):
     # -------------------------------------------------------------- access
     @property
     def batch(self):
-        """The :class:`halfcar_gym.simulator.HalfCarBatch` of the N cars."""
+        """The :class:`halfcar_gym.physics.simulator.HalfCarBatch` of the N cars."""
         return self._core.batch
 
     @property

@@ -4,7 +4,7 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
 ``HalfCarMR-v0``, the actuator forces for ``HalfCarActive-v0``) every control period dt [s].
 
 * **Prediction model** (:func:`prediction_model`): the active model of
-  :func:`halfcar_gym.linear.active_model` (Eqs. 21-24) at the car's speed, with its passive
+  :func:`halfcar_gym.analysis.linear.active_model` (Eqs. 21-24) at the car's speed, with its passive
   dampers removed when u is the MR damper force (the MR car is then springs + tyres + the
   damper forces u, Eqs. 4-7).  The road heights under the wheels r = (h_f, h_r) are inputs,
   linear in time between samples as in the simulator; u is held over the period.  One Van
@@ -14,7 +14,7 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   forces; the same J the benchmark reports).
 * **Road over the horizon**: with preview (``mode="preview"``) the road at distance d ahead
   of the front wheel is known for -(a+b) <= d <= P_D from the preview samples and their
-  history (:func:`halfcar_gym.hinf.preview_tracks`, linear between points); the rear wheel
+  history (:func:`halfcar_gym.control.hinf.preview_tracks`, linear between points); the rear wheel
   reads the front's road delayed by (a+b)/V, so its road is known P_D + a + b ahead.  Beyond
   P_D the road is predicted by its conditional mean, ``h(P_D) exp(-alpha_r (d - P_D))`` (the
   first-order shaping filter of Eqs. 2-3).  Without preview (``mode="mean"``) both wheels'
@@ -54,7 +54,7 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   accelerations, the damper model's force at the observed internal states), or the applied
   actuator force.
 
-Every per-car computation is a fixed-order product (:func:`halfcar_gym.reproducible.matmul_rows`)
+Every per-car computation is a fixed-order product (:func:`halfcar_gym.support.reproducible.matmul_rows`)
 or a compiled loop over that car, and each car has its own OSQP object with a fixed ADMM
 schedule (``adaptive_rho_interval`` set, not timed), so a car's actions depend only on its own
 observations, not on the batch it is in.
@@ -70,11 +70,11 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from numba import njit
 
-from . import kernels
-from .hinf import index_matrices, preview_tracks
-from .linear import LinearModel, active_model
-from .params import MRDamperParams, RoadParams, VehicleParams, check_real
-from .reproducible import matmul_rows
+from halfcar_gym.analysis.linear import LinearModel, active_model
+from halfcar_gym.control.hinf import index_matrices, preview_tracks
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
+from halfcar_gym.support.reproducible import matmul_rows
 
 __all__ = [
     "PredictionModel",
@@ -95,7 +95,7 @@ __all__ = [
 
 MODES = ("preview", "mean")
 FEEDBACKS = ("filter", "state")
-N_X = 8                     # mechanical states (the order of halfcar_gym.linear.VEHICLE_STATES)
+N_X = 8                     # mechanical states (the order of halfcar_gym.analysis.linear.VEHICLE_STATES)
 FORCE_SCALE = 1000.0        # QP variables are forces in kN (a well-scaled problem for OSQP)
 _DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_b", "beta", "gamma", "a_bw", "n",
                   "current_max")

@@ -19,11 +19,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .envs.base import at_fixed_speed
-from .metrics import METRIC_NAMES, performance_index, weight_vector
-from .montecarlo import mean_with_ci, rms_with_ci
-from .params import check_real
-from .reproducible import weighted_sum
+from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
+from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index, weight_vector
+from halfcar_gym.physics.params import check_real
+from halfcar_gym.support.reproducible import weighted_sum
 
 __all__ = ["EvalResult", "evaluate", "road_seeds"]
 
@@ -83,6 +83,8 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
                        max_episode_steps=n_trans + n_rec + 1, **kw)
     try:
+        if hasattr(policy, "check_env"):
+            policy.check_env(env)      # ValueError if the policy was made for another layout or period
         obs, _ = env.reset(seed=road_seeds(seed, speed_index, int(realizations)))
         if hasattr(policy, "reset"):
             policy.reset()

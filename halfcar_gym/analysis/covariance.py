@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import integrate, linalg
 
-from .linear import LinearModel
-from .metrics import METRIC_NAMES
-from .metrics import performance_index as _performance_index
+from halfcar_gym.analysis.linear import LinearModel
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import performance_index as _performance_index
 
 __all__ = [
     "UnstableSystemError",

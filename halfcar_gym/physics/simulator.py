@@ -1,6 +1,6 @@
 """N nonlinear half cars, each on its own random road, advanced by the compiled kernel.
 
-:class:`HalfCarBatch` is the one front-end of :func:`halfcar_gym.kernels.advance`: the single
+:class:`HalfCarBatch` is the one front-end of :func:`halfcar_gym.physics.kernels.advance`: the single
 environment uses it with N = 1, the vector environment and the Monte-Carlo analysis with N > 1.
 It owns the road grids (spacing V dt, so the front wheel meets one grid point per sub-step),
 the vehicle states, the applied currents (or forces) and the bookkeeping of divergence.
@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
-from .params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
-from .road import ROAD_SOURCES
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
+from halfcar_gym.physics.road import ROAD_SOURCES
 
 __all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS", "INTEGRATORS"]
 
 MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
-#: Integrators by name, as ``stiff_step`` of :func:`halfcar_gym.kernels.advance`: "adaptive"
+#: Integrators by name, as ``stiff_step`` of :func:`halfcar_gym.physics.kernels.advance`: "adaptive"
 #: splits a sub-step where the MR dampers are stiff (no divergence over the advertised speeds,
 #: roads and currents); "fixed" is one RK4 step per sub-step whatever the state.
 INTEGRATORS = {"adaptive": kernels.STIFF_STEP, "fixed": 0.0}

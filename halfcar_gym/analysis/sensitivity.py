@@ -1,6 +1,6 @@
 """Gradient of the benchmark's J with respect to the whole current history: a discrete adjoint.
 
-The forward pass repeats the integrator of :func:`halfcar_gym.kernels.advance` for one car on
+The forward pass repeats the integrator of :func:`halfcar_gym.physics.kernels.advance` for one car on
 a known road: RK4 sub-steps of ``dt`` (0.5 ms by default), the currents held over each control
 period of ``substeps`` sub-steps (no current lag), the right-hand side of Eqs. (4)-(13) with the
 modified Bouc-Wen dampers (n = 1).  J is Eq. (26) with the paper's weights over the recorded
@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import kernels
-from .metrics import weight_vector
-from .params import MRDamperParams, ParameterError, VehicleParams
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import weight_vector
+from halfcar_gym.physics.params import MRDamperParams, ParameterError, VehicleParams
 
 __all__ = ["RoadProblem", "DEFAULT_EPS_V", "DEFAULT_EPS_Z"]
 
@@ -313,7 +313,7 @@ class RoadProblem:
 
     ``road`` is the profile grid (spacing V dt [m]) with the front wheel at grid point
     ``i0 + j`` at sub-step j and the rear ``lag`` grid points behind (as
-    :func:`halfcar_gym.kernels.advance` reads it); ``x0`` the state at the start (12 entries,
+    :func:`halfcar_gym.physics.kernels.advance` reads it); ``x0`` the state at the start (12 entries,
     kernels' order); ``n_steps`` control periods of ``substeps`` sub-steps of ``dt`` [s], the
     first ``n_transient`` of them not counted in J.
     """

@@ -16,7 +16,6 @@ A road on which the car diverged is left out of its cell's statistics and counte
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -29,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from .interrupt import WorkerPool, deferred, on_interrupt
-from .metrics import METRIC_NAMES
+from halfcar_gym import registry
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
 __all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
            "share_of_improvement", "share_table"]
@@ -57,80 +57,28 @@ class Cell:
         return f"{name}@{self.speed:g}.json"
 
 
-def _learned_config(name: str) -> dict[str, Any] | None:
-    """The training configuration of a learned policy (shipped name or folder), else None."""
-    try:
-        import agents
-    except ImportError:          # pragma: no cover - without the [rl] extra
-        return None
-    folder = agents.policy_folder(name)
-    return None if folder is None else json.loads((folder / "config.json").read_text())
-
-
 def policy_env(name: str) -> tuple[str, dict[str, Any]]:
-    """The environment id and options a policy is evaluated on.
-
-    A learned policy runs on the environment it was trained on; a baseline on the first
-    environment of its support matrix with the default options (5 m preview, 10 points).
-    """
-    cfg = _learned_config(name)
-    if cfg is not None:
-        return cfg["env_id"], dict(cfg.get("env_kwargs", {}))
-    import baselines
-
-    matrix = baselines.support_matrix()
-    if name not in matrix:
-        raise ValueError(f"unknown policy {name!r}; baselines: {list(matrix)}")
-    return next(iter(matrix[name])), {}
+    """The environment id and options policy ``name`` was made for (:mod:`halfcar_gym.registry`)."""
+    s = registry.spec(name)
+    return s.env_id, dict(s.env_kwargs)
 
 
 def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
-    """The policy object, its environment id and options, for a baseline or a learned agent."""
-    env_id, kwargs = policy_env(name)
-    if _learned_config(name) is not None:        # a learned policy (else a baseline)
-        import agents
-        return agents.load(name), env_id, kwargs
-    import gymnasium as gym
-
-    import baselines
-
-    env = gym.make(env_id, **kwargs)
-    try:
-        pol = baselines.make(name, env)
-    finally:
-        env.close()
-    return pol, env_id, kwargs
-
-
-POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json", "average.json")
+    """The policy object, built on its own environment, with that environment's id and options."""
+    s = registry.spec(name)
+    return s.make(), s.env_id, dict(s.env_kwargs)
 
 
 def policy_digest(name: str) -> str | None:
-    """SHA-256 over a learned agent's policy files (:data:`POLICY_FILES`), with those of the
-    members of a speed schedule or an average (:mod:`agents.scheduled`, :mod:`agents.averaged`);
-    None for a baseline."""
-    try:
-        import agents
-    except ImportError:          # pragma: no cover - without the [rl] extra
-        return None
-    folder = agents.policy_folder(name)
-    if folder is None:
-        return None
-    folders = [folder, *agents.member_folders(folder)]
-    h = hashlib.sha256()
-    for sub in folders:
-        for fname in POLICY_FILES:
-            if (sub / fname).exists():
-                key = fname if sub == folder else f"{sub.relative_to(folder)}/{fname}"
-                h.update(key.encode())
-                h.update((sub / fname).read_bytes())
-    return h.hexdigest()
+    """A hash of the policy's stored files (learned policies), None for a policy without files."""
+    s = registry.spec(name)
+    return None if s.digest is None else s.digest()
 
 
 def run_cell(cell: Cell) -> dict[str, Any]:
     """Evaluate one cell; returns a JSON-ready record."""
-    from .envs.base import at_fixed_speed
-    from .evaluation import evaluate
+    from halfcar_gym.envs.base import at_fixed_speed
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     pol, env_id, kw = resolve_policy(cell.policy)
     kw = at_fixed_speed(kw)
@@ -155,9 +103,9 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[
     """``finish(fn(task))`` for every task, in the order they complete: on a Dask cluster
     (``scheduler``), over ``workers`` local processes, or in this process.
 
-    ``finish`` runs with signals held (:func:`~halfcar_gym.interrupt.deferred`), so a result is
+    ``finish`` runs with signals held (:func:`~halfcar_gym.support.interrupt.deferred`), so a result is
     written whole or not at all; an interruption cancels the Dask futures or terminates the
-    workers at once (:class:`~halfcar_gym.interrupt.WorkerPool`)."""
+    workers at once (:class:`~halfcar_gym.support.interrupt.WorkerPool`)."""
     if scheduler is not None:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -195,7 +143,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
     Speeds [m/s] lie in the environments' range and are distinct as cell files name them
     (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
     on stderr and evaluated again."""
-    from .params import SPEED_LIMITS, check_real
+    from halfcar_gym.physics.params import SPEED_LIMITS, check_real
 
     if not policies:
         raise ValueError("policies must name at least one policy")
@@ -345,10 +293,10 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
 
     The table gives ``J_policy / J_reference - 1`` in %, J being the mean over the roads on
     which both cars ran to the end (the benchmark table's J, an estimate of the stationary
-    index of Eq. 26), with the 95 % half-width of :func:`~halfcar_gym.montecarlo.ratio_with_ci`.
+    index of Eq. 26), with the 95 % half-width of :func:`~halfcar_gym.analysis.montecarlo.ratio_with_ci`.
     Common random numbers make it far narrower than either J's interval.
     """
-    from .montecarlo import ratio_with_ci
+    from halfcar_gym.analysis.montecarlo import ratio_with_ci
 
     cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
     speeds = sorted({r["cell"]["speed"] for r in records})
@@ -389,7 +337,7 @@ def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | o
 
 
 SHARE_REFERENCE = "el-optimal"     # the best constant currents: 0 % of the attainable improvement
-BOUND_POLICY = "clairvoyant"       # halfcar_gym.bound: 100 %
+BOUND_POLICY = "clairvoyant"       # halfcar_gym.evaluation.bound: 100 %
 
 
 def share_of_improvement(records: Sequence[dict[str, Any]], *, reference: str = SHARE_REFERENCE,
@@ -400,11 +348,11 @@ def share_of_improvement(records: Sequence[dict[str, Any]], *, reference: str = 
     policy, the reference (the best constant currents) and the clairvoyant bound all ran to the
     end: 0 for the reference, 1 for the bound (an upper estimate of the optimum, so the share of
     the true attainable improvement is at most this).  The 95 % half-width is the delta method's
-    of :func:`~halfcar_gym.montecarlo.ratio_with_ci` on the paired differences.  Records with the
+    of :func:`~halfcar_gym.analysis.montecarlo.ratio_with_ci` on the paired differences.  Records with the
     MR car only (the active car's J is not bounded by the MR optimum).  Returns one row per
     (policy, speed): ``policy``, ``speed``, ``share``, ``share_ci95``, ``J``, ``roads``, ``dropped``.
     """
-    from .montecarlo import ratio_with_ci
+    from halfcar_gym.analysis.montecarlo import ratio_with_ci
 
     cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
     rows = []
@@ -481,7 +429,7 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .metrics import METRIC_UNITS
+    from halfcar_gym.physics.metrics import METRIC_UNITS
 
     out = Path(out)
     by_policy: dict[str, list[dict[str, Any]]] = {}

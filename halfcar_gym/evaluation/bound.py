@@ -1,10 +1,10 @@
 """The clairvoyant bound: how low the benchmark's J can go for the MR semi-active car on a road.
 
 For every benchmark road (the seeds, speed grid, transient and duration of
-:mod:`halfcar_gym.benchmark`) the two current histories, one value per control period in
+:mod:`halfcar_gym.evaluation.benchmark`) the two current histories, one value per control period in
 [0, I_max], that minimise J of Eq. (26) over the recorded window with the whole road known in
 advance, on the nonlinear model (RK4 sub-steps, modified Bouc-Wen dampers of Eqs. 8-13).  The
-gradient comes from the discrete adjoint of :mod:`halfcar_gym.sensitivity`; scipy's L-BFGS-B
+gradient comes from the discrete adjoint of :mod:`halfcar_gym.analysis.sensitivity`; scipy's L-BFGS-B
 works on the box.  The problem is not convex: the result is a local optimum, an *upper estimate*
 of the true clairvoyant optimum (no policy on that road can beat the true optimum, but one may
 beat this estimate).  It starts from the current histories of given policies on the same road
@@ -14,7 +14,7 @@ measures a policy; that J is the one reported.
 
 The active car's counterpart, :func:`lq_preview_limit`, is the LQ design with full state and a
 preview so long that J no longer falls, evaluated by the stationary analysis of
-:mod:`halfcar_gym.hinf`.
+:mod:`halfcar_gym.control.hinf`.
 """
 
 from __future__ import annotations
@@ -33,13 +33,13 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from .benchmark import ACTIVE_ENV, MR_ENV, Cell, _write_atomic, resolve_policy, run_tasks
-from .envs.base import at_fixed_speed
-from .evaluation import EvalResult, evaluate, road_seeds
-from .interrupt import on_interrupt
-from .metrics import METRIC_NAMES
-from .params import MRDamperParams
-from .sensitivity import RoadProblem
+from halfcar_gym.analysis.sensitivity import RoadProblem
+from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, _write_atomic, resolve_policy, run_tasks
+from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import MRDamperParams
+from halfcar_gym.support.interrupt import on_interrupt
 
 __all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "CONSTANT_STARTS", "road_problem", "policy_currents",
            "resimulate", "optimise_currents", "run_bound", "lq_preview_limit"]
@@ -330,12 +330,12 @@ def lq_preview_limit(speed: float, *, start: float = 1.0, rtol: float = 1e-3,
     """J of the active car's LQ design (Gamma = inf, full state) as the preview grows.
 
     The preview distance doubles from ``start`` [m] until J falls by less than ``rtol`` per
-    doubling (stationary closed-loop analysis of :func:`halfcar_gym.hinf.closed_loop_rms`, no
+    doubling (stationary closed-loop analysis of :func:`halfcar_gym.control.hinf.closed_loop_rms`, no
     measurement noise): the J of the longest preview is the limit of previewing active control
     on this road model.  Returns a record with J, the rms, the preview distance [m] and the
     sequence of (distance, J).
     """
-    from . import hinf
+    from halfcar_gym.control import hinf
 
     ctrl = hinf.design(speed, gamma=math.inf, with_filter=False)
     seq = []

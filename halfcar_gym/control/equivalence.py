@@ -1,11 +1,11 @@
 """Mean-square-equivalent MR damper currents (paper section 8, Figs. 7-8) and Eqs. (39)-(40).
 
-For each speed the H-infinity closed loop of :mod:`halfcar_gym.hinf` gives the mean square of
+For each speed the H-infinity closed loop of :mod:`halfcar_gym.control.hinf` gives the mean square of
 the *combined* force at each corner, the actuator force plus the passive damper's force on
 the body, ``CF_f = u_f - C_f (dy_c + a dtheta - dy_f)`` (the physical sign of the damper force,
 as corrected in the project notes; the printed "+ C_f (...)" has the sign of the deflection
 rate).  The equivalent currents are those at which the equivalent-linearized MR dampers of
-the semi-active car (:func:`halfcar_gym.linearization.equivalent_linearization`) produce the
+the semi-active car (:func:`halfcar_gym.analysis.linearization.equivalent_linearization`) produce the
 same mean-square force, front and rear, ``E[U_MR^2] = E[CF^2]``.  The two conditions are
 coupled through the car; they are solved by alternating one-dimensional root searches
 (Brent) on each current.  A target outside what the damper can produce, [E[U^2] at 0 A,
@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 from scipy.optimize import brentq
 
-from . import hinf
-from .linearization import LinearizationResult, equivalent_linearization
-from .params import MRDamperParams, RoadParams, VehicleParams, check_real
+from halfcar_gym.analysis.linearization import LinearizationResult, equivalent_linearization
+from halfcar_gym.control import hinf
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 
 __all__ = ["EquivalentCurrents", "ForceConstraint", "equivalent_currents", "equivalent_current_sweep",
            "force_constraints", "MATCHED_FORCES"]
@@ -127,8 +127,8 @@ def equivalent_currents(speed: float, preview_distance: float = 0.0, *, rear_pre
     """Front and rear currents [A] with ``E[U_MR^2] = E[CF_Hinf^2]`` at speed V [m s^-1].
 
     preview_distance: P_D [m] of the H-infinity design (0: "without preview"); feedback,
-    measurement_noise: as in :func:`halfcar_gym.hinf.closed_loop_rms`; controller: a ready
-    :class:`halfcar_gym.hinf.HinfController` (default: the paper's design at ``speed``);
+    measurement_noise: as in :func:`halfcar_gym.control.hinf.closed_loop_rms`; controller: a ready
+    :class:`halfcar_gym.control.hinf.HinfController` (default: the paper's design at ``speed``);
     closed_loop: its ready closed-loop rms (then the preceding loop settings are not used);
     matched_force: "combined" (the paper's CF) or "actuator" (the H-infinity force u alone).
     """

@@ -1,9 +1,9 @@
 """Identification of the modified Bouc-Wen MR damper (paper section 4.3).
 
-The parameters of :class:`halfcar_gym.params.MRDamperParams` are fitted to force records of a
+The parameters of :class:`halfcar_gym.physics.params.MRDamperParams` are fitted to force records of a
 damper driven by imposed displacement histories at 0 A and at I_max (1.5 A), as in the paper,
 with NSGA-II (pymoo) minimising the two squared errors (one per current) of the model force
-(:func:`halfcar_gym.kernels.damper_response`, RK4) against the records; the compromise of the
+(:func:`halfcar_gym.physics.kernels.damper_response`, RK4) against the records; the compromise of the
 front is then polished by a bounded least-squares step on both records (``polish``).
 
 Identifiability: with n = 1 the force depends on alpha and A_bw only through alpha * A_bw
@@ -44,8 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from . import kernels
-from .params import MRDamperParams, VehicleParams, check_real
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams, check_real
 
 __all__ = ["ForceRecord", "IdentificationResult", "FIT_FIELDS", "DEFAULT_TESTS", "EXTENDED_TESTS",
            "sine_record", "synthetic_records", "model_force", "standard_errors", "identify"]

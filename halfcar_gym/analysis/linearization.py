@@ -9,7 +9,7 @@ corrected: the printed formulas lost their square roots; sigma are standard devi
     K_h = sqrt(2/pi) (gamma sigma_v + beta E[v z] / sigma_z)
 
 The moments come from the stationary covariance of the equivalent linear model with the
-delayed rear input (:func:`halfcar_gym.covariance.delayed_lyapunov`), so the coefficients solve
+delayed rear input (:func:`halfcar_gym.analysis.covariance.delayed_lyapunov`), so the coefficients solve
 a fixed-point problem theta = G(theta), theta = [C_hf, K_hf, C_hr, K_hr].  The plain iteration
 of the paper oscillates (dG/dC_h is close to -1 at high speeds); here it is solved by Anderson
 acceleration (memory 3, mixing 0.7 on C_h and 1 on K_h) started from one evaluation with a
@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .comfort import stationary_comfort_rms
-from .covariance import UnstableSystemError, delayed_lyapunov, stationary_response
-from .linear import BoucWenCoefficients, LinearModel, SemiActiveFamily, semi_active_family
-from .params import MRDamperParams, RoadParams, VehicleParams
+from halfcar_gym.analysis.comfort import stationary_comfort_rms
+from halfcar_gym.analysis.covariance import UnstableSystemError, delayed_lyapunov, stationary_response
+from halfcar_gym.analysis.linear import BoucWenCoefficients, LinearModel, SemiActiveFamily, semi_active_family
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams
 
 __all__ = [
     "LinearizationWarning",

@@ -5,7 +5,7 @@ the operand (other blocking, another kernel for a single row), so a car simulate
 three others could get another last bit than the same car alone.  The functions here sum
 every entry in index order, one row at a time, so each row's result depends only on that
 row: the same bits for any batch size.  They serve the paths promised bit-identical (J and
-the mean squares of :mod:`halfcar_gym.evaluation`, the runtime H-infinity controller).
+the mean squares of :mod:`halfcar_gym.evaluation.evaluate`, the runtime H-infinity controller).
 """
 
 from __future__ import annotations

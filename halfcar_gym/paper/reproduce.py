@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from .interrupt import on_interrupt
-from .metrics import METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.support.interrupt import on_interrupt
 
 __all__ = ["Reproduction", "run", "claims", "write_report", "SCHEMES"]
 
@@ -44,10 +44,10 @@ class Choices:
     """The reproduction's choices the paper leaves unstated (SI units).
 
     preview_distance: P_D [m] of scheme (c); margin: Gamma = margin * Gamma_min (inf: the LQ
-    regulator); adjoint: the preview kernel's Ac (:data:`halfcar_gym.hinf.ADJOINTS`);
+    regulator); adjoint: the preview kernel's Ac (:data:`halfcar_gym.control.hinf.ADJOINTS`);
     feedback: "filter" (limited state feedback, Eqs. 33-35) or "state" (full state);
     noise: the filter's measurement noise intensity R [SI]; filter_noise: Eq. (35)'s noise
-    term (:data:`halfcar_gym.hinf.FILTER_NOISES`); rear_preview_at_zero: scheme (b) keeps the
+    term (:data:`halfcar_gym.control.hinf.FILTER_NOISES`); rear_preview_at_zero: scheme (b) keeps the
     rear's wheelbase preview; combined_sign: "physical" (CF = u - C x stroke rate, the
     damper's force on the body) or "printed" (the paper's CF = u + C x stroke rate);
     matched_force: the H-infinity force the MR currents match, "combined" or "actuator";
@@ -134,7 +134,7 @@ def _printed_sign(ctrl):
     """``ctrl`` whose combined-force outputs carry the printed sign, CF = u + C x stroke rate."""
     from dataclasses import replace
 
-    from .linear import COMBINED_FORCE_NAMES
+    from halfcar_gym.analysis.linear import COMBINED_FORCE_NAMES
     m = ctrl.model
     c = m.C.copy()
     for name in COMBINED_FORCE_NAMES:
@@ -151,11 +151,11 @@ def analyse(speeds, choices: Choices = Choices(), psd_speed: float = 20.0, *, pr
     Returns rms, J, currents, clipped, target_force, gamma, constraints, omega, psd (see
     :class:`Reproduction`), at ``speeds`` [m/s] and the PSDs at ``psd_speed`` [m/s].
     """
-    from . import equivalence, hinf
-    from .covariance import response_psd
-    from .linearization import equivalent_linearization
-    from .metrics import performance_index
-    from .params import MRDamperParams
+    from halfcar_gym.analysis.covariance import response_psd
+    from halfcar_gym.analysis.linearization import equivalent_linearization
+    from halfcar_gym.control import equivalence, hinf
+    from halfcar_gym.physics.metrics import performance_index
+    from halfcar_gym.physics.params import MRDamperParams
 
     ch = choices
     speeds = np.asarray(speeds, dtype=float)
@@ -232,9 +232,9 @@ def analyse(speeds, choices: Choices = Choices(), psd_speed: float = 20.0, *, pr
 def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transient, seed, road_source="ou",
                  progress=False) -> dict[str, Any]:
     """Monte-Carlo markers of the MR schemes (a, d, e) on the nonlinear car, with the linearization there."""
-    from . import equivalence
-    from .linearization import equivalent_linearization
-    from .montecarlo import simulate_rms
+    from halfcar_gym.analysis.linearization import equivalent_linearization
+    from halfcar_gym.analysis.montecarlo import simulate_rms
+    from halfcar_gym.control import equivalence
 
     keys = METRIC_NAMES
     jobs = [(s, i, float(v)) for s in ("a", "d", "e") for i, v in enumerate(mc_speeds)]
@@ -278,11 +278,11 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
     paper's 100 x 150 takes about an hour here; None skips the search).  ``sensitivity``: also
     judge every claim under each alternative choice (:func:`sensitivity_table`).  ``mode``
     names the run in the report ("quick", "default" or "custom").  It keeps no partial
-    results: interrupted, it raises :class:`~halfcar_gym.interrupt.Interrupted` saying so.
+    results: interrupted, it raises :class:`~halfcar_gym.support.interrupt.Interrupted` saying so.
     """
     from dataclasses import replace
 
-    from .params import RoadParams
+    from halfcar_gym.physics.params import RoadParams
 
     speeds = np.asarray(speeds if speeds is not None else np.arange(2.0, 24.01, 2.0), dtype=float)
     mc_speeds = np.asarray(mc_speeds if mc_speeds is not None else speeds[1::2], dtype=float)
@@ -297,7 +297,7 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
     road = RoadParams()
     from scipy.signal import welch
 
-    from .road import ou_profile
+    from halfcar_gym.physics.road import ou_profile
     v6, dt6 = 20.0, 5e-3
     prof = ou_profile(np.random.default_rng(seed), 2**18, v6 * dt6, road)
     f, pxx = welch(prof, fs=1.0 / dt6, nperseg=4096)
@@ -306,8 +306,8 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
                 "eq1": 2 * road.variance / math.pi * road.alpha_r * v6 / (w6**2 + (road.alpha_r * v6) ** 2)}
     pareto = {}
     if nsga:
-        from .metrics import PAPER_WEIGHTS
-        from .weights import evaluate_weights, select_weights
+        from halfcar_gym.control.weights import evaluate_weights, select_weights
+        from halfcar_gym.physics.metrics import PAPER_WEIGHTS
         search = select_weights(speeds=(10.0,), preview_distance=preview_distance, population=int(nsga[0]),
                                 generations=int(nsga[1]), seed=seed)
         paper = evaluate_weights(PAPER_WEIGHTS, speeds=(10.0,), preview_distance=preview_distance)
@@ -391,7 +391,7 @@ def write_figures(rep: Reproduction, out: str | os.PathLike) -> list[Path]:
         paths.append(p)
 
     if rep.pareto:
-        from .weights import plot_front
+        from halfcar_gym.control.weights import plot_front
         paths.append(plot_front(rep.pareto, out / "fig05_pareto.png"))
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     ax.loglog(rep.road_psd["omega"], rep.road_psd["welch"], color="0.6", label="simulated profile (Welch)")

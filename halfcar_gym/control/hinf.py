@@ -1,10 +1,10 @@
 """H-infinity active suspension with limited state feedback and road preview (paper section 5).
 
-Design on the active model of :func:`halfcar_gym.linear.active_model` (8 vehicle states plus the
+Design on the active model of :func:`halfcar_gym.analysis.linear.active_model` (8 vehicle states plus the
 road states h_f, h_r; inputs: actuator forces [N]):
 
 * **Performance index** (26)-(27): the output ``z = C_yu x + D_yu u`` stacks the eight metrics
-  of :data:`halfcar_gym.metrics.METRIC_NAMES` scaled by ``sqrt(rho_i)``, so that
+  of :data:`halfcar_gym.physics.metrics.METRIC_NAMES` scaled by ``sqrt(rho_i)``, so that
   ``J = E[z' z]``; ``A = C_yu' C_yu``, ``B = D_yu' D_yu`` and the cross weight
   ``N = C_yu' D_yu``.  J2 is the pitch *acceleration* and its row divides by I (notes).
 * **State feedback** from the Riccati equation (32),
@@ -53,11 +53,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg as sla
 
-from .covariance import delayed_lyapunov
-from .linear import COMBINED_FORCE_NAMES, LinearModel, active_model
-from .metrics import METRIC_NAMES, performance_index, weight_vector
-from .params import RoadParams, VehicleParams, check_real
-from .reproducible import matmul_rows
+from halfcar_gym.analysis.covariance import delayed_lyapunov
+from halfcar_gym.analysis.linear import COMBINED_FORCE_NAMES, LinearModel, active_model
+from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index, weight_vector
+from halfcar_gym.physics.params import RoadParams, VehicleParams, check_real
+from halfcar_gym.support.reproducible import matmul_rows
 
 __all__ = [
     "IndexMatrices",

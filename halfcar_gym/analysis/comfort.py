@@ -21,7 +21,7 @@ the weighted rms ``sqrt(mean a_w^2)``, the vibration dose value ``VDV = (int a_w
 ``window`` = 1 s (linear integration).
 
 Seat positions: the body is rigid with pitch angle theta positive nose up (the front axle
-rises by ``a theta``, see :mod:`halfcar_gym.kernels`), so a point at signed distance x [m]
+rises by ``a theta``, see :mod:`halfcar_gym.physics.kernels`), so a point at signed distance x [m]
 ahead of the centre of gravity (x < 0 behind it) has the vertical acceleration
 ``heave_acc + x pitch_acc``; x = 0 is the centre of gravity.
 
@@ -367,9 +367,9 @@ def stationary_weighted_rms(model, row: np.ndarray, name: str) -> float:
 
     The weighting's states are appended to the model (input: the output row, no control
     input), and the augmented covariance is solved with the delayed rear input
-    (:func:`halfcar_gym.covariance.delayed_lyapunov`, Eq. A.13).
+    (:func:`halfcar_gym.analysis.covariance.delayed_lyapunov`, Eq. A.13).
     """
-    from .covariance import delayed_lyapunov
+    from halfcar_gym.analysis.covariance import delayed_lyapunov
 
     wf = weighting_filter(name)
     row = np.asarray(row, dtype=float)
@@ -390,7 +390,7 @@ def stationary_weighted_rms(model, row: np.ndarray, name: str) -> float:
 
 
 def stationary_comfort_rms(model) -> dict[str, float]:
-    """:data:`~halfcar_gym.metrics.COMFORT_METRIC_NAMES` of a linear model: Wk-weighted heave
+    """:data:`~halfcar_gym.physics.metrics.COMFORT_METRIC_NAMES` of a linear model: Wk-weighted heave
     acceleration at the c.g. [m s^-2] and We-weighted pitch acceleration [rad s^-2]."""
     return {"heave_acc_wk": stationary_weighted_rms(model, model.C[model.output_index("heave_acc")], "Wk"),
             "pitch_acc_we": stationary_weighted_rms(model, model.C[model.output_index("pitch_acc")], "We")}

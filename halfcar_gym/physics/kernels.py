@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import MRDamperParams, VehicleParams
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams
 
 # IEEE-safe fast-math subset: fused multiply-add and reciprocal, NaN/inf semantics kept
 # (the divergence check relies on NaN comparisons).

@@ -19,12 +19,12 @@ corner vectors ``T_f = [1, a, -1, 0]``, ``T_r = [1, -b, 0, -1]`` (suspension def
 force is written as a linear form (a row acting on the state vector) and the accelerations
 follow from ``q'' = M^-1 (sum of generalised forces)``.
 
-State order (as in :mod:`halfcar_gym.kernels`, then the road)::
+State order (as in :mod:`halfcar_gym.physics.kernels`, then the road)::
 
     active       0 y_c 1 dy_c 2 theta 3 dtheta 4 y_f 5 dy_f 6 y_r 7 dy_r 8 h_f 9 h_r
     semi-active  the same 8, then 8 y_1f 9 z_1f 10 y_1r 11 z_1r 12 h_f 13 h_r
 
-Outputs: one row per name of :data:`halfcar_gym.metrics.METRIC_NAMES` (the ``force_*`` rows are
+Outputs: one row per name of :data:`halfcar_gym.physics.metrics.METRIC_NAMES` (the ``force_*`` rows are
 the MR damper force on the body for the semi-active model and the actuator force for the
 active one); the active model adds ``combined_front`` / ``combined_rear``, the actuator force
 plus the passive damper force on the body, ``u_f - C_f (dy_c + a dtheta - dy_f)`` (the combined
@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .metrics import METRIC_NAMES
-from .params import MRDamperParams, RoadParams, VehicleParams, check_real
+from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 
 __all__ = [
     "LinearModel",
@@ -401,7 +401,7 @@ def semi_active_model(speed: float, current_front: float, current_rear: float,
 
     ``coefficients`` defaults to :meth:`BoucWenCoefficients.small_motion` (the tangent model
     at rest); the equivalent coefficients for a random road come from
-    :func:`halfcar_gym.linearization.equivalent_linearization`.
+    :func:`halfcar_gym.analysis.linearization.equivalent_linearization`.
     """
     fam = semi_active_family(speed, current_front, current_rear, vehicle=vehicle,
                              damper_front=damper_front, damper_rear=damper_rear, road=road)

@@ -1,9 +1,9 @@
 """Equivalent linearization against Monte-Carlo simulation of the nonlinear model (section 7).
 
 For each speed and current pair, :func:`compare` computes the rms of every metric twice: by
-equivalent linearization (:mod:`halfcar_gym.linearization`) and by simulating independent road
+equivalent linearization (:mod:`halfcar_gym.analysis.linearization`) and by simulating independent road
 realisations of the nonlinear half car with the Bouc-Wen dampers
-(:func:`halfcar_gym.montecarlo.simulate_rms`, same parameters), and reports the relative error
+(:func:`halfcar_gym.analysis.montecarlo.simulate_rms`, same parameters), and reports the relative error
 ``linear / monte_carlo - 1`` with the Monte-Carlo 95 % confidence half-width.
 
 The start-up transient must cover the damper's slow internal mode, a time constant of about
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .linearization import equivalent_linearization, linearization_sweep
-from .metrics import METRIC_NAMES, METRIC_UNITS
-from .params import MRDamperParams, RoadParams, VehicleParams
+from halfcar_gym.analysis.linearization import equivalent_linearization, linearization_sweep
+from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams
 
 __all__ = ["ComparisonRow", "Verification", "compare", "format_table", "plot_comparison",
            "ACCEPTANCE"]
@@ -109,10 +109,10 @@ def compare(speeds: Iterable[float] = (5.0, 10.0, 20.0), currents=(0.0, 1.5), *,
 
     ``currents``: values applied to both dampers, or (front, rear) pairs.  ``duration``,
     ``transient`` [s], ``realizations`` and ``seed`` go to
-    :func:`halfcar_gym.montecarlo.simulate_rms` (each case gets its own seed, derived from
+    :func:`halfcar_gym.analysis.montecarlo.simulate_rms` (each case gets its own seed, derived from
     ``seed``).  At least two realisations are needed for the confidence intervals.
     """
-    from .montecarlo import simulate_rms
+    from halfcar_gym.analysis.montecarlo import simulate_rms
 
     if isinstance(realizations, bool) or int(realizations) != realizations or realizations < 2:
         raise ValueError(f"realizations must be an integer >= 2 for the confidence intervals, got {realizations!r}")

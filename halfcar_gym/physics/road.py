@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 from scipy.signal import lfilter
 
-from .params import RoadParams, check_real
+from halfcar_gym.physics.params import RoadParams, check_real
 
 __all__ = ["OURoad", "CosineRoad", "ou_profile", "spatial_psd", "profile_at", "wheel_inputs",
            "ROAD_SOURCES", "PAPER_N_TERMS", "PAPER_OMEGA_UPPER", "PAPER_JITTER",

@@ -1,6 +1,6 @@
 """The MR damper alone under an imposed stroke: the paper's dynamic test (section 4.3, Fig. 3).
 
-A front-end over the compiled :func:`halfcar_gym.kernels.damper_response` (modified Bouc-Wen
+A front-end over the compiled :func:`halfcar_gym.physics.kernels.damper_response` (modified Bouc-Wen
 model, Eqs. 8-13, RK4).  The damper is driven by an elongation history x(t) (one end fixed)
 at a *constant* coil current per run, switched on before the motion starts, so the optional
 current lag (``MRDamperParams.current_time_constant``) plays no part here.
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
-from .params import MRDamperParams, VehicleParams, check_real
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.params import MRDamperParams, VehicleParams, check_real
 
 __all__ = ["HysteresisLoops", "damper_force", "hysteresis_loops", "plot_loops", "write_csv", "max_amplitude",
            "PAPER_AMPLITUDE", "PAPER_FREQUENCY", "PAPER_CURRENTS", "PAPER_CYCLES", "RK4_STABILITY"]

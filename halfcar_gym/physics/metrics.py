@@ -19,7 +19,7 @@ name                      quantity                                    unit
 The paper's performance index, Eq. (26), is ``J = sum_i rho_i E[m_i^2]`` over these eight
 metrics in this order (J2 is the *pitch acceleration*; the printed E[dtheta^2] is a misprint).
 
-Ride comfort by ISO 2631-1 (:mod:`halfcar_gym.comfort`) adds :data:`COMFORT_METRIC_NAMES` to
+Ride comfort by ISO 2631-1 (:mod:`halfcar_gym.analysis.comfort`) adds :data:`COMFORT_METRIC_NAMES` to
 the ``rms`` mappings of the analysis and the Monte-Carlo simulation; they are not part of J:
 
 ========================  ==========================================  ==========
@@ -57,7 +57,7 @@ METRIC_UNITS: dict[str, str] = {
     "force_rear": "N",
 }
 
-#: ISO 2631-1 frequency-weighted accelerations (not in J); see :mod:`halfcar_gym.comfort`.
+#: ISO 2631-1 frequency-weighted accelerations (not in J); see :mod:`halfcar_gym.analysis.comfort`.
 COMFORT_METRIC_NAMES: tuple[str, ...] = ("heave_acc_wk", "pitch_acc_we")
 
 COMFORT_METRIC_UNITS: dict[str, str] = {"heave_acc_wk": "m/s^2", "pitch_acc_we": "rad/s^2"}

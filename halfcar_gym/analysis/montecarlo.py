@@ -14,11 +14,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from . import kernels
-from .comfort import RowFilter, discretize
-from .metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
-from .params import SPEED_LIMITS, MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
-from .simulator import HalfCarBatch, SimulationDiverged
+from halfcar_gym.analysis.comfort import RowFilter, discretize
+from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
+from halfcar_gym.physics.params import (
+    SPEED_LIMITS,
+    MRDamperParams,
+    ParameterError,
+    RoadParams,
+    VehicleParams,
+    check_real,
+)
+from halfcar_gym.physics.simulator import HalfCarBatch, SimulationDiverged
 
 __all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci",
            "check_batch_memory", "MAX_BATCH_BYTES"]
@@ -125,16 +132,16 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
     slow internal mode, about (C1 + C2) / K1 = 4-6 s, needs a transient of several of those.
     Currents outside [0, current_max] are rejected here (the environments clip instead), and
-    speeds outside the environments' :data:`~halfcar_gym.params.SPEED_LIMITS`.  Roads whose
+    speeds outside the environments' :data:`~halfcar_gym.physics.params.SPEED_LIMITS`.  Roads whose
     solution blows up (a state entry non-finite or beyond ``state_bound``, SI units) are counted
     in ``diverged`` and left out of every statistic.  ``integrator``: "adaptive" (default) or
-    "fixed" RK4 sub-steps of ``dt`` [s], see :class:`halfcar_gym.simulator.HalfCarBatch`.
+    "fixed" RK4 sub-steps of ``dt`` [s], see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
 
     With ``comfort=True`` the rms also holds the ISO 2631-1 weighted accelerations of
-    :data:`~halfcar_gym.metrics.COMFORT_METRIC_NAMES`: the heave and pitch accelerations are
+    :data:`~halfcar_gym.physics.metrics.COMFORT_METRIC_NAMES`: the heave and pitch accelerations are
     sampled at the end of every sub-step ``dt`` and filtered per car from the start (the
     filters' states carried across chunks) with the weightings discretised at ``dt``
-    (first-order hold, :func:`halfcar_gym.comfort.discretize`; its response is within 0.03 %
+    (first-order hold, :func:`halfcar_gym.analysis.comfort.discretize`; its response is within 0.03 %
     of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
     time costs about four times the run time of the default chunked run, which is unchanged.
     """

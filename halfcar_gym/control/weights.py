@@ -2,20 +2,20 @@
 
 With rho1 = rho2 = 1 and R = 1e-3 fixed, the weights of the strokes (rho3, rho4), the road
 holding (rho5, rho6) and the forces (rho7, rho8) are chosen to minimise three objectives of the
-H-infinity closed loop (:func:`halfcar_gym.hinf.closed_loop_rms`), summed over the design
+H-infinity closed loop (:func:`halfcar_gym.control.hinf.closed_loop_rms`), summed over the design
 speeds:
 
     f1 = E[heave_acc^2] (J1),  f2 = J3 + J4 (strokes),  f3 = J5 + J6 (tyre deflections),
 
 subject to Eqs. (39)-(40): the mean-square combined force at each corner lies between the MR
 damper's at 0 A and at I_max (equivalent linearization,
-:func:`halfcar_gym.equivalence.force_constraints`; the MR bounds do not depend on rho and are
+:func:`halfcar_gym.control.equivalence.force_constraints`; the MR bounds do not depend on rho and are
 computed once per speed).  The search is over log10(rho) within ``bounds``; NSGA-II (pymoo)
 with simulated binary crossover (probability 0.9) and polynomial mutation (per-variable
 probability 0.01), population 100 and 150 generations by default, as in the paper.  The
 compromise is the front member nearest (Euclidean) to the ideal point after normalising each
 objective to [0, 1] over the front.  The paper's rho remain the shipped default
-(:data:`halfcar_gym.metrics.PAPER_WEIGHTS`); this module reproduces the procedure.
+(:data:`halfcar_gym.physics.metrics.PAPER_WEIGHTS`); this module reproduces the procedure.
 """
 
 from __future__ import annotations
@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 from pymoo.core.problem import ElementwiseProblem
 
-from . import hinf
-from .interrupt import deferred, on_interrupt
-from .linearization import equivalent_linearization
-from .metrics import METRIC_NAMES, PAPER_WEIGHTS
-from .params import MRDamperParams, check_real
+from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.control import hinf
+from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
+from halfcar_gym.physics.params import MRDamperParams, check_real
+from halfcar_gym.support.interrupt import deferred, on_interrupt
 
 __all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "evaluate_weights",
            "select_weights", "dominates", "front_summary", "plot_front"]

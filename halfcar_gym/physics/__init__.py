@@ -1,0 +1,1 @@
+"""The half car's physics: parameters, road, MR damper and car kernels, simulator, metrics."""

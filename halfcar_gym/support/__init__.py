@@ -1,0 +1,1 @@
+"""Numerical and process helpers shared by every layer (no physics)."""
