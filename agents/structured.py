@@ -230,8 +230,8 @@ class _Arena:
 
     def __init__(self, cfg: dict[str, Any], law: StructuredLaw, popsize: int):
         import gymnasium as gym
-        from halfcar_gym.evaluation.evaluate import road_seeds
 
+        from halfcar_gym.evaluation.evaluate import road_seeds
         from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
 
         s = cfg["search"]

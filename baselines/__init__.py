@@ -105,9 +105,9 @@ def make(name: str, env, **kwargs) -> Policy:
 def _checker(name: str):
     def check(env) -> None:
         if not supports(name, env):
-            raise ValueError(f"policy {name!r} runs on {support_matrix()[name]}; the env has the {env_config(env).model} "
-                             f"car, {env_config(env).observation} observation and "
-                             f"{len(env_config(env).preview)} preview points")
+            cfg = env_config(env)
+            raise ValueError(f"policy {name!r} runs on {support_matrix()[name]}; the env has the {cfg.model} car, "
+                             f"{cfg.observation} observation and {len(cfg.preview)} preview points")
     return check
 
 

@@ -12,9 +12,10 @@ import argparse
 import json
 
 import numpy as np
+from timing import best_of, pendulum_stepper
+
 from halfcar_gym.evaluation.bound import CONSTANT_STARTS, optimise_currents, policy_currents, road_problem
 from halfcar_gym.evaluation.evaluate import road_seeds
-from timing import best_of, pendulum_stepper
 
 
 def main(argv=None) -> int:

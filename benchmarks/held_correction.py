@@ -4,7 +4,8 @@ A force-residual agent (:mod:`agents.residual`) decides every ``repeat`` control
 holds its correction in between.  :class:`agents.residual.HeldLaw` acts out a searched
 structured law the same way, so its J against the law's own (k = 1 is the law) bounds what such
 an agent can reach with the law's features.  J ratios on common random roads with 95 %
-half-widths (:func:`halfcar_gym.analysis.montecarlo.ratio_with_ci`).  Usage: ``python benchmarks/held_correction.py [--law NAME]
+half-widths (:func:`halfcar_gym.analysis.montecarlo.ratio_with_ci`).
+Usage: ``python benchmarks/held_correction.py [--law NAME]
 [--config NAME] [--repeats 1 2 4] [--realizations R] [--duration S] [--json]``.
 """
 
@@ -16,10 +17,10 @@ import json
 import numpy as np
 from halfcar_gym.agents.residual import HeldLaw, ResidualSpec
 from halfcar_gym.agents.train import load_config
-from halfcar_gym.evaluation.evaluate import evaluate
 
 from halfcar_gym import agents
 from halfcar_gym.analysis.montecarlo import ratio_with_ci
+from halfcar_gym.evaluation.evaluate import evaluate
 
 SPEEDS = (5.0, 10.0, 15.0, 20.0)
 

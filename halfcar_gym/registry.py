@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
-__all__ = ["ENTRY_POINT_GROUP", "RESOLVER_GROUP", "PolicySpec", "specs", "spec", "names", "make", "register", "check_env"]
+__all__ = ["ENTRY_POINT_GROUP", "RESOLVER_GROUP", "PolicySpec", "specs", "spec", "names", "make", "register",
+           "check_env"]
 
 ENTRY_POINT_GROUP = "halfcar_gym.policies"
 #: entry points naming a function ``resolve(name) -> PolicySpec | None`` for names outside the

@@ -1,5 +1,6 @@
 """Learned agents: smoke training, reproducibility, loading with the saved normalisation."""
 
+import importlib
 import json
 
 import numpy as np
@@ -111,12 +112,12 @@ def test_unknown_config_is_a_clear_error():
     assert isinstance(LearnedPolicy, type)
 
 
-@pytest.mark.parametrize("name", __import__("halfcar_gym.agents", fromlist=["x"]).available())
+@pytest.mark.parametrize("name", importlib.import_module("halfcar_gym.agents").available())
 def test_shipped_policy_loads_and_drives_its_environment_deterministically(name):
     import gymnasium as gym
-    from halfcar_gym.evaluation.benchmark import policy_env
 
     import halfcar_gym  # noqa: F401
+    from halfcar_gym.evaluation.benchmark import policy_env
 
     pol = load(name)
     env_id, kwargs = policy_env(name)
@@ -159,13 +160,12 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
     """On fresh roads (seed 99: neither training's nor the benchmark's), the 95 % interval of the
     J ratio policy / reference on the same roads lies below 1 (README and docs/learned_agents.md,
     100 roads: 2.8, 6.0, 0.9, 4.4, 1.8, 2.6, 1.2 and 3.0 % lower)."""
+    from halfcar_gym import agents, baselines
+    from halfcar_gym.analysis.montecarlo import ratio_with_ci
     from halfcar_gym.evaluation.benchmark import resolve_policy
     from halfcar_gym.evaluation.evaluate import evaluate
 
-    from halfcar_gym import agents
-    from halfcar_gym.analysis.montecarlo import ratio_with_ci
-
-    if not {policy, reference} - set(__import__("halfcar_gym.baselines", fromlist=["x"]).available()) <= set(agents.available()):
+    if not {policy, reference} - set(baselines.available()) <= set(agents.available()):
         pytest.skip("the force-residual agents are not shipped")
     J = {}
     for name in (policy, reference):

@@ -107,8 +107,9 @@ def test_members_that_differ_in_their_residual_are_refused(tmp_path):
 
 def test_an_average_is_a_schedule_member_and_its_seeds_belong_to_the_policy(tmp_path):
     from halfcar_gym.agents.scheduled import ScheduledPolicy
-    from halfcar_gym.evaluation.benchmark import policy_digest
     from test_scheduled import _member
+
+    from halfcar_gym.evaluation.benchmark import policy_digest
 
     slow = _write(tmp_path, "slow-average", {"name": "slow-average", "algo": "average",
                                              "member": _member(tmp_path, "slow", (5.0, 12.5)), "seeds": [0, 1]})

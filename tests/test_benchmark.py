@@ -6,6 +6,7 @@ import sys
 import time
 
 import pytest
+
 from halfcar_gym.evaluation.benchmark import load_cells, run_grid, write_table
 
 SMALL = dict(realizations=3, duration=1.0, transient=0.2, seed=3, progress=False)
@@ -72,11 +73,11 @@ def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
     """paired.md gives J_soft / J_skyhook - 1 with J from evaluate() directly (pooled rms, Eq. 26)
     and the delta-method half-width of the per-road J; a policy against its twin is 0 +- 0."""
     import gymnasium as gym
-    from halfcar_gym.evaluation.benchmark import paired_table
-    from halfcar_gym.evaluation.evaluate import evaluate
     from scipy import stats
 
     from halfcar_gym import baselines
+    from halfcar_gym.evaluation.benchmark import paired_table
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     kw = dict(realizations=4, duration=1.0, transient=0.2, seed=3)
     recs = run_grid(["soft", "skyhook", "hard"], [8.0, 16.0], tmp_path, workers=1, progress=False, **kw)
@@ -148,8 +149,9 @@ def test_tables_mark_a_cell_with_diverged_roads_and_count_dropped_pairs(tmp_path
     of its roads its J leaves out; paired.md counts the dropped pairs and its ratio is that of the
     J over the pairs kept, computed here directly."""
     import numpy as np
-    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, paired_table
     from scipy import stats
+
+    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, paired_table
 
     ref = [2.0, 2.4, 1.8, 2.2]
     other = [1.5, None, 1.4, 1.9]

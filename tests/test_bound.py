@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
-from halfcar_gym.evaluation.benchmark import run_grid
-from halfcar_gym.evaluation.evaluate import road_seeds
 from scipy.optimize import minimize
 
 from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.control import hinf
 from halfcar_gym.evaluation import bound
+from halfcar_gym.evaluation.benchmark import run_grid
+from halfcar_gym.evaluation.evaluate import road_seeds
 from halfcar_gym.physics.metrics import weight_vector
 from halfcar_gym.physics.simulator import HalfCarBatch
 from halfcar_gym.support.reproducible import weighted_sum

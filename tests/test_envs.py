@@ -324,9 +324,8 @@ def test_speed_choices_draw_each_listed_speed_alike():
 
 
 def test_evaluation_runs_a_speed_drawing_env_at_the_speed_asked():
-    from halfcar_gym.evaluation.evaluate import evaluate
-
     from halfcar_gym.envs.base import at_fixed_speed
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     kw = {"speed_choices": (5.0, 20.0), "speed_range": (5.0, 20.0), "preview_points": 4}
     assert at_fixed_speed(kw) == {"preview_points": 4}

@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
-from halfcar_gym.evaluation.benchmark import run_grid
 
+from halfcar_gym.evaluation.benchmark import run_grid
 from halfcar_gym.support.interrupt import Interrupted, deferred, exit_code, interruptible
 
 pytestmark = pytest.mark.skipif(not any(Path("/proc/self/task").glob("*/children")),

@@ -17,13 +17,13 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from halfcar_gym.evaluation.evaluate import evaluate, road_seeds
 from scipy.integrate import solve_ivp
 
 import halfcar_gym  # noqa: F401  (registers the environments)
 from halfcar_gym import baselines
 from halfcar_gym.analysis.linear import active_model
 from halfcar_gym.control import hinf, mpc
+from halfcar_gym.evaluation.evaluate import evaluate, road_seeds
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
 from halfcar_gym.physics.params import MRDamperParams, VehicleParams

@@ -8,10 +8,10 @@ the same bits.
 
 import numpy as np
 import pytest
-from halfcar_gym.evaluation.benchmark import policy_env
-from halfcar_gym.evaluation.evaluate import evaluate
 
 from halfcar_gym import baselines
+from halfcar_gym.evaluation.benchmark import policy_env
+from halfcar_gym.evaluation.evaluate import evaluate
 from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 
 SIZES = (1, 3, 4, 7)

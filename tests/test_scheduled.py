@@ -64,9 +64,9 @@ def test_members_must_tile_the_speed_range_with_one_environment(tmp_path, ranges
 
 def test_trained_schedule_acts_as_its_member_at_each_speed_and_skips_trained_members(tmp_path):
     import gymnasium as gym
-    from halfcar_gym.evaluation.benchmark import policy_digest, policy_env
 
     import halfcar_gym  # noqa: F401
+    from halfcar_gym.evaluation.benchmark import policy_digest, policy_env
 
     cfg = {"name": "s", "algo": "schedule",
            "members": [_member(tmp_path, "slow-5-12.5", (5.0, 12.5)), _member(tmp_path, "fast", (12.5, 24.0))]}

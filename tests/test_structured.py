@@ -205,10 +205,10 @@ def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_informa
     """On fresh roads (seed 99: neither the search's nor the benchmark's), paired per-road J
     ratios: the 95 % t-interval lies below 1 for es-preview / skyhook-continuous, es-preview /
     es-nopreview and es-preview-memory / es-preview."""
-    from halfcar_gym.evaluation.evaluate import evaluate
     from scipy import stats
 
     from halfcar_gym import agents
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     laws = {"es-preview-memory", "es-preview", "es-nopreview"}
     if not laws <= set(agents.available()):
