@@ -39,6 +39,8 @@ class PolicySpec:
     ``check(env)``, if given, raises ValueError for an environment the policy cannot drive (a
     reference controller that adapts to any preview, say); without it the environment must have
     exactly the observation layout and control period of :meth:`make_env`'s (:func:`check_env`).
+    ``requires`` names the modules building the policy needs beyond the core (``("torch",
+    "stable_baselines3")`` for a network); :meth:`missing` says which are not installed.
     ``digest()``, if given, returns a hash of the policy's stored files (learned policies), so
     that stored benchmark results are recomputed when the policy changes.
     """
@@ -50,6 +52,7 @@ class PolicySpec:
     summary: str = ""
     source: str = ""
     check: Callable[[Any], None] | None = None
+    requires: tuple[str, ...] = ()
     digest: Callable[[], str | None] | None = None
 
     def make_env(self, **overrides):
@@ -59,6 +62,12 @@ class PolicySpec:
         import halfcar_gym  # noqa: F401  (registers the environments)
 
         return gym.make(self.env_id, **{**self.env_kwargs, **overrides})
+
+    def missing(self) -> tuple[str, ...]:
+        """The modules of :attr:`requires` that are not installed."""
+        from importlib.util import find_spec
+
+        return tuple(m for m in self.requires if find_spec(m) is None)
 
     def check_env(self, env) -> None:
         """ValueError unless the policy can drive ``env``."""

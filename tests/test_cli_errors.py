@@ -47,7 +47,7 @@ BAD = [
     (["analyze", "--speed", "10", "--speed", "10"], "--speed must be distinct"),
     (["analyze", "--current-front", "-0.1", "--speed", "10"], "--current-front"),
     (["verify", "--realizations", "1", "--out", "OUT"], "--realizations must be an integer >= 2"),
-    (["verify", "--speeds", "5", "5.0000001", "--out", "OUT"], "--speeds must be distinct"),
+    (["verify", "--speeds", "5,5.0000001", "--out", "OUT"], "--speeds must be distinct"),
     (["verify", "--speeds", "60", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
     (["verify", "--seed", "-1", "--out", "OUT"], "--seed"),
     (["verify", "--out", "FILE"], "--out"),
@@ -182,3 +182,29 @@ def test_the_amplitude_limit_is_where_the_test_step_stops_converging():
         assert not (np.isfinite(over).all() and abs(np.abs(over).max() / true.peak_force[0] - 1) < 0.01)
     with pytest.raises(ValueError, match="amplitude"):
         hysteresis_loops(amplitude=1.01 * lim)
+
+
+def test_list_flags_have_one_syntax_comma_or_repeated():
+    """Every list flag reads ``a,b`` and ``--flag a --flag b`` alike; a given list replaces the
+    default instead of extending it."""
+    from halfcar_gym.cli import build_parser
+
+    parse = build_parser().parse_args
+    for cmd, flag, dest in (("verify", "--speeds", "speeds"), ("verify", "--currents", "currents"),
+                            ("benchmark", "--speeds", "speeds"), ("bound", "--speeds", "speeds"),
+                            ("damper", "--currents", "currents"), ("analyze", "--speeds", "speed")):
+        comma = getattr(parse([cmd, flag, "1,1.5"]), dest)
+        repeated = getattr(parse([cmd, flag, "1", flag, "1.5"]), dest)
+        assert comma == repeated == [1.0, 1.5], (cmd, flag)
+    names = parse(["benchmark", "--policies", "soft,hard", "--policies", "skyhook"]).policies
+    assert names == ["soft", "hard", "skyhook"]
+
+
+def test_version_and_module_entry_point():
+    import subprocess
+    import sys
+
+    from halfcar_gym import __version__
+
+    out = subprocess.run([sys.executable, "-m", "halfcar_gym", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == f"halfcar-gym {__version__}"

@@ -13,6 +13,9 @@ import pkgutil
 import signal
 import sys
 
+#: the modules of the ``[rl]`` extra; a command that needs one says so in one line
+RL_MODULES = ("torch", "stable_baselines3", "cma", "tensorboard")
+
 
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line, ``halfcar-gym CMD: error: ...``, exit code 2."""
@@ -35,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="halfcar-gym",
         description="Nonlinear half car with MR dampers on a random road (SI units throughout).",
     )
+    from halfcar_gym import __version__
+
+    parser.add_argument("--version", action="version", version=f"halfcar-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")):
         importlib.import_module(f"{__name__}.{mod}").register(sub)
@@ -59,6 +65,12 @@ def main(argv: list[str] | None = None) -> int:
             return int(args.func(args) or 0)
         except ValueError as exc:     # bad input: one clear line, no traceback
             print(f"halfcar-gym {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except ModuleNotFoundError as exc:
+            if (exc.name or "").split(".")[0] not in RL_MODULES:
+                raise
+            print(f"halfcar-gym {args.command}: error: needs the [rl] extra ({exc.name} is not installed): "
+                  f"pip install \"halfcar-gym[rl]\"", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:      # one line saying how to resume, exit code 128 + signal
             close_progress_bars()

@@ -8,6 +8,7 @@ raises ValueError, which the dispatcher prints as one line ``halfcar-gym CMD: er
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -35,7 +36,7 @@ whole.__name__ = "int"          # argparse: "invalid int value: 'x'"
 
 
 def float_list(text: str) -> list[float]:
-    """argparse type: comma- or space-separated numbers."""
+    """argparse type: comma-separated numbers."""
     return [float(x) for x in text.replace(",", " ").split()]
 
 
@@ -43,8 +44,23 @@ float_list.__name__ = "number list"
 
 
 def name_list(text: str) -> list[str]:
-    """argparse type: comma- or space-separated names."""
+    """argparse type: comma-separated names."""
     return [x for x in text.replace(",", " ").split() if x]
+
+
+class _Extend(argparse.Action):
+    """A list flag: ``--flag a,b`` and ``--flag a --flag b`` both give ``[a, b]``; the default is
+    replaced by the first occurrence, not extended."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        items = getattr(namespace, self.dest, None)
+        setattr(namespace, self.dest, [*(items if items is not None and items is not self.default else []), *values])
+
+
+def add_list(parser, *flags: str, of: str = "numbers", **kwargs) -> None:
+    """Add a list flag, the one list syntax of every command: comma-separated, the flag may be
+    repeated (``--speeds 5,10`` = ``--speeds 5 --speeds 10``); ``of`` is "numbers" or "names"."""
+    parser.add_argument(*flags, type=float_list if of == "numbers" else name_list, action=_Extend, **kwargs)
 
 
 def _range(low: float, high: float, unit: str, strict_low: bool) -> str:

@@ -15,8 +15,8 @@ def register(sub) -> None:
                                    "delayed rear input; J is Eq. (26) with the paper's weights; "
                                    "heave_acc_wk and pitch_acc_we are the ISO 2631-1 Wk / We weighted "
                                    "accelerations, not part of J (SI units).")
-    p.add_argument("--speed", type=float, action="append", required=True, metavar="V",
-                   help="vehicle speed [m/s]; repeat for several distinct speeds")
+    _args.add_list(p, "--speeds", "--speed", dest="speed", required=True, metavar="V",
+                   help="distinct vehicle speeds [m/s], comma-separated or the flag repeated")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
     p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--json", action="store_true",

@@ -20,9 +20,9 @@ def register(sub) -> None:
                                    "share.md and share.csv: each policy's share of the attainable "
                                    "improvement (J_el-optimal - J) / (J_el-optimal - J_clairvoyant), "
                                    "and shades the region below the bound in the J figure.")
-    p.add_argument("--policies", type=_args.name_list, default=None,
+    _args.add_list(p, "--policies", of="names", default=None,
                    help="comma-separated policy names (default: every baseline and shipped agent)")
-    p.add_argument("--speeds", type=_args.float_list, default=list(DEFAULT_SPEEDS),
+    _args.add_list(p, "--speeds", default=list(DEFAULT_SPEEDS),
                    help="comma-separated distinct speeds [m/s] (default 5,10,15,20); the roads at a speed are "
                         "drawn from its position in this list, so runs compare road by road only with the same list")
     p.add_argument("--realizations", type=_args.whole, default=10,
@@ -42,15 +42,19 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def default_policies() -> list[str]:
-    """Every registered policy (:mod:`halfcar_gym.registry`); the learned ones only when the
-    [rl] extra is installed."""
-    import importlib.util
+def default_policies(*, quiet: bool = True) -> list[str]:
+    """Every registered policy (:mod:`halfcar_gym.registry`) whose modules are installed; unless
+    ``quiet``, one line on stderr names those left out (networks without the [rl] extra)."""
+    import sys
 
     from halfcar_gym import registry
 
-    rl = importlib.util.find_spec("stable_baselines3") is not None
-    return [n for n, s in registry.specs().items() if rl or s.source != "halfcar_gym.agents"]
+    left = {n: s.missing() for n, s in registry.specs().items() if s.missing()}
+    if left and not quiet:
+        mods = sorted({m for ms in left.values() for m in ms})
+        print(f"halfcar-gym benchmark: left out {', '.join(left)} (need {', '.join(mods)}: the [rl] extra)",
+              file=sys.stderr)
+    return [n for n in registry.names() if n not in left]
 
 
 def connect(address: str):
@@ -97,7 +101,7 @@ def _run(args, client) -> int:
     _args.distinct_speeds("--speeds", args.speeds)
     if args.policies is not None:
         _args.nonempty("--policies", args.policies)
-    policies = args.policies or default_policies()
+    policies = args.policies or default_policies(quiet=False)
     if len(set(policies)) < len(policies):
         raise ValueError(f"--policies must be distinct, got {policies}")
     for name in policies:

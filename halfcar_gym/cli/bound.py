@@ -17,14 +17,14 @@ def register(sub) -> None:
                                    "policy 'clairvoyant' (out/cells/), each road as soon as it is done "
                                    "(out/bound/), resuming from finished roads; plus the active car's LQ preview "
                                    "limit per speed (out/limits/, policy 'lq-preview-limit', stationary analysis).")
-    p.add_argument("--speeds", type=_args.float_list, default=list(DEFAULT_SPEEDS),
+    _args.add_list(p, "--speeds", default=list(DEFAULT_SPEEDS),
                    help="comma-separated speeds [m/s] (default 5,10,15,20); the roads follow a speed's position "
                         "in the list, as in `benchmark`")
     p.add_argument("--realizations", type=_args.whole, default=10, help="roads per speed (default 10)")
     p.add_argument("--duration", type=float, default=20.0, help="recorded time per road [s] (default 20)")
     p.add_argument("--transient", type=float, default=2.0, help="discarded start-up time [s] (default 2)")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the roads (default 0)")
-    p.add_argument("--start-from", type=_args.name_list, default=[], metavar="POLICIES",
+    _args.add_list(p, "--start-from", of="names", default=[], metavar="POLICIES",
                    help="comma-separated MR policies whose current histories also start the optimiser "
                         "(skyhook-continuous always does)")
     p.add_argument("--max-iter", type=_args.whole, default=1500,

@@ -38,8 +38,8 @@ def register(sub) -> None:
                    help="stroke frequency [Hz] (default 1.67)")
     p.add_argument("--cycles", type=_args.whole, default=6,
                    help=f"recorded cycles, at most {MAX_CYCLES} (default 6)")
-    p.add_argument("--currents", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5],
-                   help=f"coil currents in [0, {_args.CURRENT_MAX:g}] A (default 0 0.5 1.0 1.5)")
+    _args.add_list(p, "--currents", default=[0.0, 0.5, 1.0, 1.5],
+                   help=f"coil currents in [0, {_args.CURRENT_MAX:g}] A (default 0,0.5,1.0,1.5)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 

@@ -14,10 +14,9 @@ def register(sub) -> None:
                                    "section 7): relative error of each metric with the 95%% "
                                    "confidence interval, and a PNG of rms vs speed (SI units).  Roads "
                                    "whose solution blows up are counted per row and fail the check.")
-    p.add_argument("--speeds", type=float, nargs="+", default=[5.0, 10.0, 20.0],
-                   help="distinct speeds [m/s] (default 5 10 20)")
-    p.add_argument("--currents", type=float, nargs="+", default=[0.0, 1.5],
-                   help="currents [A], each applied to both dampers (default 0 1.5)")
+    _args.add_list(p, "--speeds", default=[5.0, 10.0, 20.0], help="distinct speeds [m/s] (default 5,10,20)")
+    _args.add_list(p, "--currents", default=[0.0, 1.5],
+                   help="currents [A], each applied to both dampers (default 0,1.5)")
     p.add_argument("--duration", type=float, default=100.0,
                    help="recorded time per realisation [s] (default 100)")
     p.add_argument("--transient", type=float, default=40.0,
