@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from halfcar_gym.physics import kernels
+from halfcar_gym.physics.obstacles import EventRoad, make_event
 from halfcar_gym.physics.params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from halfcar_gym.physics.road import ROAD_SOURCES
 
@@ -84,13 +85,19 @@ class HalfCarBatch:
     max_lookahead : farthest preview distance ahead of the front wheel that will be read [m].
     road_source : name of the road generator in ``road.ROAD_SOURCES`` ("ou": exact AR(1)).
     state_bound : a state entry beyond this magnitude counts as a numerical blow-up.
+    events : deterministic road events (:mod:`halfcar_gym.physics.obstacles`: objects or mappings
+        such as ``{"kind": "hump", "at": 20.0}``), at distances from the front wheel's start,
+        added to the random road (or to a flat one with ``roughness=False``); the rear wheel
+        meets them a wheelbase later.
+    roughness : whether the random road of ``road_source`` is under the events (default True).
     """
 
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
                  damper_front: MRDamperParams | None = None, damper_rear: MRDamperParams | None = None,
                  road: RoadParams | None = None, dt: float = 5e-4, substeps: int = 10,
                  min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
-                 state_bound: float = 100.0, integrator: str = "adaptive"):
+                 state_bound: float = 100.0, integrator: str = "adaptive", events: Sequence = (),
+                 roughness: bool = True):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if int(n) < 1:
@@ -101,6 +108,10 @@ class HalfCarBatch:
             raise ParameterError(f"road_source must be one of {sorted(ROAD_SOURCES)}, got {road_source!r}")
         if not isinstance(integrator, str) or integrator not in INTEGRATORS:
             raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
+        self.events = tuple(make_event(e) for e in events)
+        if not roughness and not self.events:
+            raise ParameterError("roughness=False needs events (a flat road without events is no test)")
+        self.roughness = bool(roughness)
         self.n = int(n)
         self.integrator = integrator
         self._stiff_step = INTEGRATORS[integrator]
@@ -172,7 +183,9 @@ class HalfCarBatch:
         start = self._i0 - self._hist     # a car's road depends on its seed only, not on i0
         for i in idx:
             v = check_real("speed", sp[i], self.min_speed, 1000.0)
-            src = self._source_cls(self.road, v * self.dt)
+            src = self._source_cls(self.road, v * self.dt) if self.roughness else None
+            if self.events:       # sample k at distance (k - hist) V dt from the front wheel's start
+                src = EventRoad(src, self.events, v * self.dt, origin=self._hist)
             src.start(rngs[i])
             self._sources[i] = src
             self._road[i, start: self._filled] = src.take(self._filled - start)
