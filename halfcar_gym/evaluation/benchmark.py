@@ -70,7 +70,10 @@ def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
 
 
 def policy_digest(name: str) -> str | None:
-    """A hash of the policy's stored files (learned policies), None for a policy without files."""
+    """A hash of the policy's stored files (learned policies), None for a policy without files
+    and for the clairvoyant bound (its cells come from ``halfcar-gym bound``)."""
+    if name == BOUND_POLICY:
+        return None
     s = registry.spec(name)
     return None if s.digest is None else s.digest()
 
@@ -80,6 +83,9 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     from halfcar_gym.envs.base import at_fixed_speed
     from halfcar_gym.evaluation.evaluate import evaluate
 
+    if cell.policy == BOUND_POLICY:
+        raise ValueError(f"no stored {BOUND_POLICY!r} cell for {cell.filename}: run `halfcar-gym bound` with the "
+                         "same speeds, realizations, duration, transient and seed into the same --out first")
     pol, env_id, kw = resolve_policy(cell.policy)
     kw = at_fixed_speed(kw)
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
