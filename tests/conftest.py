@@ -1,0 +1,50 @@
+"""Tests run against the checkout they live in.
+
+The repository folders ``baselines/`` and ``agents/`` install as ``halfcar_gym.baselines`` and
+``halfcar_gym.agents`` (``[tool.setuptools.package-dir]`` in pyproject.toml).  With
+``PYTHONPATH=<checkout>``, ``halfcar_gym`` itself comes from the checkout, but the two mapped
+subpackages would be found by the development install's finder, which may point at another
+checkout.  :func:`install_source_layout` puts a finder first that maps them to this checkout's
+folders; :data:`SOURCE_LAYOUT_PRELUDE` does the same in a subprocess (``python -c PRELUDE + code``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from importlib.abc import MetaPathFinder
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+#: import package -> repository folder, for the subpackages that do not live under halfcar_gym/
+MAPPED = {"halfcar_gym.baselines": "baselines", "halfcar_gym.agents": "agents"}
+
+
+class SourceLayoutFinder(MetaPathFinder):
+    """Finds the mapped subpackages in the checkout at ``root``."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    def find_spec(self, fullname, path=None, target=None):
+        folder = MAPPED.get(fullname)
+        if folder is None:
+            return None
+        init = self.root / folder / "__init__.py"
+        return importlib.util.spec_from_file_location(fullname, init, submodule_search_locations=[str(init.parent)])
+
+
+def install_source_layout(root: Path = ROOT) -> None:
+    """Put a :class:`SourceLayoutFinder` of ``root`` first on ``sys.meta_path`` (once)."""
+    if not any(isinstance(f, SourceLayoutFinder) for f in sys.meta_path):
+        sys.meta_path.insert(0, SourceLayoutFinder(root))
+
+
+#: Python source that makes a fresh interpreter import the mapped subpackages from this checkout
+#: (imports nothing of the project).
+SOURCE_LAYOUT_PRELUDE = (
+    f"import sys; sys.path.insert(0, {str(ROOT / 'tests')!r}); "
+    f"from conftest import install_source_layout; install_source_layout(); sys.path.pop(0)\n"
+)
+
+install_source_layout()
