@@ -447,3 +447,25 @@ def test_an_entry_point_of_another_package_reaches_the_benchmark(fresh_registry,
     assert policies[-1] == "plugin-entry-point"
     assert set(policies) >= {"soft", "skyhook", "hinf-active"}
     assert fresh_registry.spec("plugin-entry-point").source == "plugin-test"
+
+
+@pytest.mark.rl
+@pytest.mark.skipif(not HAVE_RL, reason="the learned policies need the [rl] extra")
+def test_building_the_learned_policies_imports_no_module_by_a_folder_name():
+    """Building every learned policy loads nothing as top-level ``agents`` or ``baselines`` (in
+    the repository those folders are importable by their own names, in an installation those
+    names are PyPI's projects): e.g. a stored model that pickled a class of ``agents.x``."""
+    res = _run(
+        "import json\n"
+        "from halfcar_gym import registry\n"
+        "found = {}\n"
+        "for name, s in registry.specs().items():\n"
+        "    if s.source == 'halfcar_gym.agents':\n"
+        "        s.make()\n"
+        f"    bad = sorted(m for m in sys.modules if m.split('.')[0] in {FOREIGN_NAMES!r})\n"
+        "    if bad and not found:\n"
+        "        found[name] = bad\n"
+        "print(json.dumps(found))\n", timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    found = json.loads(res.stdout.strip().splitlines()[-1])
+    assert not found, f"modules imported by the folder names (first policy that did it): {found}"
