@@ -382,20 +382,25 @@ def test_a_policy_refuses_an_env_it_was_not_made_for(name, env_id, env_kwargs, s
 
 
 def _plugin_spec(name: str):
-    """A third-party policy: full MR damper current on both dampers, on the default MR env."""
+    """A third-party policy: the maximum current on both MR dampers (normalised action 1), on the
+    default MR env; it has only the interface the evaluation needs (``predict``, ``reset``)."""
     from halfcar_gym.registry import PolicySpec
 
     class FullCurrent:
         def __init__(self, env):
-            self.shape = env.action_space.shape
+            self.shape = env.action_space.shape[-1:]
 
         def reset(self):
             pass
 
-        def act(self, observation):
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
             import numpy as np
 
-            return np.ones(self.shape, dtype=np.float32)
+            obs = np.asarray(observation)
+            return np.ones(obs.shape[:-1] + self.shape, dtype=np.float32), state
+
+        def act(self, observation):
+            return self.predict(observation)[0]
 
     return PolicySpec(name=name, factory=FullCurrent, env_id="halfcar_gym/HalfCarMR-v0", source="plugin-test")
 
@@ -411,13 +416,21 @@ def fresh_registry(monkeypatch):
 
 
 def test_a_registered_policy_reaches_the_benchmark(fresh_registry):
+    """A policy added with ``registry.register`` is among the benchmark's default policies, and a
+    benchmark cell of it equals the one of ``hard`` (the same maximum currents, the same roads)."""
+    import numpy as np
+
     from halfcar_gym.cli.benchmark import default_policies
+    from halfcar_gym.evaluation.benchmark import Cell, run_cell
 
     fresh_registry.register(_plugin_spec("plugin-full-current"))
     assert "plugin-full-current" in default_policies()
-    assert type(fresh_registry.make("plugin-full-current")).__name__ == "FullCurrent"
     with pytest.raises(ValueError, match="already registered"):
         fresh_registry.register(_plugin_spec("plugin-full-current"))
+    cell = {"speed": 10.0, "speed_index": 0, "realizations": 2, "duration": 0.2, "transient": 0.05, "seed": 3}
+    plugin, hard = (run_cell(Cell(policy=p, **cell)) for p in ("plugin-full-current", "hard"))
+    assert plugin["env_id"] == hard["env_id"] and np.isfinite(plugin["J"])
+    np.testing.assert_allclose(plugin["J_per_road"], hard["J_per_road"], rtol=1e-12)
 
 
 def test_an_entry_point_of_another_package_reaches_the_benchmark(fresh_registry, monkeypatch, tmp_path):
