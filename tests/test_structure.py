@@ -13,6 +13,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from collections import defaultdict
@@ -155,7 +156,7 @@ def cycles(nodes, edges: list[Import]) -> list[tuple[list[str], list[str]]]:
         succ[e.importer].add(e.target)
     index, low, stack, on, comps = {}, {}, [], set(), []
 
-    def visit(v):                                 # iterative enough for a few hundred modules
+    def visit(v):                                 # recursive: the graph has a few hundred modules
         index[v] = low[v] = len(index)
         stack.append(v)
         on.add(v)
@@ -280,7 +281,7 @@ def test_policy_folders_never_imported_by_their_folder_names(graph):
 
 
 def _run(code: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in __import__("os").environ.items()}
+    env = dict(os.environ)
     env.update(PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     return subprocess.run([sys.executable, "-c", SOURCE_LAYOUT_PRELUDE + code], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout)
@@ -294,8 +295,9 @@ def _packages() -> list[str]:
 def test_subpackage_imports_alone(package):
     if package == "halfcar_gym.agents" and importlib.util.find_spec("stable_baselines3") is None:
         pytest.skip("halfcar_gym.agents needs the [rl] extra")
-    res = _run(f"import {package}")
+    res = _run(f"import {package}\nprint({package}.__file__)")
     assert res.returncode == 0, f"import {package} in a fresh interpreter failed:\n{res.stderr[-3000:]}"
+    assert Path(res.stdout.strip().splitlines()[-1]).resolve().is_relative_to(ROOT), "imported from elsewhere"
 
 
 def test_import_and_step_stay_light():
