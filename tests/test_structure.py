@@ -334,11 +334,23 @@ def _registered() -> list[tuple[str, bool]]:
     return [(n, s.source == "halfcar_gym.agents") for n, s in registry.specs().items()]
 
 
+@pytest.fixture
+def folder_names_blocked(monkeypatch):
+    """``import agents`` / ``import baselines`` fail during the test, as in an installation
+    (where those names are PyPI's projects); in the repository the folders are importable by
+    their own names and would hide, e.g., a stored model that pickled a class of ``agents.x``."""
+    for name in FOREIGN_NAMES:
+        for mod in [m for m in sys.modules if m.startswith(name + ".")]:
+            monkeypatch.delitem(sys.modules, mod)
+        monkeypatch.setitem(sys.modules, name, None)
+
+
 @pytest.mark.parametrize("name", [pytest.param(n, marks=[pytest.mark.rl] if learned else []) for n, learned in
                                   _registered()])
-def test_every_registered_policy_builds_on_its_own_env_and_acts(name):
-    """``registry.make(name)`` builds the policy on the environment of its spec, and on that
-    environment's first observation the policy returns an action inside the action space."""
+def test_every_registered_policy_builds_on_its_own_env_and_acts(name, folder_names_blocked):
+    """``registry.make(name)`` builds the policy on the environment of its spec (importing
+    nothing by a folder name), and on that environment's first observation the policy returns
+    an action inside the action space."""
     import numpy as np
 
     from halfcar_gym import registry
@@ -463,24 +475,3 @@ def test_an_entry_point_of_another_package_reaches_the_benchmark(fresh_registry,
     assert set(policies) >= {"soft", "skyhook", "hinf-active"}
     assert fresh_registry.spec("plugin-entry-point").source == "plugin-test"
 
-
-@pytest.mark.rl
-@pytest.mark.skipif(not HAVE_RL, reason="the learned policies need the [rl] extra")
-def test_building_the_learned_policies_imports_no_module_by_a_folder_name():
-    """Building every learned policy loads nothing as top-level ``agents`` or ``baselines`` (in
-    the repository those folders are importable by their own names, in an installation those
-    names are PyPI's projects): e.g. a stored model that pickled a class of ``agents.x``."""
-    res = _run(
-        "import json\n"
-        "from halfcar_gym import registry\n"
-        "found = {}\n"
-        "for name, s in registry.specs().items():\n"
-        "    if s.source == 'halfcar_gym.agents':\n"
-        "        s.make()\n"
-        f"    bad = sorted(m for m in sys.modules if m.split('.')[0] in {FOREIGN_NAMES!r})\n"
-        "    if bad and not found:\n"
-        "        found[name] = bad\n"
-        "print(json.dumps(found))\n", timeout=600)
-    assert res.returncode == 0, res.stderr[-3000:]
-    found = json.loads(res.stdout.strip().splitlines()[-1])
-    assert not found, f"modules imported by the folder names (first policy that did it): {found}"
