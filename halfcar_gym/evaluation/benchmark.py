@@ -30,6 +30,7 @@ import numpy as np
 
 from halfcar_gym import registry
 from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
 __all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
@@ -90,12 +91,6 @@ def run_cell(cell: Cell) -> dict[str, Any]:
             "rms": res.rms, "ci95": res.ci95, "J": res.J,
             "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
             "J_per_road": per_road}
-
-
-def _write_atomic(path: Path, record: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(record, indent=1))
-    os.replace(tmp, path)
 
 
 def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[Any], None], *,
@@ -185,7 +180,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
 
     def finish(rec: dict[str, Any]) -> None:
         cell = Cell(**rec["cell"])
-        _write_atomic(cells_dir / cell.filename, rec)
+        write_atomic(cells_dir / cell.filename, json.dumps(rec, indent=1))
         if bar is not None:
             bar.update(1)
         if on_done is not None:

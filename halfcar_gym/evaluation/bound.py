@@ -35,10 +35,11 @@ from threadpoolctl import threadpool_limits
 
 from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.envs.base import at_fixed_speed
-from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, _write_atomic, resolve_policy, run_tasks
+from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import MRDamperParams
+from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import on_interrupt
 
 __all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "CONSTANT_STARTS", "road_problem", "policy_currents",
@@ -282,7 +283,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         bar = tqdm(total=total, initial=total - len(tasks), unit="road", desc="bound")
 
     def finish(rec: dict[str, Any]) -> None:
-        _write_atomic(_road_path(out, Cell(**rec["cell"]), rec["road"]), rec)
+        write_atomic(_road_path(out, Cell(**rec["cell"]), rec["road"]), json.dumps(rec, indent=1))
         if bar is not None:
             bar.update(1)
 
@@ -300,7 +301,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     for cell in cells:
         lim = lq_preview_limit(cell.speed)
         lim["cell"] = {**asdict(cell), "policy": ACTIVE_POLICY}
-        _write_atomic(out / "limits" / Cell(**lim["cell"]).filename, lim)
+        write_atomic(out / "limits" / Cell(**lim["cell"]).filename, json.dumps(lim, indent=1))
         limits.append(lim)
     return records + limits
 
@@ -320,7 +321,7 @@ def _cell_record(out: Path, cell: Cell) -> dict[str, Any]:
            "seconds_per_road": [r["seconds"] for r in roads],
            "cpu_seconds_per_road": [r["cpu_seconds"] for r in roads],
            "note": "local optimum of a non-convex problem: an upper estimate of the clairvoyant optimum"}
-    _write_atomic(out / "cells" / cell.filename, rec)
+    write_atomic(out / "cells" / cell.filename, json.dumps(rec, indent=1))
     return rec
 
 
