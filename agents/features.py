@@ -22,7 +22,14 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-__all__ = ["FeatureMap", "FeatureObservation"]
+from .structured import StructuredLaw, start_gains
+
+__all__ = ["FeatureMap", "FeatureObservation", "feature_map"]
+
+
+def feature_map(cfg) -> FeatureMap | None:
+    """The observation feature map of a :class:`agents.config.TrainingConfig`, or None."""
+    return None if cfg.features is None else FeatureMap(cfg.env_id, cfg.env_kwargs, cfg.features)
 
 
 class FeatureMap:
@@ -33,8 +40,6 @@ class FeatureMap:
     """
 
     def __init__(self, env_id: str, env_kwargs: dict[str, Any], spec: dict[str, Any]):
-        from .structured import StructuredLaw, start_gains
-
         if not isinstance(spec, dict):
             raise ValueError(f"config 'features' must be an object like {{'speed_order': 1}}, got {spec!r}")
         self.speed_order = spec.get("speed_order", 1)
@@ -65,7 +70,7 @@ class FeatureMap:
         phi, _, s = self.law.features(flat)
         phi = phi[:, :-1]
         cols = [phi * s[:, None] ** k for k in range(self.speed_order)]
-        cols += [s[:, None], flat[:, self._applied].astype(np.float64) / self.law._imax]
+        cols += [s[:, None], flat[:, self._applied].astype(np.float64) / self.law.current_max]
         out = np.concatenate(cols, axis=1).astype(np.float32)
         return out.reshape(*obs.shape[:-1], self.size)
 

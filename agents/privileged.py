@@ -22,19 +22,12 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import VecEnvWrapper
 from stable_baselines3.sac.policies import Actor, SACPolicy
 
+from .common import vec_env_core
+
 __all__ = ["PrivilegedObservation", "LeadingSlice", "ObservationActorSACPolicy", "N_PRIVILEGED"]
 
 #: entries appended: 12 simulator states and the road heights under both wheels
 N_PRIVILEGED = 14
-
-
-def _core_of(venv):
-    inner = venv
-    while not hasattr(inner, "_core"):
-        if not hasattr(inner, "venv"):
-            raise TypeError("PrivilegedObservation needs a half-car SB3 VecEnv underneath")
-        inner = inner.venv
-    return inner._core
 
 
 class PrivilegedObservation(VecEnvWrapper):
@@ -45,7 +38,7 @@ class PrivilegedObservation(VecEnvWrapper):
     """
 
     def __init__(self, venv):
-        self._core = _core_of(venv)
+        self._core = vec_env_core(venv)
         inner = venv
         while not hasattr(inner, "_terminal_state"):
             inner = inner.venv

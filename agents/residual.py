@@ -35,7 +35,13 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-__all__ = ["HeldLaw", "ResidualSpec", "ResidualVecEnv", "compose"]
+from halfcar_gym import baselines
+from halfcar_gym.envs.base import at_fixed_speed
+
+from .common import policy_folder
+from .structured import StructuredLaw, law_from_json, passive_share, start_gains
+
+__all__ = ["HeldLaw", "ResidualSpec", "ResidualVecEnv", "compose", "base_law", "residual_spec"]
 
 
 def compose(base_action: np.ndarray, residual: np.ndarray, authority: float) -> np.ndarray:
@@ -46,19 +52,20 @@ def compose(base_action: np.ndarray, residual: np.ndarray, authority: float) -> 
 
 def base_law(name: str) -> dict[str, Any] | None:
     """The contents of ``law.json`` if ``name`` is a structured law (:mod:`agents.structured`)."""
-    from . import policy_folder
-
     folder = policy_folder(name)
     path = None if folder is None else folder / "law.json"
     return json.loads(path.read_text()) if path is not None and path.exists() else None
+
+
+def residual_spec(cfg) -> ResidualSpec | None:
+    """The residual reference policy of a :class:`agents.config.TrainingConfig`, or None."""
+    return ResidualSpec(cfg.residual, cfg.env_id, cfg.env_kwargs) if cfg.residual else None
 
 
 class ResidualSpec:
     """The reference policy and authority of a residual configuration, built for one env layout."""
 
     def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
-        from halfcar_gym import baselines
-
         self.name = str(spec.get("base", ""))
         self.law = spec.get("law") or base_law(self.name)      # a structured law's gains, or None
         if self.name not in baselines.available() and self.law is None:
@@ -76,10 +83,8 @@ class ResidualSpec:
         if self.space == "force" and self.law is None and self.name != "skyhook-continuous":
             raise ValueError("residual 'space': 'force' needs a base that asks for a body force: "
                              f"'skyhook-continuous' or a structured law, got {self.name!r}")
-        from halfcar_gym.envs.base import at_fixed_speed
         env = gym.make(env_id, **at_fixed_speed(env_kwargs))
         try:
-            from .structured import StructuredLaw, law_from_json, start_gains
             if self.law is not None:
                 self.base = law_from_json(env.unwrapped, self.law, name=self.name)
             elif self.space == "force":          # continuous skyhook as the structured law it is
@@ -89,16 +94,21 @@ class ResidualSpec:
         finally:
             env.close()
 
+    @property
+    def stateless(self) -> bool:
+        """Whether :meth:`act` keeps no state between calls (a force-space residual on a structured
+        law: the base's asked force is a function of the observation), so that any subset of cars
+        may act alone."""
+        return self.space == "force"
+
     def act(self, observation: np.ndarray, residual: np.ndarray, episode_start=None) -> np.ndarray:
         """The composed action for a batch of raw observations and residuals."""
         if self.space == "current":
             b, _ = self.base.predict(observation, episode_start=episode_start)
             return compose(b, residual, self.authority)
-        from .structured import passive_share
         fd, rate = self.base.desired_force(np.asarray(observation, dtype=np.float64))
         force = np.clip(np.clip(fd, -1.0, 1.0) + self.authority * np.asarray(residual, dtype=np.float64), -1.0, 1.0)
-        current = self.base._imax * passive_share(force, rate)
-        return np.clip((current - self.base._offset) / self.base._scale, -1.0, 1.0).astype(np.float32)
+        return self.base.action_of_current(self.base.current_max * passive_share(force, rate))
 
 
 class HeldLaw:

@@ -3,14 +3,19 @@
 Gain scheduling by speed, as in vehicle control: an agent trained on a narrow band of speeds
 meets fewer road spectra and suspension responses than one trained on 5-24 m/s, and a single
 network learns the speed dependence of the best gains only partly.  A schedule is a
-configuration with ``"algo": "schedule"`` and ``"members"``: names (or paths) of ordinary
-training configurations whose ``env_kwargs`` differ only in ``speed_range``, and whose ranges
-tile the scheduled range without gaps or overlaps, e.g. 5-8, 8-16 and 16-24 m/s.
+configuration with ``"algo": "schedule"`` and either
 
-``halfcar-gym train --config sac-scheduled`` trains each member into ``out/<member name>/``
+* ``"member"``: one training configuration, and ``"bands"``: its speed bands, each
+  ``{"speed_range": [lo, hi], "eval_speeds": [...]}`` [m/s] (``"seeds"``: every band an average
+  over them, :mod:`agents.averaged`), as ``agents/configs/sac-scheduled-average.json``; or
+* ``"members"``: names (or paths) of training configurations whose ``env_kwargs`` differ only in
+  ``speed_range``.
+
+The ranges must tile the scheduled range without gaps or overlaps, e.g. 4-6.5, 6.5-16 and
+16-24 m/s.  ``halfcar-gym train --config <schedule>`` trains each member into ``out/<member>/``
 (skipping members whose policy is there, so members can also be trained in parallel with
-``--out out/<member name>``), then writes ``out/config.json`` (the members' environment over
-the union of their ranges, which the benchmark evaluates on) and ``out/schedule.json``.
+``--out out/<member>``), then writes ``out/config.json`` (the members' environment over the union
+of their ranges, which the benchmark evaluates on) and ``out/schedule.json``.
 :func:`agents.load` returns a :class:`ScheduledPolicy`.
 """
 
@@ -20,19 +25,31 @@ import json
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from halfcar_gym.baselines.base import ObservationLayout, env_config
 
-__all__ = ["ScheduledPolicy", "SCHEDULE_FILE", "compose", "load_schedule", "member_folder", "train_schedule"]
+import halfcar_gym  # noqa: F401  (registers the environments)
+from halfcar_gym.support.files import write_atomic
+
+from .common import TrainResult, is_policy, run_trainer
+from .config import training_config
+from .policy import EnvBound
+
+__all__ = ["ScheduledPolicy", "SCHEDULE_FILE", "compose", "member_folder", "schedule_members", "speed_index",
+           "train_schedule"]
 
 SCHEDULE_FILE = "schedule.json"
 
 
-class ScheduledPolicy:
+class ScheduledPolicy(EnvBound):
     """Acts with the member whose speed band holds each car's speed (the observation's ``speed``).
 
-    Every member acts on the whole batch at every step, so that each keeps its own held
-    corrections consistent (:class:`agents.LearnedPolicy`); each car takes the action of its
-    band.  A speed on a boundary belongs to the lower band.
+    Each member acts on the cars of its band only, keeping its held corrections per car
+    (:meth:`agents.policy.NetworkPolicy.predict_rows`), so that a car's action is the one its
+    member gives it alone.  Members that cannot act for a subset of cars (a residual on a
+    reference policy with its own state, or any other policy) act on the whole batch at every
+    step and each car takes its band's action.  A speed on a boundary belongs to the lower band.
     """
 
     def __init__(self, members: list, upper_speeds: list[float], speed_index: int,
@@ -43,6 +60,7 @@ class ScheduledPolicy:
         self._bounds = np.asarray(upper_speeds[:-1], dtype=float)
         self._speed = int(speed_index)
         self.name = name
+        self._by_rows = all(getattr(m, "separable", False) for m in self.members)
 
     def member_index(self, speed: np.ndarray) -> np.ndarray:
         """(N,) index of the member for each speed [m/s]."""
@@ -55,113 +73,110 @@ class ScheduledPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions in [-1, 1] for a batch (or a single) observation; SB3's signature."""
         obs = np.asarray(observation)
-        acts = [m.predict(obs, state=None, episode_start=episode_start, deterministic=deterministic)[0]
-                for m in self.members]
-        if obs.ndim == 1:
-            return acts[int(self.member_index(obs[self._speed]))], state
-        pick = self.member_index(obs[:, self._speed])
-        return np.stack(acts)[pick, np.arange(len(obs))], state
+        single = obs.ndim == 1
+        flat = obs.reshape(-1, obs.shape[-1])
+        pick = self.member_index(flat[:, self._speed])
+        if not self._by_rows:
+            acts = [m.predict(obs, state=None, episode_start=episode_start, deterministic=deterministic)[0]
+                    for m in self.members]
+            if single:
+                return acts[int(pick[0])], state
+            return np.stack(acts)[pick, np.arange(len(flat))], state
+        start = None if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(len(flat))
+        out = None
+        for k in np.unique(pick):
+            rows = np.flatnonzero(pick == k)
+            act = self.members[k].predict_rows(flat[rows], rows, len(flat), None if start is None else start[rows],
+                                               deterministic)
+            if out is None:
+                out = np.empty((len(flat), act.shape[-1]), dtype=act.dtype)
+            out[rows] = act
+        return (out[0] if single else out), state
 
     def act(self, observation) -> np.ndarray:
         """The deterministic action for one observation."""
         return self.predict(observation, deterministic=True)[0]
 
 
-def _bands(configs: list[dict[str, Any]]):
-    """The members' common env id, their options without speed_range, their bands [m/s] sorted
-    by speed, and the members' order in that sorting."""
-    env_ids = {c["env_id"] for c in configs}
+def speed_index(env_id: str, env_kwargs: dict[str, Any]) -> int:
+    """The column of the car's speed [m/s] in the observation of ``env_id`` with ``env_kwargs``."""
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        return ObservationLayout(env_config(env)).index["speed"]
+    finally:
+        env.close()
+
+
+def member_folder(member) -> str:
+    """The sub-folder name of a member given by config name, JSON path or object: ``sac-band-5-6.5``."""
+    if isinstance(member, dict):
+        return str(member.get("name") or member.get("algo"))
+    return Path(str(member)).name.removesuffix(".json")
+
+
+def _bands(configs: list) -> list[tuple[float, float]]:
+    """The members' speed bands [m/s], checked: one env id, env_kwargs that differ only in
+    speed_range, and ranges that meet without gap or overlap."""
+    env_ids = {c.env_id for c in configs}
     if len(env_ids) != 1:
         raise ValueError(f"schedule members must share one env_id, got {sorted(env_ids)}")
-    rest = [{k: v for k, v in c.get("env_kwargs", {}).items() if k != "speed_range"} for c in configs]
+    rest = [{k: v for k, v in c.env_kwargs.items() if k != "speed_range"} for c in configs]
     if any(r != rest[0] for r in rest):
         raise ValueError("schedule members' env_kwargs may differ only in 'speed_range'")
     bands = []
     for c in configs:
-        lo, hi = (float(v) for v in c.get("env_kwargs", {}).get("speed_range", (None, None)))
+        lo, hi = (float(v) for v in c.env_kwargs.get("speed_range", (None, None)))
         if not hi > lo:
-            raise ValueError(f"member {c.get('name')!r}: 'speed_range' must be an interval with "
-                             f"low < high [m/s], got {[lo, hi]}")
+            raise ValueError(f"member {c.name!r}: 'speed_range' must be an interval with low < high [m/s], "
+                             f"got {[lo, hi]}")
         bands.append((lo, hi))
-    order = sorted(range(len(bands)), key=lambda i: bands[i][0])
-    bands = [bands[i] for i in order]
-    for (_, hi), (lo, _) in zip(bands, bands[1:]):
+    ordered = sorted(bands)
+    for (_, hi), (lo, _) in zip(ordered, ordered[1:]):
         if lo != hi:
             raise ValueError(f"schedule members' speed ranges must meet without gap or overlap; "
                              f"one ends at {hi} m/s and the next starts at {lo} m/s")
-    return env_ids.pop(), rest[0], bands, order
+    return bands
 
 
-def member_folder(member: str) -> str:
-    """The sub-folder name of a member given by config name or JSON path: ``sac-band-5-6.5``."""
-    return Path(str(member)).name.removesuffix(".json")
+def schedule_members(cfg) -> list[tuple[str, Any]]:
+    """(folder name, :class:`agents.config.TrainingConfig`) of every member of the schedule
+    ``cfg``, slowest band first, their bands checked."""
+    if cfg.members is not None:
+        members = [(member_folder(m), training_config(m)) for m in cfg.members]
+    else:
+        members = cfg.band_members()
+    if any(c.algo == "schedule" for _, c in members):
+        raise ValueError("schedule members must be training configurations or averages, not schedules")
+    bands = _bands([c for _, c in members])
+    return [m for _, m in sorted(zip(bands, members), key=lambda bm: bm[0])]
 
 
-def compose(cfg: dict[str, Any], out: str | Path) -> Path:
+def compose(cfg, out: str | Path) -> Path:
     """Write ``config.json`` and ``schedule.json`` for the members trained in ``out/<name>/``."""
-    from . import _is_policy
-    from .train import _write_atomic
-
     out = Path(out)
-    names = [member_folder(m) for m in cfg["members"]]
-    configs = []
-    for name in names:
-        path = out / name / "config.json"
-        if not _is_policy(out / name):
+    entries = []
+    for name, member in schedule_members(cfg):
+        if not is_policy(out / name):
             raise ValueError(f"schedule member {name!r} is not trained: no policy in {out / name}")
-        configs.append(json.loads(path.read_text()))
-    env_id, kwargs, bands, order = _bands(configs)
-    kwargs = dict(kwargs, speed_range=[bands[0][0], bands[-1][1]])
-    _write_atomic(out / "config.json", json.dumps(dict(cfg, env_id=env_id, env_kwargs=kwargs), indent=2))
-    _write_atomic(out / SCHEDULE_FILE, json.dumps(
-        {"members": [{"folder": names[i], "speed_range": list(b)} for i, b in zip(order, bands)]}, indent=2))
+        entries.append({"folder": name, "speed_range": [float(v) for v in member.env_kwargs["speed_range"]]})
+    write_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2))
+    write_atomic(out / SCHEDULE_FILE, json.dumps({"members": entries}, indent=2))
     return out
 
 
-def train_schedule(cfg: dict[str, Any], out: str | Path, *, timesteps: int | None = None,
-                   resume: bool = False, progress: bool = True, seed: int | None = None):
+def train_schedule(cfg, out: str | Path, *, timesteps: int | None = None, resume: bool = False,
+                   progress: bool = True, seed: int | None = None) -> TrainResult:
     """Train the members not yet trained in ``out/<member name>/``, then :func:`compose`."""
-    from . import _is_policy
-    from .train import TrainResult, load_config, train
-
-    members = cfg.get("members")
-    if not isinstance(members, list) or not members:
-        raise ValueError(f"config 'members' must be a non-empty list of configuration names, got {members!r}")
-    member_cfgs = [load_config(m) for m in members]
-    if any(c["algo"] == "schedule" for c in member_cfgs):
-        raise ValueError("schedule members must be training configurations or averages, not schedules")
-    _bands(member_cfgs)                  # check the tiling before hours of training
+    members = schedule_members(cfg)            # the tiling is checked before hours of training
     out = Path(out)
     steps, wall, curve = 0, 0.0, []
-    for name, mcfg in zip(members, member_cfgs):
-        sub = out / member_folder(name)
-        if _is_policy(sub):
+    for name, member in members:
+        sub = out / name
+        if is_policy(sub):
             continue
-        res = train(mcfg, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
-                    progress=progress, seed=seed)
+        res = run_trainer(member, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
+                          progress=progress, seed=None if member.algo == "average" else seed)
         steps, wall = steps + res.timesteps, wall + res.wall_time
-        curve += [dict(c, member=sub.name) for c in res.curve]
+        curve += [dict(c, member=name) for c in res.curve]
     compose(cfg, out)
     return TrainResult(out=out, timesteps=steps, wall_time=wall, curve=curve)
-
-
-def load_schedule(folder: str | Path) -> ScheduledPolicy:
-    """The :class:`ScheduledPolicy` of a composed folder (``schedule.json`` and member folders)."""
-    import gymnasium as gym
-    from halfcar_gym.baselines.base import ObservationLayout, env_config
-
-    import halfcar_gym  # noqa: F401  (registers the environments)
-
-    from . import load
-
-    folder = Path(folder)
-    spec = json.loads((folder / SCHEDULE_FILE).read_text())
-    cfg = json.loads((folder / "config.json").read_text())
-    env = gym.make(cfg["env_id"], **cfg.get("env_kwargs", {}))
-    try:
-        speed_index = ObservationLayout(env_config(env)).index["speed"]
-    finally:
-        env.close()
-    members = [load(str(folder / m["folder"])) for m in spec["members"]]
-    return ScheduledPolicy(members, [m["speed_range"][1] for m in spec["members"]], speed_index,
-                           name=folder.name)

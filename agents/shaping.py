@@ -23,6 +23,8 @@ import math
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from .common import vec_env_core
+
 __all__ = ["LQPotentialShaping", "lq_value_matrix"]
 
 
@@ -42,10 +44,7 @@ class LQPotentialShaping(VecEnvWrapper):
 
     def __init__(self, venv, gamma: float, dt: float):
         super().__init__(venv)
-        inner = venv
-        while not hasattr(inner, "_core"):
-            inner = inner.venv
-        self._core = inner._core
+        self._core = vec_env_core(venv)
         self.gamma = float(gamma)
         self.dt = float(dt)
         self._S: dict[float, np.ndarray] = {}

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from .common import vec_env_core
+
 __all__ = ["SpeedScaledReward", "soft_J"]
 
 
@@ -31,10 +33,7 @@ class SpeedScaledReward(VecEnvWrapper):
 
     def __init__(self, venv):
         super().__init__(venv)
-        inner = venv
-        while not hasattr(inner, "_core"):
-            inner = inner.venv
-        self._core = inner._core
+        self._core = vec_env_core(venv)
         self._scale: dict[float, float] = {}
         self._speeds = np.zeros(venv.num_envs)
 

@@ -30,6 +30,7 @@ is a few hundred numbers that can be read: the shipped laws are in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pickle
@@ -37,11 +38,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from halfcar_gym.baselines.base import Policy
 
-from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.envs.base import at_fixed_speed, env_config
+from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
+
+from .common import TrainResult, held_out_J_of, policy_folder
+from .policy import EnvBound
 
 __all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
            "warm_gains"]
@@ -80,7 +86,7 @@ def start_gains(order: int, road_rates: int, memory_rates: int = 0) -> np.ndarra
     return g
 
 
-class StructuredLaw(Policy):
+class StructuredLaw(Policy, EnvBound):
     """The law of the module docstring with gains (order, 2, F) on HalfCarMR-v0 (measured signals).
 
     gains: G_k for the front (row 0) and rear (row 1) corner; road_rates: how many preview
@@ -113,7 +119,8 @@ class StructuredLaw(Policy):
         self.gains = g
         self.speed_center, self.speed_half_range = float(speed_center), float(speed_half_range)
         self.name = name
-        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+        #: (2,) full currents of the front and rear dampers [A]
+        self.current_max = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
         self._scales = np.array([s for _, s in FEATURE_NAMES])
 
     def features(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -155,7 +162,11 @@ class StructuredLaw(Policy):
         return passive_share(fd, rate)
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
-        return self._imax * self.levels(obs)
+        return self.current_max * self.levels(obs)
+
+    def action_of_current(self, current: np.ndarray) -> np.ndarray:
+        """(N, 2) float32 actions in [-1, 1] of the env for currents [A]."""
+        return np.clip((np.asarray(current) - self._offset) / self._scale, -1.0, 1.0).astype(np.float32)
 
     def to_json(self) -> dict[str, Any]:
         """The law as plain numbers (what ``law.json`` holds)."""
@@ -167,11 +178,9 @@ class StructuredLaw(Policy):
                 "gains": self.gains.tolist()}
 
 
-def _env(cfg: dict[str, Any]):
-    """One env of ``cfg`` (its speed range dropped) to read the observation layout from."""
-    import gymnasium as gym
-    kw = at_fixed_speed(cfg.get("env_kwargs", {}))
-    return gym.make(cfg["env_id"], **kw)
+def layout_env(env_id: str, env_kwargs: dict[str, Any]):
+    """One env (its speed range dropped) to read the observation layout from."""
+    return gym.make(env_id, **at_fixed_speed(env_kwargs))
 
 
 def law_from_json(env, law: dict[str, Any], name: str = "structured") -> StructuredLaw:
@@ -184,22 +193,27 @@ def load_law(folder: str | os.PathLike) -> StructuredLaw:
     """The law saved in ``folder`` (``config.json`` and ``law.json``)."""
     folder = Path(folder)
     cfg = json.loads((folder / "config.json").read_text())
-    env = _env(cfg)
+    env = layout_env(cfg["env_id"], cfg.get("env_kwargs", {}))
     try:
         return law_from_json(env.unwrapped, json.loads((folder / "law.json").read_text()), name=folder.name)
     finally:
         env.close()
 
 
-def _start_law(name: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+def _start_law(name: str, env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """``law.json`` of the shipped law ``name``, which must read the same preview samples."""
-    from . import policy_folder
-
     folder = policy_folder(name)
     if folder is None or not (folder / "law.json").exists():
         raise ValueError(f"law 'start' must name a structured law (agents/policies/<name>/law.json), got {name!r}")
-    theirs = json.loads((folder / "config.json").read_text()).get("env_kwargs", {})
-    layout = [(kw.get("preview_distance", 5.0), kw.get("preview_points", 10)) for kw in (theirs, env_kwargs)]
+    theirs = json.loads((folder / "config.json").read_text())
+    layout = []
+    for eid, kw in ((theirs["env_id"], theirs.get("env_kwargs", {})), (env_id, env_kwargs)):
+        env = layout_env(eid, kw)
+        try:
+            points = env_config(env).preview
+            layout.append((float(points[-1]) if len(points) else 0.0, len(points)))
+        finally:
+            env.close()
     if layout[0] != layout[1]:
         raise ValueError(f"law 'start' {name!r} reads preview (distance [m], points) {layout[0]}, "
                          f"the search {layout[1]}: the same feature names would mean other road samples")
@@ -228,20 +242,18 @@ def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
 class _Arena:
     """P candidates x R common roads at each training speed, one vector env per speed."""
 
-    def __init__(self, cfg: dict[str, Any], law: StructuredLaw, popsize: int):
-        import gymnasium as gym
-
+    def __init__(self, cfg, law: StructuredLaw, popsize: int):
         from halfcar_gym.evaluation.evaluate import road_seeds
         from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
 
-        s = cfg["search"]
+        s = cfg.search
         self.law, self.p, self.r = law, popsize, int(s["realizations"])
-        period = float(cfg.get("env_kwargs", {}).get("control_period", 0.005))
+        period = law.config.control_period
         self.n_trans = int(round(float(s["transient"]) / period))
         self.n_rec = int(round(float(s["duration"]) / period))
-        kw = at_fixed_speed(cfg.get("env_kwargs", {}))
+        kw = at_fixed_speed(cfg.env_kwargs)
         unit = {k: 1.0 for k in METRIC_NAMES}
-        self.envs = [gym.make_vec(cfg["env_id"], num_envs=self.p * self.r, vectorization_mode="vector_entry_point",
+        self.envs = [gym.make_vec(cfg.env_id, num_envs=self.p * self.r, vectorization_mode="vector_entry_point",
                                   max_episode_steps=self.n_trans + self.n_rec + 1, speed=float(v),
                                   reward_weights=unit, **kw) for v in s["speeds"]]
         self.seeds = [road_seeds(int(s["seed"]), i, self.r) for i in range(len(self.envs))]
@@ -251,14 +263,13 @@ class _Arena:
     def J(self, gains: np.ndarray) -> np.ndarray:
         """(S, P, R) J of Eq. (26) of each candidate on each road (DIVERGED_SCORE if it diverged)."""
         out = np.empty((len(self.envs), self.p, self.r))
-        off, scale = self.law._offset, self.law._scale
         for i, env in enumerate(self.envs):
             obs, _ = env.reset(seed=self.seeds[i] * self.p)
             acc = np.zeros((env.num_envs, len(self.names)))
             bad = np.zeros(env.num_envs, dtype=bool)
             for t in range(self.n_trans + self.n_rec):
-                current = self.law._imax * self.law.levels(obs.astype(np.float64), gains)
-                obs, _, term, _, info = env.step(((current - off) / scale).astype(np.float32))
+                current = self.law.current_max * self.law.levels(obs.astype(np.float64), gains)
+                obs, _, term, _, info = env.step(self.law.action_of_current(current))
                 bad |= info["diverged"] | term
                 if t >= self.n_trans:
                     acc += np.column_stack([info[k] for k in self.names])
@@ -272,9 +283,10 @@ class _Arena:
             env.close()
 
 
-def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | None = None,
-           resume: bool = False, progress: bool = True, seed: int | None = None):
-    """CMA-ES over the gains per ``cfg["law"]`` and ``cfg["search"]``; writes into ``out``.
+def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
+           resume: bool = False, progress: bool = True, seed: int | None = None) -> TrainResult:
+    """CMA-ES over the gains per ``cfg.law`` and ``cfg.search`` (a
+    :class:`agents.config.TrainingConfig`); writes into ``out``.
 
     Writes ``law.json`` (the best gains so far, after every generation), ``config.json``,
     ``learning_curve.csv`` (env steps, wall time, held-out J as for the SB3 agents) and
@@ -283,33 +295,32 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
     import cma
     from tqdm.auto import tqdm
 
-    from .train import TrainResult, _write_atomic, held_out_J_of
-
     out = Path(out)
-    law_cfg, s = cfg.get("law", {}), cfg["search"]
+    law_cfg, s = cfg.law, cfg.search
     order, road_rates = int(law_cfg.get("order", 3)), int(law_cfg.get("road_rates", 0))
     memory_rates = int(law_cfg.get("memory_rates", 0))
     if isinstance(law_cfg.get("start"), str):        # a named law: its gains go into config.json
         saved = json.loads((out / "config.json").read_text()) if resume and (out / "config.json").exists() else {}
         start = saved.get("law", {}).get("start")
         if not isinstance(start, dict):
-            start = _start_law(law_cfg["start"], cfg.get("env_kwargs", {}))
-        cfg = dict(cfg, law=dict(law_cfg, start=start))
+            start = _start_law(law_cfg["start"], cfg.env_id, cfg.env_kwargs)
+        cfg = dataclasses.replace(cfg, law=dict(law_cfg, start=start))
     popsize, total = int(s["popsize"]), int(s["generations"] if generations is None else generations)
     if order < 1 or popsize < 2 or total < 1:
         raise ValueError(f"law 'order' >= 1, search 'popsize' >= 2 and 'generations' >= 1 are needed, "
                          f"got {order}, {popsize}, {total}")
-    lo, hi = cfg.get("env_kwargs", {}).get("speed_range", (min(s["speeds"]), max(s["speeds"])))
-    seed = int(cfg.get("seed", 0) if seed is None else seed)
+    lo, hi = cfg.env_kwargs.get("speed_range", (min(s["speeds"]), max(s["speeds"])))
+    cfg = dataclasses.replace(cfg, seed=int(cfg.seed if seed is None else seed))
+    seed = cfg.seed
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "config.json", json.dumps(cfg, indent=2))
-    env = _env(cfg)
+    write_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2))
+    env = layout_env(cfg.env_id, cfg.env_kwargs)
     try:
         law = StructuredLaw(env.unwrapped, start_gains(order, road_rates, memory_rates), road_rates,
-                            (lo + hi) / 2, (hi - lo) / 2, name=cfg.get("name", "structured"),
+                            (lo + hi) / 2, (hi - lo) / 2, name=cfg.name or "structured",
                             memory_rates=memory_rates)
-        if isinstance(cfg["law"].get("start"), dict):
-            law.gains = warm_gains(cfg["law"]["start"], law)
+        if isinstance(cfg.law.get("start"), dict):
+            law.gains = warm_gains(cfg.law["start"], law)
     finally:
         env.close()
     shape = law.gains.shape
@@ -326,8 +337,8 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
                                       {"popsize": popsize, "seed": seed + 1, "verbose": -9})
         curve, wall0 = [], 0.0
         best_f = 1.0                                 # the starting law, by definition of the objective
-        _write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
-    every = int(cfg.get("eval", {}).get("every", 0))
+        write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
+    every = cfg.eval.every
     t0 = time.perf_counter()
 
     def record(gen: int) -> None:
@@ -337,7 +348,7 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
         lines = ["generation,timesteps,wall_time,J,objective"] + [
             f"{c['generation']},{int(c['timesteps'])},{c['wall_time']:.1f},{c['J']:.6g},{c['objective']:.6g}"
             for c in curve]
-        _write_atomic(out / "learning_curve.csv", "\n".join(lines) + "\n")
+        write_atomic(out / "learning_curve.csv", "\n".join(lines) + "\n")
 
     if every and not curve:
         record(0)
@@ -349,11 +360,11 @@ def search(cfg: dict[str, Any], out: str | os.PathLike, *, generations: int | No
             es.tell(xs, np.mean(j / ref[:, None, :], axis=(0, 2)).tolist())
             if es.result.fbest < best_f:             # law.json: the best law evaluated so far
                 best_f, law.gains = float(es.result.fbest), np.asarray(es.result.xbest).reshape(shape)
-                _write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
+                write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))
             gen = es.countiter
             if every and (gen % every == 0 or gen == total):
                 record(gen)
-            _write_atomic(ckpt, pickle.dumps({"es": es, "ref": ref, "curve": curve, "rng": np.random.get_state(),
+            write_atomic(ckpt, pickle.dumps({"es": es, "ref": ref, "curve": curve, "rng": np.random.get_state(),
                                               "best": (best_f, law.gains),
                                               "wall_time": wall0 + time.perf_counter() - t0}))
             bar.update(1)
