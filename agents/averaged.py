@@ -46,7 +46,9 @@ class AveragedPolicy(NetworkPolicy):
         self.members = list(members)
 
     def network_action(self, observation, deterministic: bool = True) -> np.ndarray:
-        acts = [m.network_action(observation, deterministic=deterministic) for m in self.members]
+        fmap = self.members[0].features          # shared by all members (check_members)
+        seen = observation if fmap is None else fmap(observation)      # computed once for all
+        acts = [m.action_of_seen(seen, deterministic=deterministic) for m in self.members]
         return np.mean(acts, axis=0, dtype=np.float64).astype(np.float32)
 
 

@@ -177,10 +177,14 @@ def write_metadata(folder: Path, **extra: Any) -> dict[str, Any]:
                else write_metadata(folder / s) for s in subs]
     walls = [m["training_time_s"] for m in members]
     if members and None not in walls:
-        wall = float(sum(walls))
+        wall = round(float(sum(walls)), 1)
+    seed = cfg.get("seed", 0)
+    if members:                           # the seeds of the agents it is made of
+        seeds = [m["seed"] for m in members]
+        seed = sorted({x for s in seeds for x in (s if isinstance(s, list) else [s])})
     meta = {"name": cfg.get("name", folder.name), "env_id": cfg["env_id"], "env_kwargs": cfg.get("env_kwargs", {}),
-            "config": "config.json", "algo": cfg["algo"], "seed": cfg.get("seeds") if members else cfg.get("seed", 0),
-            "training_time_s": wall, "held_out_J": j, "eval": cfg.get("eval")}
+            "config": "config.json", "algo": cfg["algo"], "seed": seed, "training_time_s": wall, "held_out_J": j,
+            "eval": cfg.get("eval", members[0].get("eval") if members and cfg["algo"] == "average" else None)}
     if members:
         meta["members"] = {s: m for s, m in zip(subs, members)}
     meta.update(extra)

@@ -138,4 +138,8 @@ class LearnedPolicy(NetworkPolicy):
     def network_action(self, observation, deterministic: bool = True) -> np.ndarray:
         """The network's action in [-1, 1] (a correction for a residual agent)."""
         seen = observation if self.features is None else self.features(observation)
+        return self.action_of_seen(seen, deterministic)
+
+    def action_of_seen(self, seen, deterministic: bool = True) -> np.ndarray:
+        """The network's action for what it reads: the observation, or its features."""
         return self.model.predict(self.normalize(seen), deterministic=deterministic)[0]

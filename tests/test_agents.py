@@ -114,15 +114,12 @@ def test_unknown_config_is_a_clear_error():
 
 @pytest.mark.parametrize("name", importlib.import_module("halfcar_gym.agents").available())
 def test_shipped_policy_loads_and_drives_its_environment_deterministically(name):
-    import gymnasium as gym
-
-    import halfcar_gym  # noqa: F401
     from halfcar_gym.evaluation.benchmark import policy_env
 
     pol = load(name)
-    env_id, kwargs = policy_env(name)
-    kwargs.pop("speed_range", None)
-    env = gym.make(env_id, speed=12.0, **kwargs)
+    assert (pol.env_id, pol.env_kwargs) == policy_env(name)       # the registry's env is the policy's
+    env = pol.make_env(speed=12.0, speed_range=None)
+    pol.check_env(env)
     obs, _ = env.reset(seed=0)
     pol.reset()
     if hasattr(pol, "model"):   # an SB3 agent (a structured law has no network)
@@ -147,26 +144,22 @@ def test_shipped_policy_loads_and_drives_its_environment_deterministically(name)
 
 
 @pytest.mark.parametrize("policy, reference, speed", [
-    ("sac-features-preview-memory", "skyhook-continuous", 5.0),
-    ("sac-features-preview-memory", "skyhook-continuous", 15.0),
-    ("sac-features-preview-memory", "sac-force-nopreview", 5.0),
-    ("sac-force-preview", "sac-force-nopreview", 20.0),
-    ("sac-features-silu", "sac-features-preview-memory", 5.0),
-    ("sac-scheduled", "sac-features-silu", 5.0),
-    ("sac-scheduled", "sac-features-silu", 20.0),
-    ("sac-scheduled-average", "sac-features-silu", 5.0),
+    ("sac-scheduled-average", "skyhook-continuous", 5.0),
+    ("sac-scheduled-average", "sac-force-nopreview", 20.0),
+    ("es-preview-memory", "sac-scheduled-average", 15.0),
+    ("es-nopreview", "skyhook-continuous", 10.0),
 ])
-def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(policy, reference, speed):
+def test_shipped_learned_policies_beat_their_reference_on_fresh_roads(policy, reference, speed):
     """On fresh roads (seed 99: neither training's nor the benchmark's), the 95 % interval of the
     J ratio policy / reference on the same roads lies below 1 (README and docs/learned_agents.md,
-    100 roads: 2.8, 6.0, 0.9, 4.4, 1.8, 2.6, 1.2 and 3.0 % lower)."""
+    100 roads: 7.4, 8.0, 2.3 and 3.1 % lower)."""
     from halfcar_gym import agents, baselines
     from halfcar_gym.analysis.montecarlo import ratio_with_ci
     from halfcar_gym.evaluation.benchmark import resolve_policy
     from halfcar_gym.evaluation.evaluate import evaluate
 
     if not {policy, reference} - set(baselines.available()) <= set(agents.available()):
-        pytest.skip("the force-residual agents are not shipped")
+        pytest.skip("these learned policies are not shipped")
     J = {}
     for name in (policy, reference):
         pol, env_id, kw = resolve_policy(name)
@@ -180,12 +173,12 @@ def test_shipped_force_residual_agents_beat_their_reference_on_fresh_roads(polic
 def test_actor_phases_alternate_after_the_delay(tmp_path):
     from halfcar_gym.agents.train import actor_schedule
 
-    learns = actor_schedule({"actor_phases": {"actor": 3, "critic": 2}}, delay=4)
+    learns = actor_schedule({"actor": 3, "critic": 2}, delay=4)
     assert [learns(n) for n in range(14)] == [False] * 4 + [True] * 3 + [False] * 2 + [True] * 3 + [False] * 2
-    assert actor_schedule({}, delay=0) is None
+    assert actor_schedule(None, delay=0) is None
     for bad in ({"actor": 0, "critic": 5}, {"actor": 5}, [5, 5], {"actor": 1.5, "critic": 2}):
         with pytest.raises(ValueError, match="actor_phases"):
-            actor_schedule({"actor_phases": bad}, delay=0)
+            train(dict(small_config("sac"), actor_phases=bad), tmp_path, timesteps=1, progress=False)
 
 
 def test_actor_stays_fixed_in_its_critic_phase_while_the_critic_learns(tmp_path):
@@ -283,3 +276,145 @@ def test_learning_curve_relative_to_the_reference_starts_at_one_for_a_residual_o
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="labels"):
         plot_learning_curves([tmp_path / "run"], tmp_path / "curve.png", labels=["a", "b"])
+
+
+# -- the typed configuration ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("change, message", [
+    ({"n_env": 2}, "unknown key 'n_env'; allowed keys: .*'n_envs'"),
+    ({"timesteps": 1.5}, "'timesteps' must be an integer"),
+    ({"keep_best": "yes"}, "'keep_best' must be true or false"),
+    ({"shaping": "potential"}, "'shaping' must be 'lq' or null"),
+    ({"lr_schedule": "cosine"}, "'lr_schedule' must be 'constant' or 'linear'"),
+    ({"eval": {"speeds": [10.0], "every": 5, "roads": 2}}, "unknown key 'roads'"),
+    ({"eval": {"speeds": [10.0], "every": 5}}, "'realizations' >= 1"),
+    ({"search": {"popsize": 4}}, "'search' applies to algo cma-es, not 'sac'"),
+    ({"algo": "dqn"}, "'algo' must be one of"),
+    ({"actor_average": 0.0}, r"'actor_average' must be in \(0, 1\]"),
+    ({"initial_log_std": 3.0}, r"'initial_log_std' must be in \[-20, 2\]"),
+])
+def test_config_names_the_unknown_or_ill_typed_key_and_what_it_allows(change, message):
+    from halfcar_gym.agents.config import training_config
+
+    with pytest.raises(ValueError, match=message):
+        training_config(dict(load_config("sac-preview"), **change))
+
+
+def test_every_config_and_every_shipped_policy_config_is_valid():
+    """The shipped configs, the experiments' configs and the configs saved in the policy
+    folders all read as TrainingConfig, and writing one back gives the same configuration."""
+    from pathlib import Path
+
+    from halfcar_gym import agents
+    from halfcar_gym.agents.config import CONFIG_DIR, EXPERIMENT_CONFIG_DIR, TrainingConfig, training_config
+
+    paths = sorted(CONFIG_DIR.glob("*.json")) + sorted(EXPERIMENT_CONFIG_DIR.glob("*.json"))
+    for folder in (agents.POLICY_DIR / n for n in agents.available()):
+        paths += [p / "config.json" for p in (folder, *agents.member_folders(folder))
+                  if not (p / "schedule.json").exists() and not (p / "average.json").exists()]
+    assert len(paths) > 20
+    for path in paths:
+        cfg = training_config(Path(path))
+        assert TrainingConfig.from_dict(cfg.to_dict()) == cfg, path
+
+
+def test_schedule_bands_give_exactly_the_shipped_members_configurations():
+    """sac-scheduled-average.json lists the bands of one member config; each band and seed is
+    the configuration the shipped member was trained with (its saved config.json)."""
+    from halfcar_gym import agents
+    from halfcar_gym.agents.config import training_config
+
+    cfg = training_config("sac-scheduled-average")
+    folder = agents.POLICY_DIR / "sac-scheduled-average"
+    bands = cfg.band_members()
+    assert [b for b, _ in bands] == [m["folder"] for m in json.loads((folder / "schedule.json").read_text())["members"]]
+    for band, average in bands:
+        for seed_folder, member in average.seed_members():
+            saved = json.loads((folder / band / seed_folder / "config.json").read_text())
+            mine = member.to_dict()
+            mine.pop("description")
+            assert training_config(saved) == training_config(mine), (band, seed_folder)
+
+
+def test_a_policy_refuses_an_env_of_another_layout_or_period_and_runs_on_its_own():
+    """es-preview-memory reads 20 preview and 12 stored road samples (45 entries), the default env
+    gives 23; sac-preview decides every 20 ms, the default env every 5 ms.  Each runs on its own
+    make_env(), through evaluate() too."""
+    import gymnasium as gym
+
+    import halfcar_gym  # noqa: F401
+    from halfcar_gym.evaluation.evaluate import evaluate
+
+    for name, message in (("es-preview-memory", "45-entry observation, the env gives 23"),
+                          ("sac-preview", "every 20 ms")):
+        pol = load(name)
+        default = gym.make("halfcar_gym/HalfCarMR-v0")
+        with pytest.raises(ValueError, match=message):
+            pol.check_env(default)
+        with pytest.raises(ValueError, match=message):
+            evaluate(pol, 10.0, realizations=1, duration=0.2, transient=0.0)
+        own = pol.make_env(speed=10.0, speed_range=None)
+        pol.check_env(own)
+        obs, _ = own.reset(seed=1)
+        pol.reset()
+        for _ in range(5):
+            obs, _, term, _, _ = own.step(pol.act(obs))
+            assert not term
+        res = evaluate(pol, 10.0, env_id=pol.env_id, env_kwargs=pol.env_kwargs, realizations=1, duration=0.2,
+                       transient=0.0)
+        assert np.isfinite(res.J)
+    with pytest.raises(ValueError, match="every 20 ms"):
+        load("sac-preview").check_env(load("es-preview-memory").make_env())
+
+
+@pytest.mark.parametrize("name", importlib.import_module("halfcar_gym.agents").available())
+def test_shipped_metadata_names_env_seed_training_time_and_held_out_J(name):
+    """metadata.json agrees with config.json (env) and with the learning curve (wall time of its
+    last row; held-out J of the written policy: the last row, or the lowest for keep_best);
+    a composed policy's training time is its members' sum."""
+    import csv
+
+    from halfcar_gym import agents
+
+    def check(folder):
+        meta = json.loads((folder / "metadata.json").read_text())
+        cfg = json.loads((folder / "config.json").read_text())
+        assert (meta["env_id"], meta["env_kwargs"]) == (cfg["env_id"], cfg.get("env_kwargs", {}))
+        assert {"seed", "training_time_s", "held_out_J", "config"} <= set(meta)
+        curve = folder / "learning_curve.csv"
+        if curve.exists():
+            rows = list(csv.DictReader(curve.open()))
+            js = [float(r["J"]) for r in rows]
+            assert meta["training_time_s"] == float(rows[-1]["wall_time"])
+            assert meta["held_out_J"] == (min(js) if cfg.get("keep_best") else js[-1])
+            assert meta["seed"] == cfg.get("seed", 0)
+        else:
+            members = [check(folder / m) for m in meta["members"]]
+            assert meta["training_time_s"] == pytest.approx(sum(m["training_time_s"] for m in members), abs=0.1)
+        return meta
+
+    check(agents.POLICY_DIR / name)
+
+
+def test_training_writes_metadata_with_the_curve_and_the_seed(tmp_path):
+    cfg = small_config("sac")
+    res = train(cfg, tmp_path, timesteps=200, progress=False, seed=3)
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["seed"] == 3 == json.loads((tmp_path / "config.json").read_text())["seed"]
+    assert meta["held_out_J"] == pytest.approx(res.curve[-1]["J"], rel=1e-5)     # the csv keeps 6 digits
+    assert meta["env_id"] == cfg["env_id"] and meta["env_kwargs"] == cfg["env_kwargs"]
+
+
+def test_no_shipped_model_or_data_file_is_a_byte_copy_of_another():
+    """The members of a schedule live once (a folder's small average.json listing seed folders may
+    repeat another's)."""
+    import hashlib
+
+    from halfcar_gym import agents
+
+    seen = {}
+    for path in sorted(agents.POLICY_DIR.rglob("*")):
+        if path.is_file() and path.name != "average.json":
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            assert digest not in seen, (path, seen.get(digest))
+            seen[digest] = path

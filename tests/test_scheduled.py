@@ -91,3 +91,37 @@ def test_trained_schedule_acts_as_its_member_at_each_speed_and_skips_trained_mem
     assert again.timesteps == 0 and policy_digest(str(out)) == digest      # nothing retrained
     (out / "fast" / "normalization.json").write_text((out / "slow-5-12.5" / "normalization.json").read_text())
     assert policy_digest(str(out)) != digest            # a member's files belong to the policy
+
+
+def test_each_member_acts_only_for_its_cars_and_each_car_gets_what_its_member_gives_it_alone():
+    """sac-scheduled-average on 8 cars at speeds across its three bands: every car is run by one
+    member per step (not by all three), and its actions equal those of a separate copy of its
+    band's member driving that car alone, held corrections included (float32 networks on batches
+    of other shapes: equal to rounding)."""
+    from halfcar_gym import agents
+
+    if "sac-scheduled-average" not in agents.available():
+        pytest.skip("sac-scheduled-average is not shipped")
+    pol = load("sac-scheduled-average")
+    assert all(m.separable for m in pol.members)
+    speeds = np.array([4.5, 6.0, 6.5, 7.0, 12.0, 16.0, 18.0, 23.0])
+    kw = dict(pol.env_kwargs, speed_range=None)
+    cars = [pol.make_env(**dict(kw, speed=float(v))) for v in speeds]
+    obs = np.stack([env.reset(seed=10 + i)[0] for i, env in enumerate(cars)])
+    band = pol.member_index(speeds)
+    assert list(band) == [0, 0, 0, 1, 1, 1, 2, 2]                      # a boundary speed: the lower band
+    alone = [load(str(agents.POLICY_DIR / "sac-scheduled-average" / pol.members[k].name)) for k in band]
+    seen = []
+    for m in pol.members:
+        inner = m.network_action
+        m.network_action = lambda o, deterministic=True, _f=inner: (seen.append(len(o)), _f(o, deterministic))[1]
+    start = np.ones(len(cars), dtype=bool)
+    for step in range(6):
+        seen.clear()
+        act, _ = pol.predict(obs, episode_start=start)
+        assert sorted(seen) == sorted(np.bincount(band).tolist())     # each car once, by its member
+        for i, env in enumerate(cars):
+            mine, _ = alone[i].predict(obs[i][None], episode_start=start[i:i + 1])
+            np.testing.assert_allclose(act[i], mine[0], atol=1e-5)
+        obs = np.stack([env.step(act[i])[0] for i, env in enumerate(cars)])
+        start[:] = False
