@@ -38,7 +38,7 @@ METADATA_FILE = "metadata.json"
 #: algo -> (module of this package, function ``f(cfg, out, *, timesteps, resume, progress, seed)``)
 TRAINERS: dict[str, tuple[str, str]] = {
     "sac": ("train", "train_sb3"), "td3": ("train", "train_sb3"), "ppo": ("train", "train_sb3"),
-    "cma-es": ("structured", "search"), "schedule": ("scheduled", "train_schedule"),
+    "cma-es": ("structured", "train_search"), "schedule": ("scheduled", "train_schedule"),
     "average": ("averaged", "train_average"),
 }
 

@@ -49,8 +49,8 @@ from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 from .common import TrainResult, held_out_J_of, policy_folder
 from .policy import EnvBound
 
-__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "load_law", "start_gains",
-           "warm_gains"]
+__all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "train_search", "load_law",
+           "layout_env", "law_from_json", "start_gains", "warm_gains"]
 
 #: measured features before the road velocities, and the scale each is divided by [SI]
 FEATURE_NAMES: tuple[tuple[str, float], ...] = (
@@ -281,6 +281,13 @@ class _Arena:
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def train_search(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
+                 progress: bool = True, seed: int | None = None) -> TrainResult:
+    """The trainer of ``"algo": "cma-es"`` (:data:`agents.common.TRAINERS`): :func:`search` with
+    ``timesteps`` counting generations."""
+    return search(cfg, out, generations=timesteps, resume=resume, progress=progress, seed=seed)
 
 
 def search(cfg, out: str | os.PathLike, *, generations: int | None = None,

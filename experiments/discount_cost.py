@@ -7,7 +7,7 @@ the stationary J of the discounted design relative to the undiscounted one (full
 feedback, no preview; Lyapunov method with the wheelbase delay): what the discount alone costs
 a linear controller.  The LQ design takes the rear road input as independent of the front's, so
 on the delayed road it is optimal only to about 0.01 %.
-Usage: ``python benchmarks/discount_cost.py [--rates 0.25 0.5 1 2] [--json]``.
+Usage: ``python experiments/discount_cost.py [--rates 0.25 0.5 1 2] [--json]``.
 """
 
 from __future__ import annotations

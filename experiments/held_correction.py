@@ -5,7 +5,7 @@ holds its correction in between.  :class:`agents.residual.HeldLaw` acts out a se
 structured law the same way, so its J against the law's own (k = 1 is the law) bounds what such
 an agent can reach with the law's features.  J ratios on common random roads with 95 %
 half-widths (:func:`halfcar_gym.analysis.montecarlo.ratio_with_ci`).
-Usage: ``python benchmarks/held_correction.py [--law NAME]
+Usage: ``python experiments/held_correction.py [--law NAME]
 [--config NAME] [--repeats 1 2 4] [--realizations R] [--duration S] [--json]``.
 """
 

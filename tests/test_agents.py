@@ -305,8 +305,9 @@ def test_every_config_and_every_shipped_policy_config_is_valid():
     folders all read as TrainingConfig, and writing one back gives the same configuration."""
     from pathlib import Path
 
-    from halfcar_gym import agents
     from halfcar_gym.agents.config import CONFIG_DIR, EXPERIMENT_CONFIG_DIR, TrainingConfig, training_config
+
+    from halfcar_gym import agents
 
     paths = sorted(CONFIG_DIR.glob("*.json")) + sorted(EXPERIMENT_CONFIG_DIR.glob("*.json"))
     for folder in (agents.POLICY_DIR / n for n in agents.available()):
@@ -321,8 +322,9 @@ def test_every_config_and_every_shipped_policy_config_is_valid():
 def test_schedule_bands_give_exactly_the_shipped_members_configurations():
     """sac-scheduled-average.json lists the bands of one member config; each band and seed is
     the configuration the shipped member was trained with (its saved config.json)."""
-    from halfcar_gym import agents
     from halfcar_gym.agents.config import training_config
+
+    from halfcar_gym import agents
 
     cfg = training_config("sac-scheduled-average")
     folder = agents.POLICY_DIR / "sac-scheduled-average"

@@ -40,9 +40,9 @@ def test_bad_residual_spec_is_a_clear_error():
         ResidualSpec({"base": "skyhook", "space": "force"}, ENV, KW)
 
 
-def rollout(n_steps, speed=12.0, seed=1):
+def rollout(n_steps, speed=12.0, seed=1, **env_kwargs):
     """Observations of continuous skyhook driving the paper's road."""
-    env = gym.make(ENV, speed=speed, preview_distance=5.0, preview_points=10)
+    env = gym.make(ENV, speed=speed, **(env_kwargs or {"preview_distance": 5.0, "preview_points": 10}))
     sky = baselines.make("skyhook-continuous", env.unwrapped)
     obs, _ = env.reset(seed=seed)
     out = []
@@ -78,12 +78,13 @@ def test_held_law_decides_every_repeat_periods_and_is_the_law_at_one():
     """A searched law acted out as a correction on continuous skyhook: with repeat 1 its action is
     the law's own at every step; with repeat 3 the correction taken at steps 0, 3, 6, ... is held
     while skyhook still acts on each step's observation."""
-    obs, _ = rollout(300)
-    law = load("es-preview")
-    held = HeldLaw(ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 1}, ENV, KW), law)
+    law = load("es-preview-memory")
+    kw = {k: v for k, v in law.env_kwargs.items() if k != "speed_range"}
+    obs, _ = rollout(300, **kw)
+    held = HeldLaw(ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 1}, ENV, kw), law)
     mine = np.array([held.predict(o[None])[0][0] for o in obs])
     np.testing.assert_allclose(mine, law.predict(obs)[0], atol=1e-6)
-    spec3 = ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 3}, ENV, KW)
+    spec3 = ResidualSpec({"base": "skyhook-continuous", "space": "force", "repeat": 3}, ENV, kw)
     held3 = HeldLaw(spec3, law)
     for t, o in enumerate(obs[:30]):
         taken = held3.correction(obs[3 * (t // 3)][None])

@@ -116,11 +116,11 @@ def test_each_member_acts_only_for_its_cars_and_each_car_gets_what_its_member_gi
         inner = m.network_action
         m.network_action = lambda o, deterministic=True, _f=inner: (seen.append(len(o)), _f(o, deterministic))[1]
     start = np.ones(len(cars), dtype=bool)
-    for step in range(6):
+    for _ in range(6):
         seen.clear()
         act, _ = pol.predict(obs, episode_start=start)
         assert sorted(seen) == sorted(np.bincount(band).tolist())     # each car once, by its member
-        for i, env in enumerate(cars):
+        for i in range(len(cars)):
             mine, _ = alone[i].predict(obs[i][None], episode_start=start[i:i + 1])
             np.testing.assert_allclose(act[i], mine[0], atol=1e-5)
         obs = np.stack([env.step(act[i])[0] for i, env in enumerate(cars)])

@@ -142,24 +142,23 @@ def test_search_is_reproducible_resumable_and_never_worse_than_its_start(tmp_pat
 
 
 def test_search_from_a_shipped_law_saves_it_and_starts_there(tmp_path):
-    """A search started from es-preview on the stored-road env saves that law in its config,
-    and its generation-0 held-out J is es-preview's own on the env without stored road."""
+    """A search started from es-preview-memory on its env saves that law in its config, and its
+    generation-0 held-out J is es-preview-memory's own."""
     from halfcar_gym.agents.train import held_out_J_of
 
     from halfcar_gym import agents
 
-    if "es-preview" not in agents.available():
-        pytest.skip("es-preview is not shipped")
+    if "es-preview-memory" not in agents.available():
+        pytest.skip("es-preview-memory is not shipped")
     cfg = tiny(1)
-    cfg["env_kwargs"]["road_memory"] = 2.814
-    cfg["law"].update(memory_rates=6, start="es-preview")
+    cfg["env_kwargs"].update(preview_points=20, road_memory=2.814)
+    cfg["law"].update(road_rates=19, memory_rates=12, start="es-preview-memory")
     cfg["eval"]["every"] = 1
     res = train(cfg, tmp_path / "run", progress=False)
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert saved["law"]["start"] == json.loads((agents.POLICY_DIR / "es-preview" / "law.json").read_text())
-    plain = dict(cfg, env_kwargs={k: v for k, v in cfg["env_kwargs"].items() if k != "road_memory"})
-    assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview"), plain)
-    finer = dict(cfg, env_kwargs=dict(cfg["env_kwargs"], preview_points=20))     # other road samples
+    assert saved["law"]["start"] == json.loads((agents.POLICY_DIR / "es-preview-memory" / "law.json").read_text())
+    assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview-memory"), cfg)
+    finer = dict(cfg, env_kwargs=dict(cfg["env_kwargs"], preview_points=10))     # other road samples
     with pytest.raises(ValueError, match="preview"):
         train(finer, tmp_path / "finer", progress=False)
     with pytest.raises(ValueError, match="start"):
@@ -172,12 +171,14 @@ def test_residual_agent_on_a_structured_law_starts_as_the_law():
 
     from halfcar_gym import agents
 
-    if "es-preview" not in agents.available():
-        pytest.skip("es-preview is not shipped")
-    spec = ResidualSpec({"base": "es-preview"}, "halfcar_gym/HalfCarMR-v0", KW)
-    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=12.0, **KW)
+    if "es-preview-memory" not in agents.available():
+        pytest.skip("es-preview-memory is not shipped")
+    law = agents.load("es-preview-memory")
+    kw = {k: v for k, v in law.env_kwargs.items() if k != "speed_range"}
+    spec = ResidualSpec({"base": "es-preview-memory"}, "halfcar_gym/HalfCarMR-v0", kw)
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=12.0, **kw)
     obs = rollout_observations(env, 100)
-    np.testing.assert_array_equal(spec.act(obs, np.zeros((len(obs), 2))), agents.load("es-preview").predict(obs)[0])
+    np.testing.assert_array_equal(spec.act(obs, np.zeros((len(obs), 2))), law.predict(obs)[0])
 
 
 def test_residual_training_keeps_its_structured_base(tmp_path):
@@ -203,14 +204,15 @@ def test_residual_training_keeps_its_structured_base(tmp_path):
 @pytest.mark.parametrize("speed", [5.0, 20.0])
 def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_information(speed):
     """On fresh roads (seed 99: neither the search's nor the benchmark's), paired per-road J
-    ratios: the 95 % t-interval lies below 1 for es-preview / skyhook-continuous, es-preview /
-    es-nopreview and es-preview-memory / es-preview."""
+    ratios: the 95 % t-interval lies below 1 for es-preview-memory / skyhook-continuous,
+    es-nopreview / skyhook-continuous and es-preview-memory / es-nopreview (100 roads: 8.5 / 8.2,
+    4.7 / 1.7 and 4.0 / 6.6 % lower at 5 / 20 m/s)."""
     from scipy import stats
 
     from halfcar_gym import agents
     from halfcar_gym.evaluation.evaluate import evaluate
 
-    laws = {"es-preview-memory", "es-preview", "es-nopreview"}
+    laws = {"es-preview-memory", "es-nopreview"}
     if not laws <= set(agents.available()):
         pytest.skip("the searched laws are not shipped")
     env = gym.make("halfcar_gym/HalfCarMR-v0", **KW)
@@ -220,8 +222,8 @@ def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_informa
     J = {name: evaluate(pol, speed, env_kwargs={k: v for k, v in kw.items() if k != "speed_range"},
                         realizations=12, duration=6.0, seed=99).J_per_road
          for name, (pol, kw) in runs.items()}
-    for law, ref in (("es-preview", "skyhook-continuous"), ("es-preview", "es-nopreview"),
-                     ("es-preview-memory", "es-preview")):
+    for law, ref in (("es-preview-memory", "skyhook-continuous"), ("es-nopreview", "skyhook-continuous"),
+                     ("es-preview-memory", "es-nopreview")):
         r = J[law] / J[ref]
         upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
         assert upper < 1.0, (law, ref, r.mean(), upper)
