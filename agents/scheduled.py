@@ -60,7 +60,8 @@ class ScheduledPolicy(EnvBound):
         self._bounds = np.asarray(upper_speeds[:-1], dtype=float)
         self._speed = int(speed_index)
         self.name = name
-        self._by_rows = all(getattr(m, "separable", False) for m in self.members)
+        #: whether each member acts for its band's cars only (else every member on the whole batch)
+        self.by_rows = all(getattr(m, "separable", False) for m in self.members)
 
     def member_index(self, speed: np.ndarray) -> np.ndarray:
         """(N,) index of the member for each speed [m/s]."""
@@ -76,7 +77,7 @@ class ScheduledPolicy(EnvBound):
         single = obs.ndim == 1
         flat = obs.reshape(-1, obs.shape[-1])
         pick = self.member_index(flat[:, self._speed])
-        if not self._by_rows:
+        if not self.by_rows:
             acts = [m.predict(obs, state=None, episode_start=episode_start, deterministic=deterministic)[0]
                     for m in self.members]
             if single:

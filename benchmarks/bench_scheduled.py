@@ -36,7 +36,7 @@ def main() -> None:
     out = {"num_envs": args.num_envs, "speeds_m_s": [float(speeds[0]), float(speeds[-1])]}
     ref_wall, ref_cpu = best_of(pendulum_stepper(), args.repeats, 2000)
     for label, by_rows in (("own_band_only", True), ("every_member", False)):
-        pol._by_rows = by_rows
+        pol.by_rows = by_rows
         pol.predict(obs, episode_start=start)
         wall, cpu = best_of(lambda: pol.predict(obs, episode_start=start), args.repeats, 20)
         out[label] = {"wall_ms": 1e3 * wall, "cpu_ms": 1e3 * cpu, "ratio_to_pendulum_step_cpu": cpu / ref_cpu}
