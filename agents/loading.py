@@ -46,9 +46,58 @@ def _load_network(folder: Path, cfg: TrainingConfig) -> LearnedPolicy:
     from .residual import residual_spec
 
     norm = json.loads((folder / "normalization.json").read_text())
-    model = algo_class(cfg.algo).load(folder / "model.zip", device="cpu")
+    model = algo_class(cfg.algo).load(folder / "model.zip", device="cpu",
+                                      custom_objects=renamed_objects(folder / "model.zip"))
     return LearnedPolicy(model, norm["mean"], norm["var"], norm["clip_obs"], norm["epsilon"],
                          name=folder.name, residual=residual_spec(cfg), features=feature_map(cfg))
+
+
+#: the import names of ``halfcar_gym.agents`` and ``halfcar_gym.baselines`` before 0.2
+_OLD_TOP_LEVEL = ("agents", "baselines")
+
+
+def _pickled_globals(raw: bytes) -> set[tuple[str, str]]:
+    """(module, name) of every global a pickle refers to (GLOBAL and STACK_GLOBAL opcodes)."""
+    import pickletools
+
+    found, strings = set(), []
+    for op, arg, _ in pickletools.genops(raw):
+        if op.name == "GLOBAL":
+            mod, _, name = arg.partition(" ")
+            found.add((mod, name))
+        elif op.name == "STACK_GLOBAL" and len(strings) >= 2:
+            found.add((strings[-2], strings[-1]))
+        if isinstance(arg, str):
+            strings.append(arg)
+    return found
+
+
+def renamed_objects(model_zip: Path) -> dict:
+    """``custom_objects`` for stable-baselines3's ``load`` of a model saved when this package was
+    imported as ``agents``: a class (the policy class) is taken from ``halfcar_gym.agents``
+    under its new name; a function (the learning-rate schedule, needed only to train further)
+    becomes a constant 0, so such a model acts but does not resume training.  Empty for a
+    model saved under the current names."""
+    import base64
+    import importlib
+    import zipfile
+
+    with zipfile.ZipFile(model_zip) as z:
+        data = json.loads(z.read("data"))
+    out = {}
+    for key, value in data.items():
+        if not (isinstance(value, dict) and ":serialized:" in value):
+            continue
+        refs = _pickled_globals(base64.b64decode(value[":serialized:"]))
+        old = [(m, n) for m, n in refs if m.split(".")[0] in _OLD_TOP_LEVEL]
+        if not old:
+            continue
+        if key == "policy_class":
+            (mod, name), = old
+            out[key] = getattr(importlib.import_module(f"halfcar_gym.{mod}"), name)
+        else:
+            out[key] = 0.0 if key == "learning_rate" else (lambda _progress: 0.0)
+    return out
 
 
 def _load_average(folder: Path):

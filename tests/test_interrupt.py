@@ -161,7 +161,7 @@ def test_the_parent_watch_alone_ends_orphaned_workers(tmp_path):
     """Without the Linux parent-death signal, the polling thread ends the workers of a killed parent."""
     script = textwrap.dedent("""
         import os, signal, sys, time
-        from halfcar_gym import interrupt
+        from halfcar_gym.support import interrupt
         interrupt._killed_with_parent = lambda: None          # only the portable watch remains
 
         def busy(seconds):
