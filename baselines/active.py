@@ -1,14 +1,15 @@
 """The paper's H-infinity active control (section 5) as policies for HalfCarActive-v0.
 
 ``hinf-active`` is the design without look-ahead (P_D = 0) and ``hinf-active-preview`` with
-look-ahead P_D (5 m by default, at most the environment's preview distance), both run by
-:class:`halfcar_gym.control.hinf.SampledController` at the environment's control period.  With the
-"measured" observation the feedback acts on the H-infinity filter's estimate from the strokes
-and stroke rates (limited state feedback, Eqs. 33-35); with the "full" observation on the
-observed states and the road under the wheels.  The road samples of the observation (and
+look-ahead P_D (:data:`~halfcar_gym.physics.params.PREVIEW_DISTANCE` = 5 m by default, at most
+the environment's preview distance), both run by
+:class:`halfcar_gym.control.hinf.SampledController` at the environment's control period. With
+the "measured" observation the feedback acts on the H-infinity filter's estimate from the
+strokes and stroke rates (limited state feedback, Eqs. 33-35); with the "full" observation on
+the observed states and the road under the wheels. The road samples of the observation (and
 their history) feed the preview and the rear's wheelbase preview; the applied forces of the
-observation feed the filter, so saturation at ``force_max`` is accounted for.  A design is
-made for each observed speed.
+observation feed the filter, so saturation at ``force_max`` is accounted for. A design is made
+for each observed speed.
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ import functools
 import numpy as np
 
 from halfcar_gym.control import hinf
-from halfcar_gym.physics.params import check_real
+from halfcar_gym.physics.params import PREVIEW_DISTANCE, check_real
 
-from .base import Policy
+from .base import PerSpeedControllers, Policy
 
 __all__ = ["HinfActive", "HinfActivePreview", "HinfTracker", "cached_design"]
 
@@ -51,26 +52,20 @@ class HinfTracker:
         self.feedback = feedback
         self.margin, self.adjoint = margin, adjoint
         self.rng = np.random.default_rng(seed) if measurement_noise else None
-        self._ctl: dict[float, hinf.SampledController] = {}
-        self._row_speed: np.ndarray | None = None
+        self.controllers = PerSpeedControllers(self._controller)
 
     def start(self, n: int) -> None:
-        self._ctl = {}
-        self._row_speed = np.full(n, np.nan)
+        self.controllers.start(n)
 
     def reset_rows(self, mask: np.ndarray) -> None:
-        for c in self._ctl.values():
-            c.reset(mask)
+        self.controllers.reset_rows(mask)
 
     def _controller(self, speed: float, n: int) -> hinf.SampledController:
-        if speed not in self._ctl:
-            cfg = self.policy.config
-            d = cached_design(speed, cfg.vehicle, cfg.road, self.margin, self.adjoint, 1e-3)
-            self._ctl[speed] = hinf.SampledController(
-                d, cfg.control_period, n, preview_points=cfg.preview,
-                preview_distance=self.preview_distance, rear_preview=self.rear_preview,
-                feedback=self.feedback, noise_rng=self.rng)
-        return self._ctl[speed]
+        cfg = self.policy.config
+        d = cached_design(speed, cfg.vehicle, cfg.road, self.margin, self.adjoint, 1e-3)
+        return hinf.SampledController(d, cfg.control_period, n, preview_points=cfg.preview,
+                                      preview_distance=self.preview_distance, rear_preview=self.rear_preview,
+                                      feedback=self.feedback, noise_rng=self.rng)
 
     def forces(self, obs: np.ndarray, applied: np.ndarray | None) -> np.ndarray:
         """Active forces (N, 2) [N]; ``applied`` the equivalent forces of the last period."""
@@ -79,16 +74,8 @@ class HinfTracker:
         v = lay.get(obs, "speed")
         out = np.empty((n, 2))
         road = obs[:, lay.preview].astype(np.float64)
-        meas = obs[:, :8].astype(np.float64) if self.feedback == "state" else lay.strokes(obs)
-        for s in np.unique(v):
-            rows = np.flatnonzero(v == s)
-            ctl = self._controller(float(s), n)
-            changed = rows[self._row_speed[rows] != s]
-            if changed.size:
-                mask = np.zeros(n, dtype=bool)
-                mask[changed] = True
-                ctl.reset(mask)
-                self._row_speed[changed] = s
+        meas = lay.states(obs) if self.feedback == "state" else lay.strokes(obs)
+        for rows, ctl in self.controllers.groups(v):
             out[rows] = ctl(meas[rows], road[rows] if ctl.uses_road else None, rows=rows,
                             applied=None if applied is None else applied[rows])
         return out
@@ -126,7 +113,7 @@ class HinfActive(Policy):
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
         lay = self.layout
-        applied = np.column_stack([lay.get(obs, "applied_front"), lay.get(obs, "applied_rear")])
+        applied = lay.columns(obs, "applied_front", "applied_rear")
         return self.tracker.forces(obs, applied)
 
 
@@ -134,4 +121,4 @@ class HinfActivePreview(HinfActive):
     """H-infinity limited state feedback with look-ahead P_D = 5 m (capped by the env's preview)."""
 
     needs_preview = True
-    default_preview = 5.0
+    default_preview = PREVIEW_DISTANCE

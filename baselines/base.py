@@ -1,43 +1,19 @@
 """The common policy interface and the reading of the environments' observation layout.
 
 A policy is built for one environment (single or vector).  It reads everything it needs from
-the observation vector, whose layout it takes from the environment's configuration
-(:func:`halfcar_gym.envs.base.observation_entries`), and returns actions in the environment's
-normalised action space [-1, 1].
+the observation vector, finding columns by key in the environment's layout
+(:class:`halfcar_gym.envs.observation.ObservationLayout`, re-exported here), and returns
+actions in the environment's normalised action space [-1, 1].
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from halfcar_gym.envs.base import EnvConfig, env_config, observation_entries
+from halfcar_gym.envs.config import env_config
+from halfcar_gym.envs.observation import ObservationLayout
 
-__all__ = ["Policy", "ObservationLayout", "env_config", "env_id"]
-
-_KEYS = {
-    "front suspension stroke": "stroke_front",
-    "rear suspension stroke": "stroke_rear",
-    "front stroke rate": "stroke_rate_front",
-    "rear stroke rate": "stroke_rate_rear",
-    "body heave rate": "heave_rate",
-    "body pitch rate": "pitch_rate",
-    "body heave acceleration": "heave_acc",
-    "body pitch acceleration": "pitch_acc",
-    "front wheel acceleration": "wheel_acc_front",
-    "rear wheel acceleration": "wheel_acc_rear",
-    "body heave y_c": "y_c",
-    "body pitch theta": "theta",
-    "front wheel position": "y_f",
-    "front wheel velocity": "dy_f",
-    "rear wheel position": "y_r",
-    "rear wheel velocity": "dy_r",
-    "front damper current": "applied_front",
-    "rear damper current": "applied_rear",
-    "front actuator force": "applied_front",
-    "rear actuator force": "applied_rear",
-    "speed V": "speed",
-}
-
+__all__ = ["Policy", "ObservationLayout", "PerSpeedControllers", "env_config", "env_id"]
 
 def env_id(env) -> str:
     """The registered id of the environment's family (from its model)."""
@@ -46,60 +22,45 @@ def env_id(env) -> str:
     return "halfcar_gym/HalfCarActive-v0"
 
 
-class ObservationLayout:
-    """Indices of the named entries of an observation vector.
+class PerSpeedControllers:
+    """Controllers designed for each observed speed, shared by the rows (cars) at that speed.
 
-    Names: ``stroke_front``, ``stroke_rate_front``, ``heave_rate``, ``heave_acc``, ...,
-    ``y_c``, ``dy_c`` (full observations), ``applied_front`` / ``applied_rear``, ``speed``;
-    ``preview`` is the slice of the road samples at :attr:`preview_points` [m] ahead of the
-    front wheel, ``memory`` that of the stored road at :attr:`memory_points` [m] (<= 0, behind).
+    ``build(speed, n)`` makes the controller of one speed [m/s] for n rows; it must have
+    ``reset(mask)``.  A row whose speed changed since the last call is reset in its new
+    controller, so its state never mixes two designs.
     """
 
-    def __init__(self, config: EnvConfig):
-        self.config = config
-        self.index: dict[str, int] = {}
-        entries = observation_entries(config)
-        n_prev, n_mem = len(config.preview), len(config.memory)
-        n_road = n_prev + n_mem
-        for i, e in enumerate(entries[: len(entries) - n_road]):
-            for prefix, key in _KEYS.items():
-                if e.name.startswith(prefix) and key not in self.index:
-                    self.index[key] = i
-                    break
-        if config.observation == "full":
-            self.index["dy_c"] = 1
-            self.index["dtheta"] = 3
-        self.preview = slice(len(entries) - n_road, len(entries) - n_mem)
-        self.preview_points = np.asarray(config.preview, dtype=float)
-        self.memory = slice(len(entries) - n_mem, len(entries))
-        self.memory_points = np.asarray(config.memory, dtype=float)
-        self.size = len(entries)
+    def __init__(self, build):
+        self.build = build
+        self.controllers: dict[float, object] = {}
+        self._row_speed: np.ndarray | None = None
 
-    def __contains__(self, name: str) -> bool:
-        return name in self.index
+    def start(self, n: int) -> None:
+        """Forget every controller (n rows from now on)."""
+        self.controllers = {}
+        self._row_speed = np.full(n, np.nan)
 
-    def get(self, obs: np.ndarray, name: str) -> np.ndarray:
-        """Column ``name`` of a batch of observations (N, size) as float64."""
-        return obs[:, self.index[name]].astype(np.float64)
+    def reset_rows(self, mask: np.ndarray) -> None:
+        """Reset the rows in ``mask`` in every controller."""
+        for c in self.controllers.values():
+            c.reset(mask)
 
-    def strokes(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 4) strokes [m] and stroke rates [m/s], front then rear, from either layout."""
-        a, b = self.config.vehicle.a, self.config.vehicle.b
-        if self.config.observation == "full":
-            x = obs[:, :8].astype(np.float64)
-            return np.column_stack([x[:, 0] + a * x[:, 2] - x[:, 4], x[:, 0] - b * x[:, 2] - x[:, 6],
-                                    x[:, 1] + a * x[:, 3] - x[:, 5], x[:, 1] - b * x[:, 3] - x[:, 7]])
-        return obs[:, [self.index[k] for k in ("stroke_front", "stroke_rear", "stroke_rate_front",
-                                                 "stroke_rate_rear")]].astype(np.float64)
-
-    def body_rates(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 2) absolute vertical velocities of the body at the front and rear corners [m/s]."""
-        a, b = self.config.vehicle.a, self.config.vehicle.b
-        if self.config.observation == "full":
-            vc, om = obs[:, 1].astype(np.float64), obs[:, 3].astype(np.float64)
-        else:
-            vc, om = self.get(obs, "heave_rate"), self.get(obs, "pitch_rate")
-        return np.column_stack([vc + a * om, vc - b * om])
+    def groups(self, speed: np.ndarray):
+        """Yield ``(rows, controller)`` for each distinct speed in ``speed`` (N,) [m/s]."""
+        n = speed.shape[0]
+        for s in np.unique(speed):
+            rows = np.flatnonzero(speed == s)
+            key = float(s)
+            if key not in self.controllers:
+                self.controllers[key] = self.build(key, n)
+            ctl = self.controllers[key]
+            changed = rows[self._row_speed[rows] != s]
+            if changed.size:
+                mask = np.zeros(n, dtype=bool)
+                mask[changed] = True
+                ctl.reset(mask)
+                self._row_speed[changed] = s
+            yield rows, ctl
 
 
 class Policy:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from halfcar_gym.physics.params import check_real
+from halfcar_gym.physics.params import PREVIEW_DISTANCE, check_real
 
 from .active import HinfTracker
 from .base import Policy
@@ -29,7 +29,7 @@ class ClippedOptimal(Policy):
     models = ("semi-active",)
     observations = ("measured",)
 
-    def __init__(self, env, preview_distance: float = 5.0, *, rear_preview="auto", margin: float = 1.1,
+    def __init__(self, env, preview_distance: float = PREVIEW_DISTANCE, *, rear_preview="auto", margin: float = 1.1,
                  adjoint: str = "closed-loop"):
         super().__init__(env)
         pd = check_real("preview_distance", preview_distance, 0.0)

@@ -20,7 +20,7 @@ from scipy.optimize import minimize
 
 from halfcar_gym.analysis.linearization import LinearizationWarning, equivalent_linearization
 from halfcar_gym.control.equivalence import equivalent_currents
-from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
+from halfcar_gym.physics.params import PREVIEW_DISTANCE, MRDamperParams, RoadParams, VehicleParams, check_real
 
 from .base import Policy
 
@@ -128,7 +128,7 @@ class HinfEquivalent(SpeedTable):
 class HinfEquivalentPreview(HinfEquivalent):
     """As :class:`HinfEquivalent` for the H-infinity design with preview (P_D = 5 m)."""
 
-    preview_distance = 5.0
+    preview_distance = PREVIEW_DISTANCE
 
 
 class ELOptimal(SpeedTable):

@@ -28,7 +28,7 @@ import numpy as np
 from halfcar_gym.control import mpc
 from halfcar_gym.physics.params import check_real
 
-from .base import Policy
+from .base import PerSpeedControllers, Policy
 
 __all__ = ["MPC", "MPCPreview", "cached_controller_parts", "TAIL_DAMPING"]
 
@@ -92,39 +92,34 @@ class MPCPreview(Policy):
         self._mw = np.array([v.unsprung_mass_front, v.unsprung_mass_rear])
         self._kt = np.array([v.tire_front, v.tire_rear])
         self._k = np.array([v.spring_front, v.spring_rear])
-        self._ctl: dict[float, mpc.MPCController] = {}
-        self._row_speed: np.ndarray | None = None
+        self.controllers = PerSpeedControllers(self._controller)
 
     def _start(self, n: int) -> None:
-        self._ctl = {}
-        self._row_speed = np.full(n, np.nan)
+        self.controllers.start(n)
 
     def _reset_rows(self, mask: np.ndarray) -> None:
-        for c in self._ctl.values():
-            c.reset(mask)
+        self.controllers.reset_rows(mask)
 
     def _controller(self, speed: float, n: int) -> mpc.MPCController:
-        if speed not in self._ctl:
-            cfg = self.config
-            design, kf = cached_controller_parts(speed, cfg.control_period, cfg.vehicle, cfg.road, self.semi_active,
-                                                 self.horizon, self.mode, tuple(cfg.preview),
-                                                 self.preview_distance, self.feedback, self.tail_damping)
-            dampers = (cfg.damper_front, cfg.damper_rear) if self.semi_active else None
-            self._ctl[speed] = mpc.MPCController(design, kf, n, dampers=dampers, force_max=cfg.force_max,
-                                                 preview_points=len(cfg.preview), osqp_settings=self.osqp_settings)
-        return self._ctl[speed]
+        cfg = self.config
+        design, kf = cached_controller_parts(speed, cfg.control_period, cfg.vehicle, cfg.road, self.semi_active,
+                                             self.horizon, self.mode, tuple(cfg.preview),
+                                             self.preview_distance, self.feedback, self.tail_damping)
+        dampers = (cfg.damper_front, cfg.damper_rear) if self.semi_active else None
+        return mpc.MPCController(design, kf, n, dampers=dampers, force_max=cfg.force_max,
+                                 preview_points=len(cfg.preview), osqp_settings=self.osqp_settings)
 
     def _measurements(self, obs: np.ndarray):
         """Filter measurements (N, m) and measured damper forces (N, 2) [N] (None without accelerations)."""
         lay = self.layout
         if self.feedback == "state":
-            return obs[:, :8].astype(np.float64), None
+            return lay.states(obs), None
         v = self.config.vehicle
         st = lay.strokes(obs)
         ac, ath = lay.get(obs, "heave_acc"), lay.get(obs, "pitch_acc")
         s = np.column_stack([(v.b * v.sprung_mass * ac + v.pitch_inertia * ath) / v.wheelbase,
                              (v.a * v.sprung_mass * ac - v.pitch_inertia * ath) / v.wheelbase])
-        aw = np.column_stack([lay.get(obs, "wheel_acc_front"), lay.get(obs, "wheel_acc_rear")])
+        aw = lay.columns(obs, "wheel_acc_front", "wheel_acc_rear")
         tire = -(self._mw * aw + s) / self._kt
         y = np.column_stack([st, lay.get(obs, "heave_rate"), lay.get(obs, "pitch_rate"), tire])
         return y, s + self._k * st[:, :2]
@@ -135,18 +130,10 @@ class MPCPreview(Policy):
         speed = lay.get(obs, "speed")
         y, force = self._measurements(obs)
         strokes = lay.strokes(obs)
-        applied = np.column_stack([lay.get(obs, "applied_front"), lay.get(obs, "applied_rear")])
+        applied = lay.columns(obs, "applied_front", "applied_rear")
         road = obs[:, lay.preview].astype(np.float64) if self.mode == "preview" else None
         out = np.empty((n, 2))
-        for s in np.unique(speed):
-            rows = np.flatnonzero(speed == s)
-            ctl = self._controller(float(s), n)
-            changed = rows[self._row_speed[rows] != s]
-            if changed.size:
-                mask = np.zeros(n, dtype=bool)
-                mask[changed] = True
-                ctl.reset(mask)
-                self._row_speed[changed] = s
+        for rows, ctl in self.controllers.groups(speed):
             out[rows] = ctl(rows, y[rows], strokes[rows], None if force is None or not self.semi_active
                             else force[rows], None if road is None else road[rows], applied[rows])
         return out

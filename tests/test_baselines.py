@@ -92,14 +92,14 @@ def test_equivalent_policy_interpolates_node_currents():
 def test_continuous_skyhook_law_from_simulator_state():
     """Currents from the simulator's true velocities: I_max min(1, |v_b|/v_sat) while v_b v_rel > 0."""
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=15.0)
-    v = env.unwrapped._core.config.vehicle
+    v = env.unwrapped.core.config.vehicle
     cont = baselines.make("skyhook-continuous", env, saturation_speed=0.1)
     onoff = baselines.make("skyhook", env)
     sharp = baselines.make("skyhook-continuous", env, saturation_speed=1e-9)
     obs, _ = env.reset(seed=3)
     partial = 0
     for _ in range(400):
-        x = env.unwrapped._core.batch.state[0]
+        x = env.unwrapped.core.batch.state[0]
         vb = np.array([x[1] + v.a * x[3], x[1] - v.b * x[3]])
         vrel = vb - np.array([x[5], x[7]])
         expect = np.where(vb * vrel > 0, 1.5 * np.minimum(1.0, np.abs(vb) / 0.1), 0.0)

@@ -13,9 +13,10 @@ from scipy import stats
 
 import halfcar_gym
 from halfcar_gym.analysis.montecarlo import simulate_rms
-from halfcar_gym.envs.base import EnvArgumentError, observation_entries
+from halfcar_gym.envs.config import EnvArgumentError
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
+from halfcar_gym.envs.observation import observation_entries
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import RoadParams, VehicleParams
 
@@ -67,7 +68,8 @@ def test_import_is_light():
     import subprocess
     import sys
     code = ("import sys, halfcar_gym; heavy = [m for m in ('numba', 'torch', 'matplotlib', "
-            "'stable_baselines3', 'halfcar_gym.physics.kernels', 'halfcar_gym.envs.base') if m in sys.modules]; "
+            "'stable_baselines3', 'halfcar_gym.physics.kernels', 'halfcar_gym.envs.config', "
+            "'halfcar_gym.envs.core') if m in sys.modules]; "
             "print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
@@ -324,7 +326,7 @@ def test_speed_choices_draw_each_listed_speed_alike():
 
 
 def test_evaluation_runs_a_speed_drawing_env_at_the_speed_asked():
-    from halfcar_gym.envs.base import at_fixed_speed
+    from halfcar_gym.envs.config import at_fixed_speed
     from halfcar_gym.evaluation.evaluate import evaluate
 
     kw = {"speed_choices": (5.0, 20.0), "speed_range": (5.0, 20.0), "preview_points": 4}
@@ -671,7 +673,7 @@ def test_rendered_preview_points_are_the_observed_ones_with_stored_road():
     env = gym.make(MR, render_mode="rgb_array", road_memory=2.0)
     obs, _ = env.reset(seed=3)
     obs, *_ = env.step(np.array([0.0, 0.0], dtype=np.float32))
-    scene = env.unwrapped._core.scene(0)
+    scene = env.unwrapped.core.scene(0)
     np.testing.assert_array_equal(scene["preview_x"], np.arange(1, 11) * 0.5)
     np.testing.assert_array_equal(scene["preview_h"], obs[13:23])
     assert env.render().shape == (320, 800, 3)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from halfcar_gym.analysis.montecarlo import simulate_rms
-from halfcar_gym.envs.base import EnvArgumentError, HalfCarEnv, build_config
+from halfcar_gym.envs.config import EnvArgumentError, build_config
+from halfcar_gym.envs.env import HalfCarEnv
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import (

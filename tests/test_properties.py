@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import halfcar_gym  # noqa: F401
-from halfcar_gym.envs.base import EnvArgumentError
+from halfcar_gym.envs.config import EnvArgumentError
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
 from halfcar_gym.physics.metrics import METRIC_NAMES

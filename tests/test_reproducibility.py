@@ -32,7 +32,7 @@ def test_the_same_road_gives_the_same_bits_in_batches_of_1_3_4_and_7(name):
     first = runs[0]
     for res in runs[1:]:
         assert res.J_per_road[0].tobytes() == first.J_per_road[0].tobytes()
-        assert res.per_realization[0].tobytes() == first.per_realization[0].tobytes()
+        assert res.mean_squares[0].tobytes() == first.mean_squares[0].tobytes()
     for a, b in zip(runs[2].J_per_road, runs[3].J_per_road[:4]):      # roads 0-3 of 4 and of 7
         assert a.tobytes() == b.tobytes()
 

@@ -3,7 +3,10 @@
 Independent road realisations are simulated as one batch (one car per realisation) by the
 compiled kernel; each realisation gives one mean-square estimate per metric after a start-up
 transient, and the confidence interval comes from the spread across realisations, which are
-independent by construction (one ``SeedSequence`` child per realisation).
+independent by construction: realisation k of ``seed`` drives the road of
+:func:`halfcar_gym.physics.road.road_generators` ``(seed, 0, R)[k]``, the package's one seeding
+scheme, so it is the road an environment reset with ``road_seeds(seed, 0, R)[k]`` meets (the
+road of realisation k at speed index 0 of :func:`halfcar_gym.evaluation.evaluate.evaluate`).
 """
 
 from __future__ import annotations
@@ -19,12 +22,14 @@ from halfcar_gym.physics import kernels
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
 from halfcar_gym.physics.params import (
     SPEED_LIMITS,
+    SUB_STEP,
     MRDamperParams,
     ParameterError,
     RoadParams,
     VehicleParams,
     check_real,
 )
+from halfcar_gym.physics.road import road_generators
 from halfcar_gym.physics.simulator import HalfCarBatch, SimulationDiverged
 
 __all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci",
@@ -41,7 +46,8 @@ class MonteCarloResult:
 
     rms: pooled rms of each metric [SI] (METRIC_NAMES, and COMFORT_METRIC_NAMES when the
     simulation computed them); ci95: half-width of its 95 % confidence interval;
-    per_realization: (R, 8) rms of each realisation (METRIC_NAMES order); J: Eq. (26) with
+    per_realization: (R, 8) rms of each realisation (METRIC_NAMES order; the square roots of
+    ``mean_squares`` of :class:`halfcar_gym.evaluation.evaluate.EvalResult`); J: Eq. (26) with
     the paper's weights, from the pooled rms of METRIC_NAMES; comfort_per_realization: (R, 2)
     rms of COMFORT_METRIC_NAMES per realisation, or None.
     """
@@ -60,7 +66,7 @@ class MonteCarloResult:
     comfort_per_realization: np.ndarray | None = field(default=None, repr=False)
 
 
-def check_batch_memory(name: str, realizations, speed: float, dt: float = 5e-4) -> int:
+def check_batch_memory(name: str, realizations, speed: float, dt: float = SUB_STEP) -> int:
     """``realizations`` as an int if a batch of that many cars at ``speed`` [m/s] with step ``dt``
     [s] fits in :data:`MAX_BATCH_BYTES`, else ParameterError naming ``name``.
 
@@ -124,7 +130,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  transient: float = 30.0, realizations: int = 20, seed: int = 0,
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
-                 dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
+                 dt: float = SUB_STEP, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
                  integrator: str = "adaptive", comfort: bool = False) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
@@ -156,8 +162,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
-    batch.reset(speed, rngs)
+    batch.reset(speed, road_generators(seed, 0, batch.n))
     act = np.array([current_front, current_rear], dtype=float)
     n_trans = int(round(transient / dt))
     n_rec = int(round(duration / dt))

@@ -31,7 +31,7 @@ _PREVIEW = "#2b6cb0"
 
 
 class HalfCarRenderer:
-    """Draws scenes from :meth:`halfcar_gym.envs.base.HalfCarCore.scene`.
+    """Draws scenes from :meth:`halfcar_gym.envs.core.HalfCarCore.scene`.
 
     :param mode: "rgb_array" (return the frame) or "human" (show it in a pyplot window).
     :param fps: frames per second of "human" mode.

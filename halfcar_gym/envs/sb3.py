@@ -43,7 +43,7 @@ class HalfCarSB3VecEnv(VecEnv):
         info dict (default: all of them, as ``DummyVecEnv`` would).  Building N dicts per step
         costs about 1 us per car and key set; ``info_keys=()`` keeps only
         ``"TimeLimit.truncated"`` and ``"terminal_observation"``, which stable-baselines3 uses.
-    :param terminal_state: also put the car's :meth:`~halfcar_gym.envs.base.HalfCarCore.full_state`
+    :param terminal_state: also put the car's :meth:`~halfcar_gym.envs.core.HalfCarCore.full_state`
         at the end of an episode into ``info["terminal_state"]`` (before the car is reset).
     """
 
@@ -92,7 +92,7 @@ class HalfCarSB3VecEnv(VecEnv):
         cols.append((truncated & ~terminated).tolist())
         infos: list[dict[str, Any]] = [dict(zip(self._keys_out, vals)) for vals in zip(*cols)]
         if done.any():
-            full = self.venv._core.full_state() if self._terminal_state else None
+            full = self.venv.core.full_state() if self._terminal_state else None
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 if full is not None:

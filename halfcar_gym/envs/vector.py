@@ -3,7 +3,7 @@
 ``gymnasium.make_vec("halfcar_gym/HalfCarMR-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 builds :class:`HalfCarMRVectorEnv` (and likewise for ``HalfCarActive-v0``).  Sub-environment
 ``i`` behaves exactly as a single environment reset with the same seed: the observation,
-reward, termination and info code is the single environment's (:class:`.base.HalfCarCore`),
+reward, termination and info code is the single environment's (:class:`.core.HalfCarCore`),
 each car draws from its own generator, and ``reset(seed=s)`` seeds car ``i`` with ``s + i`` as
 ``gymnasium.vector.SyncVectorEnv`` does.  Autoreset follows Gymnasium's default
 ``AutoresetMode.NEXT_STEP``: the step after a car's episode ended resets that car (its action
@@ -20,9 +20,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from halfcar_gym import MAX_EPISODE_STEPS
 from halfcar_gym.physics.metrics import METRIC_NAMES
 
-from .base import EnvArgumentError, EnvConfig, HalfCarCore, build_config
+from .config import EnvArgumentError, EnvConfig, build_config
+from .core import HalfCarCore
 
 __all__ = ["HalfCarVectorEnv", "HalfCarMRVectorEnv", "HalfCarActiveVectorEnv"]
 
@@ -36,13 +38,15 @@ class HalfCarVectorEnv(VectorEnv):
     declared in ``metadata``).  That step ignores the car's action and returns the first
     observation of its new episode (drawn from the car's generator, as ``reset()`` without a
     seed would), reward 0, ``terminated = truncated = False``, and False in the info masks of
-    the step entries (``_action_clipped``, ``_diverged`` and the metric names).
+    the step entries (``_action_clipped``, ``_diverged`` and the metric names).  ``info[name]``
+    of a metric name is its weighted mean-square term of the reward, as in the single
+    environment (:data:`.env.INFO_TERMS`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, config: EnvConfig, num_envs: int = 1, max_episode_steps: int | None = 2000,
+    def __init__(self, config: EnvConfig, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
                  render_mode: str | None = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise EnvArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -60,6 +64,7 @@ class HalfCarVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / config.control_period))}
         n = self.num_envs
         self._core = HalfCarCore(config, n, render=render_mode is not None)
+        self.layout = self._core.layout
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
         self.single_observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
@@ -85,7 +90,7 @@ class HalfCarVectorEnv(VectorEnv):
         if options:
             raise ValueError(f"the only option is 'reset_mask', got {sorted(options)}")
         if mask is not None:
-            if not self._core._ready:
+            if not self._core.ready:
                 raise error.ResetNeeded("reset all cars (without reset_mask) before a partial reset")
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
@@ -158,7 +163,7 @@ class HalfCarVectorEnv(VectorEnv):
                         "specify the render_mode at initialization, e.g. gym.make_vec(id, num_envs=2, "
                         'vectorization_mode="vector_entry_point", render_mode="rgb_array")')
             return None
-        if not self._core._ready:
+        if not self._core.ready:
             raise error.ResetNeeded("call reset() before render()")
         if self._renderer is None:
             from .render import HalfCarRenderer
@@ -172,6 +177,12 @@ class HalfCarVectorEnv(VectorEnv):
 
     # -------------------------------------------------------------- access
     @property
+    def core(self) -> HalfCarCore:
+        """The compiled core of the N cars (read it; stepping it directly desynchronises the
+        environment); behind wrappers: :func:`.core.core_of`."""
+        return self._core
+
+    @property
     def batch(self):
         """The :class:`halfcar_gym.physics.simulator.HalfCarBatch` of the N cars."""
         return self._core.batch
@@ -182,30 +193,37 @@ class HalfCarVectorEnv(VectorEnv):
         return self._core.speeds.copy()
 
 
-class HalfCarMRVectorEnv(HalfCarVectorEnv):
+class _ModelVectorEnv(HalfCarVectorEnv):
+    """A vector environment of one car model (:attr:`model`), built from the single env's arguments."""
+
+    model = ""
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
+                 render_mode: str | None = None, **env_kwargs):
+        super().__init__(build_config(self.model, **env_kwargs), num_envs, max_episode_steps, render_mode)
+
+
+class HalfCarMRVectorEnv(_ModelVectorEnv):
     """``num_envs`` copies of ``HalfCarMR-v0`` stepped together (see the module docstring).
 
     :param num_envs: number of cars N.
-    :param max_episode_steps: truncation length (2000 by default; None: never truncate).
+    :param max_episode_steps: truncation length (:data:`halfcar_gym.MAX_EPISODE_STEPS` by default;
+        None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_mr.HalfCarMREnv`.
     """
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = 2000,
-                 render_mode: str | None = None, **env_kwargs):
-        super().__init__(build_config("semi-active", **env_kwargs), num_envs, max_episode_steps,
-                         render_mode)
+    model = "semi-active"
 
 
-class HalfCarActiveVectorEnv(HalfCarVectorEnv):
+class HalfCarActiveVectorEnv(_ModelVectorEnv):
     """``num_envs`` copies of ``HalfCarActive-v0`` stepped together (see the module docstring).
 
     :param num_envs: number of cars N.
-    :param max_episode_steps: truncation length (2000 by default; None: never truncate).
+    :param max_episode_steps: truncation length (:data:`halfcar_gym.MAX_EPISODE_STEPS` by default;
+        None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_active.HalfCarActiveEnv`.
     """
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = 2000,
-                 render_mode: str | None = None, **env_kwargs):
-        super().__init__(build_config("active", **env_kwargs), num_envs, max_episode_steps, render_mode)
+    model = "active"

@@ -4,15 +4,18 @@ A *policy* is anything with ``predict(observation, state=None, episode_start=Non
 deterministic=True) -> (actions, state)`` on batched observations (stable-baselines3's
 convention; the baselines and the learned agents both have it) and optionally ``reset()``.
 
-Common random numbers: realisation k at speed index s is seeded by
-``SeedSequence([seed, s, k])``, the same for every policy, so differences between policies are
-not masked by road-to-road scatter.  The realisations run as one native vector environment
-(one kernel call per control step); each contributes one mean square per metric after the
-start-up transient, and the confidence intervals come from their spread.
+Common random numbers: realisation k at speed index s is seeded by ``SeedSequence([seed, s,
+k])`` (:func:`halfcar_gym.physics.road.road_seeds`, the package's one seeding scheme of roads,
+also that of :func:`halfcar_gym.analysis.montecarlo.simulate_rms`), the same for every policy,
+so differences between policies are not masked by road-to-road scatter. The realisations run as
+one native vector environment (one kernel call per control step); each contributes one mean
+square per metric after the start-up transient, and the confidence intervals come from their
+spread.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,9 +23,10 @@ import gymnasium as gym
 import numpy as np
 
 from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
-from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.envs.config import at_fixed_speed
 from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index, weight_vector
-from halfcar_gym.physics.params import check_real
+from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
+from halfcar_gym.physics.road import road_seeds
 from halfcar_gym.support.reproducible import weighted_sum
 
 __all__ = ["EvalResult", "evaluate", "road_seeds"]
@@ -35,7 +39,10 @@ class EvalResult:
     """rms [SI] and 95 % half-widths of every metric, J of Eq. (26) with the paper's weights.
 
     Roads on which the car diverged or terminated early are counted in ``diverged`` and left
-    out of every statistic; ``realizations`` counts the roads that ran to the end."""
+    out of every statistic; ``realizations`` counts the roads that ran to the end.
+    ``mean_squares`` (R, 8): the mean square of each metric on each valid road (METRIC_NAMES
+    order); :attr:`rms_per_realization` their square roots, as ``per_realization`` of
+    :class:`halfcar_gym.analysis.montecarlo.MonteCarloResult`."""
 
     speed: float
     realizations: int
@@ -46,30 +53,38 @@ class EvalResult:
     J: float
     J_ci95: float
     diverged: int
-    per_realization: np.ndarray = field(repr=False)   # (R, 8) mean squares of the valid roads
+    mean_squares: np.ndarray = field(repr=False)      # (R, 8) mean squares of the valid roads
     valid: np.ndarray | None = field(default=None, repr=False)   # (R_all,) road k ran to the end
 
     @property
     def J_per_road(self) -> np.ndarray:
         """(R_all,) J of Eq. (26) on each road in seed order, NaN where the car diverged."""
         out = np.full(self.valid.size, np.nan)
-        out[self.valid] = weighted_sum(self.per_realization, weight_vector())
+        out[self.valid] = weighted_sum(self.mean_squares, weight_vector())
         return out
 
+    @property
+    def rms_per_realization(self) -> np.ndarray:
+        """(R, 8) rms of each metric on each valid road [SI] (METRIC_NAMES order)."""
+        return np.sqrt(self.mean_squares)
 
-def road_seeds(seed: int, speed_index: int, realizations: int) -> list[int]:
-    """The environment seeds of the realisations at one speed (common to every policy).
-
-    Drawn from the speed's position in the grid, not its value: grids that differ give other
-    roads at the same speed."""
-    return [int(np.random.SeedSequence([seed, speed_index, k]).generate_state(1)[0])
-            for k in range(realizations)]
+    @property
+    def per_realization(self) -> np.ndarray:
+        """Deprecated name of :attr:`mean_squares` (mean squares, unlike ``per_realization`` of
+        :class:`~halfcar_gym.analysis.montecarlo.MonteCarloResult`, which holds rms values)."""
+        warnings.warn("EvalResult.per_realization is deprecated: it holds mean squares; use mean_squares "
+                      "(or rms_per_realization for the rms)", DeprecationWarning, stacklevel=2)
+        return self.mean_squares
 
 
 def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
              env_kwargs: dict[str, Any] | None = None, realizations: int = 10, duration: float = 20.0,
              transient: float = 2.0, seed: int = 0, speed_index: int = 0) -> EvalResult:
-    """Run ``policy`` on ``realizations`` roads at ``speed`` [m/s] for transient + duration [s]."""
+    """Run ``policy`` on ``realizations`` roads at ``speed`` [m/s] for transient + duration [s].
+
+    The roads are those of :func:`halfcar_gym.physics.road.road_seeds` ``(seed, speed_index,
+    realizations)``: drawn from the speed's position in the grid, not its value, so grids that
+    differ give other roads at the same speed."""
     speed = check_real("speed", speed, 0.0, strict_low=True)
     duration = check_real("duration", duration, 0.0, strict_low=True)
     transient = check_real("transient", transient, 0.0)
@@ -77,7 +92,7 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
         raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
     kw = at_fixed_speed(env_kwargs or {})
     kw.update(speed=speed, reward_weights=_UNIT_WEIGHTS)
-    period = kw.get("control_period", 0.005)
+    period = kw.get("control_period", CONTROL_PERIOD)
     n_trans = int(round(transient / period))
     n_rec = int(round(duration / period))
     env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
@@ -110,4 +125,4 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     return EvalResult(speed=speed, realizations=int(ok.sum()), duration=duration, transient=transient,
                       rms=rms_d, ci95=dict(zip(METRIC_NAMES, map(float, half))),
                       J=performance_index(rms_d), J_ci95=float(j_half), diverged=int(bad.sum()),
-                      per_realization=ms, valid=ok)
+                      mean_squares=ms, valid=ok)

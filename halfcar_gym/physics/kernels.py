@@ -130,13 +130,28 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def strokes(x, a, b):
+    """(front, rear) suspension strokes y_c + a theta - y_f, y_c - b theta - y_r [m] of a state x.
+
+    x is indexed by the state vector's entries (x[0] = y_c, ...): one state, or (8, N) states
+    (then the strokes are (N,) arrays).  Positive in extension.
+    """
+    return x[0] + a * x[2] - x[4], x[0] - b * x[2] - x[6]
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def stroke_rates(x, a, b):
+    """(front, rear) stroke rates dy_c + a dtheta - dy_f, dy_c - b dtheta - dy_r [m/s], as :func:`strokes`."""
+    return x[1] + a * x[3] - x[5], x[1] - b * x[3] - x[7]
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _metrics(x, dx, hf, hr, uf, ur, p, out):
     """The eight METRIC_NAMES values of a state (see metrics.py)."""
     a, b = p[10], p[11]
     out[0] = dx[1]
     out[1] = dx[3]
-    out[2] = x[0] + a * x[2] - x[4]
-    out[3] = x[0] - b * x[2] - x[6]
+    out[2], out[3] = strokes(x, a, b)
     out[4] = x[4] - hf
     out[5] = x[6] - hr
     out[6] = uf
@@ -164,6 +179,18 @@ def _coefficients(p, kind, cur_f, cur_r, cof):
 def _road_at(row, i, frac):
     """Profile at grid position i + frac (0 <= frac < 1), linear between points."""
     return row[i] + frac * (row[i + 1] - row[i])
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def rear_road(row, i, lag):
+    """The rear wheel's road when the front wheel is at grid point i: the profile ``lag`` grid
+    units behind it, linear between points [m].
+
+    The one reading of the rear wheel's input (kernel, simulator, environments): the fraction
+    comes from ``lag`` alone, so the result does not depend on where i lies in the buffer.
+    """
+    nl = int(math.floor(lag))
+    return _road_at(row, i - nl - 1, 1.0 - (lag - nl))
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -307,7 +334,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             # rear position i - lg lies between grid points i - nl - 1 and i - nl
             ir = i - nl - 1
             hf0 = row[i]
-            hr0 = _road_at(row, ir, 1.0 - fr)
+            hr0 = rear_road(row, i, lg)
             uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
             _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
             for q in range(N_METRICS):
@@ -315,7 +342,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
             if not r > 1.0:            # also NaN: the divergence check takes over
                 hf1 = row[i + 1]
-                hr1 = _road_at(row, i - nl, 1.0 - fr)
+                hr1 = rear_road(row, i + 1, lg)
                 _rk4_step(xn, k1, dt, hf0, 0.5 * (hf0 + hf1), hf1, hr0, 0.5 * (hr0 + hr1), hr1,
                           p, kind, cof, k2, k3, k4, xs)
                 continue
@@ -344,7 +371,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             continue
         i = i0 + n_sub
         hf = row[i]
-        hr = _road_at(row, i - nl - 1, 1.0 - fr)
+        hr = rear_road(row, i, lg)
         uf, ur = _rhs(xn, hf, hr, p, kind, cof, k1)
         _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
     inv = 1.0 / n_sub

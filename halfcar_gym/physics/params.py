@@ -27,6 +27,12 @@ __all__ = [
     "ISO8608_CLASSES",
     "SPEED_LIMITS",
     "ISO8608_REFUSED",
+    "check_real",
+    "CONTROL_PERIOD",
+    "SUB_STEP",
+    "PREVIEW_DISTANCE",
+    "PREVIEW_POINTS",
+    "FORCE_MAX",
 ]
 
 
@@ -40,25 +46,30 @@ def _spec(default: float, low: float, *, strict: bool = True, doc: str = "") -> 
 
 
 def check_real(name: str, value: float, low: float = -math.inf, high: float = math.inf,
-               *, strict_low: bool = False, strict_high: bool = False) -> float:
-    """Return ``value`` as float if finite and inside the range, else raise ParameterError.
+               *, strict_low: bool = False, strict_high: bool = False, unit: str = "",
+               error: type[ValueError] = ParameterError) -> float:
+    """Return ``value`` as float if finite and inside the range, else raise ``error`` naming ``name``.
 
-    Booleans and strings are refused (``True`` is no mass), numpy scalars accepted.
+    The one validator of real arguments of the package (parameters, environments, analysis):
+    booleans and strings are refused (``True`` is no mass, ``"5"`` no speed), numpy scalars
+    accepted; the message states the allowed range (and ``unit``, if given).
     """
+    lb = "(" if strict_low else "["
+    hb = ")" if strict_high else "]"
+    bounded = math.isfinite(low) or math.isfinite(high)
+    allowed = (f" in {lb}{low}, {high}{hb}" if bounded else "") + (f" {unit}" if unit else "")
     if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise ParameterError(f"{name} must be a real number, got {value!r}")
+        raise error(f"{name} must be a real number{allowed}, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError, OverflowError):
-        raise ParameterError(f"{name} must be a real number, got {value!r}") from None
+        raise error(f"{name} must be a real number{allowed}, got {value!r}") from None
     if not math.isfinite(v):
-        raise ParameterError(f"{name} must be finite, got {v}")
+        raise error(f"{name} must be finite{allowed}, got {v}")
     lo_bad = v <= low if strict_low else v < low
     hi_bad = v >= high if strict_high else v > high
     if lo_bad or hi_bad:
-        lb = "(" if strict_low else "["
-        hb = ")" if strict_high else "]"
-        raise ParameterError(f"{name} must lie in {lb}{low}, {high}{hb}, got {v}")
+        raise error(f"{name} must lie in {lb}{low}, {high}{hb}{f' {unit}' if unit else ''}, got {v}")
     return v
 
 
@@ -151,6 +162,18 @@ class MRDamperParams(_Validated):
 #: Speeds the package accepts [m s^-1]: the environments, the benchmark, simulation and
 #: analysis; also the bounds of the speed observation.
 SPEED_LIMITS = (1.0, 50.0)
+
+# Defaults of the environments, the controllers and the evaluation: each is defined here only.
+#: Time an action is held (the control period) [s]: the environments' step, 200 Hz.
+CONTROL_PERIOD = 0.005
+#: RK4 integration sub-step of the simulator [s] (10 per control period).
+SUB_STEP = 0.0005
+#: Farthest preview point ahead of the front wheel [m] (not printed in the paper).
+PREVIEW_DISTANCE = 5.0
+#: Number of preview points, evenly spaced up to :data:`PREVIEW_DISTANCE`.
+PREVIEW_POINTS = 10
+#: Force bound of the active model's actuators [N].
+FORCE_MAX = 2000.0
 
 # ISO 8608 displacement PSD G_d(n0) at n0 = 0.1 cycle/m, geometric mean of each class [m^3]:
 # the classes offered, A (very good) to F (very poor); G_d(n0) grows by 4 from one to the next.

@@ -34,7 +34,7 @@ from halfcar_gym.physics.params import RoadParams, check_real
 
 __all__ = ["OURoad", "CosineRoad", "ou_profile", "spatial_psd", "profile_at", "wheel_inputs",
            "ROAD_SOURCES", "PAPER_N_TERMS", "PAPER_OMEGA_UPPER", "PAPER_JITTER",
-           "DEFAULT_WAVENUMBER_UPPER"]
+           "DEFAULT_WAVENUMBER_UPPER", "road_seeds", "episode_road_rng", "road_generators"]
 
 #: Eq. (43) settings of section 7: N intervals, upper cut-off omega_u [rad s^-1], jitter
 #: width Delta omega' as a fraction of Delta omega (the lower cut-off omega_l is 0).
@@ -229,3 +229,32 @@ def wheel_inputs(profile, dx: float, positions, wheelbase: float) -> tuple[np.nd
 
 #: Road sources by name, as accepted by ``HalfCarBatch(road_source=...)`` and the environments.
 ROAD_SOURCES: dict[str, type] = {"ou": OURoad, "cosine": CosineRoad}
+
+
+# ------------------------------------------------------------------ seeding of road realisations
+def road_seeds(seed: int, group: int, realizations: int) -> list[int]:
+    """The seeds of road realisations 0 .. R-1 of ``group``: ``SeedSequence([seed, group, k])``.
+
+    The one seeding scheme of the package's road realisations: the benchmark and
+    :func:`halfcar_gym.evaluation.evaluate.evaluate` reset the environment of realisation k at
+    speed index ``group`` with seed k of this list (common random numbers for every policy);
+    :func:`halfcar_gym.analysis.montecarlo.simulate_rms` drives the same roads through
+    :func:`road_generators`.  Realisation k does not depend on R.
+    """
+    return [int(np.random.SeedSequence([int(seed), int(group), k]).generate_state(1)[0])
+            for k in range(int(realizations))]
+
+
+def episode_road_rng(rng: np.random.Generator) -> np.random.Generator:
+    """The road generator of an episode, seeded by one draw from the episode's generator ``rng``.
+
+    The road has its own generator so that the number of road samples generated, which
+    depends on buffer refills, never shifts later draws of ``rng``.
+    """
+    return np.random.default_rng(int(rng.integers(0, 2**63 - 1, dtype=np.int64)))
+
+
+def road_generators(seed: int, group: int, realizations: int) -> list[np.random.Generator]:
+    """The road generators of :func:`road_seeds`: those of an environment reset with these seeds
+    at a fixed speed (its speed draw, if any, comes before the road's)."""
+    return [episode_road_rng(np.random.default_rng(s)) for s in road_seeds(seed, group, realizations)]

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from halfcar_gym.physics import kernels
-from halfcar_gym.physics.params import MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
+from halfcar_gym.physics.params import SUB_STEP, MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
 from halfcar_gym.physics.road import ROAD_SOURCES
 
 __all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS", "INTEGRATORS"]
@@ -88,7 +88,7 @@ class HalfCarBatch:
 
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
                  damper_front: MRDamperParams | None = None, damper_rear: MRDamperParams | None = None,
-                 road: RoadParams | None = None, dt: float = 5e-4, substeps: int = 10,
+                 road: RoadParams | None = None, dt: float = SUB_STEP, substeps: int = 10,
                  min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
                  state_bound: float = 100.0, integrator: str = "adaptive"):
         if model not in MODELS:
@@ -269,12 +269,8 @@ class HalfCarBatch:
     def wheel_road(self, i: int) -> tuple[float, float]:
         """Road heights under the front and rear wheels of car ``i`` now [m]."""
         row = self._road[i]
-        # as the kernel reads it: the fraction comes from lag alone, so the result does not
-        # depend on where i0 is in the buffer (a partial reset gives bitwise the same start)
-        lg = self._lag[i]
-        nl = math.floor(lg)
-        k = self._i0 - nl - 1
-        return float(row[self._i0]), float(row[k] + (1.0 - (lg - nl)) * (row[k + 1] - row[k]))
+        # as the kernel reads it (a partial reset gives bitwise the same start)
+        return float(row[self._i0]), float(kernels.rear_road(row, self._i0, float(self._lag[i])))
 
     def road_ahead(self, distances: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Road heights at ``distances`` [m] (P,) ahead of each front wheel: (N, P) [m]."""
