@@ -16,7 +16,9 @@ from gymnasium.envs import registration as _gym_registration
 
 __version__ = "0.1.0"
 
-#: Episode length of the registered environments: 2000 control steps of 5 ms = 10 s.
+#: Episode length of the registered environments [control steps]: 10 s at the default control
+#: period (halfcar_gym.physics.params.CONTROL_PERIOD, 5 ms).  Defined here only, so that the root
+#: stays free of project imports; the environments and the evaluation import it from here.
 MAX_EPISODE_STEPS = 2000
 
 _ENVS = {

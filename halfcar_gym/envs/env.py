@@ -10,6 +10,7 @@ the observation tables generated from :func:`.config.build_config` and
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +19,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from halfcar_gym import MAX_EPISODE_STEPS
+from halfcar_gym.physics import params
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import FORCE_MAX
 from halfcar_gym.physics.simulator import HalfCarBatch
@@ -168,8 +171,14 @@ class ModelDescription:
         tables generated from the layout at the default arguments."""
         measured = build_config(self.model)
         full = build_config(self.model, observation="full")
+        p = {"control_period": f"{params.CONTROL_PERIOD:g}", "sub_step": f"{params.SUB_STEP:g}",
+             "control_ms": f"{params.CONTROL_PERIOD * 1e3:g}", "preview_distance": f"{params.PREVIEW_DISTANCE:g}",
+             "preview_points": str(params.PREVIEW_POINTS), "force_max": f"{params.FORCE_MAX:g}",
+             "episode_steps": str(MAX_EPISODE_STEPS),
+             "episode_s": f"{MAX_EPISODE_STEPS * params.CONTROL_PERIOD:g}"}
+        d = dataclasses.replace(self, **{f: getattr(self, f).format(p=p) for f in _TEXT_FIELDS})
         return _DOC.format(
-            d=self, measured_table=observation_table(measured),
+            d=d, p=p, measured_table=observation_table(measured),
             full_table=observation_table(full, elide_road_after=1))
 
     def signature(self) -> inspect.Signature:
@@ -186,6 +195,10 @@ class ModelDescription:
                 p = p.replace(default=FORCE_MAX, annotation="float")
             params.append(p)
         return inspect.Signature(params)
+
+
+_TEXT_FIELDS = ("description", "action_space", "applied_bounds", "rewards", "starting_state", "example",
+                "arguments")
 
 
 def model_env_class(cls: type[HalfCarEnv]) -> type[HalfCarEnv]:
@@ -221,7 +234,7 @@ _DOC = """
 
 ``Box(low, high, (13 + P + M',), float32)`` with ``P = preview_points`` (0 if
 ``preview_distance = 0``) and M' stored road elevations (0 unless ``road_memory > 0``).
-With ``observation="measured"`` (default), P = 10, ``preview_distance = 5``:
+With ``observation="measured"`` (default), P = {p[preview_points]}, ``preview_distance = {p[preview_distance]}``:
 
 {measured_table}
 
@@ -267,9 +280,9 @@ the end of a step, or if the numerical solution blows up (a state beyond 100 SI 
 NaN, e.g. with a too long fixed ``sub_step``): then ``info["diverged"]`` is True, the observation
 is the last finite one and the reward is ``-divergence_penalty``.  A terminated episode is
 over: a further ``step()`` raises ``gymnasium.error.ResetNeeded`` until ``reset()``.  The
-episode is truncated after ``max_episode_steps`` (:data:`halfcar_gym.MAX_EPISODE_STEPS` = 2000
-steps = 10 s at the default control period, set at registration) by gymnasium's ``TimeLimit``
-wrapper, which the environment does not see: the car can physically drive on, and every
+episode is truncated after ``max_episode_steps`` (:data:`halfcar_gym.MAX_EPISODE_STEPS` =
+{p[episode_steps]} steps = {p[episode_s]} s at the default control period, set at registration)
+by gymnasium's ``TimeLimit`` wrapper, which the environment does not see: the car can physically drive on, and every
 further step through the wrapper returns ``truncated = True`` again; call ``reset()``.
 
 ## Arguments
@@ -292,15 +305,15 @@ import halfcar_gym
   the wheels would leave the ground, see ``halfcar_gym.physics.params.ISO8608_REFUSED``), in
   either case ("d" is class D).
 - ``control_period``: time an action is held, in (0, 1] [s] and a whole multiple of
-  ``sub_step`` (default :data:`halfcar_gym.physics.params.CONTROL_PERIOD` = 0.005).
-- ``sub_step``: RK4 integration step in [1e-5, 0.01] [s] (default 0.0005).
+  ``sub_step`` (default :data:`halfcar_gym.physics.params.CONTROL_PERIOD` = {p[control_period]}).
+- ``sub_step``: RK4 integration step in [1e-5, 0.01] [s] (default {p[sub_step]}).
 - ``integrator``: ``"adaptive"`` (default) splits a sub-step further, per car and from the
   state alone, where the stiff Bouc-Wen element needs it (large stroke rates), so no speed,
   offered road class or action history diverges; ``"fixed"`` keeps exactly ``sub_step``
   (a 10 ms fixed step diverges).
 - ``preview_distance``: farthest preview point ahead of the front wheel in [0, 50] [m]
-  (default 5; 0 switches the preview off, whatever ``preview_points``).
-- ``preview_points``: number of preview points in [1, 500] (default 10); 0 only with
+  (default {p[preview_distance]}; 0 switches the preview off, whatever ``preview_points``).
+- ``preview_points``: number of preview points in [1, 500] (default {p[preview_points]}); 0 only with
   ``preview_distance = 0`` (a distance without points is refused rather than dropped).
 - ``road_memory``: how far behind the front wheel the previewed road stays in the
   observation, in [0, a + b] [m] (default 0: not at all; needs the preview; at most 500

@@ -19,9 +19,9 @@ reports the road ahead of the front wheel.  Integrated by the compiled kernel of
 (RK4, 0.5 ms sub-steps).""",
     action_space="""\
 ``Box(-1, 1, (2,), float32)``: the front and rear actuator forces on the body (positive
-pushes the body up and the wheel down), ``u = a * force_max`` [N], ``force_max`` = 2000 N
+pushes the body up and the wheel down), ``u = a * force_max`` [N], ``force_max`` = {p[force_max]} N
 by default (:data:`halfcar_gym.physics.params.FORCE_MAX`).  Held constant over the control
-period (5 ms by default).  An action outside [-1, 1] is clipped and flagged in
+period ({p[control_ms]} ms by default).  An action outside [-1, 1] is clipped and flagged in
 ``info["action_clipped"]``; a NaN or infinite action raises ``ValueError``.  The forces
 applied are in ``info["forces"]`` [N].""",
     applied_bounds="The applied forces are bounded by ``[-force_max, force_max]``.",
@@ -40,7 +40,7 @@ A new stationary road realisation and, with ``speed_range``, a uniform speed, dr
 zero forces.""",
     example='env = gym.make("halfcar_gym/HalfCarActive-v0", speed=20.0, force_max=3000.0)',
     arguments="""\
-- ``force_max``: actuator force bound in (0, 1e5] [N] (default 2000); the passive dampers are
+- ``force_max``: actuator force bound in (0, 1e5] [N] (default {p[force_max]}); the passive dampers are
   ``vehicle.damping_front`` / ``damping_rear`` (C_f = 400, C_r = 450 N s/m).""",
 )
 

@@ -22,7 +22,7 @@ compiled kernel of :mod:`halfcar_gym.physics.kernels` (RK4, 0.5 ms sub-steps) th
     action_space="""\
 ``Box(-1, 1, (2,), float32)``: the front and rear damper currents, mapped linearly onto
 ``[0, I_max]``: ``I = (a + 1) / 2 * I_max`` [A], ``I_max = MRDamperParams.current_max``
-(1.5 A).  Held constant over the control period (5 ms by default).  An action outside [-1, 1]
+(1.5 A).  Held constant over the control period ({p[control_ms]} ms by default).  An action outside [-1, 1]
 is clipped and flagged in ``info["action_clipped"]``; a NaN or infinite action raises
 ``ValueError``.  The currents applied are in ``info["currents"]`` [A].""",
     applied_bounds="The applied currents are bounded by ``[0, I_max]`` of each damper.",

@@ -1,6 +1,9 @@
 """Response metrics shared by simulation, analysis, environments and reports.
 
-The names are the keys of every ``rms`` mapping in the project (SI units):
+The names key every ``rms`` mapping of the analysis and evaluation results (SI units).  In the
+``info`` of an environment step the same names key another quantity of the same metric: its
+weighted mean-square term ``rho_i E[m_i^2]`` of the reward over the step (not an rms; see
+:data:`halfcar_gym.envs.env.INFO_TERMS`).
 
 ========================  ==========================================  ==========
 name                      quantity                                    unit
