@@ -5,8 +5,14 @@
 * ``halfcar_gym/HalfCarActive-v0``: :class:`.halfcar_active.HalfCarActiveEnv`, vector
   :class:`.vector.HalfCarActiveVectorEnv`.
 
-:mod:`.sb3` presents a vector environment as a stable-baselines3 ``VecEnv`` (needs the
-``[rl]`` extra).  Submodules are imported on first use, so importing this package is cheap.
+Modules, one per concept: :mod:`.config` (the arguments, validated into an ``EnvConfig``),
+:mod:`.observation` (the keyed observation layout), :mod:`.core` (the compiled core shared by the
+single and vector envs, and :func:`.core.core_of`), :mod:`.env` (the single ``gymnasium.Env`` and
+the description of the two models), :mod:`.halfcar_mr`, :mod:`.halfcar_active`, :mod:`.vector`,
+:mod:`.render`; :mod:`.sb3` presents a vector environment as a stable-baselines3 ``VecEnv``
+(needs the ``[rl]`` extra).  ``halfcar_gym.envs.base`` re-exports the moved names for one release
+(with a ``DeprecationWarning``).  Submodules are imported on first use, so importing this package
+is cheap.
 """
 
 from __future__ import annotations
