@@ -111,3 +111,25 @@ def test_continuous_skyhook_law_from_simulator_state():
     assert partial > 50
     with pytest.raises(ValueError, match="saturation_speed"):
         baselines.make("skyhook-continuous", env, saturation_speed=0.0)
+
+
+def test_per_speed_controllers_reset_a_row_that_changes_speed():
+    """One controller per speed; a row that moves to another speed is reset in its new one."""
+    from halfcar_gym.baselines.base import PerSpeedControllers
+
+    class Recorder:
+        def __init__(self, speed, n):
+            self.speed, self.resets = speed, []
+
+        def reset(self, mask):
+            self.resets.append(np.flatnonzero(mask).tolist())
+
+    ctl = PerSpeedControllers(Recorder)
+    ctl.start(3)
+    first = {c.speed: rows.tolist() for rows, c in ctl.groups(np.array([10.0, 20.0, 10.0]))}
+    assert first == {10.0: [0, 2], 20.0: [1]}
+    assert ctl.controllers[10.0].resets == [[0, 2]] and ctl.controllers[20.0].resets == [[1]]
+    list(ctl.groups(np.array([10.0, 20.0, 10.0])))           # same speeds: nothing reset
+    assert ctl.controllers[10.0].resets == [[0, 2]]
+    list(ctl.groups(np.array([20.0, 20.0, 10.0])))           # row 0 moves to 20 m/s
+    assert ctl.controllers[20.0].resets == [[1], [0]] and len(ctl.controllers) == 2

@@ -190,7 +190,13 @@ def rear_road(row, i, lag):
     comes from ``lag`` alone, so the result does not depend on where i lies in the buffer.
     """
     nl = int(math.floor(lag))
-    return _road_at(row, i - nl - 1, 1.0 - (lag - nl))
+    return _rear_road_at(row, i, nl, lag - nl)
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _rear_road_at(row, i, nl, fr):
+    """:func:`rear_road` with ``lag = nl + fr`` split once (nl = floor(lag)), for loops over i."""
+    return _road_at(row, i - nl - 1, 1.0 - fr)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -334,7 +340,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             # rear position i - lg lies between grid points i - nl - 1 and i - nl
             ir = i - nl - 1
             hf0 = row[i]
-            hr0 = rear_road(row, i, lg)
+            hr0 = _rear_road_at(row, i, nl, fr)
             uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
             _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
             for q in range(N_METRICS):
@@ -342,7 +348,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
             if not r > 1.0:            # also NaN: the divergence check takes over
                 hf1 = row[i + 1]
-                hr1 = rear_road(row, i + 1, lg)
+                hr1 = _rear_road_at(row, i + 1, nl, fr)
                 _rk4_step(xn, k1, dt, hf0, 0.5 * (hf0 + hf1), hf1, hr0, 0.5 * (hr0 + hr1), hr1,
                           p, kind, cof, k2, k3, k4, xs)
                 continue
@@ -371,7 +377,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             continue
         i = i0 + n_sub
         hf = row[i]
-        hr = rear_road(row, i, lg)
+        hr = _rear_road_at(row, i, nl, fr)
         uf, ur = _rhs(xn, hf, hr, p, kind, cof, k1)
         _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
     inv = 1.0 / n_sub
