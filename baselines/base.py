@@ -15,6 +15,7 @@ from halfcar_gym.envs.observation import ObservationLayout
 
 __all__ = ["Policy", "ObservationLayout", "PerSpeedControllers", "env_config", "env_id"]
 
+
 def env_id(env) -> str:
     """The registered id of the environment's family (from its model)."""
     if env_config(env).model == "semi-active":
