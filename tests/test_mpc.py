@@ -138,10 +138,10 @@ def test_kalman_filter_tracks_the_simulated_states_from_the_measured_observation
         a = pol.act(obs)                          # the estimate at the observation's time
         if k >= 200:
             true.append(env.unwrapped._core.batch.state[0, :8].copy())
-            est.append(next(iter(pol._ctl.values()))._xhat[0, :8].copy())
+            est.append(next(iter(pol.controllers.controllers.values()))._xhat[0, :8].copy())
         obs, *_ = env.step(a)
     true, est = np.array(true), np.array(est)
-    rows = next(iter(pol._ctl.values())).design.model.strokes[:2].T
+    rows = next(iter(pol.controllers.controllers.values())).design.model.strokes[:2].T
     if name == "mpc":
         true, est = np.hstack([true[:, 1::2], true @ rows]), np.hstack([est[:, 1::2], est @ rows])
     err = np.sqrt(np.mean((est - true) ** 2, axis=0))
@@ -222,7 +222,7 @@ def test_currents_stay_in_the_damper_range_on_a_rough_road(name):
         assert np.all((seen[-1] >= 0.0) & (seen[-1] <= imax))
         obs, _, term, _, info = env.step(a)
         assert not info["action_clipped"] and not info["diverged"] and not term
-    assert np.all(list(pol._ctl.values())[0].status == 1)          # OSQP: solved
+    assert np.all(list(pol.controllers.controllers.values())[0].status == 1)          # OSQP: solved
 
 
 @pytest.mark.parametrize("name", ["mpc-preview", "mpc"])

@@ -5,8 +5,8 @@ deterministic=True) -> (actions, state)`` on batched observations (stable-baseli
 convention; the baselines and the learned agents both have it) and optionally ``reset()``.
 
 Common random numbers: realisation k at speed index s is seeded by ``SeedSequence([seed, s,
-k])`` (:func:`halfcar_gym.physics.road.road_seeds`, the package's one seeding scheme of roads,
-also that of :func:`halfcar_gym.analysis.montecarlo.simulate_rms`), the same for every policy,
+k])`` (:func:`halfcar_gym.physics.road.road_seeds`, the benchmark's seeding scheme of roads, also
+that of :func:`halfcar_gym.analysis.montecarlo.simulate_rms` with ``speed_index``), the same for every policy,
 so differences between policies are not masked by road-to-road scatter. The realisations run as
 one native vector environment (one kernel call per control step); each contributes one mean
 square per metric after the start-up transient, and the confidence intervals come from their

@@ -235,11 +235,11 @@ ROAD_SOURCES: dict[str, type] = {"ou": OURoad, "cosine": CosineRoad}
 def road_seeds(seed: int, group: int, realizations: int) -> list[int]:
     """The seeds of road realisations 0 .. R-1 of ``group``: ``SeedSequence([seed, group, k])``.
 
-    The one seeding scheme of the package's road realisations: the benchmark and
+    The seeding scheme of the benchmark's roads: the benchmark and
     :func:`halfcar_gym.evaluation.evaluate.evaluate` reset the environment of realisation k at
     speed index ``group`` with seed k of this list (common random numbers for every policy);
-    :func:`halfcar_gym.analysis.montecarlo.simulate_rms` drives the same roads through
-    :func:`road_generators`.  Realisation k does not depend on R.
+    :func:`halfcar_gym.analysis.montecarlo.simulate_rms` with ``speed_index=group`` drives the
+    same roads through :func:`road_generators`.  Realisation k does not depend on R.
     """
     return [int(np.random.SeedSequence([int(seed), int(group), k]).generate_state(1)[0])
             for k in range(int(realizations))]
