@@ -3,7 +3,11 @@
 Independent road realisations are simulated as one batch (one car per realisation) by the
 compiled kernel; each realisation gives one mean-square estimate per metric after a start-up
 transient, and the confidence interval comes from the spread across realisations, which are
-independent by construction (one ``SeedSequence`` child per realisation).
+independent by construction.  By default realisation k is driven by child k of
+``SeedSequence(seed)`` (the scheme the stored Monte-Carlo results were made with); with
+``speed_index`` given, by :func:`halfcar_gym.physics.road.road_generators` ``(seed, speed_index,
+R)[k]``, the benchmark's scheme: the road an environment reset with ``road_seeds(seed,
+speed_index, R)[k]`` meets, as in :func:`halfcar_gym.evaluation.evaluate.evaluate`.
 """
 
 from __future__ import annotations
@@ -19,12 +23,14 @@ from halfcar_gym.physics import kernels
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index
 from halfcar_gym.physics.params import (
     SPEED_LIMITS,
+    SUB_STEP,
     MRDamperParams,
     ParameterError,
     RoadParams,
     VehicleParams,
     check_real,
 )
+from halfcar_gym.physics.road import road_generators
 from halfcar_gym.physics.simulator import HalfCarBatch, SimulationDiverged
 
 __all__ = ["MonteCarloResult", "simulate_rms", "rms_with_ci", "mean_with_ci", "ratio_with_ci",
@@ -41,7 +47,8 @@ class MonteCarloResult:
 
     rms: pooled rms of each metric [SI] (METRIC_NAMES, and COMFORT_METRIC_NAMES when the
     simulation computed them); ci95: half-width of its 95 % confidence interval;
-    per_realization: (R, 8) rms of each realisation (METRIC_NAMES order); J: Eq. (26) with
+    per_realization: (R, 8) rms of each realisation (METRIC_NAMES order; the square roots of
+    ``mean_squares`` of :class:`halfcar_gym.evaluation.evaluate.EvalResult`); J: Eq. (26) with
     the paper's weights, from the pooled rms of METRIC_NAMES; comfort_per_realization: (R, 2)
     rms of COMFORT_METRIC_NAMES per realisation, or None.
     """
@@ -60,7 +67,7 @@ class MonteCarloResult:
     comfort_per_realization: np.ndarray | None = field(default=None, repr=False)
 
 
-def check_batch_memory(name: str, realizations, speed: float, dt: float = 5e-4) -> int:
+def check_batch_memory(name: str, realizations, speed: float, dt: float = SUB_STEP) -> int:
     """``realizations`` as an int if a batch of that many cars at ``speed`` [m/s] with step ``dt``
     [s] fits in :data:`MAX_BATCH_BYTES`, else ParameterError naming ``name``.
 
@@ -124,9 +131,10 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  transient: float = 30.0, realizations: int = 20, seed: int = 0,
                  vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
-                 dt: float = 5e-4, model: str = "semi-active", road_source: str = "ou",
+                 dt: float = SUB_STEP, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
-                 integrator: str = "adaptive", comfort: bool = False) -> MonteCarloResult:
+                 integrator: str = "adaptive", comfort: bool = False,
+                 speed_index: int | None = None) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
@@ -144,6 +152,11 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     (first-order hold, :func:`halfcar_gym.analysis.comfort.discretize`; its response is within 0.03 %
     of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
     time costs about four times the run time of the default chunked run, which is unchanged.
+
+    ``speed_index``: None (default) seeds realisation k by child k of ``SeedSequence(seed)``; an
+    int uses the benchmark's roads, :func:`halfcar_gym.physics.road.road_generators`, so that
+    realisation k is the road of :func:`halfcar_gym.evaluation.evaluate.evaluate` at that speed
+    index (with ``seed``).
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -156,7 +169,10 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
+    if speed_index is None:
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
+    else:
+        rngs = road_generators(seed, speed_index, batch.n)
     batch.reset(speed, rngs)
     act = np.array([current_front, current_rear], dtype=float)
     n_trans = int(round(transient / dt))
