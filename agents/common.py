@@ -97,17 +97,11 @@ def available() -> list[str]:
 
 
 def vec_env_core(venv):
-    """The simulator core under a half-car SB3 VecEnv and any wrappers around it.
+    """The simulator core under a half-car SB3 VecEnv and any wrappers around it (for the full
+    state and the episode speeds); :func:`halfcar_gym.envs.core.core_of`."""
+    from halfcar_gym.envs.core import core_of
 
-    The vector env offers no public accessor for it, so this follows ``venv`` attributes down to
-    the :class:`halfcar_gym.envs.sb3.HalfCarSB3VecEnv` and reads its ``_core``: the one place the
-    agents reach into the env's internals (for the full state and the episode speeds)."""
-    inner = venv
-    while not hasattr(inner, "_core"):
-        if not hasattr(inner, "venv"):
-            raise TypeError(f"a half-car SB3 VecEnv is needed underneath, got {type(venv).__name__}")
-        inner = inner.venv
-    return inner._core
+    return core_of(venv)
 
 
 def algo_class(name: str):
@@ -152,7 +146,7 @@ def held_out_of_curve(folder: Path) -> tuple[float | None, float | None]:
 def held_out_J_of(policy, cfg) -> float:
     """Mean over the config's evaluation speeds of ``policy``'s J (Eq. 26) on its held-out roads
     (``cfg``: a :class:`agents.config.TrainingConfig` or its dict)."""
-    from halfcar_gym.evaluation.evaluate import evaluate  # the evaluation layer, needed at run time only
+    from halfcar_gym.evaluation.evaluate import evaluate
 
     cfg = training_config(cfg)
     ev = cfg.eval

@@ -5,7 +5,7 @@ dampers' internal Bouc-Wen states and the road under the wheels, so the reward o
 only partly predictable from it and the critic's targets are noisy.  During training the critic
 may see them (Pinto et al., 2018, "Asymmetric actor critic for image-based robot learning"):
 :class:`PrivilegedObservation` appends the 14 entries of
-:meth:`halfcar_gym.envs.base.HalfCarCore.full_state` to every observation (also to the final
+:meth:`halfcar_gym.envs.core.HalfCarCore.full_state` to every observation (also to the final
 observation of an episode, read before the car is reset), and :class:`ObservationActorSACPolicy`
 is SAC's policy whose actor reads only the first ``actor_obs_dim`` entries.  The trained actor
 therefore needs nothing but the environment's observation; :class:`agents.LearnedPolicy` pads

@@ -36,7 +36,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from halfcar_gym import baselines
-from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.envs.config import at_fixed_speed
 
 from .common import policy_folder
 from .structured import StructuredLaw, law_from_json, passive_share, start_gains

@@ -42,7 +42,7 @@ import gymnasium as gym
 import numpy as np
 from halfcar_gym.baselines.base import Policy
 
-from halfcar_gym.envs.base import at_fixed_speed, env_config
+from halfcar_gym.envs.config import at_fixed_speed, env_config
 from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 
@@ -243,8 +243,8 @@ class _Arena:
     """P candidates x R common roads at each training speed, one vector env per speed."""
 
     def __init__(self, cfg, law: StructuredLaw, popsize: int):
-        from halfcar_gym.evaluation.evaluate import road_seeds
         from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
+        from halfcar_gym.physics.road import road_seeds
 
         s = cfg.search
         self.law, self.p, self.r = law, popsize, int(s["realizations"])

@@ -151,7 +151,8 @@ def make(name: str, env=None, **kwargs):
 def check_env(policy_or_spec, env) -> None:
     """ValueError unless ``env`` has the car model, observation layout and control period of the
     environment the policy was made for (``policy_or_spec.make_env()``)."""
-    from halfcar_gym.envs.base import env_config, observation_entries
+    from halfcar_gym.envs.config import env_config
+    from halfcar_gym.envs.observation import observation_entries
 
     ref_env = policy_or_spec.make_env()
     try:

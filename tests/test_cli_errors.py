@@ -16,7 +16,7 @@ import pytest
 
 from halfcar_gym.analysis.damper_rig import damper_force, hysteresis_loops, max_amplitude
 from halfcar_gym.cli import main
-from halfcar_gym.envs.base import SPEED_LIMITS
+from halfcar_gym.physics.params import SPEED_LIMITS
 
 SPEED_RANGE = f"[{SPEED_LIMITS[0]:g}, {SPEED_LIMITS[1]:g}] m/s"
 

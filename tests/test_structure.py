@@ -36,12 +36,16 @@ LAYERS: dict[str, int] = {
     "halfcar_gym.analysis": 2,
     "halfcar_gym.control": 3,
     "halfcar_gym.envs": 4,
+    # the rollout of a policy object on the environments, below the policies so that training can
+    # measure held-out J; the benchmark and the bound, which build policies by name, sit above them
+    "halfcar_gym.evaluation.evaluate": 5,
     "halfcar_gym.registry": 5,
     "halfcar_gym.baselines": 6,
     "halfcar_gym.agents": 7,
     "halfcar_gym.evaluation": 8,
     "halfcar_gym.paper": 9,
     "halfcar_gym.cli": 10,
+    "halfcar_gym.__main__": 10,      # python -m halfcar_gym: the command line
 }
 #: the generic names the policy folders must never be imported as (both are taken on the index)
 FOREIGN_NAMES = ("baselines", "agents")

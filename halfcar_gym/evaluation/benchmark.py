@@ -81,7 +81,7 @@ def policy_digest(name: str) -> str | None:
 
 def run_cell(cell: Cell) -> dict[str, Any]:
     """Evaluate one cell; returns a JSON-ready record."""
-    from halfcar_gym.envs.base import at_fixed_speed
+    from halfcar_gym.envs.config import at_fixed_speed
     from halfcar_gym.evaluation.evaluate import evaluate
 
     if cell.policy == BOUND_POLICY:

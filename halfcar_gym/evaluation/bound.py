@@ -34,7 +34,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from halfcar_gym.analysis.sensitivity import RoadProblem
-from halfcar_gym.envs.base import at_fixed_speed
+from halfcar_gym.envs.config import at_fixed_speed
 from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
