@@ -10,6 +10,7 @@ from test_hinf import _check_agreement, _simulate
 
 from halfcar_gym.analysis.covariance import delayed_lyapunov
 from halfcar_gym.control import hinf
+from halfcar_gym.control.hinf.synthesis import _integral_exp_sandwich
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,7 @@ def test_sandwich_integral_matches_quadrature(design12):
     mm = -m.G @ np.linalg.solve(design12.index.B, m.G.T)
     t = 0.4
     ref, err = quad_vec(lambda s: sla.expm(a * s) @ mm @ sla.expm(b * s), 0.0, t, epsabs=1e-12, epsrel=1e-10)
-    got = hinf._integral_exp_sandwich(a, mm, b, t)
+    got = _integral_exp_sandwich(a, mm, b, t)
     assert np.allclose(got, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
 
 

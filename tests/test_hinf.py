@@ -137,7 +137,7 @@ def test_frequency_domain_without_preview_matches_delay_lyapunov(design10, feedb
     """tp = 0 and no wheelbase preview: the loop is rational plus the delay, exactly solvable."""
     r = hinf.closed_loop_rms(design10, 0.0, rear_preview=False, feedback=feedback,
                              measurement_noise=False, method="frequency")
-    acl, bw1, bw2, _, _, cc, _ = hinf._loop_matrices(design10, feedback)
+    acl, bw1, bw2, _, _, cc, _ = hinf.loop_matrices(design10, feedback)
     p = delayed_lyapunov(acl, bw1, bw2, design10.model.noise_intensity, design10.model.delay)
     ms = np.einsum("ij,jk,ik->i", cc, p, cc)
     np.testing.assert_allclose(r.mean_square_road, ms, rtol=1e-6)

@@ -6,7 +6,11 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from halfcar_gym.paper.reproduce import SCHEMES, claims, run, write_figures, write_report
+from halfcar_gym.paper import reproduce
+from halfcar_gym.paper.claims import CHOICES, FAVOURABLE, SCHEMES, claims, variants
+from halfcar_gym.paper.figures import write_figures
+from halfcar_gym.paper.report import write_report
+from halfcar_gym.paper.reproduce import run
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +53,6 @@ def test_schemes_are_ordered_as_physics_demands(rep):
 
 
 def test_sensitivity_table_has_every_claim_and_variant(rep):
-    from halfcar_gym.paper.reproduce import FAVOURABLE, variants
     cl = claims(rep)
     names = [n for n, _, _ in variants()] + [FAVOURABLE]
     cells = {(r["claim_id"], r["variant"]) for r in rep.sensitivity}
@@ -60,7 +63,6 @@ def test_sensitivity_table_has_every_claim_and_variant(rep):
 
 
 def test_robust_and_hinging_marks_follow_the_table(rep):
-    from halfcar_gym.paper.reproduce import CHOICES
     fields = {f for f, *_ in CHOICES} | {"combination"}
     by = {}
     for r in rep.sensitivity:
@@ -107,3 +109,9 @@ def test_reasons_are_sentences_and_both_readings_are_judged(rep):
     texts = [c.text for c in cl]
     assert any("combined force" in t for t in texts) and any("actuator force U alone" in t for t in texts)
     assert sum("no preview at either wheel" in t for t in texts) == 2
+
+
+def test_reproduce_still_offers_the_names_of_claims_figures_and_report():
+    """The CLI's and users' former imports from halfcar_gym.paper.reproduce keep working."""
+    assert (reproduce.claims, reproduce.write_figures, reproduce.write_report, reproduce.SCHEMES) == \
+        (claims, write_figures, write_report, SCHEMES)

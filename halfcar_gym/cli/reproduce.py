@@ -29,7 +29,9 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from halfcar_gym.paper.reproduce import claims, write_figures, write_report
+    from halfcar_gym.paper.claims import claims
+    from halfcar_gym.paper.figures import write_figures
+    from halfcar_gym.paper.report import write_report
     from halfcar_gym.paper.reproduce import run as reproduce
 
     _args.check(args, seed=_args.seed)

@@ -14,7 +14,7 @@ The controller chooses the two suspension forces u [N] (the MR damper forces on 
   forces; the same J the benchmark reports).
 * **Road over the horizon**: with preview (``mode="preview"``) the road at distance d ahead
   of the front wheel is known for -(a+b) <= d <= P_D from the preview samples and their
-  history (:func:`halfcar_gym.control.hinf.preview_tracks`, linear between points); the rear wheel
+  history (:func:`halfcar_gym.control.sampling.preview_tracks`, linear between points); the rear wheel
   reads the front's road delayed by (a+b)/V, so its road is known P_D + a + b ahead.  Beyond
   P_D the road is predicted by its conditional mean, ``h(P_D) exp(-alpha_r (d - P_D))`` (the
   first-order shaping filter of Eqs. 2-3).  Without preview (``mode="mean"``) both wheels'
@@ -71,7 +71,8 @@ import scipy.sparse as sp
 from numba import njit
 
 from halfcar_gym.analysis.linear import LinearModel, active_model
-from halfcar_gym.control.hinf import index_matrices, preview_tracks
+from halfcar_gym.control.hinf.synthesis import index_matrices
+from halfcar_gym.control.sampling import advance_history, interpolation_row, preview_tracks, zero_order_hold
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 from halfcar_gym.support.reproducible import matmul_rows
@@ -217,15 +218,6 @@ class MPCDesign:
         return self.wheel_road.shape[1]
 
 
-def _hat_row(x: np.ndarray, at: float) -> np.ndarray:
-    """Weights of linear interpolation at ``at`` on the ascending points ``x``."""
-    row = np.zeros(x.size)
-    k = int(np.clip(np.searchsorted(x, at) - 1, 0, x.size - 2))
-    f = (at - x[k]) / (x[k + 1] - x[k])
-    row[k], row[k + 1] = 1.0 - f, f
-    return row
-
-
 def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "preview", preview_points=(),
                preview_distance: float = 0.0, tail_damping: float | None = None) -> MPCDesign:
     """Assemble the QP of ``horizon`` constrained steps for ``model`` (see the module docstring).
@@ -268,10 +260,10 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
         pd = check_real("preview_distance", preview_distance, 0.0, strict_low=True)
         dist, steps, points = preview_tracks(preview_points, speed * dt, wb, pd)
         nb = dist.size
-        far = _hat_row(dist, pd)
+        far = interpolation_row(dist, pd)
 
         def road_at(d: float) -> np.ndarray:
-            return _hat_row(dist, d) if d <= pd else far * math.exp(-alpha * (d - pd))
+            return interpolation_row(dist, d) if d <= pd else far * math.exp(-alpha * (d - pd))
 
         def rows(k: int) -> np.ndarray:
             s = speed * dt * k
@@ -372,8 +364,7 @@ def kalman_filter(model: PredictionModel, *, feedback: str = "filter", road_meas
     f, g = cm.F, cm.G
     nd = np.column_stack([cm.D1, cm.D2])
     q_road = cm.noise_intensity
-    ev = sla.expm(np.block([[f, g], [np.zeros((2, 12))]]) * dt)
-    ad, bd = ev[:10, :10], ev[:10, 10:]
+    ad, bd = zero_order_hold(f, g, dt)
     qd = _van_loan_noise(f, q_road * nd @ nd.T, dt) + _FORCE_SD ** 2 * bd @ bd.T
     rows, sd, names = [], [], []
     if feedback == "filter":
@@ -718,12 +709,7 @@ class MPCController:
         self._strokes[idx] = strokes
         if d.mode == "preview":
             h = np.asarray(preview, dtype=float).reshape(r, self.n_points)
-            hist = self._hist[idx]
-            hist[:, 1:] = hist[:, :-1]
-            hist[:, 0] = h
-            hist[fresh] = h[fresh][:, None, :]
-            self._hist[idx] = hist
-            basis = hist.reshape(r, -1)[:, self._flat]
+            basis = advance_history(self._hist, idx, h, fresh)[:, self._flat]
             y = np.hstack([y, matmul_rows(basis, d.wheel_road)])
         # filter: predict with the mean force over the last period, then correct
         xh = self._xhat[idx]

@@ -1,4 +1,4 @@
-"""H-infinity active suspension with limited state feedback and road preview (paper section 5).
+"""H-infinity synthesis with limited state feedback and road preview (paper section 5).
 
 Design on the active model of :func:`halfcar_gym.analysis.linear.active_model` (8 vehicle states plus the
 road states h_f, h_r; inputs: actuator forces [N]):
@@ -40,9 +40,9 @@ road states h_f, h_r; inputs: actuator forces [N]):
   no positive semi-definite stabilising solution (the term is indefinite), and the design says
   so.  ``filter_noise="independent"`` treats w(t) and w(t - t_w) as
   independent white noises.  The control is ``u = -C_a x^ + u_ff``.
-* **Closed-loop stationary rms** (section 6, Eq. 42) in the frequency domain for the augmented
-  loop (plant, filter, preview, wheelbase delay), plus the measurement noise's share from a
-  Lyapunov equation.
+
+The loop's stationary response is in :mod:`halfcar_gym.control.hinf.closed_loop`, the controller
+that runs it at a control period in :mod:`halfcar_gym.control.hinf.controller`.
 """
 
 from __future__ import annotations
@@ -53,29 +53,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg as sla
 
-from halfcar_gym.analysis.covariance import delayed_lyapunov
-from halfcar_gym.analysis.linear import COMBINED_FORCE_NAMES, LinearModel, active_model
-from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index, weight_vector
+from halfcar_gym.analysis.linear import LinearModel, active_model
+from halfcar_gym.control.sampling import zero_order_hold
+from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
 from halfcar_gym.physics.params import RoadParams, VehicleParams, check_real
-from halfcar_gym.support.reproducible import matmul_rows
-
-__all__ = [
-    "IndexMatrices",
-    "HinfFilter",
-    "HinfController",
-    "PreviewFeedforward",
-    "ClosedLoopRMS",
-    "MEASUREMENT_NAMES",
-    "index_matrices",
-    "measurement_matrix",
-    "solve_control_riccati",
-    "solve_filter_riccati",
-    "delayed_noise_term",
-    "design_filter",
-    "gamma_min",
-    "design",
-    "closed_loop_rms",
-]
 
 #: Measurements of the limited state feedback (section 5.2): strokes [m], stroke rates [m/s].
 MEASUREMENT_NAMES: tuple[str, ...] = ("stroke_front", "stroke_rear", "stroke_rate_front",
@@ -83,7 +64,6 @@ MEASUREMENT_NAMES: tuple[str, ...] = ("stroke_front", "stroke_rear", "stroke_rat
 ADJOINTS = ("closed-loop", "worst-case")
 FILTER_NOISES = ("delayed", "appendix-c", "independent")
 FEEDBACKS = ("filter", "state")
-OUTPUT_NAMES: tuple[str, ...] = METRIC_NAMES + COMBINED_FORCE_NAMES
 
 
 # ---------------------------------------------------------------------------- index and Riccati
@@ -293,6 +273,14 @@ def gamma_min(model: LinearModel, weights=None, *, rtol: float = 1e-4) -> float:
     return _bisect(lambda g: _control_riccati(model, ix, g) is not None, rtol)
 
 
+def modal_form(a: np.ndarray, name: str):
+    """(lam, V, V^-1) of ``a = V diag(lam) V^-1``; ValueError naming ``name`` if V is ill-conditioned."""
+    lam, vec = np.linalg.eig(a)
+    if np.linalg.cond(vec) > 1e10:
+        raise ValueError(f"{name} is too close to defective for the modal frequency response")
+    return lam, vec, np.linalg.inv(vec)
+
+
 # ---------------------------------------------------------------------------- designs
 @dataclass(frozen=True, eq=False)
 class HinfFilter:
@@ -319,14 +307,7 @@ class HinfFilter:
         Returns (Phi, Gamma_u, Gamma_psi): x^[k+1] = Phi x^[k] + Gamma_u u[k] + Gamma_psi psi[k].
         """
         dt = check_real("dt", dt, 0.0, strict_low=True)
-        n = model.n_states
-        ae = model.F - self.L @ self.Cm
-        bu = np.column_stack([model.G, self.L])
-        big = np.zeros((n + bu.shape[1], n + bu.shape[1]))
-        big[:n, :n] = ae
-        big[:n, n:] = bu
-        e = sla.expm(big * dt)
-        phi, gam = e[:n, :n], e[:n, n:]
+        phi, gam = zero_order_hold(model.F - self.L @ self.Cm, np.column_stack([model.G, self.L]), dt)
         m = model.G.shape[1]
         return phi, gam[:, :m], gam[:, m:]
 
@@ -383,20 +364,22 @@ class HinfController:
         """a + b [m]."""
         return self.model.speed * self.model.delay
 
-    def _kernel_vectors(self):
+    def kernel_vectors(self):
         """The projection -B^-1 G' (2, n) and the columns S D1, S D2 (n, 2) of the preview."""
         proj = -np.linalg.solve(self.index.B, self.model.G.T)
         sd = np.column_stack([self.S @ self.model.D1, self.S @ self.model.D2])
         return proj, sd
 
-    def _horizons(self, preview_distance: float, rear_preview: bool) -> tuple[float, float]:
+    def horizons(self, preview_distance: float, rear_preview: bool) -> tuple[float, float]:
+        """(tp, T2) [s]: the front's preview time P_D / V and the rear's, tp + t_w (tp without
+        the rear's wheelbase preview)."""
         tp = preview_distance / self.speed
         return tp, (tp + self.model.delay) if rear_preview else tp
 
     def _kernel_function(self, proj: np.ndarray, sd: np.ndarray):
         """s -> -B^-1 G' exp(Ac' s) S D_c for an array of times s [s]: (2, len(s))."""
         try:
-            lam, vec, inv = _eig(self.Ac.T, "the adjoint matrix Ac'")
+            lam, vec, inv = modal_form(self.Ac.T, "the adjoint matrix Ac'")
         except ValueError:
             def slow(s, c):
                 return np.stack([proj @ (sla.expm(self.Ac.T * t) @ sd[:, c]) for t in s], axis=1)
@@ -430,10 +413,10 @@ class HinfController:
                 raise ValueError("distances must be a strictly ascending 1-D array of >= 2 points")
             if d[0] > -wb + 1e-9 or d[-1] < pd - 1e-9:
                 raise ValueError(f"distances must cover [-{wb:.4g}, {pd:.4g}] m")
-        tp, t2 = self._horizons(pd, rear_preview)
+        tp, t2 = self.horizons(pd, rear_preview)
         v = self.speed
         alpha = -self.model.F[self.model.state_index("h_f"), self.model.state_index("h_f")] / v
-        proj, sd = self._kernel_vectors()
+        proj, sd = self.kernel_vectors()
         kern = self._kernel_function(proj, sd)
         gain = np.zeros((2, d.size))
         xg, wg = np.polynomial.legendre.leggauss(int(nodes))
@@ -535,359 +518,3 @@ def design(speed: float, *, weights=None, gamma: float | None = None, margin: fl
     if not with_filter:
         return ctrl
     return design_filter(ctrl, noise=noise, filter_noise=filter_noise, filter_preview=filter_preview, rtol=rtol)
-
-
-# ---------------------------------------------------------------------------- closed-loop rms
-@dataclass(frozen=True)
-class ClosedLoopRMS:
-    """Stationary closed-loop rms (SI) of the METRIC_NAMES and combined forces; J of Eq. (26).
-
-    ``mean_square_road`` / ``mean_square_noise``: the shares of the road and of the
-    measurement noise in each mean square (OUTPUT_NAMES order).
-    """
-
-    speed: float
-    preview_distance: float
-    rear_preview: bool
-    feedback: str
-    measurement_noise: bool
-    rms: dict[str, float]
-    J: float
-    mean_square_road: np.ndarray = field(repr=False)
-    mean_square_noise: np.ndarray = field(repr=False)
-
-
-def _loop_matrices(ctrl: HinfController, feedback: str):
-    """Augmented loop: X' = Acl X + Bw1 w + Bw2 w(t-t_w) + Bu u_ff + Bn zeta, y = Cc X + Dc u_ff."""
-    m = ctrl.model
-    n = m.n_states
-    rows = [m.output_index(k) for k in OUTPUT_NAMES]
-    c, d = m.C[rows], m.D[rows]
-    if feedback == "state":
-        acl = m.F - m.G @ ctrl.K
-        return (acl, m.D1, m.D2, m.G, np.zeros((n, 0)), c - d @ ctrl.K, d)
-    f = ctrl.filter
-    if f is None:
-        raise ValueError("feedback='filter' needs a design with with_filter=True")
-    lc = f.L @ f.Cm
-    acl = np.block([[m.F, -m.G @ ctrl.K], [lc, m.F - m.G @ ctrl.K - lc]])   # Eqs. (25), (29), (33)
-    z = np.zeros(n)
-    bw1 = np.concatenate([m.D1, z])
-    bw2 = np.concatenate([m.D2, z])
-    bu = np.vstack([m.G, m.G])
-    bn = np.vstack([np.zeros_like(f.L), f.L])
-    cc = np.hstack([c, -d @ ctrl.K])
-    return acl, bw1, bw2, bu, bn, cc, d
-
-
-def _eig(a: np.ndarray, name: str):
-    """Eigen-decomposition a = V diag(lam) V^-1; ValueError if V is ill-conditioned."""
-    lam, vec = np.linalg.eig(a)
-    if np.linalg.cond(vec) > 1e10:
-        raise ValueError(f"{name} is too close to defective for the modal frequency response")
-    return lam, vec, np.linalg.inv(vec)
-
-
-def _frequency_grid(poles: np.ndarray, horizons, order: int = 8):
-    """Nodes and weights of a composite Gauss-Legendre rule on [0, inf) [rad s^-1].
-
-    Uniform panels up to ``w1`` narrow enough for the slowest oscillation exp(j w T) (T the
-    largest delay or horizon) and for the sharpest resonance (|Re| of the poles); geometric
-    panels up to ``w2 = 100 w1``; the tail [w2, inf) with w = w2 / t.
-    """
-    tmax = max([1e-3, *horizons])
-    damp = np.abs(poles.real).min()
-    h = max(1e-3, min(math.pi / (3.0 * tmax), 0.5 * damp, 2.0))
-    w1 = max(1000.0, 3.0 * np.abs(poles.imag).max())
-    w2 = 100.0 * w1
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    edges = np.concatenate([np.arange(0.0, w1, h), [w1], np.geomspace(w1, w2, 400)[1:]])
-    lo, hi = edges[:-1, None], edges[1:, None]
-    nodes = (0.5 * (hi - lo) * xg + 0.5 * (hi + lo)).ravel()
-    weights = (0.5 * (hi - lo) * wg).ravel()
-    t = 0.5 * xg + 0.5                     # tail: w = w2 / t, dw = w2 / t^2 dt on (0, 1]
-    nodes = np.concatenate([nodes, w2 / t])
-    weights = np.concatenate([weights, 0.5 * wg * w2 / t**2])
-    return nodes, weights
-
-
-def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear_preview: bool = True,
-                    feedback: str = "filter", measurement_noise: bool = True,
-                    method: str = "auto") -> ClosedLoopRMS:
-    """Stationary rms of the closed loop with preview P_D [m], Eq. (42) and Eqs. (37)-(38).
-
-    Road part: ``E[y^2] = (Q / pi) int_0^inf |H(w)|^2 dw`` with the loop's frequency response
-    including the wheelbase delay ``exp(-j w t_w)`` and the preview's
-    ``int exp((Ac' + j w) s) ds`` terms (no discretisation of the kernel).  Noise part (only
-    ``feedback='filter'``, when ``measurement_noise``): Lyapunov equation of the loop driven by
-    the measurement noise of intensity R.  ``method``: "frequency" always integrates over
-    frequency; "auto" uses the exact delayed Lyapunov equation of the notes (no integration)
-    when there is no preview at all (P_D = 0 and ``rear_preview=False``).
-    """
-    if method not in ("auto", "frequency"):
-        raise ValueError(f"method must be 'auto' or 'frequency', got {method!r}")
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-    pd = check_real("preview_distance", preview_distance, 0.0)
-    acl, bw1, bw2, bu, bn, cc, dc = _loop_matrices(ctrl, feedback)
-    if np.linalg.eigvals(acl).real.max() >= 0:
-        raise ValueError("the closed loop is unstable")
-    m = ctrl.model
-    tw = m.delay
-    tp, t2 = ctrl._horizons(pd, rear_preview)
-    preview = tp > 0 or t2 > 0
-    if method == "auto" and not preview:
-        p = delayed_lyapunov(acl, bw1, bw2, m.noise_intensity, tw)
-        return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
-                       np.einsum("ij,jk,ik->i", cc, p, cc))
-    response = _road_response(ctrl, acl, bw1, bw2, bu, cc, dc, tw, tp, t2)
-    om, wq = _frequency_grid(np.linalg.eigvals(acl), (tw, tp, t2))
-    total = np.zeros(cc.shape[0])
-    for lo in range(0, om.size, 20000):
-        y = response(om[lo:lo + 20000])
-        total += wq[lo:lo + 20000] @ (y.real ** 2 + y.imag ** 2)
-    return _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc,
-                   m.noise_intensity / math.pi * total)
-
-
-def _road_response(ctrl, acl, bw1, bw2, bu, cc, dc, tw, tp, t2):
-    """w -> (W, outputs) complex response of the loop to the front road noise w(t).
-
-    Includes the rear input's delay ``exp(-j w t_w)`` and the preview feedforward's
-    ``int_0^T exp((Ac' + j w) s) ds`` terms over the horizons tp (front) and t2 (rear).
-    """
-    proj, sd = ctrl._kernel_vectors()
-    preview = tp > 0 or t2 > 0
-    lam_c, vec_c, inv_c = _eig(acl, "the closed loop")
-    # modal coordinates of the loop: x = V (j w - lam)^-1 V^-1 (inputs)
-    cv = cc @ vec_c
-    b1, b2, bv = inv_c @ bw1, inv_c @ bw2, inv_c @ bu
-    if preview:
-        lam_a, vec_a, inv_a = _eig(ctrl.Ac.T, "the adjoint matrix Ac'")
-        pv = proj @ vec_a                                                  # (2, n)
-        s1, s2 = inv_a @ sd[:, 0], inv_a @ sd[:, 1]
-
-    def response(w):
-        ph = np.exp(-1j * w * tw)                                          # rear input delay
-        res = 1.0 / (1j * w[:, None] - lam_c[None, :])                     # (W, nc)
-        xin = b1[None, :] + ph[:, None] * b2[None, :]
-        ff = np.zeros((w.size, 2), dtype=complex)
-        if preview:
-            mu = lam_a[None, :] + 1j * w[:, None]                          # (W, n)
-            # int_0^T exp((Ac' + j w) s) ds in modal form: front horizon tp, rear horizon t2
-            win1 = np.expm1(mu * tp) / mu if tp > 0 else np.zeros_like(mu)
-            win2 = np.expm1(mu * t2) / mu if t2 > 0 else np.zeros_like(mu)
-            ff = (win1 * s1[None, :]) @ pv.T + ph[:, None] * ((win2 * s2[None, :]) @ pv.T)
-            xin = xin + ff @ bv.T
-        return (res * xin) @ cv.T + ff @ dc.T                              # (W, outputs)
-
-    return response
-
-
-def closed_loop_psd(ctrl: HinfController, output: str, omega, *, preview_distance: float = 0.0,
-                    rear_preview: bool = True, feedback: str = "filter",
-                    measurement_noise: bool = True) -> np.ndarray:
-    """One-sided PSD [unit^2 s/rad] of ``output`` (an OUTPUT_NAMES entry) at ``omega`` [rad/s].
-
-    The road part is (Q / pi) |H(w)|^2 of the loop of :func:`closed_loop_rms` (delay and
-    preview included); the measurement noise adds (1 / pi) H_n R H_n^*.  It integrates over
-    w in [0, inf) to the mean square of :func:`closed_loop_rms`.
-    """
-    if output not in OUTPUT_NAMES:
-        raise ValueError(f"output must be one of {OUTPUT_NAMES}, got {output!r}")
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-    pd = check_real("preview_distance", preview_distance, 0.0)
-    acl, bw1, bw2, bu, bn, cc, dc = _loop_matrices(ctrl, feedback)
-    tp, t2 = ctrl._horizons(pd, rear_preview)
-    k = OUTPUT_NAMES.index(output)
-    w = np.asarray(omega, dtype=float).ravel()
-    y = _road_response(ctrl, acl, bw1, bw2, bu, cc[k:k + 1], dc[k:k + 1], ctrl.model.delay, tp, t2)(w)[:, 0]
-    psd = ctrl.model.noise_intensity / math.pi * np.abs(y) ** 2
-    if feedback == "filter" and measurement_noise:
-        hn = cc[k] @ np.linalg.solve(1j * w[:, None, None] * np.eye(len(acl)) - acl[None], bn[None])
-        psd = psd + np.einsum("wi,ij,wj->w", hn, ctrl.filter.R, hn.conj()).real / math.pi
-    return psd
-
-
-def _result(ctrl, pd, rear_preview, feedback, measurement_noise, acl, bn, cc, ms_road) -> ClosedLoopRMS:
-    """Add the measurement noise's share (Lyapunov) to the road's and name the outputs."""
-    m = ctrl.model
-    ms_noise = np.zeros_like(ms_road)
-    if feedback == "filter" and measurement_noise:
-        r = ctrl.filter.R
-        pz = sla.solve_continuous_lyapunov(acl, -bn @ r @ bn.T)
-        ms_noise = np.einsum("ij,jk,ik->i", cc, pz, cc)
-    ms = ms_road + ms_noise
-    rms = dict(zip(OUTPUT_NAMES, map(float, np.sqrt(ms))))
-    return ClosedLoopRMS(speed=m.speed, preview_distance=pd, rear_preview=bool(rear_preview),
-                         feedback=feedback, measurement_noise=bool(measurement_noise), rms=rms,
-                         J=performance_index(rms, dict(zip(METRIC_NAMES, ctrl.index.weights))),
-                         mean_square_road=ms_road, mean_square_noise=ms_noise)
-
-
-# ---------------------------------------------------------------------------- sampled controller
-def preview_tracks(preview_points, step_distance: float, wheelbase: float, preview_distance: float):
-    """Road points known from a history of preview observations, as kernel sample positions.
-
-    A preview sensor reports the road at ``preview_points`` d_1 < ... < d_P [m] ahead of the
-    front wheel every control step, during which the car advances ``step_distance`` = V dt [m].
-    The observation made m steps ago at d_j is now at ``d_j - m V dt``.  Positions in
-    (d_j, d_(j+1)] come from the track of d_(j+1), those at or below d_1 (down to the rear
-    wheel, -(a+b)) from the track of d_1.  Returns (distances, m, j) sorted by distance;
-    only points up to the first d_j >= preview_distance are kept.
-    """
-    d = np.asarray(preview_points, dtype=float)
-    if d.size == 0 or np.any(np.diff(d) <= 0) or d[0] <= 0:
-        raise ValueError("preview_points must be positive and strictly ascending")
-    if preview_distance > d[-1] + 1e-9:
-        raise ValueError(f"preview_distance = {preview_distance} m exceeds the farthest preview "
-                         f"point {d[-1]} m")
-    step = check_real("step_distance", step_distance, 0.0, strict_low=True)
-    last = int(np.searchsorted(d, preview_distance - 1e-9))
-    xs, ms, js = [], [], []
-    n0 = int(math.ceil((d[0] + wheelbase) / step - 1e-9))
-    m0 = np.arange(n0 + 1)
-    xs.append(d[0] - m0 * step)
-    ms.append(m0)
-    js.append(np.zeros_like(m0))
-    for j in range(1, last + 1):
-        nj = int(math.floor((d[j] - d[j - 1]) / step * (1.0 - 1e-12)))
-        mj = np.arange(nj + 1)
-        x = d[j] - mj * step
-        keep = x > d[j - 1] + 1e-9 * step
-        xs.append(x[keep])
-        ms.append(mj[keep])
-        js.append(np.full(keep.sum(), j))
-    x, m, j = np.concatenate(xs), np.concatenate(ms), np.concatenate(js)
-    order = np.argsort(x)
-    return x[order], m[order], j[order]
-
-
-class SampledController:
-    """Discrete-time H-infinity preview controller of N cars at one speed.
-
-    Every control period ``dt`` [s] it receives, per car, the measurements (the four strokes
-    and stroke rates of :data:`MEASUREMENT_NAMES` for ``feedback='filter'``; the eight
-    vehicle states for ``feedback='state'``) and the preview observation (road heights [m] at
-    ``preview_points`` ahead of the front wheel), and returns the actuator forces [N]
-    ``u = -C_a x^ + u_ff``, held over the period.  The filter (33) is discretised with u held
-    and the measurement averaged over the period; the feedforward acts on the road points
-    known from the history of preview observations (:func:`preview_tracks`).  With
-    ``noise_rng`` the filter reads its measurements with white noise of intensity R added
-    (variance R / dt per sample), as in the design of Eqs. (28)-(35).
-    """
-
-    def __init__(self, ctrl: HinfController, dt: float, n: int = 1, *, preview_points=(),
-                 preview_distance: float = 0.0, rear_preview: bool = True, feedback: str = "filter",
-                 noise_rng: np.random.Generator | None = None):
-        if feedback not in FEEDBACKS:
-            raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-        if feedback == "filter" and ctrl.filter is None:
-            raise ValueError("feedback='filter' needs a design with with_filter=True")
-        self.ctrl = ctrl
-        self.dt = check_real("dt", dt, 0.0, strict_low=True)
-        self.n = int(n)
-        self.feedback = feedback
-        self.noise_rng = noise_rng
-        pd = check_real("preview_distance", preview_distance, 0.0)
-        pts = np.asarray(preview_points, dtype=float)
-        self.uses_road = pd > 0 or rear_preview or feedback == "state"
-        if self.uses_road and pts.size == 0:
-            raise ValueError("preview_points: this controller needs observed road samples "
-                             "(preview_distance > 0, rear_preview or feedback='state')")
-        self.n_points = pts.size
-        m = ctrl.model
-        if self.uses_road:
-            x, mi, ji = preview_tracks(pts, m.speed * self.dt, ctrl.wheelbase, pd)
-            if pd > 0 or rear_preview:
-                self.feedforward = ctrl.feedforward(pd, rear_preview=rear_preview, distances=x)
-                self._ffgain = self.feedforward.gain
-            else:
-                self.feedforward = None
-                self._ffgain = np.zeros((2, x.size))
-            # road under the wheels (state feedback): hat interpolation on the same points
-            wheel_rows = np.stack([_hat_row(x, 0.0), _hat_row(x, -ctrl.wheelbase)])
-            self.history = int(mi.max()) + 1
-            # gains on the history array (history, points): entry (m, j) = observed m steps ago
-            flat = mi * pts.size + ji
-            self._ffdense = np.zeros((2, self.history * pts.size))
-            self._wheeldense = np.zeros((2, self.history * pts.size))
-            np.add.at(self._ffdense, (slice(None), flat), self._ffgain)
-            np.add.at(self._wheeldense, (slice(None), flat), wheel_rows)
-        else:
-            self.feedforward = None
-            self.history = 1
-            self._ffgain = np.zeros((2, 0))
-        if feedback == "filter":
-            self._phi, self._gu, self._gy = ctrl.filter.discretize(m, self.dt)
-            self._noise_sd = np.sqrt(np.diag(ctrl.filter.R) / self.dt)
-        self._xhat = np.zeros((self.n, m.n_states))
-        self._u = np.zeros((self.n, 2))
-        self._y = np.zeros((self.n, 4))
-        self._hist = np.zeros((self.n, self.history, max(self.n_points, 1)))
-        self._fresh = np.ones(self.n, dtype=bool)
-
-    def reset(self, mask=None) -> None:
-        """Forget the filter state and road history of all cars (or those in ``mask``)."""
-        rows = slice(None) if mask is None else np.asarray(mask, dtype=bool)
-        self._xhat[rows] = 0.0
-        self._u[rows] = 0.0
-        self._fresh[rows] = True
-
-    def __call__(self, measurements, road=None, rows=None, applied=None) -> np.ndarray:
-        """Forces (R, 2) [N] of the cars ``rows`` (default all) from their (R, k) inputs.
-
-        ``applied`` (R, 2) [N]: the actuator forces that acted over the last period, when they
-        differ from the ones this controller returned (saturation; an MR damper tracking it).
-        """
-        idx = np.arange(self.n) if rows is None else np.asarray(rows)
-        if applied is not None:
-            self._u[idx] = np.asarray(applied, dtype=float).reshape(idx.size, 2)
-        y = np.asarray(measurements, dtype=float).reshape(idx.size, -1)
-        ff = np.zeros((idx.size, 2))
-        h_wheels = None
-        if self.uses_road:
-            h = np.asarray(road, dtype=float).reshape(idx.size, self.n_points)
-            fresh = self._fresh[idx]
-            hist = self._hist if rows is None else self._hist[idx]
-            hist[:, 1:] = hist[:, :-1]                   # age the history by one step
-            hist[:, 0] = h
-            if fresh.any():
-                hist[fresh] = h[fresh][:, None, :]
-            if rows is not None:
-                self._hist[idx] = hist
-            flat = hist.reshape(idx.size, -1)
-            ff = matmul_rows(flat, self._ffdense)
-            h_wheels = matmul_rows(flat, self._wheeldense)
-        if self.feedback == "state":
-            if y.shape[1] != 8:
-                raise ValueError(f"measurements must hold the 8 vehicle states, got {y.shape[1]}")
-            x = np.hstack([y, h_wheels])
-        else:
-            if y.shape[1] != 4:
-                raise ValueError(f"measurements must hold the 4 strokes / stroke rates, got {y.shape[1]}")
-            if self.noise_rng is not None:
-                y = y + self._noise_sd * self.noise_rng.standard_normal(y.shape)
-            fresh = self._fresh[idx]
-            prev = np.where(fresh[:, None], y, self._y[idx])
-            # x^(t_k) from x^(t_k-1), u over the last period and the mean measurement over it
-            xh = self._xhat[idx]
-            xh = np.where(fresh[:, None], xh, matmul_rows(xh, self._phi) + matmul_rows(self._u[idx], self._gu)
-                          + matmul_rows(0.5 * (prev + y), self._gy))
-            self._xhat[idx] = xh
-            self._y[idx] = y
-            x = xh
-        u = -matmul_rows(x, self.ctrl.K) + ff
-        self._u[idx] = u
-        self._fresh[idx] = False
-        return u
-
-
-def _hat_row(x: np.ndarray, at: float) -> np.ndarray:
-    """Weights of linear interpolation at ``at`` on the ascending points ``x``."""
-    row = np.zeros(x.size)
-    k = int(np.clip(np.searchsorted(x, at) - 1, 0, x.size - 2))
-    f = (at - x[k]) / (x[k + 1] - x[k])
-    row[k], row[k + 1] = 1.0 - f, f
-    return row

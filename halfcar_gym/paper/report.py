@@ -1,0 +1,226 @@
+"""The reproduction's report: report.md, report.html (figures embedded), reproduction.json,
+sensitivity.csv and paper_choices.md, each written atomically."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_gym.paper.claims import (
+    CHOICES,
+    SCHEMES,
+    Choices,
+    Reproduction,
+    claims,
+    percent_range,
+    sensitivity_summary,
+)
+from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
+
+__all__ = ["write_report", "write_sensitivity_csv", "usage_notes", "choices_markdown"]
+
+
+def write_sensitivity_csv(rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
+    """The sensitivity table as CSV (header row; readable by pandas.read_csv without arguments)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    path = Path(path)
+    _write_text(path, buf.getvalue())
+    return path
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _table(rep: Reproduction, speeds_shown) -> list[str]:
+    keys = ["J", *METRIC_NAMES]
+    lines = ["| V [m/s] | scheme | " + " | ".join(keys) + " |", "|---|---|" + "---|" * len(keys)]
+    for v in speeds_shown:
+        i = int(np.argmin(np.abs(rep.speeds - v)))
+        for s, label in SCHEMES.items():
+            vals = [rep.J[s][i]] + [rep.rms[s][k][i] for k in METRIC_NAMES]
+            lines.append(f"| {rep.speeds[i]:g} | {label} | " + " | ".join(f"{x:.4g}" for x in vals) + " |")
+    return lines
+
+
+_CODE = {"reproduced": "R", "partly": "P", "not reproduced": "N"}
+
+
+def usage_notes(rep: Reproduction) -> list[str]:
+    """What the verdicts mean for a user of the package, with this run's numbers."""
+    r, J = rep.rms, rep.J
+    cf = r["c"]["combined_front"] / r["b"]["combined_front"] - 1
+    ed = J["e"] / J["d"] - 1
+    da = J["d"] / J["a"] - 1
+    return [
+        "The MR damper model, its equivalent linearization and the covariance analysis are checked against "
+        "Monte-Carlo simulation of the nonlinear car (the two linearization claims); use them with confidence.",
+        f"The mean-square-equivalent constant currents of schemes (d) and (e) are a weak semi-active scheme: one "
+        f"current per speed, clipped where the H-infinity force is out of the damper's reach; here J(d) is "
+        f"{percent_range(da)} from passive. For control use the package's semi-active policies and benchmarks.",
+        f"The paper's preview claims for MR dampers do not hold with the printed model and weights: with preview "
+        f"the rms front combined H-infinity force changes by {percent_range(cf)}, so the equivalent currents drop, and "
+        f"J(e)/J(d) - 1 is only {percent_range(ed)}. H-infinity itself gains from preview (claims on (c) vs (b)).",
+        "Verdicts that hinge on an unstated choice (sensitivity table) are a property of the paper's gaps, not "
+        "of the package; name the choice whenever quoting one of them.",
+    ]
+
+
+def choices_markdown(rep: Reproduction) -> list[str]:
+    """The unstated choices, the sensitivity table of the verdicts and its summary (Markdown lines)."""
+    ch = rep.settings.get("choices", asdict(Choices()))
+    lines = ["## The paper's unstated choices", "",
+             "| choice | value used (default) | alternatives judged |", "|---|---|---|"]
+    for fld, what, default, alts in CHOICES:
+        lines.append(f"| {what} (`{fld}`) | {default} (`{ch[fld]}`) | {'; '.join(a for a, _ in alts)} |")
+    fav = rep.settings.get("favourable_choices")
+    if fav:
+        diff = ", ".join(f"{k} = {v}" for k, v in fav.items() if v != ch[k]) or "the defaults"
+        lines += ["", f"Combination most favourable to the paper (per choice the value with the most reproduced "
+                  f"verdicts, one at a time): {diff}."]
+    if not rep.sensitivity:
+        return lines
+    names = list(dict.fromkeys(r["variant"] for r in rep.sensitivity))
+    lines += ["", "## Sensitivity of the verdicts to the choices", "",
+              "R reproduced, P partly, N not reproduced. Columns: " +
+              "; ".join(f"{i}: {n}" for i, n in enumerate(names)) + ". "
+              "The Monte-Carlo claims are recomputed only for the road generator (the other choices move the "
+              "currents of (d), (e), not the model checked there).", "",
+              "| # | where | claim | " + " | ".join(str(i) for i in range(len(names))) + " | robustness |",
+              "|---|---|---|" + "---|" * len(names) + "---|"]
+    claims_ = {}
+    for r in rep.sensitivity:
+        claims_.setdefault(r["claim_id"], []).append(r)
+    for cid, rs in claims_.items():
+        lines.append(f"| {cid} | {rs[0]['where']} | {rs[0]['claim']} | " +
+                     " | ".join(_CODE[r["verdict"]] for r in rs) + f" | {rs[0]['robustness']} |")
+    lines += ["", "### Summary", "", *sensitivity_summary(rep.sensitivity)]
+    return lines
+
+
+def _header(rep: Reproduction, counts: dict[str, int]) -> list[str]:
+    st = rep.settings
+    mode = st.get("mode", "custom")
+    return [
+        f"Mode: **{mode}** (`halfcar-gym reproduce{' --quick' if mode == 'quick' else ''}`). Analysis at "
+        f"{', '.join(f'{v:g}' for v in rep.speeds)} m/s; Monte-Carlo of the nonlinear car at "
+        f"{', '.join(f'{v:g}' for v in rep.mc_speeds)} m/s on {st['realizations']} random roads of "
+        f"{st['duration']:g} s (after {st['transient']:g} s start-up), ISO 8608 class D road "
+        f"(alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2), seed {st['seed']}.",
+        "",
+        f"Verdicts: {counts['reproduced']} reproduced, {counts['partly']} partly, {counts['not reproduced']} not "
+        "reproduced. A claim is *reproduced* when it holds at every speed judged, *partly* when at some speeds "
+        "only (the reason names them), *not reproduced* when at none. The quick mode judges the same analysis "
+        "speeds as the default; only the Monte-Carlo claims (linearization against simulation) can change "
+        "with its fewer, shorter roads.",
+    ]
+
+
+def _md_to_html(lines: list[str]) -> str:
+    """The few Markdown forms of :func:`choices_markdown` (headings, tables, paragraphs) as HTML."""
+    out, in_table = [], False
+    for line in lines:
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if set("".join(cells)) <= set("-"):
+                continue
+            if not in_table:
+                out.append("<table border=1 cellpadding=3>")
+                in_table = True
+            out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            out.append("</table>")
+            in_table = False
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            out.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
+        elif line:
+            out.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        out.append("</table>")
+    return "\n".join(out)
+
+
+def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path]) -> tuple[Path, Path, Path]:
+    """``report.md``, ``report.html`` (figures embedded), ``reproduction.json``,
+    ``sensitivity.csv`` and ``paper_choices.md`` in ``out``."""
+    out = Path(out)
+    cl = claims(rep)
+    units = ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items())
+    counts = {v: sum(c.verdict == v for c in cl) for v in ("reproduced", "partly", "not reproduced")}
+    g = rep.gamma
+    ch = rep.settings.get("choices", asdict(Choices()))
+    head = _header(rep, counts)
+    choice_md = choices_markdown(rep)
+    md = [
+        "# Reproduction of the paper's results (section 8)", "", *head, "",
+        f"Schemes: {'; '.join(SCHEMES.values())}. Preview distance P_D = {rep.settings['preview_distance']:g} m "
+        "(not printed in the paper); (b) has P_D = 0 and " +
+        ("keeps the rear's wheelbase preview (Eq. 42 with t_p = 0)" if ch["rear_preview_at_zero"] else
+         "no rear preview") + "; (c) adds the look-ahead. H-infinity bound Gamma = "
+        f"{ch['margin']:g} Gamma_min (Gamma_min {g[:, 0].min():.3g}-{g[:, 0].max():.3g} over the speeds). "
+        "Every other choice the paper leaves open is listed below with the alternatives judged.", "",
+        "## What this means when you use the package", "", *[f"- {t}" for t in usage_notes(rep)], "",
+        "## Verdicts", "",
+        "| where | paper's claim | verdict | reason |", "|---|---|---|---|",
+        *[f"| {c.where} | {c.text} | **{c.verdict}** | {c.reason}. |" for c in cl], "",
+        *choice_md, "",
+        f"## rms responses ({units})", "",
+        *_table(rep, [v for v in (5, 10, 15, 20) if np.min(np.abs(rep.speeds - v)) < 1.01]), "",
+        "## MR currents of schemes (d) and (e) [A]", "",
+        "| V [m/s] | (d) front | (d) rear | (e) front | (e) rear |", "|---|---|---|---|---|",
+        *[f"| {v:g} | {rep.currents['d'][i, 0]:.3f} | {rep.currents['d'][i, 1]:.3f} | "
+          f"{rep.currents['e'][i, 0]:.3f} | {rep.currents['e'][i, 1]:.3f} |" for i, v in enumerate(rep.speeds)],
+        "", "## Figures", "", *[f"![{p.stem}]({p.name})" for p in figures], "",
+    ]
+    if rep.sensitivity:
+        write_sensitivity_csv(rep.sensitivity, out / "sensitivity.csv")
+    _write_text(out / "paper_choices.md", "\n".join(
+        ["# The paper's unstated choices and the verdicts that hinge on them", "",
+         "Generated by `halfcar-gym reproduce` (out/reproduce/paper_choices.md; per-variant reasons in "
+         "sensitivity.csv).", "", *head, "", *choice_md, ""]))
+    md_path = out / "report.md"
+    _write_text(md_path, "\n".join(md))
+    body = ["<h1>Reproduction of the paper's results (section 8)</h1>",
+            *[f"<p>{html.escape(t)}</p>" for t in (*head, md[2 + len(head) + 1]) if t],
+            "<h2>What this means when you use the package</h2><ul>",
+            *[f"<li>{html.escape(t)}</li>" for t in usage_notes(rep)],
+            "</ul><h2>Verdicts</h2><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
+            "<th>verdict</th><th>reason</th></tr>",
+            *[f"<tr><td>{html.escape(c.where)}</td><td>{html.escape(c.text)}</td><td><b>{c.verdict}</b></td>"
+              f"<td>{html.escape(c.reason)}.</td></tr>" for c in cl], "</table>", _md_to_html(choice_md)]
+    for p in figures:
+        data = base64.b64encode(p.read_bytes()).decode()
+        body.append(f'<figure><img src="data:image/png;base64,{data}"><figcaption>{p.stem}</figcaption></figure>')
+    html_path = out / "report.html"
+    _write_text(html_path, "<!doctype html><html><head><meta charset='utf-8'><title>halfcar-gym reproduction"
+                "</title></head><body>" + "\n".join(body) + "</body></html>")
+
+    def plain(x):
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        return x
+
+    data = {k: plain(v) for k, v in rep.__dict__.items() if k not in ("psd", "road_psd")}
+    data["claims"] = [asdict(c) for c in cl]
+    data["sensitivity_summary"] = sensitivity_summary(rep.sensitivity) if rep.sensitivity else []
+    json_path = out / "reproduction.json"
+    _write_text(json_path, json.dumps(data))
+    return md_path, html_path, json_path
