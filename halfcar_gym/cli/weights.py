@@ -33,6 +33,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from halfcar_gym.control.weights import front_summary, plot_front, select_weights
+    from halfcar_gym.physics.metrics import PAPER_WEIGHTS
 
     _args.check(args, population=_args.integer(4), generations=_args.integer(1), speeds=_args.speed,
                 preview_distance=_args.real(0.0, unit="m"), seed=_args.seed)
@@ -56,7 +57,6 @@ def run(args) -> int:
           f"front of {len(search.front_objectives)} ({int(search.front_feasible.sum())} feasible)")
     print(f"{'':>14}" + "".join(f"{n:>14}" for n in names))
     print(f"{'compromise':>14}" + "".join(f"{c.weights[n]:>14.4g}" for n in names))
-    from halfcar_gym.physics.metrics import PAPER_WEIGHTS
     print(f"{'paper':>14}" + "".join(f"{PAPER_WEIGHTS[n]:>14.4g}" for n in names))
     print(f"objectives (J1, J3+J4, J5+J6): compromise {tuple(round(x, 6) for x in c.objectives)}"
           f"{'' if c.feasible else ' (violates 39-40)'}, paper {tuple(round(x, 6) for x in summary['paper'])}"

@@ -418,14 +418,21 @@ def damper_force(e, de, y1, z, cur, d):
 
 
 @njit(cache=True, inline="always")
+def _ratio_coefficients(de, y1, z, d):
+    """(n0, n1, n2, d0, d1) of ``g(I) = -K2 e - F = N(I) / D(I)`` at rate de [m/s], internal states y1, z [m]:
+    ``N = C2 (C1 de + K1 y1 + alpha z) = n0 + n1 I + n2 I^2`` and ``D = C1 + C2 = d0 + d1 I`` (C1, C2, alpha
+    linear in the current I, Eqs. 8-11)."""
+    s0 = d[4] * de + d[0] * y1 + d[2] * z
+    s1 = d[5] * de + d[3] * z
+    return d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1, d[4] + d[6], d[5] + d[7]
+
+
+@njit(cache=True, inline="always")
 def _stationary(e, de, y1, z, d, out):
     """Currents in (0, I_max) where the force is stationary (g = N / D, N quadratic, D linear
     in the current); writes them to ``out`` and returns their number (0-2)."""
     imax = d[12]
-    s0 = d[4] * de + d[0] * y1 + d[2] * z
-    s1 = d[5] * de + d[3] * z
-    n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
-    d0, d1 = d[4] + d[6], d[5] + d[7]
+    n0, n1, n2, d0, d1 = _ratio_coefficients(de, y1, z, d)
     qa, qb, qc = n2 * d1, 2.0 * n2 * d0, n1 * d0 - n0 * d1
     k = 0
     if qa != 0.0:
@@ -463,10 +470,7 @@ def _current(force, e, de, y1, z, d):
     """The current in [0, I_max] whose force is closest to ``force`` (the smallest on ties)."""
     imax = d[12]
     t = -d[1] * e - force               # g(I) = t
-    s0 = d[4] * de + d[0] * y1 + d[2] * z
-    s1 = d[5] * de + d[3] * z
-    n0, n1, n2 = d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1
-    d0, d1 = d[4] + d[6], d[5] + d[7]
+    n0, n1, n2, d0, d1 = _ratio_coefficients(de, y1, z, d)
     qa, qb, qc = n2, n1 - t * d1, n0 - t * d0
     cands = np.empty(5)
     cands[0] = imax

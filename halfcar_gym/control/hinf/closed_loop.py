@@ -91,6 +91,13 @@ def _frequency_grid(poles: np.ndarray, horizons, order: int = 8):
     return nodes, weights
 
 
+def _checked_loop(ctrl: HinfController, preview_distance: float, feedback: str):
+    """P_D [m] checked and the matrices of :func:`loop_matrices` for ``feedback``."""
+    if feedback not in FEEDBACKS:
+        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+    return check_real("preview_distance", preview_distance, 0.0), loop_matrices(ctrl, feedback)
+
+
 def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear_preview: bool = True,
                     feedback: str = "filter", measurement_noise: bool = True,
                     method: str = "auto") -> ClosedLoopRMS:
@@ -106,10 +113,7 @@ def closed_loop_rms(ctrl: HinfController, preview_distance: float = 0.0, *, rear
     """
     if method not in ("auto", "frequency"):
         raise ValueError(f"method must be 'auto' or 'frequency', got {method!r}")
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-    pd = check_real("preview_distance", preview_distance, 0.0)
-    acl, bw1, bw2, bu, bn, cc, dc = loop_matrices(ctrl, feedback)
+    pd, (acl, bw1, bw2, bu, bn, cc, dc) = _checked_loop(ctrl, preview_distance, feedback)
     if np.linalg.eigvals(acl).real.max() >= 0:
         raise ValueError("the closed loop is unstable")
     m = ctrl.model
@@ -175,10 +179,7 @@ def closed_loop_psd(ctrl: HinfController, output: str, omega, *, preview_distanc
     """
     if output not in OUTPUT_NAMES:
         raise ValueError(f"output must be one of {OUTPUT_NAMES}, got {output!r}")
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-    pd = check_real("preview_distance", preview_distance, 0.0)
-    acl, bw1, bw2, bu, bn, cc, dc = loop_matrices(ctrl, feedback)
+    pd, (acl, bw1, bw2, bu, bn, cc, dc) = _checked_loop(ctrl, preview_distance, feedback)
     tp, t2 = ctrl.horizons(pd, rear_preview)
     k = OUTPUT_NAMES.index(output)
     w = np.asarray(omega, dtype=float).ravel()
