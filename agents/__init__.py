@@ -44,17 +44,23 @@ def policy_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
+#: what building a network policy needs beyond the core (a searched law needs neither)
+NETWORK_MODULES = ("torch", "stable_baselines3")
+
+
 def _spec(name: str, folder: Path) -> PolicySpec:
     cfg = json.loads((folder / "config.json").read_text())
+    networks = any((f / "model.zip").exists() for f in (folder, *member_folders(folder)))
     return PolicySpec(name=name, factory=lambda env, _name=name: load(_name), env_id=cfg["env_id"],
                       env_kwargs=dict(cfg.get("env_kwargs", {})), summary=cfg.get("description", ""),
-                      source="halfcar_gym.agents", digest=lambda _f=folder: policy_digest(_f))
+                      source="halfcar_gym.agents", digest=lambda _f=folder: policy_digest(_f),
+                      requires=NETWORK_MODULES if networks else ())
 
 
 def policy_specs():
     """The shipped learned policies as :class:`halfcar_gym.registry.PolicySpec` (entry point of
     the group ``halfcar_gym.policies``), each with the environment it was trained on.  Listing
-    them needs no torch; building one needs the ``[rl]`` extra."""
+    them needs no torch; building a network needs the ``[rl]`` extra (:attr:`PolicySpec.requires`)."""
     return [_spec(name, POLICY_DIR / name) for name in available()]
 
 

@@ -192,7 +192,8 @@ def test_list_flags_have_one_syntax_comma_or_repeated():
     parse = build_parser().parse_args
     for cmd, flag, dest in (("verify", "--speeds", "speeds"), ("verify", "--currents", "currents"),
                             ("benchmark", "--speeds", "speeds"), ("bound", "--speeds", "speeds"),
-                            ("damper", "--currents", "currents"), ("analyze", "--speeds", "speed")):
+                            ("damper", "--currents", "currents"), ("analyze", "--speeds", "speed"),
+                            ("weights", "--speeds", "speeds")):
         comma = getattr(parse([cmd, flag, "1,1.5"]), dest)
         repeated = getattr(parse([cmd, flag, "1", flag, "1.5"]), dest)
         assert comma == repeated == [1.0, 1.5], (cmd, flag)
@@ -208,3 +209,40 @@ def test_version_and_module_entry_point():
 
     out = subprocess.run([sys.executable, "-m", "halfcar_gym", "--version"], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == f"halfcar-gym {__version__}"
+
+
+def test_without_the_rl_extra_the_benchmark_keeps_what_needs_no_torch(monkeypatch, capsys):
+    import importlib.util
+
+    from halfcar_gym import registry
+    from halfcar_gym.cli.benchmark import default_policies
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name in ("torch", "stable_baselines3") else real(name, *a))
+    names = default_policies(quiet=False)
+    err = capsys.readouterr().err
+    learned = {n: s for n, s in registry.specs().items() if s.source == "halfcar_gym.agents"}
+    laws = [n for n, s in learned.items() if not s.requires]
+    nets = [n for n, s in learned.items() if s.requires]
+    assert laws and nets, "the shipped set should hold both searched laws and networks"
+    assert set(laws) <= set(names) and not set(nets) & set(names)
+    assert "left out" in err and all(n in err for n in nets) and "[rl]" in err
+
+
+def test_train_without_the_rl_extra_is_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys, importlib.abc\n"
+            "class Block(importlib.abc.MetaPathFinder):\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('torch', 'stable_baselines3'):\n"
+            "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            "from halfcar_gym.cli import main\n"
+            f"sys.exit(main(['train', '--config', 'sac-preview', '--timesteps', '10', '--out', {str(tmp_path)!r}]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "[rl]" in lines[0] and "Traceback" not in out.stderr

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
+
+from halfcar_gym.physics.params import PREVIEW_DISTANCE
 
 from . import _args
 
@@ -21,10 +22,10 @@ def register(sub) -> None:
                    help="population size, >= 4 (default 100, the paper's)")
     p.add_argument("--generations", type=_args.whole, default=150,
                    help="generations, >= 1 (default 150, the paper's)")
-    p.add_argument("--speeds", type=float, nargs="+", default=[10.0],
+    _args.add_list(p, "--speeds", default=[10.0],
                    help="distinct design speeds [m/s], objectives summed over them (default 10)")
-    p.add_argument("--preview-distance", type=float, default=5.0,
-                   help="preview P_D [m] (default 5)")
+    p.add_argument("--preview-distance", type=float, default=PREVIEW_DISTANCE,
+                   help=f"preview P_D [m] (default {PREVIEW_DISTANCE:g})")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the search (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -34,6 +35,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from halfcar_gym.control.weights import front_summary, plot_front, select_weights
     from halfcar_gym.physics.metrics import PAPER_WEIGHTS
+    from halfcar_gym.support.files import write_atomic
 
     _args.check(args, population=_args.integer(4), generations=_args.integer(1), speeds=_args.speed,
                 preview_distance=_args.real(0.0, unit="m"), seed=_args.seed)
@@ -44,9 +46,7 @@ def run(args) -> int:
                             checkpoint=args.out / "checkpoint.pkl", progress=not args.json)
     summary = {**front_summary(search), "population": args.population, "generations": args.generations,
                "seed": args.seed}
-    tmp = args.out / "weights.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1))
-    os.replace(tmp, args.out / "weights.json")
+    write_atomic(args.out / "weights.json", json.dumps(summary, indent=1))
     png = plot_front(summary, args.out / "fig05_pareto.png")
     if args.json:
         print(json.dumps(summary))

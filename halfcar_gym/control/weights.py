@@ -34,7 +34,8 @@ from pymoo.core.problem import ElementwiseProblem
 from halfcar_gym.analysis.linearization import equivalent_linearization
 from halfcar_gym.control import hinf
 from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
-from halfcar_gym.physics.params import MRDamperParams, check_real
+from halfcar_gym.physics.params import PREVIEW_DISTANCE, MRDamperParams, check_real
+from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import deferred, on_interrupt
 
 __all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "evaluate_weights",
@@ -153,7 +154,7 @@ class _Evaluator:
         return WeightEvaluation(w, tuple(map(float, f)), tuple(map(float, g)))
 
 
-def evaluate_weights(weights, *, speeds: Sequence[float] = (10.0,), preview_distance: float = 5.0,
+def evaluate_weights(weights, *, speeds: Sequence[float] = (10.0,), preview_distance: float = PREVIEW_DISTANCE,
                      rear_preview: bool = True, feedback: str = "filter", measurement_noise: bool = True,
                      damper_front: MRDamperParams | None = None,
                      damper_rear: MRDamperParams | None = None) -> WeightEvaluation:
@@ -166,7 +167,7 @@ def evaluate_weights(weights, *, speeds: Sequence[float] = (10.0,), preview_dist
     return ev(free)
 
 
-def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float = 5.0,
+def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float = PREVIEW_DISTANCE,
                    population: int = 100, generations: int = 150, crossover: float = 0.9,
                    mutation: float = 0.01, bounds=DEFAULT_BOUNDS, rear_preview: bool = True,
                    feedback: str = "filter",
@@ -233,11 +234,9 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
             algo.next()
             if checkpoint is not None:
                 with deferred():                    # the generation's checkpoint is written whole
-                    tmp = Path(str(checkpoint) + ".tmp")
-                    with open(tmp, "wb") as f:
-                        pickle.dump({"settings": settings, "algorithm": algo, "numpy_rng": np.random.get_state(),
-                                     "python_rng": random.getstate()}, f)
-                    os.replace(tmp, checkpoint)
+                    write_atomic(checkpoint, pickle.dumps({"settings": settings, "algorithm": algo,
+                                                           "numpy_rng": np.random.get_state(),
+                                                           "python_rng": random.getstate()}))
                     saved = int(algo.n_gen) - 1
             if bar is not None:
                 bar.update(1)

@@ -283,10 +283,7 @@ def _paired(recs: Sequence[dict[str, Any]]) -> tuple[list[np.ndarray], np.ndarra
 
 
 def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, text)
 
 
 def paired_table(records: Sequence[dict[str, Any]], reference: str, out: str | os.PathLike) -> Path:

@@ -38,7 +38,7 @@ from halfcar_gym.envs.config import at_fixed_speed
 from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
-from halfcar_gym.physics.params import MRDamperParams
+from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
 from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import on_interrupt
 
@@ -55,7 +55,7 @@ CONSTANT_STARTS = {"constant-0.75A": 0.75, "soft": 0.0, "hard": 1.5}
 _CURRENT_MAX = MRDamperParams().current_max
 
 
-def _steps(duration: float, transient: float, period: float = 0.005) -> tuple[int, int]:
+def _steps(duration: float, transient: float, period: float = CONTROL_PERIOD) -> tuple[int, int]:
     """(transient, recorded) control periods, rounded as evaluate() rounds them."""
     return int(round(transient / period)), int(round(duration / period))
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.params import PREVIEW_DISTANCE  # [m]; not printed in the paper
 
 __all__ = ["SCHEMES", "PREVIEW_DISTANCE", "Choices", "CHOICES", "MC_ONLY_CHOICES", "FAVOURABLE", "Reproduction",
            "Claim", "variants", "claims", "percent_range", "favourable_choices", "sensitivity_table",
@@ -32,7 +33,6 @@ SCHEMES = {
     "d": "(d) MR, ms-equivalent of (b)",
     "e": "(e) MR, ms-equivalent of (c)",
 }
-PREVIEW_DISTANCE = 5.0     # [m]; not printed in the paper
 
 
 @dataclass(frozen=True)

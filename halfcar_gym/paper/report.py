@@ -25,6 +25,7 @@ from halfcar_gym.paper.claims import (
     sensitivity_summary,
 )
 from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.support.files import write_atomic
 
 __all__ = ["write_report", "write_sensitivity_csv", "usage_notes", "choices_markdown"]
 
@@ -41,9 +42,7 @@ def write_sensitivity_csv(rows: list[dict[str, Any]], path: str | os.PathLike) -
 
 
 def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_atomic(path, text)
 
 
 def _table(rep: Reproduction, speeds_shown) -> list[str]:
