@@ -212,7 +212,7 @@ def _mass_matrix(v: VehicleParams) -> np.ndarray:
 
 def _road_block(fm: np.ndarray, road0: int, speed: float, road: RoadParams, n: int):
     """Road filter rows of Eqs. (2)-(3): dh/dt = -alpha_r V h + w; returns D1, D2."""
-    pole = road.time_constant(speed)
+    pole = road.pole_rate(speed)
     fm[road0, road0] = -pole
     fm[road0 + 1, road0 + 1] = -pole
     d1 = np.zeros(n)
