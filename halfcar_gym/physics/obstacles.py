@@ -44,8 +44,20 @@ def _haversine(x: np.ndarray, x0: float, length: float, height: float) -> np.nda
     return np.where(inside, 0.5 * height * (1.0 - np.cos(2.0 * math.pi * np.clip(s, 0.0, 1.0))), 0.0)
 
 
+class _Span:
+    """An event over [at, at + length] [m]."""
+
+    at: float
+    length: float
+
+    @property
+    def end(self) -> float:
+        """Distance [m] at which the event is over."""
+        return self.at + self.length
+
+
 @dataclass(frozen=True)
-class SpeedHump:
+class SpeedHump(_Span):
     """Round-top speed hump: height [m] and length [m] along the road, starting at ``at`` [m]."""
 
     at: float = 20.0
@@ -57,18 +69,13 @@ class SpeedHump:
         check_real("hump height", self.height, 0.0, 0.3, strict_low=True)
         check_real("hump length", self.length, 0.0, 50.0, strict_low=True)
 
-    @property
-    def end(self) -> float:
-        """Distance [m] at which the event is over."""
-        return self.at + self.length
-
     def __call__(self, x) -> np.ndarray:
         """Elevation [m] at distances ``x`` [m]."""
         return _haversine(np.asarray(x, dtype=float), self.at, self.length, self.height)
 
 
 @dataclass(frozen=True)
-class Pothole:
+class Pothole(_Span):
     """Pothole: depth [m] and length [m], starting at ``at`` [m]; a downward hump."""
 
     at: float = 20.0
@@ -80,16 +87,12 @@ class Pothole:
         check_real("pothole depth", self.depth, 0.0, 0.3, strict_low=True)
         check_real("pothole length", self.length, 0.0, 10.0, strict_low=True)
 
-    @property
-    def end(self) -> float:
-        return self.at + self.length
-
     def __call__(self, x) -> np.ndarray:
         return -_haversine(np.asarray(x, dtype=float), self.at, self.length, self.depth)
 
 
 @dataclass(frozen=True)
-class Step:
+class Step(_Span):
     """Step up by ``height`` [m] (negative: down) at ``at`` [m] and back ``length`` [m] later."""
 
     at: float = 20.0
@@ -101,17 +104,13 @@ class Step:
         check_real("step height", self.height, -0.3, 0.3)
         check_real("step length", self.length, 0.0, 1e4, strict_low=True)
 
-    @property
-    def end(self) -> float:
-        return self.at + self.length
-
     def __call__(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         return np.where((x >= self.at) & (x < self.end), self.height, 0.0)
 
 
 @dataclass(frozen=True)
-class SineSweep:
+class SineSweep(_Span):
     """Sine sweep of amplitude [m] over ``length`` [m] from ``at``, spatial frequency rising
     linearly from ``n_start`` to ``n_end`` [cycles/m] (at speed V: V n Hz)."""
 
@@ -127,10 +126,6 @@ class SineSweep:
         check_real("sweep length", self.length, 0.0, 1e5, strict_low=True)
         check_real("sweep n_start", self.n_start, 0.0, 100.0, strict_low=True)
         check_real("sweep n_end", self.n_end, 0.0, 100.0, strict_low=True)
-
-    @property
-    def end(self) -> float:
-        return self.at + self.length
 
     def frequency(self, x) -> np.ndarray:
         """Spatial frequency [cycles/m] at distances ``x`` [m] (inside the sweep)."""
