@@ -86,7 +86,7 @@ def test_wheels_meet_the_hump_at_their_distances():
     rear's the hump at V t - (a + b): the delay of Eq. (3)."""
     v = VehicleParams()
     speed, hump = 5.0, SpeedHump(at=2.0, height=0.05, length=3.7)
-    car = HalfCarBatch(1, events=[hump], roughness=False)
+    car = HalfCarBatch(1, events=[hump], random_road=False)
     car.reset(speed, [np.random.default_rng(0)])
     got, want = [], []
     for _ in range(600):
@@ -107,7 +107,7 @@ def test_slow_long_hump_is_quasi_static():
     """A hump 40 m long at 2 m/s (0.05 Hz, twenty times below the body modes) moves the car
     through its static equilibria (``static_equilibrium`` on the wheels' road heights)."""
     v = VehicleParams()
-    car = HalfCarBatch(1, events=[SpeedHump(at=1.0, height=0.05, length=40.0)], roughness=False)
+    car = HalfCarBatch(1, events=[SpeedHump(at=1.0, height=0.05, length=40.0)], random_road=False)
     car.reset(2.0, [np.random.default_rng(0)])
     k2 = car.damper_front.k2, car.damper_rear.k2
     worst, peak = 0.0, 0.0
@@ -122,6 +122,27 @@ def test_slow_long_hump_is_quasi_static():
 
 
 def test_flat_road_without_events_is_refused():
-    with pytest.raises(ParameterError, match="roughness=False needs events"):
-        HalfCarBatch(1, roughness=False)
+    with pytest.raises(ParameterError, match="random_road=False needs events"):
+        HalfCarBatch(1, random_road=False)
     assert math.isfinite(SpeedHump().end)
+
+
+def test_env_previews_the_event_it_will_meet_and_checks_its_options():
+    """The env's preview reads the event on the road ahead (the sensor sees what the wheels will
+    meet); the options are checked by name and pass gymnasium's checker."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import halfcar_gym  # noqa: F401
+    from halfcar_gym.envs.config import EnvArgumentError
+
+    hump = SpeedHump(at=1.0)            # the documented defaults: 75 mm, 3.7 m
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.0, events=[{"kind": "hump", "at": 1.0}], random_road=False)
+    obs, _ = env.reset(seed=3)
+    layout = env.unwrapped.layout
+    assert np.allclose(obs[layout.preview], hump(layout.preview_points), atol=1e-6)     # float32 observation
+    with pytest.raises(EnvArgumentError, match=r"events\[0\]: .*stroke limit"):
+        gym.make("halfcar_gym/HalfCarMR-v0", events=[SpeedHump(height=0.12)], stroke_limit=0.1)
+    with pytest.raises(EnvArgumentError, match="random_road=False needs events"):
+        gym.make("halfcar_gym/HalfCarMR-v0", random_road=False)
+    check_env(gym.make("halfcar_gym/HalfCarActive-v0", events=[{"kind": "pothole", "at": 2.0}]).unwrapped)

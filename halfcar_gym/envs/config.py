@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from halfcar_gym.physics.metrics import METRIC_NAMES, PAPER_WEIGHTS
+from halfcar_gym.physics.obstacles import make_event
 from halfcar_gym.physics.params import (
     CONTROL_PERIOD,
     FORCE_MAX,
@@ -114,6 +115,8 @@ class EnvConfig:
     memory: tuple[float, ...] = ()
     speed_choices: tuple[float, ...] = ()     # drawn from (uniformly) instead of the range
     integrator: str = "adaptive"              # HalfCarBatch's integrator: "adaptive" or "fixed"
+    events: tuple = ()                        # road events (halfcar_gym.physics.obstacles)
+    random_road: bool = True                  # the random road under the events
 
     @property
     def applied_key(self) -> str:
@@ -209,7 +212,8 @@ def build_config(model: str, *, speed: float | None = None,
                  vehicle: VehicleParams | None = None,
                  damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None,
-                 force_max: float | None = None, integrator: str = "adaptive") -> EnvConfig:
+                 force_max: float | None = None, integrator: str = "adaptive",
+                 events: Sequence = (), random_road: bool = True) -> EnvConfig:
     """Validate the environment arguments (documented in the environments' docstrings).
 
     Every invalid argument raises :class:`EnvArgumentError` (a ``ValueError``) that names the
@@ -217,6 +221,9 @@ def build_config(model: str, *, speed: float | None = None,
     semi-active model only, ``force_max`` to the active model only.  ``integrator``:
     "adaptive" (default; RK4 sub-steps split where the MR dampers are stiff) or "fixed" (one
     RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
+    ``events``: road events at distances from the front wheel's start (objects or mappings of
+    :mod:`halfcar_gym.physics.obstacles`, e.g. ``[{"kind": "hump", "at": 20.0}]``), on the random
+    road or, with ``random_road=False``, on a flat one.
     """
     if model not in MODELS:
         raise EnvArgumentError(f"model must be one of {MODELS}, got {model!r}")
@@ -281,6 +288,11 @@ def build_config(model: str, *, speed: float | None = None,
     else:
         limit = _real("stroke_limit", stroke_limit, 0.0, 1.0, "m", strict_low=True)
     penalty = _real("divergence_penalty", divergence_penalty, 0.0, 1e12, "")
+    events_t = _events(events, limit)
+    if not isinstance(random_road, bool | np.bool_):
+        raise EnvArgumentError(f"random_road must be True or False, got {random_road!r}")
+    if not random_road and not events_t:
+        raise EnvArgumentError("random_road=False needs events (a flat road without events is no test)")
 
     if model == "semi-active":
         imax = (damper_front.current_max, damper_rear.current_max)
@@ -296,9 +308,27 @@ def build_config(model: str, *, speed: float | None = None,
                        observation=observation, weights=(), weights_name="",
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
                        force_max=fmax, divergence_penalty=penalty, memory=memory,
-                       speed_choices=choices, integrator=integrator)
+                       speed_choices=choices, integrator=integrator, events=events_t,
+                       random_road=bool(random_road))
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
+
+
+def _events(events, stroke_limit: float) -> tuple:
+    """The road events, each checked (EnvArgumentError naming ``events[i]``)."""
+    if isinstance(events, (str, bytes, Mapping)) or not isinstance(events, Sequence):
+        raise EnvArgumentError(f"events must be a list of road events, got {events!r}")
+    out = []
+    for i, spec in enumerate(events):
+        try:
+            e = make_event(spec)
+        except ParameterError as exc:
+            raise EnvArgumentError(f"events[{i}]: {exc}") from None
+        if e.peak >= stroke_limit:
+            raise EnvArgumentError(f"events[{i}]: an event {e.peak:g} m high meets a stroke_limit of "
+                                   f"{stroke_limit:g} m: it must be lower than the stroke limit")
+        out.append(e)
+    return tuple(out)
 
 
 def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]:

@@ -152,7 +152,8 @@ class HalfCarCore:
                                   damper_front=config.damper_front, damper_rear=config.damper_rear,
                                   road=config.road, dt=config.sub_step, substeps=config.substeps,
                                   min_speed=config.speed_low, max_lookahead=lookahead,
-                                  integrator=config.integrator)
+                                  integrator=config.integrator, events=config.events,
+                                  random_road=config.random_road)
         self.layout = ObservationLayout(config)
         self.low, self.high = observation_bounds(config)
         self._low64 = self.low.astype(np.float64)

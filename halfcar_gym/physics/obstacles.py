@@ -55,6 +55,11 @@ class _Span:
         """Distance [m] at which the event is over."""
         return self.at + self.length
 
+    @property
+    def peak(self) -> float:
+        """Largest elevation magnitude of the event [m] (on 10,001 points of its span)."""
+        return float(np.max(np.abs(self(np.linspace(self.at, self.end, 10001)))))
+
 
 @dataclass(frozen=True)
 class SpeedHump(_Span):
@@ -189,6 +194,10 @@ class RecordedProfile:
     @property
     def end(self) -> float:
         return self.at + (self.elevation.size - 1) * self.spacing
+
+    @property
+    def peak(self) -> float:
+        return float(np.max(np.abs(self.elevation)))
 
     def __call__(self, x) -> np.ndarray:
         s = (np.asarray(x, dtype=float) - self.at) / self.spacing

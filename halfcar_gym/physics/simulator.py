@@ -87,9 +87,9 @@ class HalfCarBatch:
     state_bound : a state entry beyond this magnitude counts as a numerical blow-up.
     events : deterministic road events (:mod:`halfcar_gym.physics.obstacles`: objects or mappings
         such as ``{"kind": "hump", "at": 20.0}``), at distances from the front wheel's start,
-        added to the random road (or to a flat one with ``roughness=False``); the rear wheel
+        added to the random road (or to a flat one with ``random_road=False``); the rear wheel
         meets them a wheelbase later.
-    roughness : whether the random road of ``road_source`` is under the events (default True).
+    random_road : whether the random road of ``road_source`` is under the events (default True).
     """
 
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
@@ -97,7 +97,7 @@ class HalfCarBatch:
                  road: RoadParams | None = None, dt: float = SUB_STEP, substeps: int = 10,
                  min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
                  state_bound: float = 100.0, integrator: str = "adaptive", events: Sequence = (),
-                 roughness: bool = True):
+                 random_road: bool = True):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if int(n) < 1:
@@ -109,9 +109,9 @@ class HalfCarBatch:
         if not isinstance(integrator, str) or integrator not in INTEGRATORS:
             raise ParameterError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.events = tuple(make_event(e) for e in events)
-        if not roughness and not self.events:
-            raise ParameterError("roughness=False needs events (a flat road without events is no test)")
-        self.roughness = bool(roughness)
+        if not random_road and not self.events:
+            raise ParameterError("random_road=False needs events (a flat road without events is no test)")
+        self.random_road = bool(random_road)
         self.n = int(n)
         self.integrator = integrator
         self._stiff_step = INTEGRATORS[integrator]
@@ -183,7 +183,7 @@ class HalfCarBatch:
         start = self._i0 - self._hist     # a car's road depends on its seed only, not on i0
         for i in idx:
             v = check_real("speed", sp[i], self.min_speed, 1000.0)
-            src = self._source_cls(self.road, v * self.dt) if self.roughness else None
+            src = self._source_cls(self.road, v * self.dt) if self.random_road else None
             if self.events:       # sample k at distance (k - hist) V dt from the front wheel's start
                 src = EventRoad(src, self.events, v * self.dt, origin=self._hist)
             src.start(rngs[i])
