@@ -70,7 +70,7 @@ BAD = [
     (["reproduce", "--seed", "-1", "--out", "OUT"], "--seed"),
     (["weights", "--population", "3", "--out", "OUT"], "--population"),
     (["weights", "--generations", "0", "--out", "OUT"], "--generations"),
-    (["weights", "--speeds", "10", "10", "--out", "OUT"], "--speeds"),
+    (["weights", "--speeds", "10,10", "--out", "OUT"], "--speeds"),
     (["weights", "--preview-distance", "-1", "--out", "OUT"], "--preview-distance"),
     (["weights", "--out", "FILE"], "--out"),
     (["train", "--seed", "-1", "--out", "OUT"], "--seed"),
