@@ -26,6 +26,7 @@ import dataclasses
 import json
 import os
 import time
+import warnings
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,12 +86,30 @@ def train_sb3(cfg: TrainingConfig, out: str | os.PathLike, *, timesteps: int | N
     total = int(cfg.timesteps if timesteps is None else timesteps)
     if total < 1:
         raise ValueError(f"timesteps must be a positive integer, got {total}")
+    starts = first_update_step(cfg)
+    if starts is not None and total <= starts:
+        warnings.warn(f"{total} timesteps are not above learning_starts = {starts}: no gradient step runs, "
+                      "the policy stays the initial one", UserWarning, stacklevel=2)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     write_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2))
     torch.set_num_threads(1)
     run = Sb3Run(cfg, out, resume)
     run.learn(total, progress)
     return run.finish()
+
+
+#: stable-baselines3's default ``learning_starts`` of its off-policy algorithms
+_SB3_LEARNING_STARTS = {"sac": 100, "td3": 100}
+
+
+def first_update_step(cfg) -> int | None:
+    """The environment step after which an off-policy agent of ``cfg`` (a TrainingConfig or its
+    dict) makes its first gradient step (``learning_starts``); None for PPO and the searches."""
+    algo = cfg["algo"] if isinstance(cfg, dict) else cfg.algo
+    hyper = (cfg.get("hyperparams") or {}) if isinstance(cfg, dict) else cfg.hyperparams
+    if algo not in _SB3_LEARNING_STARTS:
+        return None
+    return int(hyper.get("learning_starts", _SB3_LEARNING_STARTS[algo]))
 
 
 def settled_config(cfg: TrainingConfig, out: Path, resume: bool, seed: int | None) -> TrainingConfig:
@@ -109,12 +128,13 @@ def settled_config(cfg: TrainingConfig, out: Path, resume: bool, seed: int | Non
 def make_training_env(cfg: TrainingConfig, seed: int):
     """The normalised SB3 VecEnv of ``cfg``: the half-car vector env, then the residual, feature,
     privileged-critic, shaping and reward-scale wrappers the configuration asks for."""
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from halfcar_gym.envs.sb3 import make_sb3_vec_env
 
     venv = make_sb3_vec_env(cfg.env_id, num_envs=cfg.n_envs, seed=seed, terminal_state=cfg.privileged_critic,
                             **cfg.env_kwargs)
+    venv = VecMonitor(venv)       # episode return and length: TensorBoard's rollout/ep_rew_mean, ep_len_mean
     spec = residual_spec(cfg)
     if spec is not None:
         from .residual import ResidualVecEnv
@@ -259,6 +279,8 @@ class Sb3Run:
                 self.average.update()                  # the callback ran before the last gradient step
         if every and (not self.curve or self.curve[-1]["timesteps"] < self.model.num_timesteps):
             self.record()
+        if getattr(self.model, "_logger", None) is not None:
+            self.model.logger.dump(self.model.num_timesteps)     # the last held-out J reaches TensorBoard too
         self.checkpoint()
 
     def finish(self) -> TrainResult:

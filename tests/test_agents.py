@@ -420,3 +420,31 @@ def test_no_shipped_model_or_data_file_is_a_byte_copy_of_another():
             digest = hashlib.sha256(path.read_bytes()).hexdigest()
             assert digest not in seen, (path, seen.get(digest))
             seen[digest] = path
+
+
+def test_training_logs_what_sb3_users_read(tmp_path):
+    """TensorBoard gets the episode statistics of a monitor (rollout/ep_rew_mean, ep_len_mean)
+    and the held-out J (eval/held_out_J), also in a run shorter than one evaluation period."""
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = small_config("sac")
+    cfg["env_kwargs"] = dict(cfg["env_kwargs"], max_episode_steps=40)
+    cfg["eval"] = dict(cfg["eval"], every=10_000)
+    train(cfg, tmp_path, timesteps=400, progress=False)
+    tags = set()
+    for events in (tmp_path / "tb").rglob("events.out.tfevents.*"):
+        acc = EventAccumulator(str(events))
+        acc.Reload()
+        tags |= set(acc.Tags()["scalars"])
+    assert {"rollout/ep_rew_mean", "rollout/ep_len_mean", "eval/held_out_J"} <= tags, tags
+
+
+def test_a_budget_below_learning_starts_is_refused_by_the_cli(tmp_path, capsys):
+    from halfcar_gym.cli import main
+
+    code = main(["train", "--config", "sac-preview", "--timesteps", "2000", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and "learning_starts = 4000" in err and "no gradient step" in err
+    with pytest.warns(UserWarning, match="no gradient step"):
+        train(small_config("sac"), tmp_path / "api", timesteps=50, progress=False)

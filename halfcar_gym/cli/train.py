@@ -41,7 +41,7 @@ def _check_env(env_id: str, kwargs: dict) -> None:
 
 def run(args) -> int:
     try:
-        from halfcar_gym.agents.train import load_config, train
+        from halfcar_gym.agents.train import first_update_step, load_config, train
     except ImportError as exc:      # pragma: no cover - depends on the installation
         raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
     _args.check(args, preview_distance=_args.real(0.0, unit="m"), timesteps=_args.integer(1), seed=_args.seed)
@@ -59,6 +59,10 @@ def run(args) -> int:
         stem = cfg.get("name", cfg["algo"]).removesuffix("-nopreview").removesuffix("-preview")
         cfg = dict(cfg, env_kwargs=kw, name=f"{stem}-" + ("nopreview" if args.preview_distance == 0
                                                           else f"preview{args.preview_distance:g}m"))
+    total, starts = args.timesteps or cfg.get("timesteps"), first_update_step(cfg)
+    if starts is not None and total is not None and total <= starts:
+        raise ValueError(f"--timesteps {total} is not above learning_starts = {starts} of {cfg['algo']}: no gradient "
+                         "step would run; give more steps or a smaller hyperparams.learning_starts in the config")
     out = _args.output_folder("--out", args.out or f"runs/{cfg.get('name', cfg['algo'])}")
     res = train(cfg, out, timesteps=args.timesteps, resume=args.resume, seed=args.seed,
                 progress=not args.json)

@@ -91,6 +91,7 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     if int(realizations) < 1:
         raise ValueError(f"realizations must be a positive integer, got {realizations!r}")
     kw = at_fixed_speed(env_kwargs or {})
+    kw.pop("max_episode_steps", None)          # the evaluation sets its own episode length
     kw.update(speed=speed, reward_weights=_UNIT_WEIGHTS)
     period = kw.get("control_period", CONTROL_PERIOD)
     n_trans = int(round(transient / period))
