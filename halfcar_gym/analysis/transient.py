@@ -19,7 +19,7 @@ From the response sampled every ``dt`` [s] (the eight metrics of
   NaN if it never does within the record.
 
 The static wheel loads are ``m_s g b / (a + b) + m_uf g`` (front) and
-``m_s g a / (a + b) + m_ur g`` (rear), with g = 9.80665 m s^-2.
+``m_s g a / (a + b) + m_ur g`` (rear), with g = 9.80665 m s^-2 (:func:`halfcar_gym.physics.params.static_wheel_loads`).
 """
 
 from __future__ import annotations
@@ -31,25 +31,16 @@ import numpy as np
 
 from halfcar_gym.analysis.comfort import filter_signal
 from halfcar_gym.physics.metrics import METRIC_NAMES
-from halfcar_gym.physics.params import VehicleParams
+from halfcar_gym.physics.params import GRAVITY, VehicleParams, static_wheel_loads
 
 __all__ = ["GRAVITY", "TRANSIENT_MEASURES", "static_wheel_loads", "transient_measures"]
 
-GRAVITY = 9.80665
 #: names of :func:`transient_measures`' results, in order
 TRANSIENT_MEASURES: tuple[str, ...] = (
     "peak_heave_acc_wk", "vdv_heave_acc_wk", "peak_stroke_front", "peak_stroke_rear",
     "peak_tire_load_front", "peak_tire_load_rear", "lift_off_time_front", "lift_off_time_rear",
     "settling_time",
 )
-
-
-def static_wheel_loads(vehicle: VehicleParams) -> tuple[float, float]:
-    """Static tyre loads (front, rear) [N] of the car at rest on a level road."""
-    v = vehicle
-    front = v.sprung_mass * GRAVITY * v.b / v.wheelbase + v.unsprung_mass_front * GRAVITY
-    rear = v.sprung_mass * GRAVITY * v.a / v.wheelbase + v.unsprung_mass_rear * GRAVITY
-    return front, rear
 
 
 def transient_measures(series: Mapping[str, np.ndarray], dt: float, vehicle: VehicleParams | None = None, *,

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from halfcar_gym.physics.params import MRDamperParams, VehicleParams
+from halfcar_gym.physics.params import EndStopParams, MRDamperParams, VehicleParams, static_wheel_loads
 
 # IEEE-safe fast-math subset: fused multiply-add and reciprocal, NaN/inf semantics kept
 # (the divergence check relies on NaN comparisons).
@@ -50,17 +50,68 @@ _DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_
 _DF = len(_VEHICLE_FIELDS)          # offset of the front damper block
 _DR = _DF + len(_DAMPER_FIELDS)     # offset of the rear damper block
 _INV = _DR + len(_DAMPER_FIELDS)    # offset of 1/M, 1/I, 1/m_f, 1/m_r
-N_PARAMS = _INV + 4
+# The physical limits (options outside the paper): p[_LIM] = 1 if any is on, p[_LIM + 1] end
+# stops on, p[_LIM + 2] unilateral tyres on, then the EndStopParams fields and the static wheel loads.
+_LIM = _INV + 4
+_STOP_FIELDS = ("bump_clearance", "bump_stiffness", "bump_cubic",
+                "rebound_clearance", "rebound_stiffness", "rebound_cubic")
+_STOP = _LIM + 3
+_LOAD = _STOP + len(_STOP_FIELDS)   # static wheel loads W_f, W_r [N]
+N_PARAMS = _LOAD + 2
 
 
-def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperParams) -> np.ndarray:
-    """The parameters as the float64 vector the kernels read."""
+def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperParams,
+                end_stops: EndStopParams | None = None, unilateral_tyres: bool = False) -> np.ndarray:
+    """The parameters as the float64 vector the kernels read.
+
+    ``end_stops`` (None: off) and ``unilateral_tyres`` switch on the physical limits of
+    :func:`_limited_forces`; with both off the kernels run the paper's model exactly.
+    """
     vals = [getattr(vehicle, f) for f in _VEHICLE_FIELDS]
     vals += [getattr(front, f) for f in _DAMPER_FIELDS]
     vals += [getattr(rear, f) for f in _DAMPER_FIELDS]
     vals += [1.0 / vehicle.sprung_mass, 1.0 / vehicle.pitch_inertia,
              1.0 / vehicle.unsprung_mass_front, 1.0 / vehicle.unsprung_mass_rear]
+    stops = end_stops is not None
+    uni = bool(unilateral_tyres)
+    vals += [float(stops or uni), float(stops), float(uni)]
+    vals += [getattr(end_stops, f) if stops else 0.0 for f in _STOP_FIELDS]
+    vals += list(static_wheel_loads(vehicle))
     return np.asarray(vals, dtype=np.float64)
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def end_stop_force(s, c_b, k_b, k3_b, c_r, k_r, k3_r):
+    """Force of the end stops on the body [N] (positive upward; the wheel gets the opposite) at
+    stroke s [m] (positive in extension): ``k d + k3 d^3`` with d the penetration beyond the bump
+    clearance c_b (compression) or the rebound clearance c_r (extension); see EndStopParams."""
+    d = -s - c_b
+    if d > 0.0:
+        return k_b * d + k3_b * d * d * d
+    d = s - c_r
+    if d > 0.0:
+        return -(k_r * d + k3_r * d * d * d)
+    return 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def tyre_force(y_w, h, k_t, load, unilateral):
+    """Tyre force on a wheel [N] as a deviation from its static load ``load`` [N].
+
+    Linear (the paper): ``-K_t (y_w - h)``, pulling the wheel down when it rises above the road by
+    more than the static deflection; unilateral: the total force ``load + K_t (h - y_w)`` is cut
+    at 0 (no tension), i.e. ``max(-load, -K_t (y_w - h))``.
+    """
+    f = -k_t * (y_w - h)
+    if unilateral != 0.0 and f < -load:
+        return -load
+    return f
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def off_ground(y_w, h, k_t, load):
+    """Whether a wheel at y_w over road h [m] is off the ground: dynamic tension K_t (y_w - h) above the static load."""
+    return k_t * (y_w - h) > load
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -114,19 +165,51 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
         dzr = 0.0
         sf = -kf * (ybf - yf) - cf * (vbf - vf) + uf                       # Eqs. (21)-(24)
         sr = -kr * (ybr - yr) - cr * (vbr - vr) + ur
-    dx[0] = vc
-    dx[1] = (sf + sr) * im                                                 # Eqs. (4), (21)
-    dx[2] = om
-    dx[3] = (a * sf - b * sr) * iinertia                                   # Eqs. (5), (22)
-    dx[4] = vf
-    dx[5] = (-ktf * (yf - hf) - sf) * imf                                  # Eqs. (6), (23)
-    dx[6] = vr
-    dx[7] = (-ktr * (yr - hr) - sr) * imr                                  # Eqs. (7), (24)
+    if p[_LIM] == 0.0:       # the paper's model
+        dx[0] = vc
+        dx[1] = (sf + sr) * im                                             # Eqs. (4), (21)
+        dx[2] = om
+        dx[3] = (a * sf - b * sr) * iinertia                               # Eqs. (5), (22)
+        dx[4] = vf
+        dx[5] = (-ktf * (yf - hf) - sf) * imf                              # Eqs. (6), (23)
+        dx[6] = vr
+        dx[7] = (-ktr * (yr - hr) - sr) * imr                              # Eqs. (7), (24)
+    else:                    # end stops and / or unilateral tyres
+        _limited_rhs(x, hf, hr, p, sf, sr, dx)
     dx[8] = dy1f
     dx[9] = dzf
     dx[10] = dy1r
     dx[11] = dzr
     return uf, ur
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _limited_rhs(x, hf, hr, p, sf, sr, dx):
+    """dx/dt of the half car's mechanical states (0-7) with the physical limits switched on.
+
+    ``sf``, ``sr`` are the suspension forces on the body (springs, dampers, actuators) of
+    :func:`_rhs`; the end stops add :func:`end_stop_force` at each stroke, and the tyres are
+    :func:`tyre_force` (unilateral if asked).  Kept apart so that the paper's path runs unchanged.
+    """
+    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
+    ktf, ktr, a, b = p[8], p[9], p[10], p[11]
+    if p[_LIM + 1] != 0.0:
+        s_f, s_r = strokes(x, a, b)
+        c_b, k_b, k3_b, c_r, k_r, k3_r = (p[_STOP], p[_STOP + 1], p[_STOP + 2], p[_STOP + 3],
+                                          p[_STOP + 4], p[_STOP + 5])
+        sf += end_stop_force(s_f, c_b, k_b, k3_b, c_r, k_r, k3_r)
+        sr += end_stop_force(s_r, c_b, k_b, k3_b, c_r, k_r, k3_r)
+    uni = p[_LIM + 2]
+    tf = tyre_force(x[4], hf, ktf, p[_LOAD], uni)
+    tr = tyre_force(x[6], hr, ktr, p[_LOAD + 1], uni)
+    dx[0] = x[1]
+    dx[1] = (sf + sr) * im
+    dx[2] = x[3]
+    dx[3] = (a * sf - b * sr) * iinertia
+    dx[4] = x[5]
+    dx[5] = (tf - sf) * imf
+    dx[6] = x[7]
+    dx[7] = (tr - sr) * imr
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -279,7 +362,7 @@ MAX_SPLIT = 1024
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, lag, n_sub, dt,
-            lag_coef, mean_sq, last, diverged, state_bound, stiff_step=STIFF_STEP):
+            lag_coef, mean_sq, last, diverged, state_bound, stiff_step=STIFF_STEP, lift_off=None):
     """Integrate N vehicles over ``n_sub`` sub-steps of ``dt`` seconds, in place.
 
     ``act_in`` (N, 2) commanded currents [A] (or forces [N]) are checked and clipped to
@@ -299,6 +382,9 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     on its batch.  ``stiff_step`` = 0 keeps the fixed step.  A whole sub-step takes the rear
     wheel's height at its middle as the mean of the heights at its ends (exact unless the rear
     straddles a grid point); micro-steps read the linear profile at their own instants.
+
+    ``lift_off`` (N, 2), if given, is increased by ``dt`` [s] for each sub-step at whose start
+    the front / rear wheel is off the ground (:func:`off_ground`, from the static loads in ``p``).
     """
     n_veh = x.shape[0]
     for n in range(n_veh):
@@ -345,6 +431,11 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
             _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
             for q in range(N_METRICS):
                 sumsq[n, q] += met[q] * met[q]
+            if lift_off is not None:
+                if off_ground(xn[4], hf0, p[8], p[_LOAD]):
+                    lift_off[n, 0] += dt
+                if off_ground(xn[6], hr0, p[9], p[_LOAD + 1]):
+                    lift_off[n, 1] += dt
             r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
             if not r > 1.0:            # also NaN: the divergence check takes over
                 hf1 = row[i + 1]

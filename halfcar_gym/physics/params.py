@@ -33,6 +33,10 @@ __all__ = [
     "PREVIEW_DISTANCE",
     "PREVIEW_POINTS",
     "FORCE_MAX",
+    "GRAVITY",
+    "static_wheel_loads",
+    "EndStopParams",
+    "end_stop_params",
 ]
 
 
@@ -157,6 +161,73 @@ class MRDamperParams(_Validated):
     def yield_force(self, current: float) -> float:
         """Saturated hysteretic force alpha * z_max, z_max = (A / (beta + gamma))^(1/n) [N]."""
         return self.alpha(current) * (self.a_bw / (self.beta + self.gamma)) ** (1.0 / self.n)
+
+
+#: Standard gravity [m s^-2] (the states are deviations from the static equilibrium, so only the
+#: physical limits, which act on the total forces, need it).
+GRAVITY = 9.80665
+
+
+def static_wheel_loads(vehicle: VehicleParams) -> tuple[float, float]:
+    """Static tyre loads (front, rear) [N] of the car at rest on a level road:
+    ``M g b / (a + b) + m_f g`` and ``M g a / (a + b) + m_r g``."""
+    v = vehicle
+    front = v.sprung_mass * GRAVITY * v.b / v.wheelbase + v.unsprung_mass_front * GRAVITY
+    rear = v.sprung_mass * GRAVITY * v.a / v.wheelbase + v.unsprung_mass_rear * GRAVITY
+    return front, rear
+
+
+@dataclass(frozen=True)
+class EndStopParams(_Validated):
+    """Progressive elastomer end stops of each suspension (bump and rebound), an option outside the paper.
+
+    A stop engages when the stroke s (positive in extension, 0 at the static equilibrium) passes
+    its clearance: with the penetration d = -s - bump_clearance > 0 (bump, compression) or
+    d = s - rebound_clearance > 0 (rebound) it pushes body and wheel apart (bump) or together
+    (rebound) with ``F = k d + k3 d^3`` [N].  The defaults are assumed typical passenger-car
+    values, not measured ones (no source in the paper): 80 mm of bump and 100 mm of rebound
+    travel from the design position, a polyurethane jounce bumper of 50 kN/m initial stiffness
+    stiffening to about 1.1 MN/m after 25 mm (k3 = 5.6e8 N/m^3: 10 kN at d = 25 mm), and a
+    rebound stop of the same law.  The stops are elastic (no hysteresis).
+    """
+
+    bump_clearance: float = _spec(0.08, 0.0, doc="compression from static at which the bump stop engages [m]")
+    bump_stiffness: float = _spec(50e3, 0.0, strict=False, doc="bump stop linear stiffness k [N m^-1]")
+    bump_cubic: float = _spec(5.6e8, 0.0, strict=False, doc="bump stop cubic coefficient k3 [N m^-3]")
+    rebound_clearance: float = _spec(0.10, 0.0, doc="extension from static at which the rebound stop engages [m]")
+    rebound_stiffness: float = _spec(50e3, 0.0, strict=False, doc="rebound stop linear stiffness k [N m^-1]")
+    rebound_cubic: float = _spec(5.6e8, 0.0, strict=False, doc="rebound stop cubic coefficient k3 [N m^-3]")
+
+    def force(self, stroke: float) -> float:
+        """The stops' force on the body [N] (positive upward; on the wheel the opposite) at a stroke [m]."""
+        d = -stroke - self.bump_clearance
+        if d > 0:
+            return self.bump_stiffness * d + self.bump_cubic * d ** 3
+        d = stroke - self.rebound_clearance
+        if d > 0:
+            return -(self.rebound_stiffness * d + self.rebound_cubic * d ** 3)
+        return 0.0
+
+
+def end_stop_params(value, name: str = "end_stops", error: type[ValueError] = ParameterError) -> EndStopParams | None:
+    """The end stops an option asks for: None or False (off), True (the defaults), an
+    :class:`EndStopParams`, or a mapping of its fields; anything else raises ``error`` naming ``name``."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return EndStopParams()
+    if isinstance(value, EndStopParams):
+        return value
+    if isinstance(value, dict) or hasattr(value, "keys"):
+        fields = {f.name for f in dataclasses.fields(EndStopParams)}
+        bad = sorted(set(value) - fields)
+        if bad:
+            raise error(f"{name} has unknown fields {bad}; allowed: {sorted(fields)}")
+        try:
+            return EndStopParams(**value)
+        except ParameterError as exc:
+            raise error(f"{name}: {exc}") from None
+    raise error(f"{name} must be None, False, True, an EndStopParams or a mapping of its fields, got {value!r}")
 
 
 #: Speeds the package accepts [m s^-1]: the environments, the benchmark, simulation and

@@ -16,7 +16,15 @@ import numpy as np
 
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.obstacles import EventRoad, make_event
-from halfcar_gym.physics.params import SUB_STEP, MRDamperParams, ParameterError, RoadParams, VehicleParams, check_real
+from halfcar_gym.physics.params import (
+    SUB_STEP,
+    MRDamperParams,
+    ParameterError,
+    RoadParams,
+    VehicleParams,
+    check_real,
+    end_stop_params,
+)
 from halfcar_gym.physics.road import ROAD_SOURCES
 
 __all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS", "INTEGRATORS"]
@@ -90,6 +98,12 @@ class HalfCarBatch:
         added to the random road (or to a flat one with ``random_road=False``); the rear wheel
         meets them a wheelbase later.
     random_road : whether the random road of ``road_source`` is under the events (default True).
+    end_stops : progressive bump and rebound stops on each suspension (an option outside the
+        paper, off by default): None / False (off), True (the defaults of
+        :class:`~halfcar_gym.physics.params.EndStopParams`), an EndStopParams or a mapping of its fields.
+    unilateral_tyres : tyres that cannot pull (no tension when the wheel leaves the ground; off
+        by default, the paper's linear tyres); then :attr:`lift_off` (N, 2) holds the seconds each
+        wheel (front, rear) spent off the ground during the last :meth:`run` / :meth:`step`.
     """
 
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
@@ -97,7 +111,7 @@ class HalfCarBatch:
                  road: RoadParams | None = None, dt: float = SUB_STEP, substeps: int = 10,
                  min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
                  state_bound: float = 100.0, integrator: str = "adaptive", events: Sequence = (),
-                 random_road: bool = True):
+                 random_road: bool = True, end_stops=None, unilateral_tyres: bool = False):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if int(n) < 1:
@@ -127,7 +141,12 @@ class HalfCarBatch:
         self.min_speed = check_real("min_speed", min_speed, 0.0, strict_low=True)
         self.max_lookahead = check_real("max_lookahead", max_lookahead, 0.0)
         self.state_bound = float(state_bound)
-        self.params = kernels.pack_params(self.vehicle, self.damper_front, self.damper_rear)
+        self.end_stops = end_stop_params(end_stops)
+        if not isinstance(unilateral_tyres, bool | np.bool_):
+            raise ParameterError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
+        self.unilateral_tyres = bool(unilateral_tyres)
+        self.params = kernels.pack_params(self.vehicle, self.damper_front, self.damper_rear,
+                                          self.end_stops, self.unilateral_tyres)
         if self.kind == kernels.SEMI_ACTIVE:
             self.action_low = np.zeros(2)
             self.action_high = np.array([self.damper_front.current_max, self.damper_rear.current_max])
@@ -158,6 +177,7 @@ class HalfCarBatch:
         self._acc = np.zeros((n, kernels.N_METRICS))
         self._clipped = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
+        self.lift_off = np.zeros((n, 2)) if self.unilateral_tyres else None
         self._sub_count = 0
         self._start = np.zeros(n, dtype=np.int64)
         self._result = StepResult(self._ms, self._last, self._clipped, self.diverged)
@@ -239,6 +259,8 @@ class HalfCarBatch:
         a = actions if type(actions) is np.ndarray and actions.shape == self._act.shape \
             else self._as_actions(actions)
         done = 0
+        if self.lift_off is not None:
+            self.lift_off[:] = 0.0
         while done < n_sub:
             m = min(n_sub - done, self._chunk)
             if self._i0 + m + 1 + self._ahead >= self._filled:
@@ -246,7 +268,7 @@ class HalfCarBatch:
             ok = kernels.advance(self.state, self.applied, a, self.action_low, self.action_high,
                                  self._act, self._clipped, self.params, self.kind, self._road, self._i0,
                                  self._lag, m, self.dt, self._lag_coef, self._ms, self._last,
-                                 self.diverged, self.state_bound, self._stiff_step)
+                                 self.diverged, self.state_bound, self._stiff_step, self.lift_off)
             if not ok:
                 raise ValueError("actions must be finite; got NaN or infinite values")
             if done:
