@@ -30,11 +30,13 @@ from halfcar_gym.physics.params import (
     PREVIEW_POINTS,
     SPEED_LIMITS,
     SUB_STEP,
+    EndStopParams,
     MRDamperParams,
     ParameterError,
     RoadParams,
     VehicleParams,
     check_real,
+    end_stop_params,
 )
 from halfcar_gym.physics.simulator import INTEGRATORS, SimulationDiverged
 
@@ -117,6 +119,8 @@ class EnvConfig:
     integrator: str = "adaptive"              # HalfCarBatch's integrator: "adaptive" or "fixed"
     events: tuple = ()                        # road events (halfcar_gym.physics.obstacles)
     random_road: bool = True                  # the random road under the events
+    end_stops: EndStopParams | None = None    # progressive bump / rebound stops (None: off)
+    unilateral_tyres: bool = False            # tyres without tension (lift-off in info)
 
     @property
     def applied_key(self) -> str:
@@ -213,7 +217,8 @@ def build_config(model: str, *, speed: float | None = None,
                  damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None,
                  force_max: float | None = None, integrator: str = "adaptive",
-                 events: Sequence = (), random_road: bool = True) -> EnvConfig:
+                 events: Sequence = (), random_road: bool = True, end_stops: Any = None,
+                 unilateral_tyres: bool = False) -> EnvConfig:
     """Validate the environment arguments (documented in the environments' docstrings).
 
     Every invalid argument raises :class:`EnvArgumentError` (a ``ValueError``) that names the
@@ -223,7 +228,10 @@ def build_config(model: str, *, speed: float | None = None,
     RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
     ``events``: road events at distances from the front wheel's start (objects or mappings of
     :mod:`halfcar_gym.physics.obstacles`, e.g. ``[{"kind": "hump", "at": 20.0}]``), on the random
-    road or, with ``random_road=False``, on a flat one.
+    road or, with ``random_road=False``, on a flat one.  Physical limits outside the paper, off
+    by default: ``end_stops`` (None, True, an EndStopParams or a mapping of its fields) and
+    ``unilateral_tyres`` (then a step's info has ``lift_off_front`` / ``lift_off_rear`` [s]),
+    see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
     """
     if model not in MODELS:
         raise EnvArgumentError(f"model must be one of {MODELS}, got {model!r}")
@@ -293,6 +301,9 @@ def build_config(model: str, *, speed: float | None = None,
         raise EnvArgumentError(f"random_road must be True or False, got {random_road!r}")
     if not random_road and not events_t:
         raise EnvArgumentError("random_road=False needs events (a flat road without events is no test)")
+    stops = end_stop_params(end_stops, error=EnvArgumentError)
+    if not isinstance(unilateral_tyres, bool | np.bool_):
+        raise EnvArgumentError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
 
     if model == "semi-active":
         imax = (damper_front.current_max, damper_rear.current_max)
@@ -309,7 +320,8 @@ def build_config(model: str, *, speed: float | None = None,
                        stroke_limit=limit, action_offset=offset, action_scale=scale,
                        force_max=fmax, divergence_penalty=penalty, memory=memory,
                        speed_choices=choices, integrator=integrator, events=events_t,
-                       random_road=bool(random_road))
+                       random_road=bool(random_road), end_stops=stops,
+                       unilateral_tyres=bool(unilateral_tyres))
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
 

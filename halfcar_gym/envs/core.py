@@ -153,7 +153,8 @@ class HalfCarCore:
                                   road=config.road, dt=config.sub_step, substeps=config.substeps,
                                   min_speed=config.speed_low, max_lookahead=lookahead,
                                   integrator=config.integrator, events=config.events,
-                                  random_road=config.random_road)
+                                  random_road=config.random_road, end_stops=config.end_stops,
+                                  unilateral_tyres=config.unilateral_tyres)
         self.layout = ObservationLayout(config)
         self.low, self.high = observation_bounds(config)
         self._low64 = self.low.astype(np.float64)
@@ -249,6 +250,17 @@ class HalfCarCore:
         return self.batch.applied
 
     # -------------------------------------------------------------- rendering
+    def limit_info(self, i: int | slice) -> dict[str, Any]:
+        """Step info of the physical limits for car ``i`` (a float each) or cars ``i`` (a slice:
+        copies of (N,) arrays): seconds each wheel spent off the ground during the last step
+        (``lift_off_front``, ``lift_off_rear``), with unilateral tyres only."""
+        lift = self.batch.lift_off
+        if lift is None:
+            return {}
+        if isinstance(i, slice):
+            return {"lift_off_front": lift[i, 0].copy(), "lift_off_rear": lift[i, 1].copy()}
+        return {"lift_off_front": float(lift[i, 0]), "lift_off_rear": float(lift[i, 1])}
+
     def scene(self, i: int) -> dict[str, Any]:
         """What :mod:`halfcar_gym.envs.render` draws of car ``i`` (SI units)."""
         b = self.batch

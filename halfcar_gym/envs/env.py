@@ -93,6 +93,7 @@ class HalfCarEnv(gym.Env):
         info = {self._key: core.applied[0].copy(), "action_clipped": bool(core.clipped[0]),
                 "diverged": diverged}
         info.update(zip(METRIC_NAMES, core.terms[0].tolist()))
+        info.update(core.limit_info(0))
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), float(core.reward[0]), terminated, False, info

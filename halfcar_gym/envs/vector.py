@@ -153,6 +153,9 @@ class HalfCarVectorEnv(VectorEnv):
         for q, name in enumerate(METRIC_NAMES):
             info[name] = terms[q]
             info[f"_{name}"] = stepped
+        for name, value in core.limit_info(slice(None)).items():
+            info[name] = np.where(stepped, value, 0.0)
+            info[f"_{name}"] = stepped
         self._autoreset = terminated | truncated
         return core.obs.copy(), reward, terminated, truncated, info
 
