@@ -26,7 +26,14 @@ from halfcar_gym.envs.config import EnvArgumentError
 from halfcar_gym.envs.halfcar_active import HalfCarActiveEnv
 from halfcar_gym.envs.halfcar_mr import HalfCarMREnv
 from halfcar_gym.physics.metrics import METRIC_NAMES
-from halfcar_gym.physics.params import ISO8608_CLASSES, MRDamperParams, ParameterError, RoadParams, VehicleParams
+from halfcar_gym.physics.params import (
+    ISO8608_CLASSES,
+    EndStopParams,
+    MRDamperParams,
+    ParameterError,
+    RoadParams,
+    VehicleParams,
+)
 
 MR = "halfcar_gym/HalfCarMR-v0"
 ACTIVE = "halfcar_gym/HalfCarActive-v0"
@@ -155,6 +162,10 @@ VALID = {
     "damper_rear": _scaled(MRDamperParams),
     "force_max": st.floats(1.0, 1e5),
     "integrator": st.sampled_from(["adaptive", "fixed"]),
+    "end_stops": st.one_of(st.none(), st.booleans(),
+                           st.builds(EndStopParams, bump_clearance=st.floats(1e-3, 1.0),
+                                     bump_cubic=st.floats(0.0, 1e9))),
+    "unilateral_tyres": st.booleans(),
 }
 KEYWORDS = {env_id: [k for k in inspect.signature(cls.__init__).parameters if k != "self"]
             for env_id, cls in ENV_CLASSES.items()}

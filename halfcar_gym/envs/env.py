@@ -326,6 +326,12 @@ import halfcar_gym
 - ``divergence_penalty``: minus the reward of a step that blows up (default 1000).
 - ``vehicle``: :class:`halfcar_gym.physics.params.VehicleParams` (paper's values by default;
   wheelbase a + b up to 20 m).
+- ``end_stops``: progressive bump and rebound stops (outside the paper; default None, off):
+  True for the defaults of :class:`halfcar_gym.physics.params.EndStopParams`, an EndStopParams or
+  a mapping of its fields (docs/limits.md).
+- ``unilateral_tyres``: tyres that cannot pull the wheel down (default False, the paper's linear
+  tyres); then ``info["lift_off_front"]`` / ``info["lift_off_rear"]`` hold the seconds each
+  wheel was off the ground during the step.
 {d.arguments}
 
 Every invalid argument raises :class:`halfcar_gym.envs.config.EnvArgumentError` (a
