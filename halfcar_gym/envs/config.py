@@ -38,6 +38,15 @@ from halfcar_gym.physics.params import (
 )
 from halfcar_gym.physics.simulator import INTEGRATORS, SimulationDiverged
 
+from .world import (
+    PREVIEW_ERROR_DEFAULT,
+    RANDOMIZE_DEFAULT,
+    SENSOR_NOISE_DEFAULT,
+    PreviewError,
+    Randomization,
+)
+from .world import GRAVITY as _G
+
 __all__ = [
     "EnvArgumentError",
     "EnvConfig",
@@ -117,6 +126,12 @@ class EnvConfig:
     integrator: str = "adaptive"              # HalfCarBatch's integrator: "adaptive" or "fixed"
     events: tuple = ()                        # road events (halfcar_gym.physics.obstacles)
     random_road: bool = True                  # the random road under the events
+    # the world as it is (halfcar_gym.envs.world options; None / False: the paper's ideal world)
+    sensor_noise: tuple = ()                  # ((observation key, std [SI]), ...)
+    preview_error: PreviewError | None = None
+    action_rate_limit: float | None = None    # [A/s] or [N/s]
+    computation_delay: bool = False
+    randomize: Randomization | None = None
 
     @property
     def applied_key(self) -> str:
@@ -125,8 +140,12 @@ class EnvConfig:
 
     @property
     def roughness(self) -> float:
-        """Scale of the observation bounds: max(1, sigma / sigma_D)."""
-        return max(1.0, math.sqrt(self.road.variance) / SIGMA_CLASS_D)
+        """Scale of the observation bounds: max(1, sigma / sigma_D), sigma of the roughest road
+        the car may meet (``randomize`` may draw rougher roads than ``road``)."""
+        variance = self.road.variance
+        if self.randomize is not None:
+            variance = max([variance] + [RoadParams.iso8608(c).variance for c in self.randomize.road_class])
+        return max(1.0, math.sqrt(variance) / SIGMA_CLASS_D)
 
     @property
     def reference_speed(self) -> float:
@@ -213,7 +232,11 @@ def build_config(model: str, *, speed: float | None = None,
                  damper_front: MRDamperParams | None = None,
                  damper_rear: MRDamperParams | None = None,
                  force_max: float | None = None, integrator: str = "adaptive",
-                 events: Sequence = (), random_road: bool = True) -> EnvConfig:
+                 events: Sequence = (), random_road: bool = True,
+                 sensor_noise: str | Mapping[str, float] | None = None,
+                 preview_error: str | Mapping[str, float] | None = None,
+                 action_rate_limit: float | None = None, computation_delay: bool = False,
+                 randomize: str | Mapping[str, Any] | None = None) -> EnvConfig:
     """Validate the environment arguments (documented in the environments' docstrings).
 
     Every invalid argument raises :class:`EnvArgumentError` (a ``ValueError``) that names the
@@ -223,7 +246,9 @@ def build_config(model: str, *, speed: float | None = None,
     RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
     ``events``: road events at distances from the front wheel's start (objects or mappings of
     :mod:`halfcar_gym.physics.obstacles`, e.g. ``[{"kind": "hump", "at": 20.0}]``), on the random
-    road or, with ``random_road=False``, on a flat one.
+    road or, with ``random_road=False``, on a flat one.  ``sensor_noise``, ``preview_error``,
+    ``action_rate_limit``, ``computation_delay`` and ``randomize``: the imperfect world of
+    :mod:`halfcar_gym.envs.world` (docs/world.md), all off by default.
     """
     if model not in MODELS:
         raise EnvArgumentError(f"model must be one of {MODELS}, got {model!r}")
@@ -310,8 +335,119 @@ def build_config(model: str, *, speed: float | None = None,
                        force_max=fmax, divergence_penalty=penalty, memory=memory,
                        speed_choices=choices, integrator=integrator, events=events_t,
                        random_road=bool(random_road))
+    config = dataclasses.replace(config, **world_options(
+        config, sensor_noise=sensor_noise, preview_error=preview_error, action_rate_limit=action_rate_limit,
+        computation_delay=computation_delay, randomize=randomize))
     weights, name = _weights(reward_weights, config)
     return dataclasses.replace(config, weights=weights, weights_name=name)
+
+
+def _option_mapping(name: str, value, default: Mapping, allowed=None) -> Mapping | None:
+    """None, "default" (-> ``default``) or a mapping whose keys lie in ``allowed``."""
+    if value is None:
+        return None
+    if isinstance(value, str) and value == "default":
+        return default
+    if not isinstance(value, Mapping):
+        raise EnvArgumentError(f"{name} must be None, 'default' or a mapping, got {value!r}")
+    unknown = sorted(set(value) - set(default if allowed is None else allowed))
+    if unknown:
+        raise EnvArgumentError(f"{name}: unknown key {unknown[0]!r}; allowed "
+                               f"{sorted(default if allowed is None else allowed)}")
+    return value
+
+
+def _range(name: str, value, low: float, high: float, unit: str, *, strict_low: bool = False):
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise EnvArgumentError(f"{name} must be a pair (low, high), got {value!r}") from None
+    lo = _real(f"{name} low", lo, low, high, unit, strict_low=strict_low)
+    hi = _real(f"{name} high", hi, low, high, unit, strict_low=strict_low)
+    if lo > hi:
+        raise EnvArgumentError(f"{name} must have low <= high, got {value!r}")
+    return lo, hi
+
+
+def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, action_rate_limit=None,
+                  computation_delay=False, randomize=None) -> dict[str, Any]:
+    """The validated world options of :mod:`halfcar_gym.envs.world` as EnvConfig fields.
+
+    The keys of ``sensor_noise`` are checked against the observation layout by the core
+    (:class:`halfcar_gym.envs.core.HalfCarCore`), which knows it.
+    """
+    out: dict[str, Any] = {}
+    if isinstance(sensor_noise, str) and sensor_noise == "default":
+        noise = SENSOR_NOISE_DEFAULT
+    elif sensor_noise is None or isinstance(sensor_noise, Mapping):
+        noise = sensor_noise
+    else:
+        raise EnvArgumentError(f"sensor_noise must be None, 'default' or a mapping of observation keys to "
+                               f"standard deviations >= 0, got {sensor_noise!r}")
+    if noise is not None:
+        out["sensor_noise"] = tuple((str(k), _real(f"sensor_noise[{k!r}]", v, 0.0, 1e6, "(SI unit of the channel)"))
+                                    for k, v in noise.items())
+    perr = _option_mapping("preview_error", preview_error, PREVIEW_ERROR_DEFAULT)
+    if perr is not None:
+        if not config.preview:
+            raise EnvArgumentError("preview_error needs a preview sensor (preview_distance > 0)")
+        p = PreviewError(
+            height_noise=_real("preview_error['height_noise']", perr.get("height_noise", 0.0), 0.0, 1.0, "m"),
+            range=_real("preview_error['range']", perr.get("range", math.inf), 0.0, math.inf, "m"),
+            resolution=_real("preview_error['resolution']", perr.get("resolution", 0.0), 0.0, 1.0, "m"),
+            latency=_real("preview_error['latency']", perr.get("latency", 0.0), 0.0, 1.0, "s"))
+        reach = p.latency * config.speed_high + (-config.memory[-1] if config.memory else 0.0)
+        if reach > config.vehicle.wheelbase:
+            raise EnvArgumentError(f"preview_error['latency'] = {p.latency:g} s: the road seen V * latency "
+                                   f"(+ road_memory) = {reach:g} m behind the front wheel must lie within the "
+                                   f"wheelbase {config.vehicle.wheelbase:g} m")
+        out["preview_error"] = p
+    if action_rate_limit is not None:
+        unit = "A/s" if config.model == "semi-active" else "N/s"
+        out["action_rate_limit"] = _real("action_rate_limit", action_rate_limit, 0.0, math.inf, unit,
+                                         strict_low=True)
+    if not isinstance(computation_delay, bool | np.bool_):
+        raise EnvArgumentError(f"computation_delay must be True or False, got {computation_delay!r}")
+    out["computation_delay"] = bool(computation_delay)
+    rand = _option_mapping("randomize", randomize, RANDOMIZE_DEFAULT)
+    if rand is not None:
+        out["randomize"] = _randomization(rand, config)
+    return out
+
+
+def _randomization(rand: Mapping, config: EnvConfig) -> Randomization:
+    v = config.vehicle
+    payload = tire = damper = None
+    classes: tuple[str, ...] = ()
+    if "payload" in rand:
+        payload = _range("randomize['payload']", rand["payload"], -math.inf, 1e5, "kg")
+        if v.sprung_mass + payload[0] <= 0:
+            raise EnvArgumentError(f"randomize['payload']: low = {payload[0]:g} kg leaves a sprung mass "
+                                   f"M + payload <= 0 (M = {v.sprung_mass:g} kg)")
+        k2f = config.damper_front.k2 if config.model == "semi-active" else 0.0
+        k2r = config.damper_rear.k2 if config.model == "semi-active" else 0.0
+        load = payload[1] * _G
+        sag = max(load * v.b / v.wheelbase / (v.spring_front + k2f), load * v.a / v.wheelbase / (v.spring_rear + k2r))
+        if sag >= config.stroke_limit:
+            raise EnvArgumentError(f"randomize['payload']: high = {payload[1]:g} kg sags the suspension "
+                                   f"{sag:g} m at rest, beyond stroke_limit = {config.stroke_limit:g} m")
+    if "tire_scale" in rand:
+        tire = _range("randomize['tire_scale']", rand["tire_scale"], 0.0, 10.0, "", strict_low=True)
+    if "damper_scale" in rand:
+        if config.model != "semi-active":
+            raise EnvArgumentError("randomize['damper_scale'] applies to HalfCarMR only (MR damper parameters)")
+        damper = _range("randomize['damper_scale']", rand["damper_scale"], 0.0, 10.0, "", strict_low=True)
+    if "road_class" in rand:
+        rc = rand["road_class"]
+        if isinstance(rc, str) or not isinstance(rc, Sequence) or not rc:
+            raise EnvArgumentError(f"randomize['road_class'] must be a non-empty list of ISO 8608 classes, got {rc!r}")
+        for c in rc:
+            try:
+                _road(None, c)
+            except EnvArgumentError as exc:
+                raise EnvArgumentError(f"randomize['road_class']: {exc}") from None
+        classes = tuple(c.upper() for c in rc)
+    return Randomization(payload=payload, tire_scale=tire, damper_scale=damper, road_class=classes)
 
 
 def _events(events, stroke_limit: float) -> tuple:

@@ -20,10 +20,11 @@ from numba import njit
 
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.road import episode_road_rng
-from halfcar_gym.physics.simulator import HalfCarBatch
+from halfcar_gym.physics.simulator import HalfCarBatch, static_equilibrium
 
-from .config import EnvConfig
+from .config import EnvArgumentError, EnvConfig
 from .observation import ObservationLayout, observation_bounds
+from .world import draw_car
 
 __all__ = ["HalfCarCore", "core_of"]
 
@@ -55,22 +56,54 @@ def _map_actions(a, offset, scale, out, clipped):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover - compiled
+    """The actuator as it is, in place on ``physical`` (N, 2) (the commands of this step).
+
+    With ``delay`` the command of the previous step takes effect (``pending`` holds it; the
+    first step applies the reset command 0); then, if ``max_change`` > 0, the command moves at
+    most ``max_change`` = rate limit x control period from the last one (``command``).  The
+    current driver's first-order lag then acts in the kernel on the limited command: a lag has a
+    positive impulse response of unit gain, so the applied current's change per control period
+    obeys the same bound.
+    """
+    for i in range(physical.shape[0]):
+        for k in range(2):
+            u = physical[i, k]
+            if delay:
+                u, pending[i, k] = pending[i, k], u
+            if max_change > 0.0:
+                du = u - command[i, k]
+                if du > max_change:
+                    u = command[i, k] + max_change
+                elif du < -max_change:
+                    u = command[i, k] - max_change
+            command[i, k] = u
+            physical[i, k] = u
+
+
+@njit(cache=True)
 def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
              low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-             reward, terms, terminated):  # pragma: no cover - compiled
+             reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, n_road0, perr,
+             p_range, p_res, p_latency):  # pragma: no cover - compiled
     """Observations (and, if ``score``, rewards, terms and terminations) of the cars in ``rows``.
 
     Road heights are read from the batch's grids exactly as the kernel reads them (front wheel
     at grid point i0, rear :func:`~halfcar_gym.physics.kernels.rear_road`); accelerations come from
     the kernel's right-hand side.  A diverged car keeps its previous observation, gets the
-    reward ``-penalty``, NaN terms and terminates.
+    reward ``-penalty``, NaN terms and terminates.  ``params`` (N, P) holds each car's parameters.
+
+    The world options (:mod:`halfcar_gym.envs.world`): if ``noisy``, column ``noise_cols[m]`` gets
+    ``noise_std[m] * noise_z[n, m]`` (standard normal draws), before clipping; on the road
+    samples (columns from ``n_road0``) the noise is the preview's height noise.  If ``perr``, the
+    road samples are read ``V * p_latency`` behind their points, samples beyond ``p_range`` ahead
+    read 0 and heights are rounded to multiples of ``p_res`` (if > 0), after the noise.
     """
     n_car = state.shape[0]
     n_prev = preview.shape[0]
-    a = params[10]
-    b = params[11]
     dx = np.empty(kernels.N_STATES)
     vals = np.empty(obs.shape[1])
+    add = np.zeros(obs.shape[1])
     for n in range(n_car):
         if not rows[n]:
             continue
@@ -83,6 +116,8 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
             continue
         x = state[n]
         row = road[n]
+        a = params[n, 10]
+        b = params[n, 11]
         if score:
             s = 0.0
             for q in range(kernels.N_METRICS):
@@ -98,7 +133,7 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
                 vals[q] = x[q]
             j = 8
         else:
-            kernels.rhs(x, row[i0], kernels.rear_road(row, i0, lag[n]), params, kind, applied[n, 0],
+            kernels.rhs(x, row[i0], kernels.rear_road(row, i0, lag[n]), params[n], kind, applied[n, 0],
                         applied[n, 1], dx)
             vals[0], vals[1] = kernels.strokes(x, a, b)
             vals[2], vals[3] = kernels.stroke_rates(x, a, b)
@@ -114,12 +149,31 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
         vals[j + 2] = speeds[n]
         j += 3
         grid = 1.0 / (speeds[n] * dt)
+        if noisy:
+            for m in range(noise_cols.shape[0]):
+                add[noise_cols[m]] = noise_std[m] * noise_z[n, m]
+            for q in range(n_road0):
+                vals[q] += add[q]
         for p in range(n_prev):
-            pos = preview[p] * grid
+            d = preview[p]
+            if perr:
+                d -= speeds[n] * p_latency
+            pos = d * grid
             k = int(math.floor(pos))
             f = pos - k
             k += i0
-            vals[j + p] = row[k] + f * (row[k + 1] - row[k])
+            h = row[k] + f * (row[k + 1] - row[k])
+            if perr:
+                if preview[p] > p_range:
+                    h = 0.0
+                else:
+                    if noisy:
+                        h += add[j + p]
+                    if p_res > 0.0:
+                        h = p_res * math.floor(h / p_res + 0.5)
+            elif noisy:
+                h += add[j + p]
+            vals[j + p] = h
         for q in range(obs.shape[1]):
             v = vals[q]
             if v < low[q]:
@@ -175,6 +229,104 @@ class HalfCarCore:
         self._road_rngs: list = [None] * self.n
         self._full = config.observation == "full"
         self._ready = False
+        self._setup_world(config)
+
+    # -------------------------------------------------------------- the world options
+    def _setup_world(self, config: EnvConfig) -> None:
+        """The state of the options of :mod:`halfcar_gym.envs.world` (all off: the nominal path)."""
+        n = self.n
+        b = self.batch
+        # per-car parameters: the nominal ones, replaced per episode by randomize
+        self._car_params = np.ascontiguousarray(np.tile(b.params, (n, 1)))
+        self.randomized: list[dict] = [{} for _ in range(n)]
+        self._rngs: Sequence[np.random.Generator] = ()
+        layout = self.layout
+        self._n_road0 = layout.preview.start
+        cols, std = [], []
+        for key, sd in config.sensor_noise:
+            if key in ("preview", "memory") or key not in layout:
+                allowed = [e.key for e in layout.entries if e.key not in ("preview", "memory")]
+                raise EnvArgumentError(f"sensor_noise: unknown key {key!r} (the preview's errors are "
+                                       f"preview_error); allowed {allowed}")
+            if sd > 0:
+                cols.append(layout.column(key))
+                std.append(sd)
+        perr = config.preview_error
+        if perr is not None and perr.height_noise > 0:
+            road_cols = range(layout.preview.start, layout.size)
+            cols += list(road_cols)
+            std += [perr.height_noise] * len(road_cols)
+        self._noise_cols = np.asarray(cols, dtype=np.int64)
+        self._noise_std = np.asarray(std, dtype=np.float64)
+        self._noise_z = np.zeros((n, len(cols)))
+        self._noisy = bool(cols)
+        self._perr = perr is not None
+        self._p_range = perr.range if perr is not None else np.inf
+        self._p_res = perr.resolution if perr is not None else 0.0
+        self._p_latency = perr.latency if perr is not None else 0.0
+        self._delay = config.computation_delay
+        self._max_change = (config.action_rate_limit * config.control_period
+                            if config.action_rate_limit is not None else 0.0)
+        self._actuated = self._delay or self._max_change > 0.0
+        self._pending = np.zeros((n, 2))
+        self._command = np.zeros((n, 2))
+        self._randomize = config.randomize
+
+    def _draw_noise(self, rows: np.ndarray) -> None:
+        """This step's standard normal draws of the cars in ``rows``, each from its own generator."""
+        z = self._noise_z
+        for i in np.flatnonzero(rows):
+            self._rngs[i].standard_normal(out=z[i])
+
+    def _reset_world(self, rngs, rows: np.ndarray, road_rows: list) -> None:
+        """Draw the randomized cars of ``rows`` (after the speed and road draws) and reset them."""
+        c = self.config
+        b = self.batch
+        if self._randomize is None:
+            b.reset(self.speeds, self._road_rngs, None if rows is self._all else rows)
+            return
+        roads, cars = {}, {}
+        for i in road_rows:
+            cars[i], (df, dr), roads[i], self.randomized[i] = draw_car(
+                self._randomize, rngs[i], c.vehicle, (c.damper_front, c.damper_rear), c.road)
+            self._car_params[i] = kernels.pack_params(cars[i], df, dr)
+        nominal_road = b.road
+        try:
+            if self._randomize.road_class:      # one road class per car: reset them one by one
+                for i in road_rows:
+                    b.road = roads[i]
+                    b.reset(self.speeds, self._road_rngs, np.arange(self.n) == i)
+            else:
+                b.reset(self.speeds, self._road_rngs, None if rows is self._all else rows)
+        finally:
+            b.road = nominal_road
+        kind_k2 = b.kind == kernels.SEMI_ACTIVE
+        for i in road_rows:                     # static equilibrium of the drawn car
+            hf, hr = b.wheel_road(i)
+            q = static_equilibrium(cars[i], c.damper_front.k2 if kind_k2 else 0.0,
+                                   c.damper_rear.k2 if kind_k2 else 0.0, hf, hr)
+            s = b.state[i]
+            s[0], s[2], s[4], s[6] = q
+            s[8], s[10] = q[2], q[3]
+
+    def _advance_per_car(self) -> np.ndarray:
+        """One control step of every car with its own parameters (``randomize``): the batch kernel
+        called car by car, as :meth:`HalfCarBatch.run` calls it for a whole batch (a control step is
+        one chunk of its road buffer), so a car's bits do not depend on its batch."""
+        b = self.batch
+        m = b.substeps
+        if b._i0 + m + 1 + b._ahead >= b._filled:
+            b._ensure(m + 1 + b._ahead)
+        a = self._physical
+        for i in range(self.n):
+            r = slice(i, i + 1)
+            kernels.advance(b.state[r], b.applied[r], a[r], b.action_low, b.action_high, b._act[r],
+                            b._clipped[r], self._car_params[i], b.kind, b._road[r], b._i0, b._lag[r], m,
+                            b.dt, b._lag_coef, b._ms[r], b._last[r], b.diverged[r], b.state_bound,
+                            b._stiff_step)
+        b._i0 += m
+        b._sub_count += m
+        return b._ms
 
     @property
     def ready(self) -> bool:
@@ -196,12 +348,23 @@ class HalfCarCore:
         return speed, episode_road_rng(rng)
 
     def reset(self, rngs: Sequence[np.random.Generator], mask: np.ndarray | None = None) -> None:
-        """Start new episodes for all cars (or those in ``mask``), drawing from ``rngs[i]``."""
+        """Start new episodes for all cars (or those in ``mask``), drawing from ``rngs[i]``.
+
+        The speed and the road's generator are drawn first, then (``randomize``) the car, then
+        (noise options) the first observation's noise, so the nominal draws are those of the
+        paper's world.
+        """
         rows = self._all if mask is None else np.asarray(mask, dtype=bool)
-        for i in np.flatnonzero(rows):
+        idx = np.flatnonzero(rows)
+        for i in idx:
             self.speeds[i], self._road_rngs[i] = self.draw_episode(rngs[i])
-        self.batch.reset(self.speeds, self._road_rngs, None if mask is None else rows)
+        self._rngs = rngs
+        self._reset_world(rngs, rows, list(idx))
+        self._pending[rows] = 0.0
+        self._command[rows] = 0.0
         self._ready = True
+        if self._noisy:
+            self._draw_noise(rows)
         self._compute(rows, False, self._no_mean_sq)
 
     # -------------------------------------------------------------- stepping
@@ -215,21 +378,34 @@ class HalfCarCore:
             raise ValueError(f"actions must be finite; got {np.asarray(actions).tolist()!r}")
         return self._physical
 
-    def step(self) -> None:
-        """One control step at the actions last given to :meth:`set_actions`."""
+    def step(self, skip: np.ndarray | None = None) -> None:
+        """One control step at the actions last given to :meth:`set_actions`.
+
+        ``skip``: cars about to be reset (vector autoreset), which draw no sensor noise, so their
+        generators continue as a single environment's would.
+        """
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
-        res = self.batch.step(self._physical)
-        self._compute(self._all, True, res.mean_square)
+        if self._actuated:
+            _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
+        if self._randomize is None:
+            mean_sq = self.batch.step(self._physical).mean_square
+        else:
+            mean_sq = self._advance_per_car()
+        if self._noisy:
+            self._draw_noise(self._all if skip is None else ~skip)
+        self._compute(self._all, True, mean_sq)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         b = self.batch
         road, i0, lag = b.road_buffer()
         c = self.config
-        _observe(rows, b.state, b.applied, b.params, b.kind, road, i0, lag, self.speeds, c.sub_step,
+        _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds, c.sub_step,
                  self._road_points, self._full, self._low64, self._high64, self.obs, score,
                  mean_sq, self.weights, b.diverged, c.stroke_limit,
-                 c.divergence_penalty, self.reward, self.terms, self.terminated)
+                 c.divergence_penalty, self.reward, self.terms, self.terminated, self._noisy,
+                 self._noise_cols, self._noise_std, self._noise_z, self._n_road0, self._perr,
+                 self._p_range, self._p_res, self._p_latency)
 
     def full_state(self) -> np.ndarray:
         """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the

@@ -106,7 +106,10 @@ class HalfCarEnv(gym.Env):
         self._ended = None
         if self.render_mode == "human":
             self.render()
-        return core.obs[0].copy(), {self._key: core.applied[0].copy()}
+        info = {self._key: core.applied[0].copy()}
+        if self.config.randomize is not None:
+            info["randomized"] = dict(core.randomized[0])
+        return core.obs[0].copy(), info
 
     def render(self):
         if self.render_mode is None:
@@ -326,6 +329,10 @@ import halfcar_gym
 - ``vehicle``: :class:`halfcar_gym.physics.params.VehicleParams` (paper's values by default;
   wheelbase a + b up to 20 m).
 {d.arguments}
+- ``sensor_noise``, ``preview_error``, ``action_rate_limit``, ``computation_delay``,
+  ``randomize``: sensors, preview, actuator and car as they are (default off: the paper's
+  ideal world), see :mod:`halfcar_gym.envs.world` and docs/world.md; the values drawn by
+  ``randomize`` are in ``info["randomized"]`` of ``reset()``.
 
 Every invalid argument raises :class:`halfcar_gym.envs.config.EnvArgumentError` (a
 ``ValueError``) naming it and its allowed range.

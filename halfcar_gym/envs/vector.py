@@ -113,7 +113,10 @@ class HalfCarVectorEnv(VectorEnv):
         self._steps[rows] = 0
         self._autoreset[rows] = False
         core = self._core
-        return core.obs.copy(), {self._key: core.applied.copy(), f"_{self._key}": rows.copy()}
+        info = {self._key: core.applied.copy(), f"_{self._key}": rows.copy()}
+        if self.config.randomize is not None:
+            info.update(self._randomized_info(rows))
+        return core.obs.copy(), info
 
     def step(self, actions):
         core = self._core
@@ -129,7 +132,7 @@ class HalfCarVectorEnv(VectorEnv):
             a = a.copy()
             a[done] = 0.0
         core.set_actions(a)
-        core.step()
+        core.step(done if resetting else None)
         self._steps += 1
         reward = core.reward.copy()
         terminated = core.terminated.copy()
@@ -153,8 +156,18 @@ class HalfCarVectorEnv(VectorEnv):
         for q, name in enumerate(METRIC_NAMES):
             info[name] = terms[q]
             info[f"_{name}"] = stepped
+        if resetting and self.config.randomize is not None:
+            info.update(self._randomized_info(done))
         self._autoreset = terminated | truncated
         return core.obs.copy(), reward, terminated, truncated, info
+
+    def _randomized_info(self, rows: np.ndarray) -> dict[str, Any]:
+        """``info["randomized"]``: the values drawn by ``randomize`` per key, one entry per car
+        (meaningful where ``info["_randomized"]``, the cars just reset)."""
+        keys = self._core.randomized[int(np.flatnonzero(rows)[0])].keys()
+        drawn = {k: np.array([self._core.randomized[i].get(k, np.nan if k != "road_class" else "")
+                              for i in range(self.num_envs)]) for k in keys}
+        return {"randomized": drawn, "_randomized": rows.copy()}
 
     def render(self):
         """A tuple of one RGB side view (H, W, 3) per car ("rgb_array" mode)."""
