@@ -39,13 +39,13 @@ from halfcar_gym.physics.params import (
 from halfcar_gym.physics.simulator import INTEGRATORS, SimulationDiverged
 
 from .world import (
+    GRAVITY,
     PREVIEW_ERROR_DEFAULT,
     RANDOMIZE_DEFAULT,
     SENSOR_NOISE_DEFAULT,
     PreviewError,
     Randomization,
 )
-from .world import GRAVITY as _G
 
 __all__ = [
     "EnvArgumentError",
@@ -393,7 +393,7 @@ def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, a
             raise EnvArgumentError("preview_error needs a preview sensor (preview_distance > 0)")
         p = PreviewError(
             height_noise=_real("preview_error['height_noise']", perr.get("height_noise", 0.0), 0.0, 1.0, "m"),
-            range=_real("preview_error['range']", perr.get("range", math.inf), 0.0, math.inf, "m"),
+            range=_real("preview_error['range']", perr["range"], 0.0, 1e3, "m") if "range" in perr else math.inf,
             resolution=_real("preview_error['resolution']", perr.get("resolution", 0.0), 0.0, 1.0, "m"),
             latency=_real("preview_error['latency']", perr.get("latency", 0.0), 0.0, 1.0, "s"))
         reach = p.latency * config.speed_high + (-config.memory[-1] if config.memory else 0.0)
@@ -404,7 +404,7 @@ def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, a
         out["preview_error"] = p
     if action_rate_limit is not None:
         unit = "A/s" if config.model == "semi-active" else "N/s"
-        out["action_rate_limit"] = _real("action_rate_limit", action_rate_limit, 0.0, math.inf, unit,
+        out["action_rate_limit"] = _real("action_rate_limit", action_rate_limit, 0.0, 1e12, unit,
                                          strict_low=True)
     if not isinstance(computation_delay, bool | np.bool_):
         raise EnvArgumentError(f"computation_delay must be True or False, got {computation_delay!r}")
@@ -426,7 +426,7 @@ def _randomization(rand: Mapping, config: EnvConfig) -> Randomization:
                                    f"M + payload <= 0 (M = {v.sprung_mass:g} kg)")
         k2f = config.damper_front.k2 if config.model == "semi-active" else 0.0
         k2r = config.damper_rear.k2 if config.model == "semi-active" else 0.0
-        load = payload[1] * _G
+        load = payload[1] * GRAVITY
         sag = max(load * v.b / v.wheelbase / (v.spring_front + k2f), load * v.a / v.wheelbase / (v.spring_rear + k2r))
         if sag >= config.stroke_limit:
             raise EnvArgumentError(f"randomize['payload']: high = {payload[1]:g} kg sags the suspension "

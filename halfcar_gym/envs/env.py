@@ -329,6 +329,10 @@ import halfcar_gym
 - ``vehicle``: :class:`halfcar_gym.physics.params.VehicleParams` (paper's values by default;
   wheelbase a + b up to 20 m).
 {d.arguments}
+- ``events``: road events at distances from the front wheel's start (objects or mappings of
+  :mod:`halfcar_gym.physics.obstacles`, e.g. ``[{{"kind": "hump", "at": 20.0}}]``), met by the
+  rear wheel a wheelbase later; ``random_road``: whether the random road lies under them
+  (default True; False needs events).
 - ``sensor_noise``, ``preview_error``, ``action_rate_limit``, ``computation_delay``,
   ``randomize``: sensors, preview, actuator and car as they are (default off: the paper's
   ideal world), see :mod:`halfcar_gym.envs.world` and docs/world.md; the values drawn by
