@@ -83,7 +83,7 @@ def test_all_options_reproduce_bitwise_with_a_seed():
 @pytest.mark.parametrize("env_id,vec", [(MR, HalfCarMRVectorEnv)])
 def test_vector_env_equals_single_env_car_by_car(env_id, vec):
     """N cars with every option on, across an autoreset, against single envs seeded s + i."""
-    n, steps, seed = 3, 25, 7
+    n, steps, seed = 3, 70, 7           # beyond one block of noise draws (NOISE_BLOCK = 64)
     kw = dict(ALL_ON, speed_range=(6.0, 14.0))
     venv = vec(num_envs=n, max_episode_steps=steps, **kw)
     acts = _actions(steps + 10, 2, shape=(n, 2))

@@ -26,7 +26,11 @@ from .config import EnvArgumentError, EnvConfig
 from .observation import ObservationLayout, observation_bounds
 from .world import draw_car
 
-__all__ = ["HalfCarCore", "core_of"]
+__all__ = ["HalfCarCore", "core_of", "NOISE_BLOCK"]
+
+#: Control steps of noise draws taken from a car's generator at once (one call per block, not per
+#: step); a reset starts a new block, so a seed still fixes every draw.
+NOISE_BLOCK = 64
 
 
 @njit(cache=True)
@@ -53,6 +57,20 @@ def _map_actions(a, offset, scale, out, clipped):  # pragma: no cover - compiled
             out[i, k] = offset[k] + scale[k] * v
         clipped[i] = c
     return True
+
+
+@njit(cache=True)
+def _advance_cars(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
+                  lag_coef, mean_sq, last, diverged, state_bound, stiff_step):  # pragma: no cover - compiled
+    """:func:`halfcar_gym.physics.kernels.advance` car by car, car n with its own parameters
+    ``params[n]`` (``randomize``); the kernel's arithmetic per car is that of a whole batch."""
+    ok = True
+    for n in range(x.shape[0]):
+        r = slice(n, n + 1)
+        ok &= kernels.advance(x[r], cur[r], act_in[r], act_low, act_high, act[r], clipped[r], params[n], kind,
+                              road[r], i0, lag[r], n_sub, dt, lag_coef, mean_sq[r], last[r], diverged[r],
+                              state_bound, stiff_step)
+    return ok
 
 
 @njit(cache=True)
@@ -84,7 +102,7 @@ def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover
 @njit(cache=True)
 def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
              low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-             reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, n_road0, perr,
+             reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
              p_range, p_res, p_latency):  # pragma: no cover - compiled
     """Observations (and, if ``score``, rewards, terms and terminations) of the cars in ``rows``.
 
@@ -94,16 +112,19 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
     reward ``-penalty``, NaN terms and terminates.  ``params`` (N, P) holds each car's parameters.
 
     The world options (:mod:`halfcar_gym.envs.world`): if ``noisy``, column ``noise_cols[m]`` gets
-    ``noise_std[m] * noise_z[n, m]`` (standard normal draws), before clipping; on the road
+    ``noise_std[m] * noise_z[n, t, m]`` (standard normal draws, t = ``noise_pos[n]``, then advanced;
+    a car whose block is used up gets none: it is being reset), before clipping; on the road
     samples (columns from ``n_road0``) the noise is the preview's height noise.  If ``perr``, the
     road samples are read ``V * p_latency`` behind their points, samples beyond ``p_range`` ahead
     read 0 and heights are rounded to multiples of ``p_res`` (if > 0), after the noise.
+    Returns whether a car has used its block of noise draws up.
     """
     n_car = state.shape[0]
     n_prev = preview.shape[0]
     dx = np.empty(kernels.N_STATES)
     vals = np.empty(obs.shape[1])
     add = np.zeros(obs.shape[1])
+    used_up = False
     for n in range(n_car):
         if not rows[n]:
             continue
@@ -150,8 +171,14 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
         j += 3
         grid = 1.0 / (speeds[n] * dt)
         if noisy:
-            for m in range(noise_cols.shape[0]):
-                add[noise_cols[m]] = noise_std[m] * noise_z[n, m]
+            t = noise_pos[n]
+            if t < noise_z.shape[1]:
+                for m in range(noise_cols.shape[0]):
+                    add[noise_cols[m]] = noise_std[m] * noise_z[n, t, m]
+                noise_pos[n] = t + 1
+                used_up |= t + 1 == noise_z.shape[1]
+            else:
+                add[:] = 0.0
             for q in range(n_road0):
                 vals[q] += add[q]
         for p in range(n_prev):
@@ -181,6 +208,7 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
             elif v > high[q]:
                 v = high[q]
             obs[n, q] = v
+    return used_up
 
 
 # ------------------------------------------------------------------ the core
@@ -258,8 +286,11 @@ class HalfCarCore:
             std += [perr.height_noise] * len(road_cols)
         self._noise_cols = np.asarray(cols, dtype=np.int64)
         self._noise_std = np.asarray(std, dtype=np.float64)
-        self._noise_z = np.zeros((n, len(cols)))
+        # standard normal draws for NOISE_BLOCK steps per car, drawn at once from the car's generator
+        self._noise_z = np.zeros((n, NOISE_BLOCK, len(cols)))
+        self._noise_pos = np.full(n, NOISE_BLOCK, dtype=np.int64)
         self._noisy = bool(cols)
+        self._refill = False
         self._perr = perr is not None
         self._p_range = perr.range if perr is not None else np.inf
         self._p_res = perr.resolution if perr is not None else 0.0
@@ -273,10 +304,12 @@ class HalfCarCore:
         self._randomize = config.randomize
 
     def _draw_noise(self, rows: np.ndarray) -> None:
-        """This step's standard normal draws of the cars in ``rows``, each from its own generator."""
+        """New blocks of standard normal draws for the cars in ``rows``, each from its own generator
+        (at reset, and when a car has used its block up)."""
         z = self._noise_z
         for i in np.flatnonzero(rows):
             self._rngs[i].standard_normal(out=z[i])
+        self._noise_pos[rows] = 0
 
     def _reset_world(self, rngs, rows: np.ndarray, road_rows: list) -> None:
         """Draw the randomized cars of ``rows`` (after the speed and road draws) and reset them."""
@@ -317,13 +350,9 @@ class HalfCarCore:
         m = b.substeps
         if b._i0 + m + 1 + b._ahead >= b._filled:
             b._ensure(m + 1 + b._ahead)
-        a = self._physical
-        for i in range(self.n):
-            r = slice(i, i + 1)
-            kernels.advance(b.state[r], b.applied[r], a[r], b.action_low, b.action_high, b._act[r],
-                            b._clipped[r], self._car_params[i], b.kind, b._road[r], b._i0, b._lag[r], m,
-                            b.dt, b._lag_coef, b._ms[r], b._last[r], b.diverged[r], b.state_bound,
-                            b._stiff_step)
+        _advance_cars(b.state, b.applied, self._physical, b.action_low, b.action_high, b._act, b._clipped,
+                      self._car_params, b.kind, b._road, b._i0, b._lag, m, b.dt, b._lag_coef, b._ms, b._last,
+                      b.diverged, b.state_bound, b._stiff_step)
         b._i0 += m
         b._sub_count += m
         return b._ms
@@ -392,20 +421,23 @@ class HalfCarCore:
             mean_sq = self.batch.step(self._physical).mean_square
         else:
             mean_sq = self._advance_per_car()
-        if self._noisy:
-            self._draw_noise(self._all if skip is None else ~skip)
+        if self._noisy and self._refill:
+            used = self._noise_pos >= NOISE_BLOCK
+            self._draw_noise(used if skip is None else used & ~skip)
+            self._refill = False
         self._compute(self._all, True, mean_sq)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         b = self.batch
         road, i0, lag = b.road_buffer()
         c = self.config
-        _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds, c.sub_step,
-                 self._road_points, self._full, self._low64, self._high64, self.obs, score,
-                 mean_sq, self.weights, b.diverged, c.stroke_limit,
-                 c.divergence_penalty, self.reward, self.terms, self.terminated, self._noisy,
-                 self._noise_cols, self._noise_std, self._noise_z, self._n_road0, self._perr,
-                 self._p_range, self._p_res, self._p_latency)
+        used_up = _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds,
+                           c.sub_step, self._road_points, self._full, self._low64, self._high64, self.obs, score,
+                           mean_sq, self.weights, b.diverged, c.stroke_limit,
+                           c.divergence_penalty, self.reward, self.terms, self.terminated, self._noisy,
+                           self._noise_cols, self._noise_std, self._noise_z, self._noise_pos, self._n_road0,
+                           self._perr, self._p_range, self._p_res, self._p_latency)
+        self._refill |= used_up
 
     def full_state(self) -> np.ndarray:
         """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the
