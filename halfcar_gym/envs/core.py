@@ -99,10 +99,28 @@ def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover
             physical[i, k] = u
 
 
+# the absent noise of the nominal path (read-only compile-time constants)
+_NO_COLUMNS = np.zeros(0, dtype=np.int64)
+_NO_STD = np.zeros(0)
+_NO_DRAWS = np.zeros((0, 0, 0))
+
+
 @njit(cache=True)
 def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
              low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-             reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
+             reward, terms, terminated):  # pragma: no cover - compiled
+    """:func:`_observe_world` in the paper's ideal world (no world options): fewer arguments to
+    pass from Python on the nominal path."""
+    _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
+                   low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
+                   reward, terms, terminated, False, _NO_COLUMNS, _NO_STD, _NO_DRAWS, np.empty(0, np.int64), 0, False,
+                   0.0, 0.0, 0.0)
+
+
+@njit(cache=True)
+def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
+                   low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
+                   reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
              p_range, p_res, p_latency):  # pragma: no cover - compiled
     """Observations (and, if ``score``, rewards, terms and terminations) of the cars in ``rows``.
 
@@ -123,7 +141,7 @@ def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, prev
     n_prev = preview.shape[0]
     dx = np.empty(kernels.N_STATES)
     vals = np.empty(obs.shape[1])
-    add = np.zeros(obs.shape[1])
+    add = np.zeros(obs.shape[1] if noisy else 0)
     used_up = False
     for n in range(n_car):
         if not rows[n]:
@@ -302,6 +320,7 @@ class HalfCarCore:
         self._pending = np.zeros((n, 2))
         self._command = np.zeros((n, 2))
         self._randomize = config.randomize
+        self._world = self._noisy or self._perr or self._actuated or self._randomize is not None
 
     def _draw_noise(self, rows: np.ndarray) -> None:
         """New blocks of standard normal draws for the cars in ``rows``, each from its own generator
@@ -415,6 +434,10 @@ class HalfCarCore:
         """
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if not self._world:
+            res = self.batch.step(self._physical)
+            self._compute(self._all, True, res.mean_square)
+            return
         if self._actuated:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
         if self._randomize is None:
@@ -431,7 +454,13 @@ class HalfCarCore:
         b = self.batch
         road, i0, lag = b.road_buffer()
         c = self.config
-        used_up = _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds,
+        if not self._world:
+            _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds, c.sub_step,
+                     self._road_points, self._full, self._low64, self._high64, self.obs, score,
+                     mean_sq, self.weights, b.diverged, c.stroke_limit,
+                     c.divergence_penalty, self.reward, self.terms, self.terminated)
+            return
+        used_up = _observe_world(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds,
                            c.sub_step, self._road_points, self._full, self._low64, self._high64, self.obs, score,
                            mean_sq, self.weights, b.diverged, c.stroke_limit,
                            c.divergence_penalty, self.reward, self.terms, self.terminated, self._noisy,
