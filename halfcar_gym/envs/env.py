@@ -107,7 +107,10 @@ class HalfCarEnv(gym.Env):
         self._ended = None
         if self.render_mode == "human":
             self.render()
-        return core.obs[0].copy(), {self._key: core.applied[0].copy()}
+        info = {self._key: core.applied[0].copy()}
+        if self.config.randomize is not None:
+            info["randomized"] = dict(core.randomized[0])
+        return core.obs[0].copy(), info
 
     def render(self):
         if self.render_mode is None:
@@ -333,6 +336,14 @@ import halfcar_gym
   tyres); then ``info["lift_off_front"]`` / ``info["lift_off_rear"]`` hold the seconds each
   wheel was off the ground during the step.
 {d.arguments}
+- ``events``: road events at distances from the front wheel's start (objects or mappings of
+  :mod:`halfcar_gym.physics.obstacles`, e.g. ``[{{"kind": "hump", "at": 20.0}}]``), met by the
+  rear wheel a wheelbase later; ``random_road``: whether the random road lies under them
+  (default True; False needs events).
+- ``sensor_noise``, ``preview_error``, ``action_rate_limit``, ``computation_delay``,
+  ``randomize``: sensors, preview, actuator and car as they are (default off: the paper's
+  ideal world), see :mod:`halfcar_gym.envs.world` and docs/world.md; the values drawn by
+  ``randomize`` are in ``info["randomized"]`` of ``reset()``.
 
 Every invalid argument raises :class:`halfcar_gym.envs.config.EnvArgumentError` (a
 ``ValueError``) naming it and its allowed range.
