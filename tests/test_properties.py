@@ -166,6 +166,22 @@ VALID = {
                            st.builds(EndStopParams, bump_clearance=st.floats(1e-3, 1.0),
                                      bump_cubic=st.floats(0.0, 1e9))),
     "unilateral_tyres": st.booleans(),
+    "events": st.lists(st.one_of(st.fixed_dictionaries({"kind": st.just("hump"), "at": st.floats(0.0, 100.0),
+                                                        "height": st.floats(0.001, 0.3)}),
+                                 st.fixed_dictionaries({"kind": st.just("pothole"), "depth": st.floats(0.001, 0.3)}),
+                                 st.fixed_dictionaries({"kind": st.just("step"), "height": st.floats(-0.3, 0.3)})),
+                       max_size=2),
+    "random_road": st.booleans(),
+    "sensor_noise": st.one_of(st.none(), st.just("default"),
+                              st.dictionaries(st.sampled_from(["stroke_front", "heave_rate"]), st.floats(0.0, 1.0))),
+    "preview_error": st.one_of(st.none(), st.just("default"),
+                               st.fixed_dictionaries({}, optional={"height_noise": st.floats(0.0, 0.1),
+                                                                   "resolution": st.floats(0.0, 0.01)})),
+    "action_rate_limit": st.one_of(st.none(), st.floats(1e-3, 1e6)),
+    "computation_delay": st.booleans(),
+    "randomize": st.one_of(st.none(), st.just("default"),
+                           st.fixed_dictionaries({}, optional={"tire_scale": st.just((0.8, 1.2)),
+                                                               "road_class": st.just(["B", "C"])})),
 }
 KEYWORDS = {env_id: [k for k in inspect.signature(cls.__init__).parameters if k != "self"]
             for env_id, cls in ENV_CLASSES.items()}
