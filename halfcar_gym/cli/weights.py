@@ -26,6 +26,11 @@ def register(sub) -> None:
                    help="distinct design speeds [m/s], objectives summed over them (default 10)")
     p.add_argument("--preview-distance", type=float, default=PREVIEW_DISTANCE,
                    help=f"preview P_D [m] (default {PREVIEW_DISTANCE:g})")
+    p.add_argument("--coding", choices=("real", "binary"), default="real",
+                   help="chromosomes: real log10(rho) with SBX and polynomial mutation (default), or the "
+                        "paper's binary coding with uniform crossover and bit-flip mutation")
+    p.add_argument("--bits", type=_args.whole, default=None,
+                   help="bits per weight of the binary coding, 2..52 (default 16; only with --coding binary)")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the search (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -33,17 +38,20 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from halfcar_gym.control.weights import front_summary, plot_front, select_weights
+    from halfcar_gym.control.weights import DEFAULT_BITS, front_summary, plot_front, select_weights
     from halfcar_gym.physics.metrics import PAPER_WEIGHTS
     from halfcar_gym.support.files import write_atomic
 
     _args.check(args, population=_args.integer(4), generations=_args.integer(1), speeds=_args.speed,
-                preview_distance=_args.real(0.0, unit="m"), seed=_args.seed)
+                preview_distance=_args.real(0.0, unit="m"), seed=_args.seed, bits=_args.integer(2, 52))
+    if args.bits is not None and args.coding != "binary":
+        raise ValueError("--bits is only allowed with --coding binary")
     _args.distinct_speeds("--speeds", args.speeds)
     _args.output_folder("--out", args.out)
     search = select_weights(speeds=args.speeds, preview_distance=args.preview_distance,
                             population=args.population, generations=args.generations, seed=args.seed,
-                            checkpoint=args.out / "checkpoint.pkl", progress=not args.json)
+                            checkpoint=args.out / "checkpoint.pkl", progress=not args.json, coding=args.coding,
+                            bits=DEFAULT_BITS if args.bits is None else args.bits)
     summary = {**front_summary(search), "population": args.population, "generations": args.generations,
                "seed": args.seed}
     write_atomic(args.out / "weights.json", json.dumps(summary, indent=1))
@@ -53,7 +61,8 @@ def run(args) -> int:
         return 0
     c = search.compromise
     names = summary["weight_names"]
-    print(f"NSGA-II {args.population} x {args.generations}, {search.evaluations} closed-loop evaluations, "
+    coding = "real-coded" if search.coding == "real" else f"{search.bits}-bit binary"
+    print(f"NSGA-II {args.population} x {args.generations} {coding}, {search.evaluations} closed-loop evaluations, "
           f"front of {len(search.front_objectives)} ({int(search.front_feasible.sum())} feasible)")
     print(f"{'':>14}" + "".join(f"{n:>14}" for n in names))
     print(f"{'compromise':>14}" + "".join(f"{c.weights[n]:>14.4g}" for n in names))

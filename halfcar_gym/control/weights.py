@@ -16,6 +16,16 @@ probability 0.01), population 100 and 150 generations by default, as in the pape
 compromise is the front member nearest (Euclidean) to the ideal point after normalising each
 objective to [0, 1] over the front.  The paper's rho remain the shipped default
 (:data:`halfcar_gym.physics.metrics.PAPER_WEIGHTS`); this module reproduces the procedure.
+
+``coding="binary"`` is the paper's own coding (section 5.3: a random population of 0's and 1's,
+decoded to the weights, crowded tournament selection, uniform crossover and mutation).  The paper
+does not give the bits per variable, the decoding scale or the range, nor whether its mutation
+probability is per bit; the choices here: each of rho3..rho8 is a ``bits``-bit unsigned integer k
+(most significant bit first, 16 bits by default) decoded linearly in log10(rho) over the same
+``bounds`` as the real coding, log10(rho) = low + (high - low) k / (2^bits - 1), so all zeros give
+``low`` and all ones ``high``; uniform crossover (each bit swapped with probability 1/2) applied to
+a pair with probability ``crossover`` (0.9) and bit-flip mutation with probability ``mutation``
+(0.01) per bit, about one bit per chromosome of 6 x 16 bits (Deb's 1/length).
 """
 
 from __future__ import annotations
@@ -38,14 +48,18 @@ from halfcar_gym.physics.params import PREVIEW_DISTANCE, MRDamperParams, check_r
 from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import deferred, on_interrupt
 
-__all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "evaluate_weights",
-           "select_weights", "dominates", "front_summary", "plot_front"]
+__all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "CODINGS", "DEFAULT_BITS",
+           "evaluate_weights", "decode_binary", "select_weights", "dominates", "front_summary", "plot_front"]
 
 #: The weights chosen by the search, in METRIC_NAMES order after rho1, rho2.
 FREE_WEIGHTS: tuple[str, ...] = METRIC_NAMES[2:]
 #: log10 bounds of rho3..rho8 (two decades either side of the paper's values).
 DEFAULT_BOUNDS: tuple[tuple[float, float], ...] = tuple(
     (math.log10(PAPER_WEIGHTS[k]) - 2.0, math.log10(PAPER_WEIGHTS[k]) + 2.0) for k in FREE_WEIGHTS)
+#: The chromosome codings of :func:`select_weights`: real log10(rho) (SBX, polynomial mutation) or the paper's bits.
+CODINGS: tuple[str, ...] = ("real", "binary")
+#: Bits per weight of the binary coding (the paper does not say; 4 decades in steps of 6e-5 decades).
+DEFAULT_BITS = 16
 
 
 @dataclass(frozen=True)
@@ -71,7 +85,8 @@ class WeightSearch:
     """Result of :func:`select_weights`: the Pareto front and the compromise (SI units).
 
     front_weights: (K, 6) rho3..rho8 on the front; front_objectives: (K, 3); compromise: the
-    chosen WeightEvaluation; evaluations: the number of closed-loop evaluations made.
+    chosen WeightEvaluation; evaluations: the number of closed-loop evaluations made; coding
+    and bits: the chromosome coding (bits None for the real one).
     """
 
     front_weights: np.ndarray
@@ -82,6 +97,8 @@ class WeightSearch:
     preview_distance: float
     evaluations: int
     history: list = field(default_factory=list, repr=False)
+    coding: str = "real"
+    bits: int | None = None
 
 
 def dominates(a, b) -> bool:
@@ -97,17 +114,40 @@ def _full_weights(free) -> dict[str, float]:
     return w
 
 
-class _WeightProblem(ElementwiseProblem):
-    """pymoo's view of the search: log10(rho3..rho8) -> objectives, constraints g <= 0."""
+def decode_binary(chromosome, bounds=DEFAULT_BOUNDS, bits: int = DEFAULT_BITS) -> np.ndarray:
+    """log10(rho3..rho8) of a binary chromosome of 6 x ``bits`` genes (the paper's coding, section 5.3).
 
-    def __init__(self, evaluator: _Evaluator, bounds: np.ndarray):
-        super().__init__(n_var=len(FREE_WEIGHTS), n_obj=3, n_ieq_constr=4 * len(evaluator.speeds),
-                         xl=bounds[:, 0], xu=bounds[:, 1])
-        self.evaluator = evaluator
+    Gene block i (most significant bit first) is the integer k_i in [0, 2^bits - 1], decoded
+    linearly to low_i + (high_i - low_i) k_i / (2^bits - 1) within ``bounds`` (log10(rho) pairs).
+    """
+    b = np.asarray(bounds, dtype=float)
+    c = np.asarray(chromosome)
+    if c.shape != (len(b) * int(bits),) or not np.isin(c, (0, 1)).all():
+        raise ValueError(f"chromosome must hold {len(b)} x {int(bits)} bits of 0/1, got shape {c.shape}")
+    place = 2.0 ** np.arange(int(bits) - 1, -1, -1)
+    k = c.reshape(len(b), int(bits)).astype(float) @ place
+    return b[:, 0] + (b[:, 1] - b[:, 0]) * k / (2.0 ** int(bits) - 1.0)
+
+
+class _WeightProblem(ElementwiseProblem):
+    """pymoo's view of the search: log10(rho3..rho8), or their bits, -> objectives, constraints g <= 0."""
+
+    def __init__(self, evaluator: _Evaluator, bounds: np.ndarray, bits: int | None = None):
+        if bits is None:
+            super().__init__(n_var=len(FREE_WEIGHTS), n_obj=3, n_ieq_constr=4 * len(evaluator.speeds),
+                             xl=bounds[:, 0], xu=bounds[:, 1])
+        else:
+            super().__init__(n_var=len(FREE_WEIGHTS) * bits, n_obj=3, n_ieq_constr=4 * len(evaluator.speeds),
+                             xl=0, xu=1, vtype=bool)
+        self.evaluator, self.log_bounds, self.bits = evaluator, bounds, bits
         self.history: list[WeightEvaluation] = []
 
+    def log_weights(self, x) -> np.ndarray:
+        """log10(rho3..rho8) of a decision vector."""
+        return np.asarray(x, dtype=float) if self.bits is None else decode_binary(x, self.log_bounds, self.bits)
+
     def _evaluate(self, x, out, *args, **kwargs):
-        e = self.evaluator(10.0 ** np.asarray(x))
+        e = self.evaluator(10.0 ** self.log_weights(x))
         self.history.append(e)
         out["F"] = np.where(np.isfinite(e.objectives), e.objectives, 1e30)
         out["G"] = np.where(np.isfinite(e.constraints), e.constraints, 1e30)
@@ -174,7 +214,8 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
                    measurement_noise: bool = True, seed: int = 0,
                    damper_front: MRDamperParams | None = None,
                    damper_rear: MRDamperParams | None = None, rtol: float = 1e-3,
-                   checkpoint: str | os.PathLike | None = None, progress: bool = False) -> WeightSearch:
+                   checkpoint: str | os.PathLike | None = None, progress: bool = False,
+                   coding: str = "real", bits: int = DEFAULT_BITS) -> WeightSearch:
     """NSGA-II over log10(rho3..rho8) (section 5.3); see the module docstring.
 
     speeds [m/s] at which the closed loop is evaluated (objectives summed, constraints at
@@ -183,10 +224,21 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     relative accuracy of each Gamma_min bisection.  ``checkpoint``: a file where the algorithm
     is saved (atomically) after every generation; if it exists, the search continues from it
     and ends exactly as an uninterrupted one.  ``progress``: a progress bar over generations.
+    ``coding``: "real" (SBX, polynomial mutation with per-variable probability ``mutation``) or
+    "binary" (the paper's: ``bits`` per weight, uniform crossover, bit-flip mutation with per-bit
+    probability ``mutation``; :func:`decode_binary`).
     """
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.crossover.ux import UniformCrossover
+    from pymoo.operators.mutation.bitflip import BitflipMutation
     from pymoo.operators.mutation.pm import PM
+    from pymoo.operators.sampling.rnd import BinaryRandomSampling
+
+    if coding not in CODINGS:
+        raise ValueError(f"coding must be one of {CODINGS}, got {coding!r}")
+    if coding == "binary" and not (isinstance(bits, int | np.integer) and 2 <= bits <= 52):
+        raise ValueError(f"bits must be an integer in [2, 52] (bits per weight of the binary coding), got {bits!r}")
 
     if int(population) < 4 or int(generations) < 1:
         raise ValueError(f"population must be >= 4 and generations >= 1, got {population}, {generations}")
@@ -202,6 +254,8 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
                 "bounds": b.tolist(), "rear_preview": ev.rear_preview, "feedback": feedback,
                 "measurement_noise": ev.noise, "seed": int(seed), "rtol": rtol,
                 "dampers": repr((damper_front, damper_rear))}
+    if coding == "binary":                  # the real coding's settings stay as they were (its checkpoints too)
+        settings |= {"coding": coding, "bits": int(bits)}
     algo = None
     if checkpoint is not None and Path(checkpoint).exists():
         with open(checkpoint, "rb") as f:
@@ -214,9 +268,16 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
         np.random.set_state(saved["numpy_rng"])           # pymoo 0.6 draws from the global RNGs
         random.setstate(saved["python_rng"])
     if algo is None:
-        algo = NSGA2(pop_size=int(population), crossover=SBX(prob=crossover, eta=15),
-                     mutation=PM(prob=1.0, prob_var=mutation, eta=20), eliminate_duplicates=True)
-        algo.setup(_WeightProblem(ev, b), termination=("n_gen", int(generations)), seed=int(seed), verbose=False)
+        if coding == "real":
+            algo = NSGA2(pop_size=int(population), crossover=SBX(prob=crossover, eta=15),
+                         mutation=PM(prob=1.0, prob_var=mutation, eta=20), eliminate_duplicates=True)
+            problem = _WeightProblem(ev, b)
+        else:
+            algo = NSGA2(pop_size=int(population), sampling=BinaryRandomSampling(),
+                         crossover=UniformCrossover(prob=crossover),
+                         mutation=BitflipMutation(prob=1.0, prob_var=mutation), eliminate_duplicates=True)
+            problem = _WeightProblem(ev, b, int(bits))
+        algo.setup(problem, termination=("n_gen", int(generations)), seed=int(seed), verbose=False)
     problem = algo.problem
     bar = None
     if progress:
@@ -245,7 +306,7 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     res = algo.result()
     ev, history = problem.evaluator, problem.history
     pop = res.opt if res.opt is not None and len(res.opt) else res.pop
-    x = np.atleast_2d(pop.get("X"))
+    x = np.array([problem.log_weights(row) for row in np.atleast_2d(pop.get("X"))])
     f = np.atleast_2d(pop.get("F"))
     g = np.atleast_2d(pop.get("G"))
     feas = np.all(g <= 0, axis=1)
@@ -254,7 +315,8 @@ def select_weights(*, speeds: Sequence[float] = (10.0,), preview_distance: float
     k = int(np.argmin(np.linalg.norm((f - lo) / span, axis=1) + np.where(feas, 0.0, 1e6)))
     comp = ev(10.0 ** x[k])
     return WeightSearch(front_weights=10.0 ** x, front_objectives=f, front_feasible=feas, compromise=comp,
-                        speeds=ev.speeds, preview_distance=ev.pd, evaluations=ev.count, history=history)
+                        speeds=ev.speeds, preview_distance=ev.pd, evaluations=ev.count, history=history,
+                        coding=coding, bits=int(bits) if coding == "binary" else None)
 
 
 def front_summary(search: WeightSearch) -> dict:
@@ -266,7 +328,7 @@ def front_summary(search: WeightSearch) -> dict:
             "compromise": list(c.objectives), "compromise_weights": c.weights,
             "compromise_feasible": c.feasible, "paper": list(paper.objectives), "paper_feasible": paper.feasible,
             "speeds": list(search.speeds), "preview_distance": search.preview_distance,
-            "evaluations": search.evaluations}
+            "evaluations": search.evaluations, "coding": search.coding, "bits": search.bits}
 
 
 def plot_front(pareto: dict, path: str | os.PathLike) -> Path:
@@ -295,7 +357,8 @@ def plot_front(pareto: dict, path: str | os.PathLike) -> Path:
     ax.set_ylabel("(J3 + J4) / max [-]")
     ax.set_zlabel("(J5 + J6) / max [-]")
     speeds = ", ".join(f"{v:g}" for v in pareto.get("speeds", [10.0]))
-    ax.set_title(f"Fig. 5: NSGA-II front at {speeds} m/s ({pareto['population']} x {pareto['generations']})")
+    coding = {"binary": f", {pareto.get('bits')}-bit binary"}.get(pareto.get("coding"), "")
+    ax.set_title(f"Fig. 5: NSGA-II front at {speeds} m/s ({pareto['population']} x {pareto['generations']}{coding})")
     ax.legend(fontsize=7)
     fig.tight_layout()
     path = Path(path)
