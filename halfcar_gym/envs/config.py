@@ -117,6 +117,7 @@ class EnvConfig:
     integrator: str = "adaptive"              # HalfCarBatch's integrator: "adaptive" or "fixed"
     events: tuple = ()                        # road events (halfcar_gym.physics.obstacles)
     random_road: bool = True                  # the random road under the events
+    comfort_weights: tuple[float, float] = (0.0, 0.0)   # reward weights of heave_acc_wk, pitch_acc_we
 
     @property
     def applied_key(self) -> str:
@@ -311,7 +312,8 @@ def build_config(model: str, *, speed: float | None = None,
                        speed_choices=choices, integrator=integrator, events=events_t,
                        random_road=bool(random_road))
     weights, name = _weights(reward_weights, config)
-    return dataclasses.replace(config, weights=weights, weights_name=name)
+    return dataclasses.replace(config, weights=weights, weights_name=name,
+                               comfort_weights=COMFORT_REWARD_WEIGHTS if name == "comfort" else (0.0, 0.0))
 
 
 def _events(events, stroke_limit: float) -> tuple:
@@ -331,10 +333,26 @@ def _events(events, stroke_limit: float) -> tuple:
     return tuple(out)
 
 
+#: ``reward_weights="comfort"``: weights of the squared ISO 2631-1 weighted accelerations
+#: (heave_acc_wk [m s^-2], pitch_acc_we [rad s^-2]) that replace the paper's rho_1 = rho_2 = 1 on the
+#: unweighted ones.  1 on the Wk-weighted heave and 0.4^2 m^2/rad^2 on the We-weighted pitch: the
+#: vibration total value of ISO 2631-1:1997 (8.2.3, Eq. 9) of a seated person, with the standard's
+#: multiplying factor r_y = 0.40 m/rad of pitch on the seat surface, so that the two terms are the
+#: comfort the standard counts.  The strokes, tyre deflections and forces keep the paper's weights.
+COMFORT_REWARD_WEIGHTS: tuple[float, float] = (1.0, 0.4 ** 2)
+
+
+def _comfort_weights() -> tuple[float, ...]:
+    """The eight weights of ``reward_weights="comfort"``: the paper's, without the unweighted accelerations."""
+    return tuple(0.0 if k in ("heave_acc", "pitch_acc") else PAPER_WEIGHTS[k] for k in METRIC_NAMES)
+
+
 def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]:
     if isinstance(reward_weights, str):
         if reward_weights == "paper":
             return tuple(PAPER_WEIGHTS[k] for k in METRIC_NAMES), "paper"
+        if reward_weights == "comfort":
+            return _comfort_weights(), "comfort"
         if reward_weights == "normalized":
             try:
                 ms = passive_mean_squares(config.model, config.reference_speed, config.vehicle,
@@ -353,7 +371,7 @@ def _weights(reward_weights, config: EnvConfig) -> tuple[tuple[float, ...], str]
                     raise EnvArgumentError(f"reward_weights='normalized' needs a passive response: "
                                            f"the mean square of {name} is {m} on this road")
             return tuple(1.0 / r for r in ref), "normalized"
-        raise EnvArgumentError(f"reward_weights must be 'paper', 'normalized' or a mapping of "
+        raise EnvArgumentError(f"reward_weights must be 'paper', 'normalized', 'comfort' or a mapping of "
                                f"{METRIC_NAMES} to weights >= 0, got {reward_weights!r}")
     if not isinstance(reward_weights, Mapping):
         raise EnvArgumentError(f"reward_weights must be 'paper', 'normalized' or a mapping, "

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
+from halfcar_gym.analysis.comfort import RowFilter, discretize
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.simulator import HalfCarBatch
@@ -25,7 +26,10 @@ from halfcar_gym.physics.simulator import HalfCarBatch
 from .config import EnvConfig
 from .observation import ObservationLayout, observation_bounds
 
-__all__ = ["HalfCarCore", "core_of"]
+__all__ = ["COMFORT_FILTER_METHOD", "HalfCarCore", "core_of"]
+
+#: The discretisation of the ISO 2631-1 weightings the environments filter with, at the control period.
+COMFORT_FILTER_METHOD = "foh"
 
 
 @njit(cache=True)
@@ -175,6 +179,7 @@ class HalfCarCore:
         self._road_rngs: list = [None] * self.n
         self._full = config.observation == "full"
         self._ready = False
+        self._init_comfort()
 
     @property
     def ready(self) -> bool:
@@ -201,6 +206,7 @@ class HalfCarCore:
         for i in np.flatnonzero(rows):
             self.speeds[i], self._road_rngs[i] = self.draw_episode(rngs[i])
         self.batch.reset(self.speeds, self._road_rngs, None if mask is None else rows)
+        self._reset_comfort(rows)
         self._ready = True
         self._compute(rows, False, self._no_mean_sq)
 
@@ -221,6 +227,7 @@ class HalfCarCore:
             raise gym.error.ResetNeeded("call reset() before step()")
         res = self.batch.step(self._physical)
         self._compute(self._all, True, res.mean_square)
+        self._step_comfort(res.last)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         b = self.batch
@@ -230,6 +237,38 @@ class HalfCarCore:
                  self._road_points, self._full, self._low64, self._high64, self.obs, score,
                  mean_sq, self.weights, b.diverged, c.stroke_limit,
                  c.divergence_penalty, self.reward, self.terms, self.terminated)
+
+    # -------------------------------------------------------------- ISO 2631-1 comfort
+    def _init_comfort(self) -> None:
+        """Per-car Wk (heave) and We (pitch) filters of ISO 2631-1, discretised at the control period."""
+        period = self.config.control_period
+        self._comfort_filters = (RowFilter(discretize("Wk", period, COMFORT_FILTER_METHOD), self.n),
+                                 RowFilter(discretize("We", period, COMFORT_FILTER_METHOD), self.n))
+        self.comfort = np.zeros((self.n, 2))
+        self.last = np.full((self.n, kernels.N_METRICS), np.nan)
+        self._comfort_weights = np.asarray(self.config.comfort_weights, dtype=np.float64)
+
+    def _reset_comfort(self, rows: np.ndarray) -> None:
+        for f in self._comfort_filters:
+            f.state[rows] = 0.0
+        self.comfort[rows] = 0.0
+        self.last[rows] = np.nan
+
+    def _step_comfort(self, last: np.ndarray) -> None:
+        """Filter the body accelerations at the end of the step (``last`` (N, 8)) and store the squares
+        of the weighted samples in :attr:`comfort` (N, 2); with comfort weights, charge them to the reward.
+
+        Every car's filters run in time order from rest at its reset, one sample per control step
+        (each car on its own: its bits do not depend on the batch).  A diverged car gets NaN.
+        """
+        self.last[:] = last
+        for q, f in enumerate(self._comfort_filters):
+            y = f.push(last[:, q:q + 1])
+            self.comfort[:, q] = y[:, 0] * y[:, 0]
+        w = self._comfort_weights
+        if w[0] != 0.0 or w[1] != 0.0:
+            ok = ~self.batch.diverged
+            self.reward[ok] -= w[0] * self.comfort[ok, 0] + w[1] * self.comfort[ok, 1]
 
     def full_state(self) -> np.ndarray:
         """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the

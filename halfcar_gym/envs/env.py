@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from halfcar_gym import MAX_EPISODE_STEPS
 from halfcar_gym.physics import params
-from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 from halfcar_gym.physics.params import FORCE_MAX
 from halfcar_gym.physics.simulator import HalfCarBatch
 
@@ -93,6 +93,7 @@ class HalfCarEnv(gym.Env):
         info = {self._key: core.applied[0].copy(), "action_clipped": bool(core.clipped[0]),
                 "diverged": diverged}
         info.update(zip(METRIC_NAMES, core.terms[0].tolist()))
+        info.update(zip(COMFORT_METRIC_NAMES, core.comfort[0].tolist()))
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
@@ -267,7 +268,14 @@ the speed is multiplied by ``sigma / sigma_D`` (road standard deviation over tha
 ``info`` under each metric name holds that metric's term ``rho_i E[m_i^2]`` of the reward over
 the step: a *weighted mean square*, not an rms (the analysis results key the rms of the metric
 by the same name); give unit weights (``reward_weights={{name: 1.0, ...}}``) to read plain mean
-squares.  ``info`` also holds the applied actions, ``"action_clipped"`` and ``"diverged"``.
+squares.  ``info`` also holds the applied actions, ``"action_clipped"`` and ``"diverged"``, and
+under ``"heave_acc_wk"`` [m^2 s^-4] and ``"pitch_acc_we"`` [rad^2 s^-4] the *squares* of the ISO 2631-1
+Wk-weighted heave and We-weighted pitch accelerations of the body at the end of the step (the
+accelerations filtered every control step from the episode's start, first-order-hold discretisations
+of the weightings at the control period; not multiplied by any weight, their mean over an episode is
+the weighted mean square).  ``reward_weights="comfort"`` charges them to the reward (with the
+weights :data:`halfcar_gym.envs.config.COMFORT_REWARD_WEIGHTS`) in place of the unweighted
+accelerations; the strokes, tyres and forces keep the paper's weights.
 
 ## Starting State
 
@@ -319,7 +327,7 @@ import halfcar_gym
   observation, in [0, a + b] [m] (default 0: not at all; needs the preview; at most 500
   stored elevations, M' above).
 - ``observation``: ``"measured"`` (default) or ``"full"`` (mechanical states).
-- ``reward_weights``: ``"paper"`` (default), ``"normalized"`` or a mapping from the eight
+- ``reward_weights``: ``"paper"`` (default), ``"normalized"``, ``"comfort"`` (see Rewards) or a mapping from the eight
   metric names to weights >= 0.
 - ``stroke_limit``: stroke in (0, 1] [m] beyond which the episode terminates (default None).
 - ``divergence_penalty``: minus the reward of a step that blows up (default 1000).

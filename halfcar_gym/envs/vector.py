@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from halfcar_gym import MAX_EPISODE_STEPS
-from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
 from .config import EnvArgumentError, EnvConfig, build_config
 from .core import HalfCarCore
@@ -153,8 +153,17 @@ class HalfCarVectorEnv(VectorEnv):
         for q, name in enumerate(METRIC_NAMES):
             info[name] = terms[q]
             info[f"_{name}"] = stepped
+        self._comfort_info(info, done, stepped)
         self._autoreset = terminated | truncated
         return core.obs.copy(), reward, terminated, truncated, info
+
+    def _comfort_info(self, info: dict[str, Any], done: np.ndarray, stepped: np.ndarray) -> None:
+        """The squared ISO 2631-1 weighted accelerations of the step (see :class:`HalfCarEnv`), 0 for cars reset."""
+        comfort = self._core.comfort.T.copy()
+        comfort[:, done] = 0.0
+        for q, name in enumerate(COMFORT_METRIC_NAMES):
+            info[name] = comfort[q]
+            info[f"_{name}"] = stepped
 
     def render(self):
         """A tuple of one RGB side view (H, W, 3) per car ("rgb_array" mode)."""

@@ -24,7 +24,8 @@ import numpy as np
 
 from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
 from halfcar_gym.envs.config import at_fixed_speed
-from halfcar_gym.physics.metrics import METRIC_NAMES, performance_index, weight_vector
+from halfcar_gym.envs.core import core_of
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index, weight_vector
 from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
 from halfcar_gym.physics.road import road_seeds
 from halfcar_gym.support.reproducible import weighted_sum
@@ -37,6 +38,15 @@ _UNIT_WEIGHTS = {k: 1.0 for k in METRIC_NAMES}   # info terms are then the plain
 @dataclass(frozen=True)
 class EvalResult:
     """rms [SI] and 95 % half-widths of every metric, J of Eq. (26) with the paper's weights.
+
+    ``rms`` and ``ci95`` also hold the ISO 2631-1 weighted accelerations of
+    :data:`~halfcar_gym.physics.metrics.COMFORT_METRIC_NAMES` (not in J): the environment's
+    ``info["heave_acc_wk"]`` / ``info["pitch_acc_we"]`` (squared weighted samples at the end of
+    every control step, filtered from the start of the drive) averaged over the recorded steps;
+    their per-road mean squares are ``comfort_mean_squares`` (R, 2).  ``last`` (R, T, 8): with
+    ``record=True``, the signed metrics at the end of every control step of the valid roads
+    (from the start of the drive, transient included), for
+    :func:`halfcar_gym.analysis.transient.transient_measures`; else None.
 
     Roads on which the car diverged or terminated early are counted in ``diverged`` and left
     out of every statistic; ``realizations`` counts the roads that ran to the end.
@@ -55,6 +65,8 @@ class EvalResult:
     diverged: int
     mean_squares: np.ndarray = field(repr=False)      # (R, 8) mean squares of the valid roads
     valid: np.ndarray | None = field(default=None, repr=False)   # (R_all,) road k ran to the end
+    comfort_mean_squares: np.ndarray | None = field(default=None, repr=False)   # (R, 2)
+    last: np.ndarray | None = field(default=None, repr=False)   # (R, T, 8) with record=True
 
     @property
     def J_per_road(self) -> np.ndarray:
@@ -79,7 +91,7 @@ class EvalResult:
 
 def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
              env_kwargs: dict[str, Any] | None = None, realizations: int = 10, duration: float = 20.0,
-             transient: float = 2.0, seed: int = 0, speed_index: int = 0) -> EvalResult:
+             transient: float = 2.0, seed: int = 0, speed_index: int = 0, record: bool = False) -> EvalResult:
     """Run ``policy`` on ``realizations`` roads at ``speed`` [m/s] for transient + duration [s].
 
     The roads are those of :func:`halfcar_gym.physics.road.road_seeds` ``(seed, speed_index,
@@ -104,6 +116,9 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
         if hasattr(policy, "reset"):
             policy.reset()
         acc = np.zeros((env.num_envs, len(METRIC_NAMES)))
+        comfort = np.zeros((env.num_envs, len(COMFORT_METRIC_NAMES)))
+        core = core_of(env)
+        last = np.empty((env.num_envs, n_trans + n_rec, len(METRIC_NAMES))) if record else None
         bad = np.zeros(env.num_envs, dtype=bool)
         state, start = None, np.ones(env.num_envs, dtype=bool)
         for t in range(n_trans + n_rec):
@@ -113,16 +128,22 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
             bad |= info["diverged"] | term
             if t >= n_trans:
                 acc += np.column_stack([info[k] for k in METRIC_NAMES])
+                comfort += np.column_stack([info[k] for k in COMFORT_METRIC_NAMES])
+            if record:
+                last[:, t] = core.last
     finally:
         env.close()
     ok = ~bad
     if not ok.any():
         raise RuntimeError(f"every realisation ended early (diverged or terminated) at {speed} m/s")
     ms = acc[ok] / n_rec
-    rms, half = rms_with_ci(ms)
-    rms_d = dict(zip(METRIC_NAMES, map(float, rms)))
+    cms = comfort[ok] / n_rec
+    rms, half = rms_with_ci(np.column_stack([ms, cms]))
+    names = METRIC_NAMES + COMFORT_METRIC_NAMES
+    rms_d = dict(zip(names, map(float, rms)))
     _, j_half = mean_with_ci(weighted_sum(ms, weight_vector()))   # J is linear in the mean squares
     return EvalResult(speed=speed, realizations=int(ok.sum()), duration=duration, transient=transient,
-                      rms=rms_d, ci95=dict(zip(METRIC_NAMES, map(float, half))),
+                      rms=rms_d, ci95=dict(zip(names, map(float, half))),
                       J=performance_index(rms_d), J_ci95=float(j_half), diverged=int(bad.sum()),
-                      mean_squares=ms, valid=ok)
+                      mean_squares=ms, valid=ok, comfort_mean_squares=cms,
+                      last=None if last is None else last[ok])
