@@ -38,6 +38,13 @@ def register(sub) -> None:
     p.add_argument("--paired", default=None, metavar="POLICY",
                    help="also write paired.md: every policy's J over POLICY's on the same roads, "
                         "minus 1 in %%, with 95 %% intervals")
+    _args.add_list(p, "--scenario", of="names", default=None, dest="scenarios",
+                   help="comma-separated test conditions (halfcar_gym.evaluation.scenarios; default nominal only): "
+                        "nominal, speed-hump, pothole, noisy-sensors, preview-error, heavy-payload, worn-damper. "
+                        "nominal always runs too (the reference); with another scenario also writes robustness.md, "
+                        "robustness.csv and robustness.png (J and rms heave_acc_wk per policy and scenario, each "
+                        "one's paired change against nominal on the same roads) and, for road events, "
+                        "robustness_transient.md")
     p.add_argument("--json", action="store_true", help="print the records as JSON")
     p.set_defaults(func=run)
 
@@ -88,7 +95,9 @@ def _run(args, client) -> int:
         bound_cells,
         paired_table,
         plot_grid,
+        plot_robustness,
         policy_env,
+        robustness_tables,
         run_grid,
         share_table,
         write_table,
@@ -111,18 +120,32 @@ def _run(args, client) -> int:
             raise ValueError(f"--policies: {exc}") from None
     if args.paired is not None and args.paired not in policies:
         raise ValueError(f"--paired {args.paired!r} must be one of the benchmarked policies {policies}")
+    from halfcar_gym.evaluation.scenarios import NOMINAL, scenario
+
+    scenarios = [NOMINAL] + [s for s in dict.fromkeys(args.scenarios or ()) if s != NOMINAL]
+    for name in scenarios:
+        try:
+            scenario(name)
+        except ValueError as exc:
+            raise ValueError(f"--scenario: {exc}") from None
     _args.roads_in_memory(args.realizations, args.speeds)
     out = _args.output_folder("--out", args.out)
     recs = run_grid(policies, args.speeds, out, realizations=args.realizations, duration=args.duration,
                     transient=args.transient, seed=args.seed, workers=args.workers, scheduler=client,
-                    progress=not args.json)
+                    progress=not args.json, scenarios=scenarios)
+    every = recs
+    recs = [r for r in every if r["cell"].get("scenario", NOMINAL) == NOMINAL]
+    robust = None
+    if len(scenarios) > 1:
+        robust = robustness_tables(every, args.out)
+        robust = (*robust, plot_robustness(every, args.out))
     csv_path, md_path = write_table(recs, args.out)
     bounds = bound_cells(out, recs)
     figs = plot_grid(recs, args.out, bounds=bounds)
     paired = paired_table(recs, args.paired, args.out) if args.paired else None
     share = share_table(recs + bounds, args.out)[0] if bounds and SHARE_REFERENCE in policies else None
     if args.json:
-        print(_args.dumps(recs))
+        print(_args.dumps(every))
     else:
         print(md_path.read_text())
         for extra in (paired, share):
@@ -132,6 +155,8 @@ def _run(args, client) -> int:
         if lost:
             print(f"{len(lost)} of {len(recs)} cells lost roads to divergence ({sum(r['diverged'] for r in lost)} "
                   f"roads), marked {DIVERGED_MARK} above")
-        written = "".join(f", {x}" for x in (paired, share) if x is not None)
+        if robust is not None:
+            print(robust[0].read_text())
+        written = "".join(f", {x}" for x in (paired, share, *(robust or ())) if x is not None)
         print(f"wrote {csv_path}, {md_path}{written} and {len(figs)} figures in {args.out}")
     return 0

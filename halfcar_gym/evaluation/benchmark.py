@@ -1,8 +1,10 @@
 """Benchmark every controller on identical random roads over a grid of speeds.
 
-A *cell* is one (policy, speed) pair: :func:`halfcar_gym.evaluation.evaluate` over the same
-road realisations for every policy (common random numbers).  Each finished cell is written at
-once to ``out/cells/<policy>@<speed>.json`` by an atomic rename, so an interrupted run resumes
+A *cell* is one (policy, speed, scenario) triple: :func:`halfcar_gym.evaluation.evaluate` over the
+same road realisations for every policy and scenario (common random numbers; the scenarios of
+:mod:`halfcar_gym.evaluation.scenarios`, ``nominal`` by default).  Each finished cell is written at
+once to ``out/cells/<policy>@<speed>.json`` (``<policy>@<speed>@<scenario>.json`` for a scenario
+other than ``nominal``) by an atomic rename, so an interrupted run resumes
 where it stopped and never leaves a half-written file.  A cell on disk is reused only if it ran
 the same roads and settings and, for a learned agent, the same policy files (a SHA-256 digest of
 them is stored in the cell), so a retrained agent under the same name is evaluated again.  Cells
@@ -29,12 +31,13 @@ from typing import Any
 import numpy as np
 
 from halfcar_gym import registry
-from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.evaluation.scenarios import NOMINAL
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
 __all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
-           "share_of_improvement", "share_table"]
+           "share_of_improvement", "share_table", "robustness_tables", "plot_robustness"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
@@ -42,7 +45,7 @@ ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
 
 @dataclass(frozen=True)
 class Cell:
-    """One evaluation: ``policy`` at ``speed`` [m/s] (index ``speed_index`` in the grid)."""
+    """One evaluation: ``policy`` at ``speed`` [m/s] (index ``speed_index`` in the grid) in ``scenario``."""
 
     policy: str
     speed: float
@@ -51,11 +54,20 @@ class Cell:
     duration: float
     transient: float
     seed: int
+    scenario: str = NOMINAL
 
     @property
     def filename(self) -> str:
         name = self.policy.replace("/", "_").replace("\\", "_")     # a policy given as a folder path
-        return f"{name}@{self.speed:g}.json"
+        tail = "" if self.scenario == NOMINAL else f"@{self.scenario}"
+        return f"{name}@{self.speed:g}{tail}.json"
+
+    def record(self) -> dict[str, Any]:
+        """The cell as stored in its file (a nominal cell without ``scenario``, as before scenarios)."""
+        d = asdict(self)
+        if self.scenario == NOMINAL:
+            del d["scenario"]
+        return d
 
 
 def policy_env(name: str) -> tuple[str, dict[str, Any]]:
@@ -87,16 +99,51 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     if cell.policy == BOUND_POLICY:
         raise ValueError(f"no stored {BOUND_POLICY!r} cell for {cell.filename}: run `halfcar-gym bound` with the "
                          "same speeds, realizations, duration, transient and seed into the same --out first")
+    from halfcar_gym.evaluation.scenarios import scenario, scenario_env_kwargs
+
     pol, env_id, kw = resolve_policy(cell.policy)
-    kw = at_fixed_speed(kw)
+    kw = at_fixed_speed(scenario_env_kwargs(cell.scenario, kw))
+    events = scenario(cell.scenario).events
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
-                   speed_index=cell.speed_index)
+                   speed_index=cell.speed_index, record=bool(events))
     per_road = [None if np.isnan(j) else float(j) for j in res.J_per_road]
-    return {"cell": asdict(cell), "policy_digest": policy_digest(cell.policy), "env_id": env_id,
-            "rms": res.rms, "ci95": res.ci95, "J": res.J,
-            "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
-            "J_per_road": per_road}
+    comfort = np.full((res.valid.size, len(COMFORT_METRIC_NAMES)), np.nan)
+    comfort[res.valid] = res.comfort_mean_squares
+    rec = {"cell": cell.record(), "policy_digest": policy_digest(cell.policy), "env_id": env_id,
+           "rms": res.rms, "ci95": res.ci95, "J": res.J,
+           "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
+           "J_per_road": per_road,
+           "comfort_mean_squares_per_road": {k: [None if np.isnan(x) else float(x) for x in comfort[:, q]]
+                                             for q, k in enumerate(COMFORT_METRIC_NAMES)}}
+    if events:
+        rec["transient_measures"], rec["transient_measures_ci95"] = _event_measures(res, events, kw)
+    return rec
+
+
+def _event_measures(res, events, env_kwargs: dict[str, Any]) -> tuple[dict[str, float], dict[str, float]]:
+    """Mean over the valid roads (and 95 % half-width) of each transient measure of
+    :func:`halfcar_gym.analysis.transient.transient_measures`, from the signed metrics at the end of
+    every control step of the whole drive; the event ends when the rear wheel leaves the last one."""
+    from halfcar_gym.analysis.montecarlo import mean_with_ci
+    from halfcar_gym.analysis.transient import TRANSIENT_MEASURES, transient_measures
+    from halfcar_gym.physics.params import CONTROL_PERIOD, VehicleParams
+
+    vehicle = env_kwargs.get("vehicle") or VehicleParams()
+    dt = env_kwargs.get("control_period", CONTROL_PERIOD)
+    end = (max(e.end for e in events) + vehicle.wheelbase) / res.speed
+    rows = [transient_measures({k: road[:, q] for q, k in enumerate(METRIC_NAMES)}, dt, vehicle, event_end=end)
+            for road in res.last]
+    mean, half = {}, {}
+    for k in TRANSIENT_MEASURES:
+        x = np.array([r[k] for r in rows])
+        x = x[np.isfinite(x)]              # a settling time is NaN where the body did not settle
+        if x.size >= 2:
+            m, h = mean_with_ci(x)
+            mean[k], half[k] = float(m), float(h)
+        else:
+            mean[k], half[k] = (float(x[0]) if x.size else None), None     # JSON null: no interval
+    return mean, half
 
 
 def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[Any], None], *,
@@ -137,15 +184,26 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], finish: Callable[[
 def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.PathLike, *,
              realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
              workers: int = 2, scheduler=None, progress: bool = True,
-             on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Evaluate every (policy, speed) cell not yet on disk (or on disk from other roads, settings or
-    policy files, or unreadable); returns all records of the grid.
+             on_done: Callable[[dict[str, Any]], None] | None = None,
+             scenarios: Sequence[str] = (NOMINAL,)) -> list[dict[str, Any]]:
+    """Evaluate every (policy, speed, scenario) cell not yet on disk (or on disk from other roads,
+    settings or policy files, or unreadable); returns all records of the grid.
+
+    ``scenarios``: distinct names of :data:`halfcar_gym.evaluation.scenarios.SCENARIOS`; a scenario
+    whose options a policy's environment refuses is a ValueError naming it, before any cell runs.
 
     Speeds [m/s] lie in the environments' range and are distinct as cell files name them
     (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
     on stderr and evaluated again."""
+    from halfcar_gym.evaluation.scenarios import check_scenario, scenario
     from halfcar_gym.physics.params import SPEED_LIMITS, check_real
 
+    if not scenarios:
+        raise ValueError("scenarios must name at least one scenario")
+    if len(set(scenarios)) < len(scenarios):
+        raise ValueError(f"scenarios must be distinct, got {list(scenarios)}")
+    for name in scenarios:
+        scenario(name)
     if not policies:
         raise ValueError("policies must name at least one policy")
     if not speeds:
@@ -154,8 +212,13 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         check_real("speeds", v, *SPEED_LIMITS)
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
-            for p in policies for i, v in enumerate(speeds)]
+    for name in scenarios:
+        if name != NOMINAL:
+            for env_id, kw in {json.dumps(e, sort_keys=True, default=repr): e
+                               for e in (policy_env(p) for p in policies if p != BOUND_POLICY)}.values():
+                check_scenario(name, env_id, kw)
+    grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed), sc)
+            for sc in scenarios for p in policies for i, v in enumerate(speeds)]
     files: dict[str, Cell] = {}
     for c in grid:
         if c.filename in files:
@@ -176,7 +239,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         except ValueError as exc:
             print(f"warning: {exc}; evaluating it again", file=sys.stderr)
             return False
-        return rec.get("cell") == asdict(c) and rec.get("policy_digest") == digests[c.policy]
+        return rec.get("cell") == c.record() and rec.get("policy_digest") == digests[c.policy]
 
     todo = [c for c in grid if not finished(c)]
     bar = None
@@ -238,17 +301,20 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
     Both give each cell's roads and how many of them diverged (left out of its statistics); in
     the Markdown table such a cell's J carries :data:`DIVERGED_MARK` and a line under the table."""
     out = Path(out)
-    cols = ["J", *METRIC_NAMES]
+    names = METRIC_NAMES + COMFORT_METRIC_NAMES
+    cols = ["J", *names]
     rows = sorted(records, key=lambda r: (r["cell"]["speed"], r["J"]))
     csv_lines = ["policy,speed,roads,diverged," + ",".join(f"{c},{c}_ci95" for c in cols)]
-    md = ["| speed [m/s] | policy | J | " + " | ".join(METRIC_NAMES) + " |",
-          "|---|---|---|" + "---|" * len(METRIC_NAMES)]
+    md = ["| speed [m/s] | policy | J | " + " | ".join(names) + " |",
+          "|---|---|---|" + "---|" * len(names)]
     notes = []
     for r in rows:
-        vals = [(r["J"], r["J_ci95"])] + [(r["rms"][k], r["ci95"][k]) for k in METRIC_NAMES]
+        # cells written before the comfort metrics existed have none: left blank
+        vals = [(r["J"], r["J_ci95"])] + [(r["rms"].get(k), r["ci95"].get(k)) for k in names]
         csv_lines.append(f"{r['cell']['policy']},{r['cell']['speed']:g},{r['cell']['realizations']},"
-                         f"{r.get('diverged', 0)}," + ",".join(f"{v:.6g},{h:.3g}" for v, h in vals))
-        texts = [f"{v:.4g} ± {h:.2g}" for v, h in vals]
+                         f"{r.get('diverged', 0)}," + ",".join("," if v is None else f"{v:.6g},{h:.3g}"
+                                                             for v, h in vals))
+        texts = ["" if v is None else f"{v:.4g} ± {h:.2g}" for v, h in vals]
         note = _lost_roads(r)
         if note is not None:
             texts[0] += f" {DIVERGED_MARK}"
@@ -269,16 +335,18 @@ def _per_road(rec: dict[str, Any]) -> np.ndarray:
     return np.array([np.nan if j is None else j for j in rec["J_per_road"]], dtype=float)
 
 
-def _paired(recs: Sequence[dict[str, Any]]) -> tuple[list[np.ndarray], np.ndarray]:
-    """The per-road J of cells that ran the same roads and settings, and the mask of the roads
-    on which every one of them ran to the end (ValueError if the cells' roads differ)."""
-    first = {k: x for k, x in recs[0]["cell"].items() if k != "policy"}
+def _paired(recs: Sequence[dict[str, Any]], ignore: tuple[str, ...] = ("policy",),
+            per_road: Callable[[dict[str, Any]], np.ndarray] | None = None) -> tuple[list[np.ndarray], np.ndarray]:
+    """The per-road J (or ``per_road(record)``) of cells that ran the same roads and settings (but
+    for the ``ignore`` keys of their cells), and the mask of the roads on which every one of them
+    ran to the end (ValueError if the cells' roads differ)."""
+    first = {k: x for k, x in recs[0]["cell"].items() if k not in ignore}
     for r in recs[1:]:
-        if {k: x for k, x in r["cell"].items() if k != "policy"} != first:
+        if {k: x for k, x in r["cell"].items() if k not in ignore} != first:
             c = r["cell"]
             raise ValueError(f"cells {recs[0]['cell']['policy']}@{c['speed']:g} and {c['policy']}@{c['speed']:g} "
                              "ran on different roads or settings")
-    js = [_per_road(r) for r in recs]
+    js = [(per_road or _per_road)(r) for r in recs]
     return js, np.logical_and.reduce([np.isfinite(j) for j in js])
 
 
@@ -427,18 +495,20 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from halfcar_gym.physics.metrics import METRIC_UNITS
+    from halfcar_gym.physics.metrics import COMFORT_METRIC_UNITS, METRIC_UNITS
 
     out = Path(out)
     by_policy: dict[str, list[dict[str, Any]]] = {}
     for r in records:
         by_policy.setdefault(r["cell"]["policy"], []).append(r)
     paths = []
-    for key, unit in [("J", "-"), *METRIC_UNITS.items()]:
+    for key, unit in [("J", "-"), *METRIC_UNITS.items(), *COMFORT_METRIC_UNITS.items()]:
+        if key != "J" and not any(key in r["rms"] for r in records):
+            continue                    # comfort metrics of cells written before they existed
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
         colors = plt.get_cmap("tab20").colors
         for k, (name, recs) in enumerate(sorted(by_policy.items())):
-            recs = sorted(recs, key=lambda r: r["cell"]["speed"])
+            recs = sorted((r for r in recs if key == "J" or key in r["rms"]), key=lambda r: r["cell"]["speed"])
             v = np.array([r["cell"]["speed"] for r in recs])
             y = np.array([r["J"] if key == "J" else r["rms"][key] for r in recs])
             h = np.array([r["J_ci95"] if key == "J" else r["ci95"][key] for r in recs])
@@ -464,3 +534,155 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+# ---------------------------------------------------------------- robustness over scenarios
+ROBUSTNESS_METRICS = ("J", "heave_acc_wk")     # what the robustness tables and figure compare
+
+
+def _scenario_of(rec: dict[str, Any]) -> str:
+    return rec["cell"].get("scenario", NOMINAL)
+
+
+def _comfort_per_road(key: str) -> Callable[[dict[str, Any]], np.ndarray]:
+    def per_road(rec: dict[str, Any]) -> np.ndarray:
+        c = rec["cell"]
+        vals = rec.get("comfort_mean_squares_per_road", {}).get(key)
+        if vals is None:
+            raise ValueError(f"cell {c['policy']}@{c['speed']:g} has no per-road {key} (written by an older "
+                             "version); delete it from cells/ to recompute")
+        return np.array([np.nan if x is None else x for x in vals], dtype=float)
+    return per_road
+
+
+def _paired_change(rec: dict[str, Any], ref: dict[str, Any], key: str) -> tuple[float, float, int]:
+    """``key``'s relative change of ``rec`` against ``ref`` (the same policy, speed and roads in
+    another scenario), its 95 % half-width and the number of road pairs dropped.
+
+    J: ratio of the mean per-road J minus 1 (:func:`~halfcar_gym.analysis.montecarlo.ratio_with_ci`);
+    an rms: square root of the ratio of the mean per-road mean squares minus 1, the half-width
+    carried by the delta method (``h / (2 sqrt(q))``).  NaN where fewer than 2 pairs ran to the end.
+    """
+    from halfcar_gym.analysis.montecarlo import ratio_with_ci
+
+    (a, b), both = _paired([rec, ref], ignore=("scenario",),
+                           per_road=None if key == "J" else _comfort_per_road(key))
+    dropped = int(both.size - both.sum())
+    if both.sum() < 2:
+        return math.nan, math.nan, dropped
+    q, h = ratio_with_ci(a[both], b[both])
+    if key == "J":
+        return q - 1.0, h, dropped
+    return math.sqrt(q) - 1.0, h / (2.0 * math.sqrt(q)), dropped
+
+
+def robustness_tables(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tuple[Path, Path, Path | None]:
+    """``robustness.md`` / ``robustness.csv``: J and the rms of heave_acc_wk of every policy in every
+    scenario and speed (± 95 % half-widths) and each one's paired change against the policy's own
+    ``nominal`` cell on the same roads (± 95 % half-width); ``robustness_transient.md`` (None if no
+    scenario has road events): the transient measures over the events, mean over the roads."""
+    from halfcar_gym.analysis.transient import TRANSIENT_MEASURES
+
+    cells = {(r["cell"]["policy"], r["cell"]["speed"], _scenario_of(r)): r for r in records}
+    speeds = sorted({k[1] for k in cells})
+    scen = sorted({k[2] for k in cells}, key=lambda n: (n != NOMINAL, n))
+    policies = sorted({k[0] for k in cells})
+    md = ["J of Eq. (26) and rms heave_acc_wk [m/s^2] (ISO 2631-1 Wk) per policy and scenario (± 95 % "
+          "half-width), and in brackets the paired change against the same policy's `nominal` cell on the same "
+          "roads, in % (± 95 % half-width)", ""]
+    csv = ["scenario,policy,speed,roads,diverged," + ",".join(f"{k},{k}_ci95,{k}_change,{k}_change_ci95"
+                                                              for k in ROBUSTNESS_METRICS)]
+    notes = []
+    for v in speeds:
+        md += [f"### {v:g} m/s", "", "| policy | " + " | ".join(f"{s} J | {s} heave_acc_wk" for s in scen) + " |",
+               "|---|" + "---|---|" * len(scen)]
+        for p in policies:
+            row = []
+            for sc in scen:
+                r, ref = cells.get((p, v, sc)), cells.get((p, v, NOMINAL))
+                if r is None:
+                    row += ["", ""]
+                    continue
+                vals = []
+                for key in ROBUSTNESS_METRICS:
+                    val = r["J"] if key == "J" else r["rms"].get(key, math.nan)
+                    half = r["J_ci95"] if key == "J" else r["ci95"].get(key, math.nan)
+                    text = f"{val:.4g} ± {half:.2g}"
+                    ch = hc = math.nan
+                    if sc != NOMINAL and ref is not None:
+                        ch, hc, dropped = _paired_change(r, ref, key)
+                        text += f" ({100 * ch:+.1f} ± {100 * hc:.1f} %)" if math.isfinite(ch) else " (–)"
+                        if dropped:
+                            text += f" {DIVERGED_MARK}"
+                            notes.append(f"{DIVERGED_MARK} `{p}` at {v:g} m/s in {sc}: {dropped} road pairs dropped "
+                                         "(a car diverged); the change is over the other pairs")
+                    row.append(text)
+                    vals.append(f"{val:.6g},{half:.3g},{ch:.6g},{hc:.3g}")
+                csv.append(f"{sc},{p},{v:g},{r['cell']['realizations']},{r.get('diverged', 0)}," + ",".join(vals))
+            md.append(f"| `{p}` | " + " | ".join(row) + " |")
+        md.append("")
+    if notes:
+        md += sorted(set(notes))
+    out = Path(out)
+    paths = (_write_text(out / "robustness.md", "\n".join(md).rstrip() + "\n"),
+             _write_text(out / "robustness.csv", "\n".join(csv) + "\n"))
+    events = [r for r in records if "transient_measures" in r]
+    if not events:
+        return (*paths, None)
+    tm = ["Transient measures over the road events (analysis/transient.py), mean over the roads "
+          "(± 95 % half-width); settling time over the roads on which the body settled within the record", ""]
+    for sc in sorted({_scenario_of(r) for r in events}):
+        for v in speeds:
+            rows = sorted((r for r in events if _scenario_of(r) == sc and r["cell"]["speed"] == v),
+                          key=lambda r: r["cell"]["policy"])
+            if not rows:
+                continue
+            tm += [f"### {sc}, {v:g} m/s", "", "| policy | " + " | ".join(TRANSIENT_MEASURES) + " |",
+                   "|---|" + "---|" * len(TRANSIENT_MEASURES)]
+            for r in rows:
+                m, h = r["transient_measures"], r["transient_measures_ci95"]
+                tm.append(f"| `{r['cell']['policy']}` | " + " | ".join(
+                    "–" if m[k] is None else (f"{m[k]:.4g}" + ("" if h[k] is None else f" ± {h[k]:.2g}"))
+                    for k in TRANSIENT_MEASURES) + " |")
+            tm.append("")
+    return (*paths, _write_text(out / "robustness_transient.md", "\n".join(tm).rstrip() + "\n"))
+
+
+def plot_robustness(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> Path:
+    """``robustness.png``: bars of J and of the rms heave_acc_wk per policy (groups) and scenario
+    (colours), one row of panels per speed, 95 % intervals as error bars."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = {(r["cell"]["policy"], r["cell"]["speed"], _scenario_of(r)): r for r in records}
+    speeds = sorted({k[1] for k in cells})
+    scen = sorted({k[2] for k in cells}, key=lambda n: (n != NOMINAL, n))
+    policies = sorted({k[0] for k in cells})
+    fig, axes = plt.subplots(len(speeds), 2, figsize=(11.0, 3.2 * len(speeds)), squeeze=False)
+    width = 0.8 / len(scen)
+    colors = plt.get_cmap("tab10").colors
+    for i, v in enumerate(speeds):
+        for j, key in enumerate(ROBUSTNESS_METRICS):
+            ax = axes[i, j]
+            for k, sc in enumerate(scen):
+                x, y, h = [], [], []
+                for n, p in enumerate(policies):
+                    r = cells.get((p, v, sc))
+                    if r is None:
+                        continue
+                    x.append(n + (k - (len(scen) - 1) / 2) * width)
+                    y.append(r["J"] if key == "J" else r["rms"].get(key, math.nan))
+                    h.append(r["J_ci95"] if key == "J" else r["ci95"].get(key, math.nan))
+                ax.bar(x, y, width, yerr=h, color=colors[k % 10], label=sc, capsize=1.5)
+            ax.set_xticks(range(len(policies)), policies, rotation=30, ha="right", fontsize=7)
+            ax.set_ylabel("J (Eq. 26) [-]" if key == "J" else "rms heave_acc_wk [m/s^2]")
+            ax.set_title(f"{'J' if key == 'J' else 'Wk-weighted heave acceleration'} at {v:g} m/s", fontsize=9)
+            ax.grid(axis="y", alpha=0.3)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(out) / "robustness.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
