@@ -629,21 +629,24 @@ def robustness_tables(records: Sequence[dict[str, Any]], out: str | os.PathLike)
     events = [r for r in records if "transient_measures" in r]
     if not events:
         return (*paths, None)
-    tm = ["Transient measures over the road events (analysis/transient.py), mean over the roads "
-          "(± 95 % half-width); settling time over the roads on which the body settled within the record", ""]
+    measures = [k for k in TRANSIENT_MEASURES if k != "settling_time"]
+    tm = ["Transient measures (analysis/transient.py) of the drives with road events, mean over the roads "
+          "(± 95 % half-width), over the whole drive: the random road under the event counts too (the peaks "
+          "and lift-off times of the same policy's `nominal` cells are those of the road alone).  The settling "
+          "time is left out: on top of the random road the body never stays below 5 % of the peak.", ""]
     for sc in sorted({_scenario_of(r) for r in events}):
         for v in speeds:
             rows = sorted((r for r in events if _scenario_of(r) == sc and r["cell"]["speed"] == v),
                           key=lambda r: r["cell"]["policy"])
             if not rows:
                 continue
-            tm += [f"### {sc}, {v:g} m/s", "", "| policy | " + " | ".join(TRANSIENT_MEASURES) + " |",
-                   "|---|" + "---|" * len(TRANSIENT_MEASURES)]
+            tm += [f"### {sc}, {v:g} m/s", "", "| policy | " + " | ".join(measures) + " |",
+                   "|---|" + "---|" * len(measures)]
             for r in rows:
                 m, h = r["transient_measures"], r["transient_measures_ci95"]
                 tm.append(f"| `{r['cell']['policy']}` | " + " | ".join(
                     "–" if m[k] is None else (f"{m[k]:.4g}" + ("" if h[k] is None else f" ± {h[k]:.2g}"))
-                    for k in TRANSIENT_MEASURES) + " |")
+                    for k in measures) + " |")
             tm.append("")
     return (*paths, _write_text(out / "robustness_transient.md", "\n".join(tm).rstrip() + "\n"))
 
