@@ -161,3 +161,13 @@ def test_event_scenario_cells_pair_with_the_nominal_cells(tmp_path):
     # a second run reuses every cell
     again = benchmark.run_grid(["soft"], [20.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)
     assert json.dumps(again, sort_keys=True) == json.dumps(recs, sort_keys=True)
+
+
+def test_benchmark_cli_names_a_bad_scenario(tmp_path, capsys):
+    from halfcar_gym.cli import main
+
+    rc = main(["benchmark", "--policies", "soft", "--speeds", "10", "--realizations", "2", "--duration", "0.1",
+               "--transient", "0", "--scenario", "speed-hump,icy", "--out", str(tmp_path / "b")])
+    assert rc != 0
+    err = capsys.readouterr().err
+    assert "--scenario" in err and "icy" in err and len(err.strip().splitlines()) == 1
