@@ -3,6 +3,7 @@ sub-step Monte-Carlo and the stationary analysis; the robustness benchmark's sce
 
 import json
 import math
+from dataclasses import asdict
 
 import gymnasium as gym
 import numpy as np
@@ -147,7 +148,7 @@ def test_event_scenario_cells_pair_with_the_nominal_cells(tmp_path):
     by = {r["cell"].get("scenario", "nominal"): r for r in recs}
     assert (tmp_path / "cells" / "soft@20.json").exists() and (tmp_path / "cells" / "soft@20@speed-hump.json").exists()
     assert "scenario" not in by["nominal"]["cell"]
-    assert by["nominal"]["cell"] == benchmark.Cell("soft", 20.0, 0, 3, 3.0, 1.0, 2).record()
+    assert by["nominal"]["cell"] == asdict(benchmark.Cell("soft", 20.0, 0, 3, 3.0, 1.0, 2))
     hump, nom = by["speed-hump"], by["nominal"]
     assert all(h > n for h, n in zip(hump["J_per_road"], nom["J_per_road"]))
     assert hump["rms"]["heave_acc_wk"] > nom["rms"]["heave_acc_wk"]

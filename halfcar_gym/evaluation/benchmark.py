@@ -45,7 +45,7 @@ ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
 
 @dataclass(frozen=True)
 class Cell:
-    """One evaluation: ``policy`` at ``speed`` [m/s] (index ``speed_index`` in the grid) in ``scenario``."""
+    """One evaluation: ``policy`` at ``speed`` [m/s] (index ``speed_index`` in the grid), nominal scenario."""
 
     policy: str
     speed: float
@@ -54,20 +54,33 @@ class Cell:
     duration: float
     transient: float
     seed: int
-    scenario: str = NOMINAL
 
     @property
     def filename(self) -> str:
         name = self.policy.replace("/", "_").replace("\\", "_")     # a policy given as a folder path
-        tail = "" if self.scenario == NOMINAL else f"@{self.scenario}"
-        return f"{name}@{self.speed:g}{tail}.json"
+        return f"{name}@{self.speed:g}.json"
 
-    def record(self) -> dict[str, Any]:
-        """The cell as stored in its file (a nominal cell without ``scenario``, as before scenarios)."""
-        d = asdict(self)
-        if self.scenario == NOMINAL:
-            del d["scenario"]
-        return d
+
+@dataclass(frozen=True)
+class ScenarioCell(Cell):
+    """A cell in a scenario other than ``nominal`` (:mod:`halfcar_gym.evaluation.scenarios`); the
+    nominal cells stay plain :class:`Cell` objects, so their files and records are those of before."""
+
+    scenario: str = NOMINAL
+
+    @property
+    def filename(self) -> str:
+        return f"{super().filename[:-len('.json')]}@{self.scenario}.json"
+
+
+def make_cell(record: dict[str, Any]) -> Cell:
+    """The cell of a stored ``record["cell"]`` mapping."""
+    return ScenarioCell(**record) if "scenario" in record else Cell(**record)
+
+
+def cell_scenario(cell: Cell) -> str:
+    """The scenario of a cell (``nominal`` for a plain :class:`Cell`)."""
+    return getattr(cell, "scenario", NOMINAL)
 
 
 def policy_env(name: str) -> tuple[str, dict[str, Any]]:
@@ -102,15 +115,15 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     from halfcar_gym.evaluation.scenarios import scenario, scenario_env_kwargs
 
     pol, env_id, kw = resolve_policy(cell.policy)
-    kw = at_fixed_speed(scenario_env_kwargs(cell.scenario, kw))
-    events = scenario(cell.scenario).events
+    kw = at_fixed_speed(scenario_env_kwargs(cell_scenario(cell), kw))
+    events = scenario(cell_scenario(cell)).events
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
                    speed_index=cell.speed_index, record=bool(events))
     per_road = [None if np.isnan(j) else float(j) for j in res.J_per_road]
     comfort = np.full((res.valid.size, len(COMFORT_METRIC_NAMES)), np.nan)
     comfort[res.valid] = res.comfort_mean_squares
-    rec = {"cell": cell.record(), "policy_digest": policy_digest(cell.policy), "env_id": env_id,
+    rec = {"cell": asdict(cell), "policy_digest": policy_digest(cell.policy), "env_id": env_id,
            "rms": res.rms, "ci95": res.ci95, "J": res.J,
            "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
            "J_per_road": per_road,
@@ -217,7 +230,9 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
             for env_id, kw in {json.dumps(e, sort_keys=True, default=repr): e
                                for e in (policy_env(p) for p in policies if p != BOUND_POLICY)}.values():
                 check_scenario(name, env_id, kw)
-    grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed), sc)
+    grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
+            if sc == NOMINAL else
+            ScenarioCell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed), sc)
             for sc in scenarios for p in policies for i, v in enumerate(speeds)]
     files: dict[str, Cell] = {}
     for c in grid:
@@ -239,7 +254,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         except ValueError as exc:
             print(f"warning: {exc}; evaluating it again", file=sys.stderr)
             return False
-        return rec.get("cell") == c.record() and rec.get("policy_digest") == digests[c.policy]
+        return rec.get("cell") == asdict(c) and rec.get("policy_digest") == digests[c.policy]
 
     todo = [c for c in grid if not finished(c)]
     bar = None
@@ -248,7 +263,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         bar = tqdm(total=len(grid), initial=len(grid) - len(todo), unit="cell", desc="benchmark")
 
     def finish(rec: dict[str, Any]) -> None:
-        cell = Cell(**rec["cell"])
+        cell = make_cell(rec["cell"])
         write_atomic(cells_dir / cell.filename, json.dumps(rec, indent=1))
         if bar is not None:
             bar.update(1)
@@ -437,7 +452,8 @@ def share_of_improvement(records: Sequence[dict[str, Any]], *, reference: str = 
 def bound_cells(out: str | os.PathLike, records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The clairvoyant cells (``halfcar-gym bound``) in ``out/cells`` that ran the same roads and
     settings as some cell of ``records``."""
-    settings = [{k: x for k, x in r["cell"].items() if k != "policy"} for r in records]
+    settings = [{k: x for k, x in r["cell"].items() if k != "policy"} for r in records
+                if "scenario" not in r["cell"]]       # the bound runs on the nominal roads only
     found = []
     for s in {json.dumps(x, sort_keys=True): x for x in settings}.values():
         path = Path(out) / "cells" / Cell(BOUND_POLICY, **s).filename
