@@ -27,7 +27,7 @@ except ImportError as exc:   # pragma: no cover - depends on the installation
     raise DependencyNotInstalled(
         'stable-baselines3 is not installed, run `pip install "halfcar-gym[rl]"`') from exc
 
-from halfcar_gym.physics.metrics import METRIC_NAMES
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
 from .vector import HalfCarVectorEnv
 
@@ -57,7 +57,7 @@ class HalfCarSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._key = base.config.applied_key
-        all_keys = (self._key, "action_clipped", "diverged", *METRIC_NAMES)
+        all_keys = (self._key, "action_clipped", "diverged", *METRIC_NAMES, *COMFORT_METRIC_NAMES)
         keys = all_keys if info_keys is None else tuple(info_keys)
         unknown = set(keys) - set(all_keys)
         if unknown:
