@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
+from halfcar_gym.analysis.comfort import RowFilter, discretize
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.simulator import HalfCarBatch, static_equilibrium
@@ -26,11 +27,13 @@ from .config import EnvArgumentError, EnvConfig
 from .observation import ObservationLayout, observation_bounds
 from .world import draw_car
 
-__all__ = ["HalfCarCore", "core_of", "NOISE_BLOCK"]
+__all__ = ["COMFORT_FILTER_METHOD", "HalfCarCore", "core_of", "NOISE_BLOCK"]
 
 #: Control steps of noise draws taken from a car's generator at once (one call per block, not per
 #: step); a reset starts a new block, so a seed still fixes every draw.
 NOISE_BLOCK = 64
+#: The discretisation of the ISO 2631-1 weightings the environments filter with, at the control period.
+COMFORT_FILTER_METHOD = "foh"
 
 
 @njit(cache=True)
@@ -277,6 +280,7 @@ class HalfCarCore:
         self._full = config.observation == "full"
         self._ready = False
         self._setup_world(config)
+        self._init_comfort()
 
     # -------------------------------------------------------------- the world options
     def _setup_world(self, config: EnvConfig) -> None:
@@ -411,6 +415,7 @@ class HalfCarCore:
         self._reset_world(rngs, rows, list(idx))
         self._pending[rows] = 0.0
         self._command[rows] = 0.0
+        self._reset_comfort(rows)
         self._ready = True
         if self._noisy:
             self._draw_noise(rows)
@@ -438,6 +443,7 @@ class HalfCarCore:
         if not self._world:
             res = self.batch.step(self._physical)
             self._compute(self._all, True, res.mean_square)
+            self._step_comfort(res.last)
             return
         if self._actuated:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
@@ -450,6 +456,7 @@ class HalfCarCore:
             self._draw_noise(used if skip is None else used & ~skip)
             self._refill = False
         self._compute(self._all, True, mean_sq)
+        self._step_comfort(self.batch.last)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         b = self.batch
@@ -468,6 +475,38 @@ class HalfCarCore:
                            self._noise_cols, self._noise_std, self._noise_z, self._noise_pos, self._n_road0,
                            self._perr, self._p_range, self._p_res, self._p_latency)
         self._refill |= used_up
+
+    # -------------------------------------------------------------- ISO 2631-1 comfort
+    def _init_comfort(self) -> None:
+        """Per-car Wk (heave) and We (pitch) filters of ISO 2631-1, discretised at the control period."""
+        period = self.config.control_period
+        self._comfort_filters = (RowFilter(discretize("Wk", period, COMFORT_FILTER_METHOD), self.n),
+                                 RowFilter(discretize("We", period, COMFORT_FILTER_METHOD), self.n))
+        self.comfort = np.zeros((self.n, 2))
+        self.last = np.full((self.n, kernels.N_METRICS), np.nan)
+        self._comfort_weights = np.asarray(self.config.comfort_weights, dtype=np.float64)
+
+    def _reset_comfort(self, rows: np.ndarray) -> None:
+        for f in self._comfort_filters:
+            f.state[rows] = 0.0
+        self.comfort[rows] = 0.0
+        self.last[rows] = np.nan
+
+    def _step_comfort(self, last: np.ndarray) -> None:
+        """Filter the body accelerations at the end of the step (``last`` (N, 8)) and store the squares
+        of the weighted samples in :attr:`comfort` (N, 2); with comfort weights, charge them to the reward.
+
+        Every car's filters run in time order from rest at its reset, one sample per control step
+        (each car on its own: its bits do not depend on the batch).  A diverged car gets NaN.
+        """
+        self.last[:] = last
+        for q, f in enumerate(self._comfort_filters):
+            y = f.push(last[:, q:q + 1])
+            self.comfort[:, q] = y[:, 0] * y[:, 0]
+        w = self._comfort_weights
+        if w[0] != 0.0 or w[1] != 0.0:
+            ok = ~self.batch.diverged
+            self.reward[ok] -= w[0] * self.comfort[ok, 0] + w[1] * self.comfort[ok, 1]
 
     def full_state(self) -> np.ndarray:
         """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the

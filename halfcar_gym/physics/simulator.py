@@ -296,6 +296,12 @@ class HalfCarBatch:
         return self._result
 
     @property
+    def last(self) -> np.ndarray:
+        """(N, 8) the metrics at the end of the last control step (NaN for a diverged car); the
+        array the next step overwrites."""
+        return self._last
+
+    @property
     def time(self) -> np.ndarray:
         """Time since each car's reset [s]."""
         return (self._sub_count - self._start) * self.dt
