@@ -50,6 +50,7 @@ __all__ = [
     "discretize",
     "discretization_error",
     "RowFilter",
+    "filter_sample",
     "filter_signal",
     "weighted_rms",
     "vdv",
@@ -195,6 +196,16 @@ class DiscreteWeighting:
             self.B.astype(complex), (z.size, n))[..., None])[..., 0]
         return (x @ self.C + self.D).reshape(f.shape)
 
+    def packed(self) -> np.ndarray:
+        """The system as one (n + 1, n + 1) array ``[[A, B], [C, D]]`` (what :func:`filter_sample` reads)."""
+        n = self.A.shape[0]
+        m = np.empty((n + 1, n + 1))
+        m[:n, :n] = self.A
+        m[:n, n] = self.B
+        m[n, :n] = self.C
+        m[n, n] = self.D
+        return m
+
 
 _METHODS = ("bilinear", "foh", "zoh")
 
@@ -233,33 +244,42 @@ def discretization_error(name: str, dt: float, f_max: float = 80.0, method: str 
 
 
 @njit(cache=True, error_model="numpy")
-def _filter_rows(ad, bd, cd, dd, u, state, out, start, sumsq):
+def filter_sample(m, x, u, tmp):  # pragma: no cover - compiled
+    """One sample of a discretised weighting ``m = [[A, B], [C, D]]`` (:meth:`DiscreteWeighting.packed`):
+    returns ``y = C x + D u`` and advances the state ``x`` (n,) in place to ``A x + B u`` (``tmp``
+    (n,) scratch).  The one arithmetic of every filter here (:class:`RowFilter`, the environments'
+    comfort channels)."""
+    k = x.shape[0]
+    y = m[k, k] * u
+    for i in range(k):
+        y += m[k, i] * x[i]
+    for i in range(k):
+        s = m[i, k] * u
+        for j in range(k):
+            s += m[i, j] * x[j]
+        tmp[i] = s
+    for i in range(k):
+        x[i] = tmp[i]
+    return y
+
+
+@njit(cache=True, error_model="numpy")
+def _filter_rows(m, u, state, out, start, sumsq):  # pragma: no cover - compiled
     """Filter each row of u (R, T) in time order from ``state`` (R, n), updated in place.
 
     out (R, T) receives the weighted samples; sumsq (R,) accumulates the squares of those with
     time index >= start (sequential sums, one row at a time: bits independent of R).
     """
     n_rows, n_t = u.shape
-    k = ad.shape[0]
-    tmp = np.empty(k)
+    tmp = np.empty(state.shape[1])
     for r in range(n_rows):
         x = state[r]
         acc = 0.0
         for t in range(n_t):
-            ut = u[r, t]
-            y = dd * ut
-            for i in range(k):
-                y += cd[i] * x[i]
+            y = filter_sample(m, x, u[r, t], tmp)
             out[r, t] = y
             if t >= start:
                 acc += y * y
-            for i in range(k):
-                s = bd[i] * ut
-                for j in range(k):
-                    s += ad[i, j] * x[j]
-                tmp[i] = s
-            for i in range(k):
-                x[i] = tmp[i]
         sumsq[r] += acc
 
 
@@ -272,6 +292,7 @@ class RowFilter:
 
     def __init__(self, disc: DiscreteWeighting, rows: int):
         self.disc = disc
+        self._packed = disc.packed()
         self.state = np.zeros((int(rows), disc.A.shape[0]))
         self.sum_squares = np.zeros(int(rows))
 
@@ -279,8 +300,7 @@ class RowFilter:
         """Weighted samples of ``u`` (R, T); squares from column ``start`` on are accumulated."""
         u = np.ascontiguousarray(u, dtype=np.float64)
         out = np.empty_like(u)
-        d = self.disc
-        _filter_rows(d.A, d.B, d.C, d.D, u, self.state, out, int(start), self.sum_squares)
+        _filter_rows(self._packed, u, self.state, out, int(start), self.sum_squares)
         return out
 
 

@@ -18,8 +18,9 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from halfcar_gym.analysis.comfort import RowFilter, discretize
+from halfcar_gym.analysis.comfort import discretize, filter_sample
 from halfcar_gym.physics import kernels
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.simulator import HalfCarBatch, static_equilibrium
 
@@ -63,20 +64,6 @@ def _map_actions(a, offset, scale, out, clipped):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _advance_cars(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
-                  lag_coef, mean_sq, last, diverged, state_bound, stiff_step):  # pragma: no cover - compiled
-    """:func:`halfcar_gym.physics.kernels.advance` car by car, car n with its own parameters
-    ``params[n]`` (``randomize``); the kernel's arithmetic per car is that of a whole batch."""
-    ok = True
-    for n in range(x.shape[0]):
-        r = slice(n, n + 1)
-        ok &= kernels.advance(x[r], cur[r], act_in[r], act_low, act_high, act[r], clipped[r], params[n], kind,
-                              road[r], i0, lag[r], n_sub, dt, lag_coef, mean_sq[r], last[r], diverged[r],
-                              state_bound, stiff_step)
-    return ok
-
-
-@njit(cache=True)
 def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover - compiled
     """The actuator as it is, in place on ``physical`` (N, 2) (the commands of this step).
 
@@ -111,26 +98,36 @@ _NO_DRAWS = np.zeros((0, 0, 0))
 @njit(cache=True)
 def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
              low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-             reward, terms, terminated):  # pragma: no cover - compiled
+             reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights,
+             comfort):  # pragma: no cover - compiled
     """:func:`_observe_world` in the paper's ideal world (no world options): fewer arguments to
     pass from Python on the nominal path."""
     _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
                    low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-                   reward, terms, terminated, False, _NO_COLUMNS, _NO_STD, _NO_DRAWS, np.empty(0, np.int64), 0, False,
-                   0.0, 0.0, 0.0)
+                   reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights, comfort,
+                   False, _NO_COLUMNS, _NO_STD, _NO_DRAWS, np.empty(0, np.int64), 0, False, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
 def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
                    low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-                   reward, terms, terminated, noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
-             p_range, p_res, p_latency):  # pragma: no cover - compiled
-    """Observations (and, if ``score``, rewards, terms and terminations) of the cars in ``rows``.
+                   reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights, comfort,
+                   noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
+                   p_range, p_res, p_latency):  # pragma: no cover - compiled
+    """Observations (and, if ``score``, rewards, terms, comfort and terminations) of the cars in ``rows``.
 
     Road heights are read from the batch's grids exactly as the kernel reads them (front wheel
     at grid point i0, rear :func:`~halfcar_gym.physics.kernels.rear_road`); accelerations come from
     the kernel's right-hand side.  A diverged car keeps its previous observation, gets the
-    reward ``-penalty``, NaN terms and terminates.  ``params`` (N, P) holds each car's parameters.
+    reward ``-penalty``, NaN terms and comfort and terminates.  ``params`` (N, P) holds each car's
+    parameters.
+
+    Comfort (ISO 2631-1, if ``score``): the body's heave and pitch accelerations at the end of the
+    step (``comfort_in[:, 0]``, ``comfort_in[:, 1]``) pass the Wk and We filters (``wk``, ``we``:
+    packed systems, :meth:`~halfcar_gym.analysis.comfort.DiscreteWeighting.packed`), each car's
+    states carried in ``state_k`` / ``state_e`` (N, n); ``comfort`` (N, 2) gets the squares of the
+    weighted samples, the reward ``- comfort_weights . comfort`` more.  Car by car: a car's bits do
+    not depend on its batch.
 
     The world options (:mod:`halfcar_gym.envs.world`): if ``noisy``, column ``noise_cols[m]`` gets
     ``noise_std[m] * noise_z[n, t, m]`` (standard normal draws, t = ``noise_pos[n]``, then advanced;
@@ -146,9 +143,16 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
     vals = np.empty(obs.shape[1])
     add = np.zeros(obs.shape[1] if noisy else 0)
     used_up = False
+    tmp = np.empty(max(state_k.shape[1], state_e.shape[1]))
+    charge = comfort_weights[0] != 0.0 or comfort_weights[1] != 0.0
     for n in range(n_car):
         if not rows[n]:
             continue
+        if score:
+            yk = filter_sample(wk, state_k[n], comfort_in[n, 0], tmp)
+            ye = filter_sample(we, state_e[n], comfort_in[n, 1], tmp)
+            comfort[n, 0] = yk * yk
+            comfort[n, 1] = ye * ye
         if diverged[n]:
             if score:
                 reward[n] = -penalty
@@ -167,6 +171,8 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
                 terms[n, q] = t
                 s += t
             reward[n] = -s
+            if charge:
+                reward[n] -= comfort_weights[0] * comfort[n, 0] + comfort_weights[1] * comfort[n, 1]
             s_f, s_r = kernels.strokes(x, a, b)
             terminated[n] = abs(s_f) > stroke_limit or abs(s_r) > stroke_limit
         j = 0
@@ -266,7 +272,11 @@ class HalfCarCore:
         self._preview_columns = self.layout.preview
         self.obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
         self.reward = np.zeros(self.n)
-        self.terms = np.zeros((self.n, kernels.N_METRICS))
+        # a step's info values, one row per car: the reward's terms (METRIC_NAMES), then the comfort
+        # channels (COMFORT_METRIC_NAMES); ``terms`` and ``comfort`` are views of it
+        self.info_names = METRIC_NAMES + COMFORT_METRIC_NAMES
+        self.info_values = np.zeros((self.n, len(self.info_names)))
+        self.terms = self.info_values[:, :kernels.N_METRICS]
         self.terminated = np.zeros(self.n, dtype=bool)
         self.clipped = np.zeros(self.n, dtype=bool)
         self.speeds = np.full(self.n, config.speed_low)
@@ -288,7 +298,7 @@ class HalfCarCore:
         n = self.n
         b = self.batch
         # per-car parameters: the nominal ones, replaced per episode by randomize
-        self._car_params = np.ascontiguousarray(np.tile(b.params, (n, 1)))
+        self._car_params = b.car_params
         self.randomized: list[dict] = [{} for _ in range(n)]
         self._rngs: Sequence[np.random.Generator] = ()
         layout = self.layout
@@ -366,21 +376,6 @@ class HalfCarCore:
             s[0], s[2], s[4], s[6] = q
             s[8], s[10] = q[2], q[3]
 
-    def _advance_per_car(self) -> np.ndarray:
-        """One control step of every car with its own parameters (``randomize``): the batch kernel
-        called car by car, as :meth:`HalfCarBatch.run` calls it for a whole batch (a control step is
-        one chunk of its road buffer), so a car's bits do not depend on its batch."""
-        b = self.batch
-        m = b.substeps
-        if b._i0 + m + 1 + b._ahead >= b._filled:
-            b._ensure(m + 1 + b._ahead)
-        _advance_cars(b.state, b.applied, self._physical, b.action_low, b.action_high, b._act, b._clipped,
-                      self._car_params, b.kind, b._road, b._i0, b._lag, m, b.dt, b._lag_coef, b._ms, b._last,
-                      b.diverged, b.state_bound, b._stiff_step)
-        b._i0 += m
-        b._sub_count += m
-        return b._ms
-
     @property
     def ready(self) -> bool:
         """Whether :meth:`reset` has been called (stepping and rendering need it)."""
@@ -441,22 +436,16 @@ class HalfCarCore:
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         if not self._world:
-            res = self.batch.step(self._physical)
-            self._compute(self._all, True, res.mean_square)
-            self._step_comfort(res.last)
+            self._compute(self._all, True, self.batch.step(self._physical).mean_square)
             return
         if self._actuated:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
-        if self._randomize is None:
-            mean_sq = self.batch.step(self._physical).mean_square
-        else:
-            mean_sq = self._advance_per_car()
+        mean_sq = self.batch.step(self._physical).mean_square
         if self._noisy and self._refill:
             used = self._noise_pos >= NOISE_BLOCK
             self._draw_noise(used if skip is None else used & ~skip)
             self._refill = False
         self._compute(self._all, True, mean_sq)
-        self._step_comfort(self.batch.last)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         b = self.batch
@@ -466,47 +455,34 @@ class HalfCarCore:
             _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds, c.sub_step,
                      self._road_points, self._full, self._low64, self._high64, self.obs, score,
                      mean_sq, self.weights, b.diverged, c.stroke_limit,
-                     c.divergence_penalty, self.reward, self.terms, self.terminated)
+                     c.divergence_penalty, self.reward, self.terms, self.terminated, b.last, *self._comfort_packed,
+                     *self._comfort_states, self._comfort_weights, self.comfort)
             return
         used_up = _observe_world(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds,
                            c.sub_step, self._road_points, self._full, self._low64, self._high64, self.obs, score,
                            mean_sq, self.weights, b.diverged, c.stroke_limit,
-                           c.divergence_penalty, self.reward, self.terms, self.terminated, self._noisy,
+                           c.divergence_penalty, self.reward, self.terms, self.terminated, b.last,
+                           *self._comfort_packed, *self._comfort_states, self._comfort_weights, self.comfort,
+                           self._noisy,
                            self._noise_cols, self._noise_std, self._noise_z, self._noise_pos, self._n_road0,
                            self._perr, self._p_range, self._p_res, self._p_latency)
         self._refill |= used_up
 
     # -------------------------------------------------------------- ISO 2631-1 comfort
     def _init_comfort(self) -> None:
-        """Per-car Wk (heave) and We (pitch) filters of ISO 2631-1, discretised at the control period."""
+        """Per-car Wk (heave) and We (pitch) filters of ISO 2631-1, discretised at the control period
+        (run by the compiled observer, one sample per control step, from rest at each reset)."""
         period = self.config.control_period
-        self._comfort_filters = (RowFilter(discretize("Wk", period, COMFORT_FILTER_METHOD), self.n),
-                                 RowFilter(discretize("We", period, COMFORT_FILTER_METHOD), self.n))
-        self.comfort = np.zeros((self.n, 2))
-        self.last = np.full((self.n, kernels.N_METRICS), np.nan)
+        self._comfort_filters = tuple(discretize(name, period, COMFORT_FILTER_METHOD) for name in ("Wk", "We"))
+        self._comfort_packed = tuple(d.packed() for d in self._comfort_filters)
+        self._comfort_states = tuple(np.zeros((self.n, d.A.shape[0])) for d in self._comfort_filters)
+        self.comfort = self.info_values[:, kernels.N_METRICS:]
         self._comfort_weights = np.asarray(self.config.comfort_weights, dtype=np.float64)
 
     def _reset_comfort(self, rows: np.ndarray) -> None:
-        for f in self._comfort_filters:
-            f.state[rows] = 0.0
+        for state in self._comfort_states:
+            state[rows] = 0.0
         self.comfort[rows] = 0.0
-        self.last[rows] = np.nan
-
-    def _step_comfort(self, last: np.ndarray) -> None:
-        """Filter the body accelerations at the end of the step (``last`` (N, 8)) and store the squares
-        of the weighted samples in :attr:`comfort` (N, 2); with comfort weights, charge them to the reward.
-
-        Every car's filters run in time order from rest at its reset, one sample per control step
-        (each car on its own: its bits do not depend on the batch).  A diverged car gets NaN.
-        """
-        self.last[:] = last
-        for q, f in enumerate(self._comfort_filters):
-            y = f.push(last[:, q:q + 1])
-            self.comfort[:, q] = y[:, 0] * y[:, 0]
-        w = self._comfort_weights
-        if w[0] != 0.0 or w[1] != 0.0:
-            ok = ~self.batch.diverged
-            self.reward[ok] -= w[0] * self.comfort[ok, 0] + w[1] * self.comfort[ok, 1]
 
     def full_state(self) -> np.ndarray:
         """(N, 14) the simulator's state (12 entries, see :mod:`halfcar_gym.physics.kernels`) and the
@@ -514,6 +490,12 @@ class HalfCarCore:
         b = self.batch
         road = np.array([b.wheel_road(i) for i in range(self.n)])
         return np.concatenate([b.state, road], axis=1)
+
+    @property
+    def last(self) -> np.ndarray:
+        """(N, 8) the metrics at the end of the last control step (NaN after a reset and for a diverged
+        car): the batch's array, which the next step overwrites."""
+        return self.batch.last
 
     @property
     def diverged(self) -> np.ndarray:

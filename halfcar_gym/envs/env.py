@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from halfcar_gym import MAX_EPISODE_STEPS
 from halfcar_gym.physics import params
-from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
+from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import FORCE_MAX
 from halfcar_gym.physics.simulator import HalfCarBatch
 
@@ -90,11 +90,12 @@ class HalfCarEnv(gym.Env):
         if terminated:
             self._ended = ("terminated: the numerical solution diverged" if diverged else
                            f"terminated: a suspension stroke exceeded stroke_limit = {self.config.stroke_limit:g} m")
-        info = {self._key: core.applied[0].copy(), "action_clipped": bool(core.clipped[0]),
-                "diverged": diverged}
-        info.update(zip(METRIC_NAMES, core.terms[0].tolist()))
-        info.update(core.limit_info(0))
-        info.update(zip(COMFORT_METRIC_NAMES, core.comfort[0].tolist()))
+        info = dict(zip(core.info_names, core.info_values[0].tolist()))
+        info[self._key] = core.applied[0].copy()
+        info["action_clipped"] = bool(core.clipped[0])
+        info["diverged"] = diverged
+        if core.batch.lift_off is not None:
+            info.update(core.limit_info(0))
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), float(core.reward[0]), terminated, False, info

@@ -361,7 +361,7 @@ MAX_SPLIT = 1024
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, lag, n_sub, dt,
+def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
             lag_coef, mean_sq, last, diverged, state_bound, stiff_step=STIFF_STEP, lift_off=None):
     """Integrate N vehicles over ``n_sub`` sub-steps of ``dt`` seconds, in place.
 
@@ -369,7 +369,8 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     [act_low, act_high] into ``act``, with ``clipped`` (N,) flagging the changed rows; if any
     is non-finite nothing is integrated and False is returned.  x (N, 12) states; cur (N, 2)
     effective currents, relaxed toward ``act`` by ``cur += lag_coef * (act - cur)`` at each
-    sub-step (lag_coef = 1: no lag; for the active model cur is the applied force); road (N, M)
+    sub-step (lag_coef = 1: no lag; for the active model cur is the applied force); ``params``
+    (N, P) each car's packed parameters (:func:`pack_params`); road (N, M)
     profile grids, front wheel at grid point i0 + j at sub-step j; lag (N,) rear offset in grid
     units.  ``mean_sq`` (N, 8) receives the mean over the sub-step starts of each squared
     metric; ``last`` (N, 8) the metrics of the final state.  A vehicle whose state leaves
@@ -384,7 +385,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     straddles a grid point); micro-steps read the linear profile at their own instants.
 
     ``lift_off`` (N, 2), if given, is increased by ``dt`` [s] for each sub-step at whose start
-    the front / rear wheel is off the ground (:func:`off_ground`, from the static loads in ``p``).
+    the front / rear wheel is off the ground (:func:`off_ground`, from the car's static loads).
     """
     n_veh = x.shape[0]
     for n in range(n_veh):
@@ -413,6 +414,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, p, kind, road, i0, 
     for n in range(n_veh):
         if diverged[n]:
             continue
+        p = params[n]
         row = road[n]
         lg = lag[n]
         nl = int(math.floor(lg))

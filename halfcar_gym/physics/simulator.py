@@ -147,6 +147,10 @@ class HalfCarBatch:
         self.unilateral_tyres = bool(unilateral_tyres)
         self.params = kernels.pack_params(self.vehicle, self.damper_front, self.damper_rear,
                                           self.end_stops, self.unilateral_tyres)
+        #: (N, P) each car's packed parameters, the nominal :attr:`params` in every row; a row may be
+        #: replaced after a reset (a mismatched car: the environments' ``randomize``), the kernel
+        #: reads car n's row only
+        self.car_params = np.tile(self.params, (int(n), 1))
         if self.kind == kernels.SEMI_ACTIVE:
             self.action_low = np.zeros(2)
             self.action_high = np.array([self.damper_front.current_max, self.damper_rear.current_max])
@@ -266,7 +270,7 @@ class HalfCarBatch:
             if self._i0 + m + 1 + self._ahead >= self._filled:
                 self._ensure(m + 1 + self._ahead)
             ok = kernels.advance(self.state, self.applied, a, self.action_low, self.action_high,
-                                 self._act, self._clipped, self.params, self.kind, self._road, self._i0,
+                                 self._act, self._clipped, self.car_params, self.kind, self._road, self._i0,
                                  self._lag, m, self.dt, self._lag_coef, self._ms, self._last,
                                  self.diverged, self.state_bound, self._stiff_step, self.lift_off)
             if not ok:
