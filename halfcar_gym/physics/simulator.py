@@ -292,7 +292,8 @@ class HalfCarBatch:
             a = np.broadcast_to(a, (self.n, 2))
         if a.shape != (self.n, 2):
             raise ValueError(f"actions must have shape ({self.n}, 2), got {np.shape(actions)}")
-        return a
+        # a writable C-ordered copy: one compiled variant of the kernel for every input
+        return np.array(a, dtype=float, order="C")
 
     def step(self, actions) -> StepResult:
         """One control step (``substeps`` sub-steps) at the given actions (N, 2)."""
