@@ -133,8 +133,8 @@ def test_road_seeds_follow_the_documented_seed_sequences():
 
 def test_monte_carlo_and_evaluation_drive_the_same_roads():
     """The passive car (0 A) on realisation k: the Monte-Carlo batch on the benchmark's roads and
-    the evaluated policy meet the same road, so their mean squares agree to rounding; on other
-    roads (the Monte-Carlo's default scheme) they scatter by the road-to-road spread."""
+    the evaluated policy meet the same road, so their mean squares agree to rounding; on the roads
+    of another speed index they scatter by the road-to-road spread."""
     n, speed, trans, dur = 3, 15.0, 0.2, 1.0
     env = gym.make(MR, speed=speed)
     soft = baselines.make("soft", env)
@@ -142,7 +142,7 @@ def test_monte_carlo_and_evaluation_drive_the_same_roads():
     mc = simulate_rms(speed, 0.0, 0.0, duration=dur, transient=trans, realizations=n, seed=11, speed_index=0)
     ms_mc = mc.per_realization ** 2
     assert np.allclose(ev.mean_squares, ms_mc, rtol=1e-9, atol=0)
-    other = simulate_rms(speed, 0.0, 0.0, duration=dur, transient=trans, realizations=n, seed=11)   # own scheme
+    other = simulate_rms(speed, 0.0, 0.0, duration=dur, transient=trans, realizations=n, seed=11, speed_index=1)
     assert not np.allclose(ev.mean_squares, other.per_realization ** 2, rtol=1e-3)
 
 

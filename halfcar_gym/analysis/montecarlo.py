@@ -3,11 +3,10 @@
 Independent road realisations are simulated as one batch (one car per realisation) by the
 compiled kernel; each realisation gives one mean-square estimate per metric after a start-up
 transient, and the confidence interval comes from the spread across realisations, which are
-independent by construction.  By default realisation k is driven by child k of
-``SeedSequence(seed)`` (the scheme the stored Monte-Carlo results were made with); with
-``speed_index`` given, by :func:`halfcar_gym.physics.road.road_generators` ``(seed, speed_index,
-R)[k]``, the benchmark's scheme: the road an environment reset with ``road_seeds(seed,
-speed_index, R)[k]`` meets, as in :func:`halfcar_gym.evaluation.evaluate.evaluate`.
+independent by construction.  Realisation k is driven by
+:func:`halfcar_gym.physics.road.road_generators` ``(seed, speed_index, R)[k]``, the package's one
+seeding scheme: the road an environment reset with ``road_seeds(seed, speed_index, R)[k]`` meets,
+as in :func:`halfcar_gym.evaluation.evaluate.evaluate` and the benchmark.
 """
 
 from __future__ import annotations
@@ -134,7 +133,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  dt: float = SUB_STEP, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
                  integrator: str = "adaptive", comfort: bool = False,
-                 speed_index: int | None = None) -> MonteCarloResult:
+                 speed_index: int = 0) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
@@ -153,10 +152,10 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     of the continuous one to 20 Hz and 0.5 % to 80 Hz at 0.5 ms).  Stepping one sub-step at a
     time costs about four times the run time of the default chunked run, which is unchanged.
 
-    ``speed_index``: None (default) seeds realisation k by child k of ``SeedSequence(seed)``; an
-    int uses the benchmark's roads, :func:`halfcar_gym.physics.road.road_generators`, so that
-    realisation k is the road of :func:`halfcar_gym.evaluation.evaluate.evaluate` at that speed
-    index (with ``seed``).
+    ``seed`` and ``speed_index`` (an integer >= 0, default 0) choose the roads by the package's
+    one seeding scheme, :func:`halfcar_gym.physics.road.road_generators`: realisation k is the road
+    of :func:`halfcar_gym.evaluation.evaluate.evaluate` (and of the benchmark) at that speed index
+    with the same ``seed``.
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -169,11 +168,9 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)
-    if speed_index is None:
-        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(batch.n)]
-    else:
-        rngs = road_generators(seed, speed_index, batch.n)
-    batch.reset(speed, rngs)
+    if isinstance(speed_index, bool) or not isinstance(speed_index, int | np.integer) or speed_index < 0:
+        raise ParameterError(f"speed_index must be an integer >= 0, got {speed_index!r}")
+    batch.reset(speed, road_generators(seed, int(speed_index), batch.n))
     act = np.array([current_front, current_rear], dtype=float)
     n_trans = int(round(transient / dt))
     n_rec = int(round(duration / dt))

@@ -109,8 +109,9 @@ def compare(speeds: Iterable[float] = (5.0, 10.0, 20.0), currents=(0.0, 1.5), *,
 
     ``currents``: values applied to both dampers, or (front, rear) pairs.  ``duration``,
     ``transient`` [s], ``realizations`` and ``seed`` go to
-    :func:`halfcar_gym.analysis.montecarlo.simulate_rms` (each case gets its own seed, derived from
-    ``seed``).  At least two realisations are needed for the confidence intervals.
+    :func:`halfcar_gym.analysis.montecarlo.simulate_rms`, with the speed's index in ``speeds`` as
+    ``speed_index``: every current meets the same roads at a speed (common random numbers, as in
+    the benchmark).  At least two realisations are needed for the confidence intervals.
     """
     from halfcar_gym.analysis.montecarlo import simulate_rms
 
@@ -123,13 +124,12 @@ def compare(speeds: Iterable[float] = (5.0, 10.0, 20.0), currents=(0.0, 1.5), *,
     params = dict(vehicle=vehicle, damper_front=damper_front, damper_rear=damper_rear, road=road)
     speeds = [float(v) for v in speeds]
     pairs = _pairs(currents)
-    seeds = np.random.SeedSequence(seed).generate_state(len(speeds) * len(pairs))
     rows = []
-    for i, (cf, cr) in enumerate(pairs):
+    for cf, cr in pairs:
         for j, v in enumerate(speeds):
             lin = equivalent_linearization(v, cf, cr, **params)
             mc = simulate_rms(v, cf, cr, duration=duration, transient=transient,
-                              realizations=realizations, seed=int(seeds[i * len(speeds) + j]),
+                              realizations=realizations, seed=int(seed), speed_index=j,
                               progress=progress, **params)
             rel = {k: lin.rms[k] / mc.rms[k] - 1.0 if mc.rms[k] > 0 else math.nan for k in METRIC_NAMES}
             rows.append(ComparisonRow(speed=v, current_front=cf, current_rear=cr, linear=dict(lin.rms),

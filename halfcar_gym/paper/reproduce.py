@@ -164,7 +164,7 @@ def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transie
             eq = equivalence.equivalent_currents(v, 0.0 if s == "d" else PREVIEW_DISTANCE)
             i_f, i_r = eq.current_front, eq.current_rear
         r = simulate_rms(v, i_f, i_r, duration=duration, transient=transient, realizations=realizations,
-                         seed=seed + 1000 * i, road_source=road_source)
+                         seed=seed, speed_index=i, road_source=road_source)
         res[s].append(r)
         lin_rows[s].append(equivalent_linearization(v, i_f, i_r).rms)
         if bar is not None:
