@@ -54,6 +54,7 @@ __all__ = [
     "EnvConfig",
     "build_config",
     "env_config",
+    "parameter_object",
     "at_fixed_speed",
     "SPEED_DRAW_KEYS",
     "MODEL_ARGUMENTS",
@@ -198,6 +199,26 @@ def at_fixed_speed(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in env_kwargs.items() if k not in SPEED_DRAW_KEYS}
 
 
+def parameter_object(name: str, value: Any, cls: type) -> Any:
+    """``value`` as a ``cls`` (a parameter dataclass of :mod:`halfcar_gym.physics.params`): None, a
+    ``cls``, or a mapping of its fields, the plain-data form ``EnvSpec.to_json`` writes
+    (``dataclasses.asdict``), so that a spec survives a JSON round trip.  Unknown keys and values
+    outside a field's range raise :class:`EnvArgumentError` naming ``name``."""
+    if value is None or isinstance(value, cls):
+        return value
+    fields = sorted(f.name for f in dataclasses.fields(cls))
+    if not isinstance(value, Mapping):
+        raise EnvArgumentError(f"{name} must be a {cls.__name__} or a mapping of its fields {fields}, "
+                               f"got {type(value).__name__}")
+    unknown = sorted(set(value) - set(fields))
+    if unknown:
+        raise EnvArgumentError(f"{name}: unknown key {unknown[0]!r}; allowed {fields}")
+    try:
+        return cls(**value)
+    except ParameterError as exc:
+        raise EnvArgumentError(f"{name}: {exc}") from None
+
+
 def _road(road, road_class) -> RoadParams:
     """The road of ``road`` or ``road_class``.
 
@@ -216,10 +237,8 @@ def _road(road, road_class) -> RoadParams:
             raise EnvArgumentError(f"road_class must be one of the ISO 8608 classes {', '.join(classes)} "
                                    f"(either case), got {road_class!r}")
         road = RoadParams.iso8608(road_class.upper())
-    elif road is None:
-        road = RoadParams()
-    elif not isinstance(road, RoadParams):
-        raise EnvArgumentError(f"road must be a RoadParams, got {type(road).__name__}")
+    else:
+        road = parameter_object("road", road, RoadParams) or RoadParams()
     _real("road.variance", road.variance, 0.0, MAX_ROAD_VARIANCE, "m^2")
     return road
 
@@ -227,15 +246,15 @@ def _road(road, road_class) -> RoadParams:
 def build_config(model: str, *, speed: float | None = None,
                  speed_range: tuple[float, float] | None = None,
                  speed_choices: Sequence[float] | None = None,
-                 road: RoadParams | None = None, road_class: str | None = None,
+                 road: RoadParams | Mapping[str, float] | None = None, road_class: str | None = None,
                  control_period: float = CONTROL_PERIOD, sub_step: float = SUB_STEP,
                  preview_distance: float = PREVIEW_DISTANCE, preview_points: int = PREVIEW_POINTS,
                  road_memory: float = 0.0, observation: str = "measured",
                  reward_weights: str | Mapping[str, float] = "paper",
                  stroke_limit: float | None = None, divergence_penalty: float = 1000.0,
-                 vehicle: VehicleParams | None = None,
-                 damper_front: MRDamperParams | None = None,
-                 damper_rear: MRDamperParams | None = None,
+                 vehicle: VehicleParams | Mapping[str, float] | None = None,
+                 damper_front: MRDamperParams | Mapping[str, float] | None = None,
+                 damper_rear: MRDamperParams | Mapping[str, float] | None = None,
                  force_max: float | None = None, integrator: str = "adaptive",
                  events: Sequence = (), random_road: bool = True, end_stops: Any = None,
                  unilateral_tyres: bool = False,
@@ -246,7 +265,12 @@ def build_config(model: str, *, speed: float | None = None,
     """Validate the environment arguments (documented in the environments' docstrings).
 
     Every invalid argument raises :class:`EnvArgumentError` (a ``ValueError``) that names the
-    argument and its allowed range.  ``damper_front`` / ``damper_rear`` apply to the
+    argument and its allowed range.  ``road``, ``vehicle``, ``damper_front`` and ``damper_rear``
+    are parameter objects or mappings of their fields (:func:`parameter_object`), and every
+    argument accepts the plain data ``EnvSpec.to_json`` turns it into (mappings for dataclasses,
+    lists for tuples), so ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds the
+    environment; road events survive that round trip as mappings with ``"kind"`` (an event
+    object loses its kind in ``to_json``).  ``damper_front`` / ``damper_rear`` apply to the
     semi-active model only, ``force_max`` to the active model only.  ``integrator``:
     "adaptive" (default; RK4 sub-steps split where the MR dampers are stiff) or "fixed" (one
     RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.
@@ -263,9 +287,7 @@ def build_config(model: str, *, speed: float | None = None,
         raise EnvArgumentError(f"model must be one of {MODELS}, got {model!r}")
     speed_low, speed_high, choices = _speed_bounds(speed, speed_range, speed_choices)
     road_p = _road(road, road_class)
-    if vehicle is not None and not isinstance(vehicle, VehicleParams):
-        raise EnvArgumentError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
-    vehicle = vehicle or VehicleParams()
+    vehicle = parameter_object("vehicle", vehicle, VehicleParams) or VehicleParams()
     _real("vehicle.a + vehicle.b (the wheelbase)", vehicle.wheelbase, 0.0, MAX_WHEELBASE, "m")
     if model == "active":
         if damper_front is not None or damper_rear is not None:
@@ -278,11 +300,8 @@ def build_config(model: str, *, speed: float | None = None,
                                "(the MR damper's current bound is MRDamperParams.current_max)")
     else:
         fmax = math.nan
-    for name, d in (("damper_front", damper_front), ("damper_rear", damper_rear)):
-        if d is not None and not isinstance(d, MRDamperParams):
-            raise EnvArgumentError(f"{name} must be a MRDamperParams, got {type(d).__name__}")
-    damper_front = damper_front or MRDamperParams()
-    damper_rear = damper_rear or MRDamperParams()
+    damper_front = parameter_object("damper_front", damper_front, MRDamperParams) or MRDamperParams()
+    damper_rear = parameter_object("damper_rear", damper_rear, MRDamperParams) or MRDamperParams()
 
     sub = _real("sub_step", sub_step, MIN_SUB_STEP, 0.01, "s")
     if not isinstance(integrator, str) or integrator not in INTEGRATORS:
