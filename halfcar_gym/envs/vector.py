@@ -8,6 +8,11 @@ each car draws from its own generator, and ``reset(seed=s)`` seeds car ``i`` wit
 ``gymnasium.vector.SyncVectorEnv`` does.  Autoreset follows Gymnasium's default
 ``AutoresetMode.NEXT_STEP``: the step after a car's episode ended resets that car (its action
 is ignored) and returns its first observation with reward 0, ``terminated = truncated = False``.
+The other modes of ``SyncVectorEnv`` are offered too (``autoreset_mode``, see
+:class:`HalfCarVectorEnv`).  Gymnasium hands a vector entry point the keyword arguments of
+``make_vec`` only (it refuses ``vector_kwargs`` in this mode), so the mode is one of them:
+``gymnasium.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point",
+autoreset_mode="SameStep")``.
 """
 
 from __future__ import annotations
@@ -33,21 +38,32 @@ class HalfCarVectorEnv(VectorEnv):
     """N cars of one configuration (see :class:`HalfCarMRVectorEnv`).
 
     Unlike the single environment, which refuses to step a terminated episode, the vector
-    environment never stops: a car whose episode ended (terminated, or truncated after
-    ``max_episode_steps``) is reset by the next :meth:`step` (``AutoresetMode.NEXT_STEP``,
-    declared in ``metadata``).  That step ignores the car's action and returns the first
-    observation of its new episode (drawn from the car's generator, as ``reset()`` without a
-    seed would), reward 0, ``terminated = truncated = False``, and False in the info masks of
-    the step entries (``_action_clipped``, ``_diverged`` and the metric names).  ``info[name]``
-    of a metric name is its weighted mean-square term of the reward, as in the single
-    environment (:data:`.env.INFO_TERMS`).
+    environment resets a car whose episode ended (terminated, or truncated after
+    ``max_episode_steps``) by itself, as ``gymnasium.vector.SyncVectorEnv`` does in the same
+    ``autoreset_mode`` (an :class:`~gymnasium.vector.AutoresetMode` or its value, declared in
+    ``metadata["autoreset_mode"]``):
+
+    * ``NEXT_STEP`` ("NextStep", the default): the next :meth:`step` resets the car; that step
+      ignores the car's action and returns the first observation of its new episode (drawn from
+      the car's generator, as ``reset()`` without a seed would), reward 0,
+      ``terminated = truncated = False``, and False in the info masks of the step entries
+      (``_action_clipped``, ``_diverged`` and the metric names).
+    * ``SAME_STEP`` ("SameStep"): the step that ends the episode resets the car; it returns the
+      step's reward, terminated and truncated, the new episode's first observation, the last
+      observation in ``info["final_obs"]`` and the step's info in ``info["final_info"]`` (masks
+      ``_final_obs``, ``_final_info``), the new episode's entries in the info as for NEXT_STEP.
+    * ``DISABLED`` ("Disabled"): no autoreset; reset ended cars with
+      ``reset(options={"reset_mask": mask})``, stepping one before raises ``ResetNeeded``.
+
+    ``info[name]`` of a metric name is its weighted mean-square term of the reward, as in the
+    single environment (:data:`.env.INFO_TERMS`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, config: EnvConfig, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise EnvArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
@@ -57,11 +73,13 @@ class HalfCarVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise EnvArgumentError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
                                    f"got {render_mode!r}")
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.config = config
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.render_mode = render_mode
-        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / config.control_period))}
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / config.control_period)),
+                         "autoreset_mode": self.autoreset_mode}
         n = self.num_envs
         self._core = HalfCarCore(config, n, render=render_mode is not None)
         self.layout = self._core.layout
@@ -126,7 +144,11 @@ class HalfCarVectorEnv(VectorEnv):
             raise ValueError(f"actions must be real numbers of shape ({self.num_envs}, 2), got {actions!r}") from None
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
-        done = self._autoreset
+        ended = self._autoreset             # cars whose episode ended at the last step
+        if self.autoreset_mode == AutoresetMode.DISABLED and ended.any():
+            raise error.ResetNeeded(f"the episodes of cars {np.flatnonzero(ended).tolist()} are over "
+                                    "(autoreset_mode Disabled): reset them with reset(options={'reset_mask': ...})")
+        done = ended if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, dtype=bool)
         resetting = bool(done.any())
         if resetting:                       # actions of cars being reset are not used
             a = a.copy()
@@ -138,16 +160,37 @@ class HalfCarVectorEnv(VectorEnv):
         terminated = core.terminated.copy()
         truncated = (self._steps >= self.max_episode_steps) if self.max_episode_steps is not None \
             else np.zeros(self.num_envs, dtype=bool)
+        final: dict[str, Any] = {}
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and (terminated | truncated).any():
+            done = terminated | truncated   # reset in this step, after the last observation and info
+            resetting = True
+            last = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                last[i] = core.obs[i].copy()
+            step_info = self._step_info(np.zeros(self.num_envs, dtype=bool), self._all)
+            final = {"final_obs": last, "_final_obs": done.copy(),
+                     "final_info": _rows(step_info, done), "_final_info": done.copy()}
         if resetting:
             core.reset(self._rngs, done)
             self._steps[done] = 0
-            reward[done] = 0.0
-            terminated[done] = False
-            truncated[done] = False
-        stepped = ~done
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+                reward[done] = 0.0
+                terminated[done] = False
+                truncated[done] = False
+        info = self._step_info(done, ~done)
+        if resetting and self.config.randomize is not None:
+            info.update(self._randomized_info(done))
+        info.update(final)
+        self._autoreset = (terminated | truncated) if self.autoreset_mode != AutoresetMode.SAME_STEP \
+            else np.zeros(self.num_envs, dtype=bool)
+        return core.obs.copy(), reward, terminated, truncated, info
+
+    def _step_info(self, done: np.ndarray, stepped: np.ndarray) -> dict[str, Any]:
+        """The info of a step: the applied actions of all cars, the step entries of the cars
+        ``stepped`` (0 and mask False for the cars ``done``, just reset)."""
+        core = self._core
         terms = core.terms.T.copy()
-        if resetting:                       # no step entries for cars that were reset
-            terms[:, done] = 0.0
+        terms[:, done] = 0.0                # no step entries for cars that were reset
         info: dict[str, Any] = {
             self._key: core.applied.copy(), f"_{self._key}": self._all.copy(),
             "action_clipped": core.clipped & stepped, "_action_clipped": stepped,
@@ -159,18 +202,20 @@ class HalfCarVectorEnv(VectorEnv):
         for name, value in core.limit_info(slice(None)).items():
             info[name] = np.where(stepped, value, 0.0)
             info[f"_{name}"] = stepped
-        if resetting and self.config.randomize is not None:
-            info.update(self._randomized_info(done))
         self._comfort_info(info, done, stepped)
-        self._autoreset = terminated | truncated
-        return core.obs.copy(), reward, terminated, truncated, info
+        return info
 
     def _randomized_info(self, rows: np.ndarray) -> dict[str, Any]:
-        """``info["randomized"]``: the values drawn by ``randomize`` per key, one entry per car
-        (meaningful where ``info["_randomized"]``, the cars just reset)."""
-        keys = self._core.randomized[int(np.flatnonzero(rows)[0])].keys()
-        drawn = {k: np.array([self._core.randomized[i].get(k, np.nan if k != "road_class" else "")
-                              for i in range(self.num_envs)]) for k in keys}
+        """``info["randomized"]``: the values drawn by ``randomize`` per key, one entry per car,
+        in the layout ``SyncVectorEnv`` gives the single envs' infos: the cars just reset
+        (``info["_randomized"]`` and the inner masks ``_payload``, ...) hold their draw, the
+        others 0 (None for ``road_class``)."""
+        drawn: dict[str, Any] = {}
+        for key in self._core.randomized[int(np.flatnonzero(rows)[0])]:
+            values = np.full(self.num_envs, None, dtype=object) if key == "road_class" else np.zeros(self.num_envs)
+            for i in np.flatnonzero(rows):
+                values[i] = self._core.randomized[i][key]
+            drawn[key], drawn[f"_{key}"] = values, rows.copy()
         return {"randomized": drawn, "_randomized": rows.copy()}
 
     def _comfort_info(self, info: dict[str, Any], done: np.ndarray, stepped: np.ndarray) -> None:
@@ -218,14 +263,37 @@ class HalfCarVectorEnv(VectorEnv):
         return self._core.speeds.copy()
 
 
+def _autoreset_mode(value) -> AutoresetMode:
+    """``value`` as an :class:`~gymnasium.vector.AutoresetMode` (the enum or its value)."""
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        raise EnvArgumentError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]} "
+                               f"(gymnasium.vector.AutoresetMode), got {value!r}") from None
+
+
+def _rows(info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
+    """``info`` kept at ``rows`` only: other entries 0 and their masks False (the nested info
+    ``SyncVectorEnv`` builds from the cars in ``rows``)."""
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if not key.startswith("_"):
+            keep = rows.reshape((-1,) + (1,) * (np.ndim(value) - 1))
+            out[key] = np.where(keep, value, np.zeros_like(value))
+            out[f"_{key}"] = rows.copy()
+    return out
+
+
 class _ModelVectorEnv(HalfCarVectorEnv):
     """A vector environment of one car model (:attr:`model`), built from the single env's arguments."""
 
     model = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None, **env_kwargs):
-        super().__init__(build_config(self.model, **env_kwargs), num_envs, max_episode_steps, render_mode)
+                 render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **env_kwargs):
+        super().__init__(build_config(self.model, **env_kwargs), num_envs, max_episode_steps, render_mode,
+                         autoreset_mode)
 
 
 class HalfCarMRVectorEnv(_ModelVectorEnv):
@@ -235,6 +303,7 @@ class HalfCarMRVectorEnv(_ModelVectorEnv):
     :param max_episode_steps: truncation length (:data:`halfcar_gym.MAX_EPISODE_STEPS` by default;
         None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
+    :param autoreset_mode: "NextStep" (default), "SameStep" or "Disabled" (see :class:`HalfCarVectorEnv`).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_mr.HalfCarMREnv`.
     """
 
@@ -248,6 +317,7 @@ class HalfCarActiveVectorEnv(_ModelVectorEnv):
     :param max_episode_steps: truncation length (:data:`halfcar_gym.MAX_EPISODE_STEPS` by default;
         None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
+    :param autoreset_mode: "NextStep" (default), "SameStep" or "Disabled" (see :class:`HalfCarVectorEnv`).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_active.HalfCarActiveEnv`.
     """
 
