@@ -12,7 +12,8 @@ def register(sub) -> None:
     p = sub.add_parser("benchmark", help="compare controllers on common random roads",
                        description="Evaluate policies (baselines and shipped learned agents) over "
                                    "speeds x road realisations with common random numbers; writes "
-                                   "a Markdown and CSV table and PNG figures, resumes interrupted "
+                                   "a Markdown and CSV table, cells.csv (every cell in --out, one row per "
+                                   "policy, speed, scenario and metric) and PNG figures, resumes interrupted "
                                    "runs from the finished cells in --out (a cell of other roads or "
                                    "settings, or of a learned agent whose files changed, runs again). "
                                    "When `halfcar-gym bound` has written the clairvoyant cells of the "
@@ -45,7 +46,10 @@ def register(sub) -> None:
                         "robustness.csv and robustness.png (J and rms heave_acc_wk per policy and scenario, each "
                         "one's paired change against nominal on the same roads) and, for road events, "
                         "robustness_transient.md")
-    p.add_argument("--json", action="store_true", help="print the records as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the cells as JSON records, one flat object per cell (J and every metric with "
+                        "<name>_ci95; the per-road values are in --out/cells/*.json, all cells one row per "
+                        "metric in --out/cells.csv)")
     p.set_defaults(func=run)
 
 
@@ -93,6 +97,7 @@ def _run(args, client) -> int:
         DIVERGED_MARK,
         SHARE_REFERENCE,
         bound_cells,
+        flat_record,
         paired_table,
         plot_grid,
         plot_robustness,
@@ -145,7 +150,7 @@ def _run(args, client) -> int:
     paired = paired_table(recs, args.paired, args.out) if args.paired else None
     share = share_table(recs + bounds, args.out)[0] if bounds and SHARE_REFERENCE in policies else None
     if args.json:
-        print(_args.dumps(every))
+        print(_args.dumps([flat_record(r) for r in every]))
     else:
         print(md_path.read_text())
         for extra in (paired, share):

@@ -16,7 +16,9 @@ def register(sub) -> None:
                                    "optimum; its J is re-measured by the environment. Written as benchmark cells of "
                                    "policy 'clairvoyant' (out/cells/), each road as soon as it is done "
                                    "(out/bound/), resuming from finished roads; plus the active car's LQ preview "
-                                   "limit per speed (out/limits/, policy 'lq-preview-limit', stationary analysis).")
+                                   "limit per speed (out/limits/, policy 'lq-preview-limit', stationary analysis). "
+                                   "Flat tables: cells.csv (one row per cell and metric) and bound.csv (one row "
+                                   "per road).")
     _args.add_list(p, "--speeds", default=list(DEFAULT_SPEEDS),
                    help="comma-separated speeds [m/s] (default 5,10,15,20); the roads follow a speed's position "
                         "in the list, as in `benchmark`")
@@ -33,7 +35,8 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--workers", type=_args.whole, default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
-    p.add_argument("--json", action="store_true", help="print the records as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the cells as JSON records, one flat object per cell (as benchmark --json)")
     p.set_defaults(func=run)
 
 
@@ -55,12 +58,14 @@ def run(args) -> int:
         if client is not None:
             client.close()
     if args.json:
-        print(_args.dumps(recs))
+        from halfcar_gym.evaluation.benchmark import flat_record
+
+        print(_args.dumps([flat_record(r) for r in recs]))
         return 0
     for r in recs:
         c = r["cell"]
         extra = (f", preview {r['preview_distance']:g} m (stationary analysis)" if "preview_distance" in r
                  else f" ± {r['J_ci95']:.2g}, per road " + ", ".join(f"{j:.4g}" for j in r["J_per_road"]))
         print(f"{c['policy']} @ {c['speed']:g} m/s: J = {r['J']:.4g}{extra}")
-    print(f"wrote {out}/cells, {out}/bound and {out}/limits")
+    print(f"wrote {out}/cells, {out}/bound, {out}/limits, {out}/cells.csv and {out}/bound.csv")
     return 0

@@ -14,7 +14,8 @@ def register(sub) -> None:
                                    "MR with the mean-square-equivalent currents without / with preview) "
                                    "over speed: linearization and frequency-domain curves, Monte-Carlo "
                                    "markers, PNG equivalents of Figs. 6-19, and report.md / report.html "
-                                   "listing each claim of the paper with a verdict, the paper's unstated "
+                                   "listing each claim of the paper with a verdict (also reproduction.csv, "
+                                   "one row per claim), the paper's unstated "
                                    "choices and how each verdict depends on them (sensitivity.csv, "
                                    "paper_choices.md).")
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
@@ -33,6 +34,7 @@ def run(args) -> int:
     from halfcar_gym.paper.figures import write_figures
     from halfcar_gym.paper.report import write_report
     from halfcar_gym.paper.reproduce import run as reproduce
+    from halfcar_gym.support.files import write_csv
 
     _args.check(args, seed=_args.seed)
     out = _args.output_folder("--out", args.out)
@@ -48,12 +50,13 @@ def run(args) -> int:
     figs = write_figures(rep, out)
     md, html, js = write_report(rep, out, figs)
     verdicts = claims(rep)
+    rows = [{"where": c.where, "claim": c.text, "verdict": c.verdict, "reason": c.reason} for c in verdicts]
+    table = write_csv(out / "reproduction.csv", rows)
     if args.json:
-        print(json.dumps([{"where": c.where, "claim": c.text, "verdict": c.verdict, "reason": c.reason}
-                          for c in verdicts]))
+        print(json.dumps(rows))
         return 0
     width = max(len(c.text) for c in verdicts)
     for c in verdicts:
         print(f"{c.where:<12} {c.text:<{width}}  {c.verdict}")
-    print(f"\nwrote {md}, {html}, {js} and {len(figs)} figures in {time.perf_counter() - t0:.0f} s")
+    print(f"\nwrote {md}, {html}, {js}, {table} and {len(figs)} figures in {time.perf_counter() - t0:.0f} s")
     return 0

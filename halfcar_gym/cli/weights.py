@@ -15,7 +15,8 @@ def register(sub) -> None:
                        description="Search rho3..rho8 by NSGA-II on the H-infinity closed loop "
                                    "(objectives: heave acceleration, strokes, tyre deflections; "
                                    "constraints (39)-(40)), write weights.json (front, compromise, "
-                                   "the paper's rho evaluated alike) and fig05_pareto.png.  The "
+                                   "the paper's rho evaluated alike), weights.csv (the same, one row "
+                                   "per point) and fig05_pareto.png.  The "
                                    "algorithm is saved after every generation in --out; running the "
                                    "same command again continues an interrupted search.")
     p.add_argument("--population", type=_args.whole, default=100,
@@ -38,9 +39,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from halfcar_gym.control.weights import DEFAULT_BITS, front_summary, plot_front, select_weights
+    from halfcar_gym.control.weights import DEFAULT_BITS, front_rows, front_summary, plot_front, select_weights
     from halfcar_gym.physics.metrics import PAPER_WEIGHTS
-    from halfcar_gym.support.files import write_atomic
+    from halfcar_gym.support.files import write_atomic, write_csv
 
     _args.check(args, population=_args.integer(4), generations=_args.integer(1), speeds=_args.speed,
                 preview_distance=_args.real(0.0, unit="m"), seed=_args.seed, bits=_args.integer(2, 52))
@@ -55,6 +56,7 @@ def run(args) -> int:
     summary = {**front_summary(search), "population": args.population, "generations": args.generations,
                "seed": args.seed}
     write_atomic(args.out / "weights.json", json.dumps(summary, indent=1))
+    write_csv(args.out / "weights.csv", front_rows(summary))
     png = plot_front(summary, args.out / "fig05_pareto.png")
     if args.json:
         print(json.dumps(summary))
@@ -70,5 +72,5 @@ def run(args) -> int:
     print(f"objectives (J1, J3+J4, J5+J6): compromise {tuple(round(x, 6) for x in c.objectives)}"
           f"{'' if c.feasible else ' (violates 39-40)'}, paper {tuple(round(x, 6) for x in summary['paper'])}"
           f"{'' if summary['paper_feasible'] else ' (violates 39-40)'}")
-    print(f"wrote {args.out / 'weights.json'} and {png}")
+    print(f"wrote {args.out / 'weights.json'}, {args.out / 'weights.csv'} and {png}")
     return 0

@@ -49,8 +49,11 @@ from halfcar_gym.support.files import write_atomic
 from halfcar_gym.support.interrupt import deferred, on_interrupt
 
 __all__ = ["WeightSearch", "WeightEvaluation", "DEFAULT_BOUNDS", "FREE_WEIGHTS", "CODINGS", "DEFAULT_BITS",
-           "evaluate_weights", "decode_binary", "select_weights", "dominates", "front_summary", "plot_front"]
+           "evaluate_weights", "decode_binary", "select_weights", "dominates", "front_summary", "front_rows",
+           "OBJECTIVE_NAMES", "plot_front"]
 
+#: The three objectives f1, f2, f3 [SI^2] by the paper's names of their terms.
+OBJECTIVE_NAMES: tuple[str, ...] = ("J1", "J3+J4", "J5+J6")
 #: The weights chosen by the search, in METRIC_NAMES order after rho1, rho2.
 FREE_WEIGHTS: tuple[str, ...] = METRIC_NAMES[2:]
 #: log10 bounds of rho3..rho8 (two decades either side of the paper's values).
@@ -329,6 +332,20 @@ def front_summary(search: WeightSearch) -> dict:
             "compromise_feasible": c.feasible, "paper": list(paper.objectives), "paper_feasible": paper.feasible,
             "speeds": list(search.speeds), "preview_distance": search.preview_distance,
             "evaluations": search.evaluations, "coding": search.coding, "bits": search.bits}
+
+
+def front_rows(summary: dict) -> list[dict]:
+    """The flat rows of :func:`front_summary` (``weights.csv``): each front member, then the
+    compromise and the paper's rho, with ``feasible``, the objectives (:data:`OBJECTIVE_NAMES`)
+    and ``rho_<metric>`` of rho3..rho8."""
+    names = summary["weight_names"]
+    points = [("front", i, feasible, objectives, dict(zip(names, weights))) for i, (feasible, objectives, weights)
+              in enumerate(zip(summary["feasible"], summary["objectives"], summary["front_weights"]))]
+    points.append(("compromise", None, summary["compromise_feasible"], summary["compromise"],
+                   summary["compromise_weights"]))
+    points.append(("paper", None, summary["paper_feasible"], summary["paper"], PAPER_WEIGHTS))
+    return [{"point": kind, "index": i, "feasible": feasible, **dict(zip(OBJECTIVE_NAMES, objectives)),
+             **{f"rho_{n}": weights[n] for n in names}} for kind, i, feasible, objectives, weights in points]
 
 
 def plot_front(pareto: dict, path: str | os.PathLike) -> Path:

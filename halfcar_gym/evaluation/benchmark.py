@@ -32,11 +32,12 @@ import numpy as np
 
 from halfcar_gym import registry
 from halfcar_gym.evaluation.scenarios import NOMINAL
-from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
-from halfcar_gym.support.files import write_atomic
+from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.support.files import write_atomic, write_csv
 from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
 __all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
+           "cell_rows", "flat_record", "write_cells_csv",
            "share_of_improvement", "share_table", "robustness_tables", "plot_robustness"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
@@ -278,6 +279,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         run_tasks(run_cell, todo, finish, workers=workers, scheduler=scheduler)
     if bar is not None:
         bar.close()
+    write_cells_csv(out)
     return [json.loads((cells_dir / c.filename).read_text()) for c in grid]
 
 
@@ -295,6 +297,62 @@ def _read_cell(path: Path) -> dict[str, Any]:
 def load_cells(out: str | os.PathLike) -> list[dict[str, Any]]:
     """Every finished cell record under ``out`` (ValueError naming a file that is not one)."""
     return [_read_cell(p) for p in sorted((Path(out) / "cells").glob("*.json"))]
+
+
+#: The columns of ``cells.csv`` (:func:`cell_rows`).
+CELL_COLUMNS = ("policy", "speed", "scenario", "metric", "statistic", "value", "ci95", "unit",
+                "roads", "valid_roads", "diverged", "duration", "transient", "seed")
+
+
+def _cell_head(rec: dict[str, Any]) -> dict[str, Any]:
+    c = rec["cell"]
+    return {"policy": c["policy"], "speed": c["speed"], "scenario": c.get("scenario", NOMINAL)}
+
+
+def cell_rows(rec: dict[str, Any]) -> list[dict[str, Any]]:
+    """The flat rows of a cell record: one per metric, its value and 95 % half-width ``ci95``.
+
+    ``statistic`` says what ``value`` is: ``mean`` over the roads for J (Eq. 26) and the
+    transient measures of a road event, ``rms`` over the roads for the eight metrics and the
+    ISO 2631 weighted accelerations (in ``unit``).  ``roads`` is the cell's number of roads,
+    ``valid_roads`` those in the statistics (the others ``diverged``)."""
+    c = rec["cell"]
+    common = {"roads": c["realizations"], "valid_roads": rec.get("realizations"), "diverged": rec.get("diverged", 0),
+              "duration": c["duration"], "transient": c["transient"], "seed": c["seed"]}
+    units = {**METRIC_UNITS, **COMFORT_METRIC_UNITS}
+    rows = [{"metric": "J", "statistic": "mean", "value": rec["J"], "ci95": rec["J_ci95"], "unit": ""}]
+    rows += [{"metric": k, "statistic": "rms", "value": v, "ci95": rec["ci95"].get(k), "unit": units.get(k, "")}
+             for k, v in rec["rms"].items()]
+    half = rec.get("transient_measures_ci95", {})
+    rows += [{"metric": k, "statistic": "mean", "value": v, "ci95": half.get(k), "unit": ""}
+             for k, v in rec.get("transient_measures", {}).items()]
+    return [{**_cell_head(rec), **row, **common} for row in rows]
+
+
+def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
+    """A cell record as one flat object (``--json``): the cell, J and every metric with its
+    ``<name>_ci95``, as in :func:`cell_rows` but side by side; the per-road lists are in the cell file."""
+    c = rec["cell"]
+    out = {**_cell_head(rec), "roads": c["realizations"], "valid_roads": rec.get("realizations"),
+           "diverged": rec.get("diverged", 0), "J": rec["J"], "J_ci95": rec["J_ci95"]}
+    for row in cell_rows(rec)[1:]:
+        out[row["metric"]], out[f"{row['metric']}_ci95"] = row["value"], row["ci95"]
+    if "preview_distance" in rec:       # the active car's limit (halfcar_gym.evaluation.bound)
+        out["preview_distance"] = rec["preview_distance"]
+    return out
+
+
+def write_cells_csv(out: str | os.PathLike) -> Path:
+    """``out/cells.csv``: the rows of :func:`cell_rows` of every readable cell in ``out/cells``
+    and ``out/limits`` (the benchmark's, the bound's and the limits), by policy, scenario and speed."""
+    recs = []
+    for path in sorted((Path(out) / "cells").glob("*.json")) + sorted((Path(out) / "limits").glob("*.json")):
+        try:
+            recs.append(_read_cell(path))
+        except ValueError:             # named by the run that meets it; not a table row
+            continue
+    recs.sort(key=lambda r: (r["cell"]["policy"], r["cell"].get("scenario", NOMINAL), r["cell"]["speed"]))
+    return write_csv(Path(out) / "cells.csv", [row for r in recs for row in cell_rows(r)], CELL_COLUMNS)
 
 
 DIVERGED_MARK = "†"      # marks a cell that lost roads in the Markdown tables

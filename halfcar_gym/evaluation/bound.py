@@ -35,11 +35,11 @@ from threadpoolctl import threadpool_limits
 
 from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.envs.config import at_fixed_speed
-from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks
+from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks, write_cells_csv
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
-from halfcar_gym.support.files import write_atomic
+from halfcar_gym.support.files import write_atomic, write_csv
 from halfcar_gym.support.interrupt import on_interrupt
 
 __all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "CONSTANT_STARTS", "road_problem", "policy_currents",
@@ -244,8 +244,10 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     processes or Dask).  When every road of a speed is done, all optimal histories are played
     together by the environment (the benchmark's measurement) into ``out/cells/clairvoyant@<speed>.json``,
     a benchmark cell record (plus the optimiser's J, the starts and the timings per road); the
-    LQ preview limit goes to ``out/limits/lq-preview-limit@<speed>.json``.  Returns the
-    clairvoyant records, then the limit records.
+    LQ preview limit goes to ``out/limits/lq-preview-limit@<speed>.json``.  The flat tables:
+    ``out/cells.csv`` (:func:`~halfcar_gym.evaluation.benchmark.write_cells_csv`) and
+    ``out/bound.csv``, one row per road (:func:`road_row`).  Returns the clairvoyant records,
+    then the limit records.
     """
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
@@ -303,7 +305,25 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         lim["cell"] = {**asdict(cell), "policy": ACTIVE_POLICY}
         write_atomic(out / "limits" / Cell(**lim["cell"]).filename, json.dumps(lim, indent=1))
         limits.append(lim)
+    write_cells_csv(out)
+    write_csv(out / "bound.csv", [road_row(json.loads(_road_path(out, c, k).read_text()))
+                                  for c in cells for k in range(c.realizations)])
     return records + limits
+
+
+#: The scalar fields of a road's record that ``bound.csv`` keeps (the currents stay in the JSON).
+ROAD_FIELDS = ("road", "road_seed", "J", "J_optimiser", "J_optimiser_exact_model", "optimiser_vs_env",
+               "best_start", "iterations", "evaluations", "message", "seconds_optimiser", "seconds",
+               "cpu_seconds_optimiser", "cpu_seconds")
+
+
+def road_row(rec: dict[str, Any]) -> dict[str, Any]:
+    """A road's optimum (``out/bound/.../road_<k>.json``) as one flat row of ``bound.csv``: the
+    cell, :data:`ROAD_FIELDS` and each start's J as ``start_J_<start>``."""
+    c = rec["cell"]
+    return {"policy": c["policy"], "speed": c["speed"], "duration": c["duration"], "transient": c["transient"],
+            "seed": c["seed"], **{k: rec[k] for k in ROAD_FIELDS},
+            **{f"start_J_{name}": j for name, j in sorted(rec["start_J"].items())}}
 
 
 def _cell_record(out: Path, cell: Cell) -> dict[str, Any]:
