@@ -163,5 +163,5 @@ def _run(args, client) -> int:
         if robust is not None:
             print(robust[0].read_text())
         written = "".join(f", {x}" for x in (paired, share, *(robust or ())) if x is not None)
-        print(f"wrote {csv_path}, {md_path}{written} and {len(figs)} figures in {args.out}")
+        print(f"wrote {csv_path}, {md_path}, {out / 'cells.csv'}{written} and {len(figs)} figures in {args.out}")
     return 0

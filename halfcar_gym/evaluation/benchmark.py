@@ -5,7 +5,8 @@ same road realisations for every policy and scenario (common random numbers; the
 :mod:`halfcar_gym.evaluation.scenarios`, ``nominal`` by default).  Each finished cell is written at
 once to ``out/cells/<policy>@<speed>.json`` (``<policy>@<speed>@<scenario>.json`` for a scenario
 other than ``nominal``) by an atomic rename, so an interrupted run resumes
-where it stopped and never leaves a half-written file.  A cell on disk is reused only if it ran
+where it stopped and never leaves a half-written file; ``out/cells.csv`` flattens them (one row per
+policy, speed, scenario and metric, :func:`cell_rows`).  A cell on disk is reused only if it ran
 the same roads and settings and, for a learned agent, the same policy files (a SHA-256 digest of
 them is stored in the cell), so a retrained agent under the same name is evaluated again.  Cells
 run in parallel over local processes or on a Dask cluster (``scheduler="tcp://host:port"`` or a
@@ -208,7 +209,8 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
 
     Speeds [m/s] lie in the environments' range and are distinct as cell files name them
     (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
-    on stderr and evaluated again."""
+    on stderr and evaluated again.  Then ``out/cells.csv`` holds every cell in ``out`` as flat rows
+    (:func:`write_cells_csv`)."""
     from halfcar_gym.evaluation.scenarios import check_scenario, scenario
     from halfcar_gym.physics.params import SPEED_LIMITS, check_real
 
@@ -377,16 +379,17 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
     names = METRIC_NAMES + COMFORT_METRIC_NAMES
     cols = ["J", *names]
     rows = sorted(records, key=lambda r: (r["cell"]["speed"], r["J"]))
-    csv_lines = ["policy,speed,roads,diverged," + ",".join(f"{c},{c}_ci95" for c in cols)]
+    header = ["policy", "speed", "roads", "diverged", *[f"{c}{x}" for c in cols for x in ("", "_ci95")]]
+    csv_rows = []
     md = ["| speed [m/s] | policy | J | " + " | ".join(names) + " |",
           "|---|---|---|" + "---|" * len(names)]
     notes = []
     for r in rows:
         # cells written before the comfort metrics existed have none: left blank
         vals = [(r["J"], r["J_ci95"])] + [(r["rms"].get(k), r["ci95"].get(k)) for k in names]
-        csv_lines.append(f"{r['cell']['policy']},{r['cell']['speed']:g},{r['cell']['realizations']},"
-                         f"{r.get('diverged', 0)}," + ",".join("," if v is None else f"{v:.6g},{h:.3g}"
-                                                             for v, h in vals))
+        texts = [x for v, h in vals for x in (("", "") if v is None else (f"{v:.6g}", f"{h:.3g}"))]
+        csv_rows.append(dict(zip(header, [r["cell"]["policy"], f"{r['cell']['speed']:g}", r["cell"]["realizations"],
+                                          r.get("diverged", 0), *texts])))
         texts = ["" if v is None else f"{v:.4g} ± {h:.2g}" for v, h in vals]
         note = _lost_roads(r)
         if note is not None:
@@ -395,7 +398,7 @@ def write_table(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> tu
         md.append(f"| {r['cell']['speed']:g} | {r['cell']['policy']} | " + " | ".join(texts) + " |")
     if notes:
         md += ["", *notes]
-    return (_write_text(out / "benchmark.csv", "\n".join(csv_lines) + "\n"),
+    return (write_csv(out / "benchmark.csv", csv_rows, header),
             _write_text(out / "benchmark.md", "\n".join(md) + "\n"))
 
 
@@ -554,11 +557,12 @@ def share_table(records: Sequence[dict[str, Any]], out: str | os.PathLike, **kw)
         md.append(f"| `{p}` | " + " | ".join(cols) + " |")
     if notes:
         md += ["", *notes]
-    csv = ["policy,speed,share,share_ci95,J,roads,dropped"]
-    csv += [f"{r['policy']},{r['speed']:g},{r['share']:.6g},{r['share_ci95']:.3g},{r['J']:.6g},{r['roads']},"
-            f"{r['dropped']}" for r in rows]
+    csv = [{"policy": r["policy"], "speed": f"{r['speed']:g}", "share": f"{r['share']:.6g}",
+            "share_ci95": f"{r['share_ci95']:.3g}", "J": f"{r['J']:.6g}", "roads": r["roads"],
+            "dropped": r["dropped"]} for r in rows]
     out = Path(out)
-    return (_write_text(out / "share.md", "\n".join(md) + "\n"), _write_text(out / "share.csv", "\n".join(csv) + "\n"))
+    return (_write_text(out / "share.md", "\n".join(md) + "\n"),
+            write_csv(out / "share.csv", csv, ["policy", "speed", "share", "share_ci95", "J", "roads", "dropped"]))
 
 
 def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
@@ -664,8 +668,9 @@ def robustness_tables(records: Sequence[dict[str, Any]], out: str | os.PathLike)
     md = ["J of Eq. (26) and rms heave_acc_wk [m/s^2] (ISO 2631-1 Wk) per policy and scenario (± 95 % "
           "half-width), and in brackets the paired change against the same policy's `nominal` cell on the same "
           "roads, in % (± 95 % half-width)", ""]
-    csv = ["scenario,policy,speed,roads,diverged," + ",".join(f"{k},{k}_ci95,{k}_change,{k}_change_ci95"
-                                                              for k in ROBUSTNESS_METRICS)]
+    header = ["scenario", "policy", "speed", "roads", "diverged",
+              *[f"{k}{x}" for k in ROBUSTNESS_METRICS for x in ("", "_ci95", "_change", "_change_ci95")]]
+    csv = []
     notes = []
     for v in speeds:
         md += [f"### {v:g} m/s", "", "| policy | " + " | ".join(f"{s} J | {s} heave_acc_wk" for s in scen) + " |",
@@ -691,15 +696,15 @@ def robustness_tables(records: Sequence[dict[str, Any]], out: str | os.PathLike)
                             notes.append(f"{DIVERGED_MARK} `{p}` at {v:g} m/s in {sc}: {dropped} road pairs dropped "
                                          "(a car diverged); the change is over the other pairs")
                     row.append(text)
-                    vals.append(f"{val:.6g},{half:.3g},{ch:.6g},{hc:.3g}")
-                csv.append(f"{sc},{p},{v:g},{r['cell']['realizations']},{r.get('diverged', 0)}," + ",".join(vals))
+                    vals += [f"{val:.6g}", f"{half:.3g}", f"{ch:.6g}", f"{hc:.3g}"]
+                csv.append(dict(zip(header, [sc, p, f"{v:g}", r["cell"]["realizations"], r.get("diverged", 0), *vals])))
             md.append(f"| `{p}` | " + " | ".join(row) + " |")
         md.append("")
     if notes:
         md += sorted(set(notes))
     out = Path(out)
     paths = (_write_text(out / "robustness.md", "\n".join(md).rstrip() + "\n"),
-             _write_text(out / "robustness.csv", "\n".join(csv) + "\n"))
+             write_csv(out / "robustness.csv", csv, header))
     events = [r for r in records if "transient_measures" in r]
     if not events:
         return (*paths, None)
