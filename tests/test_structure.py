@@ -43,6 +43,7 @@ LAYERS: dict[str, int] = {
     "halfcar_gym.baselines": 6,
     "halfcar_gym.agents": 7,
     "halfcar_gym.evaluation": 8,
+    "halfcar_gym.evaluation.pages": 8,     # the stored results pages, rewritten from their cells
     "halfcar_gym.paper": 9,
     "halfcar_gym.cli": 10,
     "halfcar_gym.__main__": 10,      # python -m halfcar_gym: the command line

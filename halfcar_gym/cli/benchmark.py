@@ -89,19 +89,8 @@ def run(args) -> int:
 
 
 def _run(args, client) -> int:
-    from halfcar_gym.evaluation.benchmark import (
-        DIVERGED_MARK,
-        SHARE_REFERENCE,
-        bound_cells,
-        paired_table,
-        plot_grid,
-        plot_robustness,
-        policy_env,
-        robustness_tables,
-        run_grid,
-        share_table,
-        write_table,
-    )
+    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, policy_env, run_grid
+    from halfcar_gym.evaluation.pages import write_results
 
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
@@ -135,15 +124,13 @@ def _run(args, client) -> int:
                     progress=not args.json, scenarios=scenarios)
     every = recs
     recs = [r for r in every if r["cell"].get("scenario", NOMINAL) == NOMINAL]
+    files = write_results(every, out, paired=args.paired)
+    csv_path, md_path, figs = files["benchmark.csv"], files["benchmark.md"], files["figures"]
+    paired, share = files.get("paired.md"), files.get("share.md")
     robust = None
     if len(scenarios) > 1:
-        robust = robustness_tables(every, args.out)
-        robust = (*robust, plot_robustness(every, args.out))
-    csv_path, md_path = write_table(recs, args.out)
-    bounds = bound_cells(out, recs)
-    figs = plot_grid(recs, args.out, bounds=bounds)
-    paired = paired_table(recs, args.paired, args.out) if args.paired else None
-    share = share_table(recs + bounds, args.out)[0] if bounds and SHARE_REFERENCE in policies else None
+        robust = tuple(files.get(n) for n in ("robustness.md", "robustness.csv", "robustness_transient.md",
+                                              "robustness.png"))
     if args.json:
         print(_args.dumps(every))
     else:

@@ -1,0 +1,200 @@
+"""The stored results pages: rewritten from the stored benchmark cells, never typed.
+
+A benchmark folder kept in the repository (``docs/results/<name>/``, :data:`STORED`) holds its
+cells (``cells/*.json``) and the tables and figures that ``halfcar-gym benchmark --out`` writes
+from them.  :func:`write_results` is that writing step alone (no simulation), shared by the
+benchmark command and by :func:`regenerate`.  Pages that show a result (the README's headline
+table, the tables quoted in ``docs/*.md``) hold it in a generated block::
+
+    <!-- results:start top/headline -->
+    ...
+    <!-- results:end -->
+
+whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`) or the name of a file
+the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole.
+:func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
+nothing and returns the files whose stored text differs from the regenerated one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_gym.evaluation.benchmark import (
+    BOUND_POLICY,
+    DIVERGED_MARK,
+    SHARE_REFERENCE,
+    bound_cells,
+    load_cells,
+    paired_table,
+    plot_grid,
+    plot_robustness,
+    robustness_tables,
+    share_of_improvement,
+    share_table,
+    write_table,
+)
+from halfcar_gym.evaluation.scenarios import NOMINAL
+from halfcar_gym.support.files import write_atomic
+
+__all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "fill_blocks", "regenerate"]
+
+#: the stored benchmark folders under :data:`RESULTS_DIR` and the ``halfcar-gym benchmark``
+#: options (beyond the grid, which the cells give) their tables were written with
+STORED: dict[str, dict[str, Any]] = {
+    "top": {"paired": "skyhook-continuous"},
+    "robustness": {},
+}
+RESULTS_DIR = Path("docs") / "results"          # relative to the repository root
+#: the pages that may hold generated blocks (globs relative to the repository root)
+PAGES = ("README.md", "docs/*.md")
+
+BLOCK = re.compile(r"(<!-- results:start (?P<name>[^ ]+) -->\n)(?P<body>.*?)(<!-- results:end -->)", re.S)
+
+
+def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, paired: str | None = None,
+                  cells: str | os.PathLike | None = None, figures: bool = True) -> dict[str, Path | list[Path]]:
+    """Every table (and, with ``figures``, every figure) of a benchmark folder from its cell records.
+
+    ``records`` are the benchmarked cells (every scenario; clairvoyant cells are left out and found
+    by :func:`~halfcar_gym.evaluation.benchmark.bound_cells` in ``cells``, default ``out``).  Writes
+    ``benchmark.md``/``.csv``; ``paired.md`` against ``paired``; ``share.md``/``.csv`` when the
+    bound's and :data:`~halfcar_gym.evaluation.benchmark.SHARE_REFERENCE`'s cells are there; the
+    robustness tables when a scenario other than nominal is.  Returns name -> path (``figures``:
+    the list of the grid's PNGs)."""
+    every = [r for r in records if r["cell"]["policy"] != BOUND_POLICY]
+    recs = [r for r in every if r["cell"].get("scenario", NOMINAL) == NOMINAL]
+    written: dict[str, Path | list[Path]] = {}
+    figs: list[Path] = []
+    if any(r["cell"].get("scenario", NOMINAL) != NOMINAL for r in every):
+        for p in robustness_tables(every, out):
+            if p is not None:
+                written[p.name] = p
+        if figures:
+            written["robustness.png"] = plot_robustness(every, out)
+    for p in write_table(recs, out):
+        written[p.name] = p
+    bounds = bound_cells(out if cells is None else cells, recs)
+    if figures:
+        figs += plot_grid(recs, out, bounds=bounds)
+    if paired is not None:
+        written["paired.md"] = paired_table(recs, paired, out)
+    if bounds and any(r["cell"]["policy"] == SHARE_REFERENCE for r in recs):
+        for p in share_table(recs + bounds, out):
+            written[p.name] = p
+    if figures:
+        written["figures"] = figs
+    return written
+
+
+def headline_table(records: Sequence[dict[str, Any]]) -> str:
+    """The README's results table: J (Eq. 26) of every policy at every speed with its 95 %
+    half-width, and its share of the attainable improvement (the range over the speeds), from
+    the cells of one folder (the clairvoyant bound's among them)."""
+    recs = [r for r in records if r["cell"].get("scenario", NOMINAL) == NOMINAL]
+    if not recs:
+        raise ValueError("headline table: no nominal cells")
+    speeds = sorted({r["cell"]["speed"] for r in recs})
+    cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in recs}
+    policies = sorted({p for p, _ in cells}, key=lambda p: np.mean([cells[p, v]["J"] for v in speeds
+                                                                    if (p, v) in cells]))
+    shares: dict[str, list[float]] = {}
+    if any(p == BOUND_POLICY for p, _ in cells) and any(p == SHARE_REFERENCE for p, _ in cells):
+        for row in share_of_improvement(recs):
+            if not math.isnan(row["share"]):
+                shares.setdefault(row["policy"], []).append(100 * row["share"])
+    first = recs[0]["cell"]
+    lines = [f"J (Eq. 26) on {first['realizations']} roads per speed ({first['duration']:g} s records after "
+             f"{first['transient']:g} s, seed {first['seed']}, the same roads for every policy; ± 95 % half-width) "
+             f"and the share of the attainable improvement between `{SHARE_REFERENCE}` (0 %) and the "
+             f"clairvoyant bound `{BOUND_POLICY}` (100 %, an upper estimate), lowest to highest over the speeds:",
+             "", "| policy | " + " | ".join(f"J at {v:g} m/s" for v in speeds) + " | share |",
+             "|---|" + "---|" * (len(speeds) + 1)]
+    lost = []
+    for p in policies:
+        row = []
+        for v in speeds:
+            r = cells.get((p, v))
+            if r is None:
+                row.append("")
+                continue
+            text = f"{r['J']:.2f} ± {r['J_ci95']:.2f}"
+            if r.get("diverged"):
+                text += f" {DIVERGED_MARK}"
+                lost.append(f"`{p}` at {v:g} m/s")
+            row.append(text)
+        s = shares.get(p)
+        share = "" if not s else (f"{min(s):.0f} %" if round(min(s)) == round(max(s))
+                                  else f"{min(s):.0f} to {max(s):.0f} %")
+        lines.append(f"| `{p}` | " + " | ".join(row) + f" | {share} |")
+    if lost:
+        lines += ["", f"{DIVERGED_MARK} the car diverged on some roads, left out of J: " + ", ".join(lost)]
+    return "\n".join(lines) + "\n"
+
+
+def fill_blocks(text: str, render: Callable[[str], str]) -> str:
+    """``text`` with the body of every generated block replaced by ``render(name)``."""
+    return BLOCK.sub(lambda m: m.group(1) + render(m.group("name")) + m.group(4), text)
+
+
+def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
+    """``render(name)`` for :func:`fill_blocks`: the cells of the folders under ``results``, their
+    regenerated tables under ``tables``."""
+    loaded: dict[str, list[dict[str, Any]]] = {}
+
+    def render(name: str) -> str:
+        folder, _, what = name.partition("/")
+        if folder not in STORED or not what:
+            raise ValueError(f"generated block {name!r}: the name must be <folder>/<what> with folder one of "
+                             f"{sorted(STORED)}")
+        if what == "headline":
+            if folder not in loaded:
+                loaded[folder] = load_cells(results / folder)
+            return headline_table(loaded[folder])
+        path = tables / folder / what
+        if not path.is_file():
+            raise ValueError(f"generated block {name!r}: {folder} writes no file {what!r}")
+        return path.read_text()
+
+    return render
+
+
+def regenerate(root: str | os.PathLike = ".", *, check: bool = False, figures: bool = True,
+               stored: Mapping[str, Mapping[str, Any]] = STORED) -> list[Path]:
+    """Rewrite the tables (and ``figures``) of every stored folder of the repository at ``root``
+    from its cells and fill the generated blocks of its pages; returns the files changed.
+
+    With ``check``, nothing is written: the folders are regenerated into a temporary copy and
+    the files whose stored text differs from the regenerated one are returned."""
+    root = Path(root)
+    results = root / RESULTS_DIR
+    if not (root / "README.md").is_file() or not results.is_dir():
+        raise ValueError(f"--root {str(root)!r} must be the repository (README.md and {RESULTS_DIR}/ in it)")
+    changed: list[Path] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        target = Path(tmp) if check else results
+        for name, options in stored.items():
+            src, out = results / name, target / name
+            out.mkdir(parents=True, exist_ok=True)
+            before = {p.name: p.read_text() for p in src.iterdir() if p.suffix in (".md", ".csv")}
+            written = write_results(load_cells(src), out, paired=options.get("paired"), cells=src,
+                                    figures=figures and not check)
+            texts = {n: p for n, p in written.items() if isinstance(p, Path) and p.suffix in (".md", ".csv")}
+            changed += [src / n for n, p in texts.items() if p.read_text() != before.get(n)]
+        render = _block_renderer(results, target)
+        for page in sorted({p for pattern in PAGES for p in root.glob(pattern)}):
+            text = page.read_text()
+            new = fill_blocks(text, render)
+            if new != text:
+                changed.append(page)
+                if not check:
+                    write_atomic(page, new)
+    return changed
