@@ -1,0 +1,173 @@
+"""Build-time hooks of the documentation site (``hooks`` in mkdocs.yml).
+
+* The API reference: one page per layer (``api/<name>.md``) with a mkdocstrings block per
+  module found in the package's folders, so a new module appears without editing a page.
+* The environment pages: ``<!-- env-doc: ID -->`` becomes the class docstring of the registered
+  environment ``ID`` (built from its ModelDescription), so the page says what the code says.
+* The package as installed (``baselines/`` and ``agents/`` as ``halfcar_gym.baselines`` and
+  ``halfcar_gym.agents``) is laid out as a tree of links in ``build/api-src`` for mkdocstrings
+  to read statically: nothing is imported.
+* Links that leave ``docs/`` (``../experiments/README.md``): the repository file is copied into
+  the site under ``repository/`` and the link pointed at the copy; links of a copied page are
+  rewritten alike.  No text is kept twice in the repository.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import re
+from pathlib import Path
+
+import griffe
+from mkdocs.structure.files import File, InclusionLevel
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+COPIES = "repository"          # where files outside docs/ appear in the site
+
+#: the API pages, lowest layer first: page name -> (title, package, its folder in the repository)
+API = {
+    "support": ("Layer 0: support", "halfcar_gym.support", "halfcar_gym/support"),
+    "physics": ("Layer 1: physics", "halfcar_gym.physics", "halfcar_gym/physics"),
+    "analysis": ("Layer 2: analysis", "halfcar_gym.analysis", "halfcar_gym/analysis"),
+    "control": ("Layer 3: control", "halfcar_gym.control", "halfcar_gym/control"),
+    "envs": ("Layer 4: environments", "halfcar_gym.envs", "halfcar_gym/envs"),
+    "registry": ("Layer 5: policy registry", "halfcar_gym.registry", None),
+    "baselines": ("Layer 6: baselines", "halfcar_gym.baselines", "baselines"),
+    "agents": ("Layer 7: agents", "halfcar_gym.agents", "agents"),
+    "evaluation": ("Layers 5 and 8: evaluation", "halfcar_gym.evaluation", "halfcar_gym/evaluation"),
+    "paper": ("Layer 9: paper", "halfcar_gym.paper", "halfcar_gym/paper"),
+    "cli": ("Layer 10: command line", "halfcar_gym.cli", "halfcar_gym/cli"),
+}
+#: modules left out of the reference: a deprecated re-export and ``python -m`` shims
+SKIP = ("halfcar_gym.envs.base", "halfcar_gym.cli.__main__")
+#: the folders pyproject.toml's package-dir maps into halfcar_gym: subpackage name -> folder
+MAPPED = {"baselines": "baselines", "agents": "agents"}
+SOURCE = ROOT / "build" / "api-src"     # mkdocs.yml: the python handler's ``paths``
+
+ENV_DOC = re.compile(r"<!-- env-doc: (\S+) -->")
+ROLE = re.compile(r":(?:class|func|mod|meth|attr|data|obj):`~?([^`]+)`")
+#: a code span (kept) or a bracketed text that is no link (a unit, ``[m/s]``, or an interval)
+BRACKETS = re.compile(r"(``.+?``|`[^`\n]+`)|(?<!\])\[([^\]\n]+)\](?![(\[:])")
+LINK = re.compile(r"(\]\()([^)#\s]+)(#[^)\s]*)?(\))")
+
+
+def escape_brackets(text: str) -> str:
+    """``text`` with the brackets of units and intervals escaped, so that Markdown (and the
+    cross-reference plugin) do not read ``[m/s]`` as a link; code spans are left alone."""
+    return BRACKETS.sub(lambda m: m.group(1) or f"\\[{m.group(2)}\\]", text)
+
+
+class UnitBrackets(griffe.Extension):
+    """Griffe extension (mkdocs.yml): :func:`escape_brackets` on every docstring."""
+
+    def on_instance(self, *, obj, **kwargs) -> None:
+        if obj.docstring is not None:
+            obj.docstring.value = escape_brackets(obj.docstring.value)
+
+
+def modules(package: str, folder: str | None) -> list[str]:
+    """The modules of ``package`` (its folder's ``.py`` files, subpackages included), sorted."""
+    if folder is None:
+        return [package]
+    found = []
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        parts = list(path.relative_to(ROOT / folder).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        name = ".".join([package, *parts])
+        if name not in SKIP and not any(p.startswith("_") and p != "__init__" for p in parts):
+            found.append(name)
+    return found
+
+
+def api_page(name: str) -> str:
+    title, package, folder = API[name]
+    blocks = [f"::: {m}" for m in modules(package, folder)]
+    return f"# {title}\n\n" + "\n\n".join(blocks) + "\n"
+
+
+def _links(path: Path) -> list[Path]:
+    """The repository files that the Markdown file ``path`` links to (relative links only)."""
+    out = []
+    for m in LINK.finditer(path.read_text()):
+        target = m.group(2)
+        if "://" in target or target.startswith(("mailto:", "/")):
+            continue
+        real = (path.parent / target).resolve()
+        if real.is_file() and real.is_relative_to(ROOT):
+            out.append(real)
+    return out
+
+
+def _outside_files() -> list[Path]:
+    """Files outside docs/ linked from the pages, and from those files in turn."""
+    todo, seen = list(DOCS.rglob("*.md")), set()
+    while todo:
+        for real in _links(todo.pop()):
+            if not real.is_relative_to(DOCS) and real not in seen:
+                seen.add(real)
+                if real.suffix == ".md":
+                    todo.append(real)
+    return sorted(seen)
+
+
+def on_config(config):
+    """Lay out ``halfcar_gym`` as installed under :data:`SOURCE` (links to the repository's files)."""
+    package = SOURCE / "halfcar_gym"
+    package.mkdir(parents=True, exist_ok=True)
+    links = {p.name: p for p in (ROOT / "halfcar_gym").iterdir() if p.name != "__pycache__"}
+    links.update({name: ROOT / folder for name, folder in MAPPED.items()})
+    for name, target in links.items():
+        link = package / name
+        if link.is_symlink() or link.exists():
+            if link.is_symlink() and link.resolve() == target.resolve():
+                continue
+            link.unlink()
+        link.symlink_to(target)
+    return config
+
+
+def on_files(files, config):
+    for name in API:
+        files.append(File.generated(config, f"api/{name}.md", content=api_page(name)))
+    for real in _outside_files():
+        files.append(File.generated(config, f"{COPIES}/{real.relative_to(ROOT).as_posix()}", abs_src_path=str(real),
+                                    inclusion=InclusionLevel.NOT_IN_NAV))
+    return files
+
+
+def _env_doc(env_id: str) -> str:
+    import sys
+
+    import gymnasium as gym
+
+    sys.path.insert(0, str(ROOT))          # this checkout's package, not another installed one
+    try:
+        import halfcar_gym  # noqa: F401  (registers the environments)
+
+        cls = gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
+    finally:
+        sys.path.remove(str(ROOT))
+    return escape_brackets(ROLE.sub(r"`\1`", inspect.cleandoc(cls.__doc__ or "")))
+
+
+def on_page_markdown(markdown, page, config, files):
+    markdown = ENV_DOC.sub(lambda m: _env_doc(m.group(1)), markdown)
+    src = Path(page.file.abs_src_path) if page.file.abs_src_path else None
+    if src is None:
+        return markdown
+    copy, here = not src.is_relative_to(DOCS), Path(page.file.src_uri).parent
+
+    def relink(m):
+        target = m.group(2)
+        if "://" in target or target.startswith(("mailto:", "/")):
+            return m.group(0)
+        real = (src.parent / target).resolve()
+        if not real.is_relative_to(ROOT) or (real.is_relative_to(DOCS) and not copy):
+            return m.group(0)
+        site = real.relative_to(DOCS) if real.is_relative_to(DOCS) else Path(COPIES) / real.relative_to(ROOT)
+        return m.group(1) + Path(os.path.relpath(site, here)).as_posix() + (m.group(3) or "") + m.group(4)
+
+    return LINK.sub(relink, markdown)
