@@ -114,7 +114,12 @@ def _outside_files() -> list[Path]:
 
 
 def on_config(config):
-    """Lay out ``halfcar_gym`` as installed under :data:`SOURCE` (links to the repository's files)."""
+    """Lay out ``halfcar_gym`` as installed under :data:`SOURCE` (links to the repository's files);
+    the checkout itself leaves the import path (``python -m mkdocs``, PYTHONPATH), where its
+    ``halfcar_gym`` without ``baselines`` and ``agents`` would shadow the layout."""
+    import sys
+
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT]
     package = SOURCE / "halfcar_gym"
     package.mkdir(parents=True, exist_ok=True)
     links = {p.name: p for p in (ROOT / "halfcar_gym").iterdir() if p.name != "__pycache__"}

@@ -1,0 +1,102 @@
+"""The results pages are regenerated from the stored cells, never typed.
+
+``halfcar-gym pages`` rewrites docs/results/*/ and the generated blocks of README.md and
+docs/*.md from the stored cells (halfcar_gym.evaluation.pages); these tests regenerate them into a
+temporary folder, without simulating, and compare with what the repository holds.
+"""
+
+import importlib.util
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from halfcar_gym.cli import main
+from halfcar_gym.evaluation.benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
+from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate
+
+ROOT = Path(__file__).resolve().parents[1]
+TOP = ROOT / "docs" / "results" / "top"
+#: policies the README's results table must show (the top folder's benchmark)
+HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuous", "hinf-equivalent-preview",
+            SHARE_REFERENCE)
+
+
+def _copy_repository(dest: Path, folders=tuple(STORED)) -> Path:
+    """README.md, docs/*.md and the stored ``folders`` of the repository, copied under ``dest``."""
+    (dest / "docs" / "results").mkdir(parents=True)
+    shutil.copy(ROOT / "README.md", dest / "README.md")
+    for page in (ROOT / "docs").glob("*.md"):
+        shutil.copy(page, dest / "docs" / page.name)
+    for name in folders:
+        shutil.copytree(ROOT / "docs" / "results" / name, dest / "docs" / "results" / name)
+    return dest
+
+
+def test_stored_pages_match_their_cells():
+    """Every stored folder's tables and every generated block equal their regeneration."""
+    stale = regenerate(ROOT, check=True)
+    assert not stale, f"stale results pages (run `halfcar-gym pages`): {[str(p) for p in stale]}"
+
+
+def test_a_changed_cell_changes_the_pages(tmp_path):
+    """The check sees one stored number changed: the regenerated README block and table differ."""
+    root = _copy_repository(tmp_path)
+    assert regenerate(root, check=True) == []
+    cell = root / "docs" / "results" / "top" / "cells" / "mpc-preview@10.json"
+    rec = json.loads(cell.read_text())
+    rec["J"] *= 1.05
+    cell.write_text(json.dumps(rec))
+    stale = {p.relative_to(root).as_posix() for p in regenerate(root, check=True)}
+    assert {"README.md", "docs/results/top/benchmark.md", "docs/results/top/benchmark.csv"} <= stale
+    assert main(["pages", "--root", str(root), "--check"]) == 1
+    assert main(["pages", "--root", str(root), "--no-figures"]) == 0       # rewrites ...
+    assert regenerate(root, check=True) == []                                # ... and then matches
+
+
+def test_headline_table_is_the_cells_mean_over_roads():
+    """The README's J are the mean of each cell's per-road J (a second computation of the cells'
+    J), for at least the policies the guide discusses."""
+    text = (ROOT / "README.md").read_text()
+    block = next(m.group("body") for m in BLOCK.finditer(text) if m.group("name") == "top/headline")
+    rows = {r.split("|")[1].strip().strip("`"): r for r in block.splitlines() if r.startswith("| `")}
+    assert set(HEADLINE) <= set(rows)
+    speeds = [float(v) for v in re.findall(r"J at (\S+) m/s", block)]
+    for rec in load_cells(TOP):
+        c = rec["cell"]
+        if c["policy"] not in rows or c.get("scenario", "nominal") != "nominal":
+            continue
+        per_road = np.array([j for j in rec["J_per_road"] if j is not None], dtype=float)
+        shown = re.findall(r"(\d+\.\d+) ± (\d+\.\d+)", rows[c["policy"]])[speeds.index(c["speed"])]
+        assert float(shown[0]) == pytest.approx(per_road.mean(), abs=0.005 + 1e-9), (c["policy"], c["speed"])
+        half = stats.t.ppf(0.975, per_road.size - 1) * per_road.std(ddof=1) / math.sqrt(per_road.size)
+        assert float(shown[1]) == pytest.approx(half, abs=0.005 + 1e-9), (c["policy"], c["speed"])   # 2 decimals
+
+
+def test_nsga_page_is_its_stored_comparison():
+    """docs/nsga_coding.md and compare.json are what docs/results/nsga/compare.py writes from the
+    two stored fronts."""
+    path = ROOT / "docs" / "results" / "nsga" / "compare.py"
+    spec = importlib.util.spec_from_file_location("nsga_compare", path)
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+    result = compare.compare()
+    stored = json.loads((path.parent / "compare.json").read_text())
+    assert _close(json.loads(json.dumps(result)), stored)
+    assert compare.page(result) == (ROOT / "docs" / "nsga_coding.md").read_text()
+
+
+def _close(a, b) -> bool:
+    """Equal structures, numbers within 1e-9 relative."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, (int, float)):
+        return a == pytest.approx(b, rel=1e-9) or (math.isnan(a) and math.isnan(b))
+    return a == b
