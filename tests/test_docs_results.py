@@ -100,3 +100,9 @@ def _close(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, (int, float)):
         return a == pytest.approx(b, rel=1e-9) or (math.isnan(a) and math.isnan(b))
     return a == b
+
+
+def test_pages_needs_a_repository(tmp_path, capsys):
+    assert main(["pages", "--root", str(tmp_path), "--check"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--root" in err and len(err.splitlines()) == 1
