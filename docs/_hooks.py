@@ -20,6 +20,7 @@ import re
 from pathlib import Path
 
 import griffe
+from mkdocs.plugins import event_priority
 from mkdocs.structure.files import File, InclusionLevel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,6 +114,7 @@ def _outside_files() -> list[Path]:
     return sorted(seen)
 
 
+@event_priority(100)            # before mkdocstrings reads its paths
 def on_config(config):
     """Lay out ``halfcar_gym`` as installed under :data:`SOURCE` (links to the repository's files);
     the checkout itself leaves the import path (``python -m mkdocs``, PYTHONPATH), where its
