@@ -344,11 +344,13 @@ def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def write_cells_csv(out: str | os.PathLike) -> Path:
-    """``out/cells.csv``: the rows of :func:`cell_rows` of every readable cell in ``out/cells``
-    and ``out/limits`` (the benchmark's, the bound's and the limits), by policy, scenario and speed."""
+def write_cells_csv(out: str | os.PathLike, source: str | os.PathLike | None = None) -> Path:
+    """``out/cells.csv``: the rows of :func:`cell_rows` of every readable cell in ``source/cells``
+    and ``source/limits`` (the benchmark's, the bound's and the limits; ``source`` default ``out``),
+    by policy, scenario and speed."""
+    src = Path(out if source is None else source)
     recs = []
-    for path in sorted((Path(out) / "cells").glob("*.json")) + sorted((Path(out) / "limits").glob("*.json")):
+    for path in sorted((src / "cells").glob("*.json")) + sorted((src / "limits").glob("*.json")):
         try:
             recs.append(_read_cell(path))
         except ValueError:             # named by the run that meets it; not a table row

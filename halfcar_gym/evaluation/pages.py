@@ -10,7 +10,8 @@ table, the tables quoted in ``docs/*.md``) hold it in a generated block::
     ...
     <!-- results:end -->
 
-whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`) or the name of a file
+whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`), ``bound``
+(:func:`bound_table`) or the name of a file
 the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole.
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
@@ -40,12 +41,14 @@ from halfcar_gym.evaluation.benchmark import (
     robustness_tables,
     share_of_improvement,
     share_table,
+    write_cells_csv,
     write_table,
 )
 from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.support.files import write_atomic
 
-__all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "fill_blocks", "regenerate"]
+__all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "bound_table", "fill_blocks",
+           "regenerate"]
 
 #: the stored benchmark folders under :data:`RESULTS_DIR` and the ``halfcar-gym benchmark``
 #: options (beyond the grid, which the cells give) their tables were written with
@@ -68,7 +71,8 @@ def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, 
     by :func:`~halfcar_gym.evaluation.benchmark.bound_cells` in ``cells``, default ``out``).  Writes
     ``benchmark.md``/``.csv``; ``paired.md`` against ``paired``; ``share.md``/``.csv`` when the
     bound's and :data:`~halfcar_gym.evaluation.benchmark.SHARE_REFERENCE`'s cells are there; the
-    robustness tables when a scenario other than nominal is.  Returns name -> path (``figures``:
+    robustness tables when a scenario other than nominal is; ``cells.csv``, every cell flat.  Returns name
+    -> path (``figures``:
     the list of the grid's PNGs)."""
     every = [r for r in records if r["cell"]["policy"] != BOUND_POLICY]
     recs = [r for r in every if r["cell"].get("scenario", NOMINAL) == NOMINAL]
@@ -90,6 +94,7 @@ def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, 
     if bounds and any(r["cell"]["policy"] == SHARE_REFERENCE for r in recs):
         for p in share_table(recs + bounds, out):
             written[p.name] = p
+    written["cells.csv"] = write_cells_csv(out, out if cells is None else cells)
     if figures:
         written["figures"] = figs
     return written
@@ -140,6 +145,35 @@ def headline_table(records: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def bound_table(folder: str | os.PathLike) -> str:
+    """The clairvoyant bound of a folder, per speed: its J with the 95 % half-width, the CPU time
+    per road (median, largest), the largest gap between the optimiser's J and the environment's
+    re-measured J on a road, and the active car's LQ preview limit where ``limits/`` holds it."""
+    folder = Path(folder)
+    bound = sorted((r for r in load_cells(folder) if r["cell"]["policy"] == BOUND_POLICY),
+                   key=lambda r: r["cell"]["speed"])
+    if not bound:
+        raise ValueError(f"bound table: no {BOUND_POLICY} cells in {folder / 'cells'}")
+    limits = {r["cell"]["speed"]: r for r in (_read_limit(p) for p in sorted((folder / "limits").glob("*.json")))}
+    lines = ["| speed [m/s] | J (clairvoyant) | CPU s per road, median | max | optimiser vs environment, largest "
+             "| active car: LQ preview limit (preview) |", "|---|---|---|---|---|---|"]
+    for r in bound:
+        v = r["cell"]["speed"]
+        cpu = np.asarray(r["cpu_seconds_per_road"], dtype=float)
+        gap = np.max(np.abs(np.asarray(r["J_optimiser_per_road"]) / np.asarray(r["J_per_road"]) - 1.0))
+        lim = limits.get(v)
+        limit = "" if lim is None else f"{lim['J']:.3f} ({lim['preview_distance']:g} m)"
+        lines.append(f"| {v:g} | {r['J']:.3f} ± {r['J_ci95']:.3f} | {np.median(cpu):.1f} | {cpu.max():.1f} "
+                     f"| {100 * gap:.4f} % | {limit} |")
+    return "\n".join(lines) + "\n"
+
+
+def _read_limit(path: Path) -> dict[str, Any]:
+    import json
+
+    return json.loads(path.read_text())
+
+
 def fill_blocks(text: str, render: Callable[[str], str]) -> str:
     """``text`` with the body of every generated block replaced by ``render(name)``."""
     return BLOCK.sub(lambda m: m.group(1) + render(m.group("name")) + m.group(4), text)
@@ -159,6 +193,8 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
             if folder not in loaded:
                 loaded[folder] = load_cells(results / folder)
             return headline_table(loaded[folder])
+        if what == "bound":
+            return bound_table(results / folder)
         path = tables / folder / what
         if not path.is_file():
             raise ValueError(f"generated block {name!r}: {folder} writes no file {what!r}")
