@@ -16,6 +16,12 @@ accelerations [30 m/s^2], the road's vertical velocities ahead of the front whee
 preview, ``V (h_{i+1} - h_i) / (d_{i+1} - d_i)`` between successive samples [0.3 m/s], the same
 velocities of the stored road under and behind the front wheel (``road_memory``: the road the rear
 wheel meets next) [0.3 m/s], and 1.
+With ``"law": {"signed": true}`` (off by default) each corner also reads its measured features
+and 1 multiplied by ``sign(v_rel)`` of its own stroke rate.  Through ``-f_d sign(v_rel)`` these
+give a share of current that does not flip with the stroke's direction: the Bouc-Wen damper's
+force lags a reversal of the stroke (its hysteretic state z, Eqs. 8-13) and its 0 A force is
+there either way, so the current that gives a wanted force is not odd in ``v_rel`` as the plain
+law assumes.
 Continuous skyhook (:class:`baselines.ContinuousSkyhook`, ``f_d = -v_b / v_sat``) is one point
 of this family, and the search starts there unless ``"law": {"start": name}`` names a shipped law
 (its gains, zero on the features it lacks; the law is copied into the run's ``config.json``).
@@ -60,6 +66,8 @@ FEATURE_NAMES: tuple[tuple[str, float], ...] = (
     ("heave_acc", 1.0), ("pitch_acc", 1.0),
     ("wheel_acc_front", 30.0), ("wheel_acc_rear", 30.0),
 )
+#: measured features (and the bias) the option ``signed`` multiplies by the corner's sign(v_rel)
+SIGNED_FEATURES: tuple[str, ...] = (*(n for n, _ in FEATURE_NAMES), "bias")
 ROAD_RATE_SCALE = 0.3      # m/s
 SKYHOOK_SATURATION = 0.1   # m/s, the continuous skyhook the search starts from
 DIVERGED_SCORE = 1e6       # J given to a car that diverged or hit its stroke limit
@@ -71,16 +79,18 @@ def passive_share(force: np.ndarray, stroke_rate: np.ndarray) -> np.ndarray:
     return np.clip(-force * np.sign(stroke_rate), 0.0, 1.0)
 
 
-def feature_names(road_rates: int, memory_rates: int = 0) -> list[str]:
+def feature_names(road_rates: int, memory_rates: int = 0, signed: bool = False) -> list[str]:
     """Names of the law's features in order: measured, ``road_rates`` preview velocities
-    (nearest first), ``memory_rates`` stored-road velocities (nearest first), the bias."""
+    (nearest first), ``memory_rates`` stored-road velocities (nearest first), the bias, and with
+    ``signed`` the :data:`SIGNED_FEATURES` times the corner's sign(v_rel) (``<name>*sign``)."""
     return ([n for n, _ in FEATURE_NAMES] + [f"road_rate_{i}" for i in range(road_rates)]
-            + [f"stored_rate_{i}" for i in range(memory_rates)] + ["bias"])
+            + [f"stored_rate_{i}" for i in range(memory_rates)] + ["bias"]
+            + ([f"{n}*sign" for n in SIGNED_FEATURES] if signed else []))
 
 
-def start_gains(order: int, road_rates: int, memory_rates: int = 0) -> np.ndarray:
+def start_gains(order: int, road_rates: int, memory_rates: int = 0, signed: bool = False) -> np.ndarray:
     """Gains (order, 2, F) of continuous skyhook with v_sat = 0.1 m/s: ``f_d = -v_b / v_sat``."""
-    g = np.zeros((order, 2, len(feature_names(road_rates, memory_rates))))
+    g = np.zeros((order, 2, len(feature_names(road_rates, memory_rates, signed))))
     scale = dict(FEATURE_NAMES)["body_rate_front"]
     g[0, 0, 4] = g[0, 1, 5] = -scale / SKYHOOK_SATURATION
     return g
@@ -92,16 +102,20 @@ class StructuredLaw(Policy, EnvBound):
     gains: G_k for the front (row 0) and rear (row 1) corner; road_rates: how many preview
     velocities it reads (0 for none; at most the env's preview samples - 1); memory_rates: how
     many velocities of the stored road (at most the env's stored samples); speed_center and
-    speed_half_range [m/s]: the normalisation of the speed in the polynomial.
+    speed_half_range [m/s]: the normalisation of the speed in the polynomial; signed: the option
+    of the module docstring (each corner's features times its sign(v_rel)).
     """
 
     models = ("semi-active",)
     observations = ("measured",)
 
     def __init__(self, env, gains, road_rates: int, speed_center: float, speed_half_range: float,
-                 name: str = "structured", memory_rates: int = 0):
+                 name: str = "structured", memory_rates: int = 0, signed: bool = False):
         super().__init__(env)
         self.road_rates, self.memory_rates = int(road_rates), int(memory_rates)
+        if not isinstance(signed, (bool, np.bool_)):
+            raise ValueError(f"signed must be true or false, got {signed!r}")
+        self.signed = bool(signed)
         n_rates = max(len(self.config.preview) - 1, 0)
         if not 0 <= self.road_rates <= n_rates:
             raise ValueError(f"road_rates must be in [0, {n_rates}] for this env's "
@@ -111,7 +125,7 @@ class StructuredLaw(Policy, EnvBound):
             raise ValueError(f"memory_rates must be in [0, {n_mem}] for this env's {n_mem} stored "
                              f"road samples (road_memory), got {memory_rates}")
         g = np.asarray(gains, dtype=np.float64)
-        nf = len(feature_names(self.road_rates, self.memory_rates))
+        nf = len(feature_names(self.road_rates, self.memory_rates, self.signed))
         if g.ndim != 3 or g.shape[1:] != (2, nf) or not np.all(np.isfinite(g)):
             raise ValueError(f"gains must be finite with shape (order, 2, {nf}), got {g.shape}")
         if not speed_half_range > 0:
@@ -124,7 +138,8 @@ class StructuredLaw(Policy, EnvBound):
         self._scales = np.array([s for _, s in FEATURE_NAMES])
 
     def features(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(N, F) features, (N, 2) stroke rates [m/s] and (N,) normalised speed s."""
+        """(N, F) features shared by both corners (without the ``signed`` ones, which
+        :meth:`desired_force` adds per corner), (N, 2) stroke rates [m/s] and (N,) normalised speed s."""
         lay = self.layout
         st = lay.strokes(obs)
         acc = obs[:, [lay.index[k] for k in ("heave_acc", "pitch_acc", "wheel_acc_front",
@@ -153,8 +168,32 @@ class StructuredLaw(Policy, EnvBound):
         g = self.gains[None] if gains is None else np.asarray(gains, dtype=np.float64)
         p, n = g.shape[0], len(obs)
         phi, s = phi.reshape(p, n // p, -1), s.reshape(p, n // p, 1)
+        if self.signed:
+            return self._signed_force(phi, rate, s, g), rate
         fd = sum(s ** k * np.stack([matmul_rows(phi[q], g[q, k]) for q in range(p)]) for k in range(g.shape[1]))
         return fd.reshape(n, 2), rate
+
+    def _signed_force(self, phi: np.ndarray, rate: np.ndarray, s: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """(N, 2) ``f_d`` of the ``signed`` law: corner c reads phi and its SIGNED_FEATURES times
+        sign(v_rel,c); phi (P, N/P, F), s (P, N/P, 1), g (P, order, 2, F + len(SIGNED_FEATURES)).
+        Both corners' signed features go into one row ``[phi, phi_s sign_f, phi_s sign_r]``, each
+        corner's gains zero on the other's: one ordered product per candidate and power of s."""
+        p, m, nf = phi.shape
+        ns = len(SIGNED_FEATURES)
+        sign = np.sign(rate).reshape(p, m, 2)
+        signed = phi[:, :, self.signed_columns]
+        row = np.concatenate([phi, signed * sign[:, :, :1], signed * sign[:, :, 1:]], axis=2)
+        wide = np.zeros((*g.shape[:3], nf + 2 * ns))
+        wide[..., :nf] = g[..., :nf]
+        wide[:, :, 0, nf:nf + ns], wide[:, :, 1, nf + ns:] = g[:, :, 0, nf:], g[:, :, 1, nf:]
+        fd = sum(s ** k * np.stack([matmul_rows(row[q], wide[q, k]) for q in range(p)]) for k in range(g.shape[1]))
+        return fd.reshape(p * m, 2)
+
+    @property
+    def signed_columns(self) -> list[int]:
+        """Columns of :meth:`features` that the ``signed`` option multiplies by sign(v_rel)."""
+        names = feature_names(self.road_rates, self.memory_rates)
+        return [names.index(n) for n in SIGNED_FEATURES]
 
     def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
         """(N, 2) current fractions I / I_max (gains as in :meth:`desired_force`)."""
@@ -171,11 +210,15 @@ class StructuredLaw(Policy, EnvBound):
     def to_json(self) -> dict[str, Any]:
         """The law as plain numbers (what ``law.json`` holds)."""
         n_rates = self.road_rates + self.memory_rates
-        return {"features": feature_names(self.road_rates, self.memory_rates),
-                "feature_scales": [s for _, s in FEATURE_NAMES] + [ROAD_RATE_SCALE] * n_rates + [1.0],
-                "road_rates": self.road_rates, "memory_rates": self.memory_rates,
-                "speed_center": self.speed_center, "speed_half_range": self.speed_half_range,
-                "gains": self.gains.tolist()}
+        scales = [s for _, s in FEATURE_NAMES] + [ROAD_RATE_SCALE] * n_rates + [1.0]
+        out = {"features": feature_names(self.road_rates, self.memory_rates, self.signed),
+               "feature_scales": scales + ([scales[i] for i in self.signed_columns] if self.signed else []),
+               "road_rates": self.road_rates, "memory_rates": self.memory_rates,
+               "speed_center": self.speed_center, "speed_half_range": self.speed_half_range,
+               "gains": self.gains.tolist()}
+        if self.signed:
+            out["signed"] = True
+        return out
 
 
 def layout_env(env_id: str, env_kwargs: dict[str, Any]):
@@ -186,7 +229,7 @@ def layout_env(env_id: str, env_kwargs: dict[str, Any]):
 def law_from_json(env, law: dict[str, Any], name: str = "structured") -> StructuredLaw:
     """A :class:`StructuredLaw` reading ``env``'s observations, from ``law.json`` contents."""
     return StructuredLaw(env, law["gains"], law["road_rates"], law["speed_center"], law["speed_half_range"],
-                         name=name, memory_rates=law.get("memory_rates", 0))
+                         name=name, memory_rates=law.get("memory_rates", 0), signed=law.get("signed", False))
 
 
 def load_law(folder: str | os.PathLike) -> StructuredLaw:
@@ -227,7 +270,7 @@ def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
         raise ValueError(f"law 'start' has speeds {start['speed_center']} +- {start['speed_half_range']} m/s, "
                          f"the search {law.speed_center} +- {law.speed_half_range} m/s")
     g_old = np.asarray(start["gains"], dtype=np.float64)
-    names = feature_names(law.road_rates, law.memory_rates)
+    names = feature_names(law.road_rates, law.memory_rates, law.signed)
     g = np.zeros_like(law.gains)
     if g_old.shape[0] > g.shape[0]:
         raise ValueError(f"law 'start' has order {g_old.shape[0]}, more than the search's {g.shape[0]}")
@@ -306,6 +349,7 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
     law_cfg, s = cfg.law, cfg.search
     order, road_rates = int(law_cfg.get("order", 3)), int(law_cfg.get("road_rates", 0))
     memory_rates = int(law_cfg.get("memory_rates", 0))
+    signed = law_cfg.get("signed", False)
     if isinstance(law_cfg.get("start"), str):        # a named law: its gains go into config.json
         saved = json.loads((out / "config.json").read_text()) if resume and (out / "config.json").exists() else {}
         start = saved.get("law", {}).get("start")
@@ -323,9 +367,9 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
     write_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2))
     env = layout_env(cfg.env_id, cfg.env_kwargs)
     try:
-        law = StructuredLaw(env.unwrapped, start_gains(order, road_rates, memory_rates), road_rates,
+        law = StructuredLaw(env.unwrapped, start_gains(order, road_rates, memory_rates, signed), road_rates,
                             (lo + hi) / 2, (hi - lo) / 2, name=cfg.name or "structured",
-                            memory_rates=memory_rates)
+                            memory_rates=memory_rates, signed=signed)
         if isinstance(cfg.law.get("start"), dict):
             law.gains = warm_gains(cfg.law["start"], law)
     finally:

@@ -8,7 +8,13 @@ import pytest
 
 pytest.importorskip("cma")
 
-from halfcar_gym.agents.structured import StructuredLaw, feature_names, start_gains, warm_gains  # noqa: E402
+from halfcar_gym.agents.structured import (  # noqa: E402
+    StructuredLaw,
+    feature_names,
+    law_from_json,
+    start_gains,
+    warm_gains,
+)
 from halfcar_gym.agents.train import load_config, train  # noqa: E402
 
 import halfcar_gym  # noqa: E402, F401
@@ -227,3 +233,97 @@ def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_informa
         r = J[law] / J[ref]
         upper = r.mean() + stats.t.ppf(0.975, r.size - 1) * r.std(ddof=1) / np.sqrt(r.size)
         assert upper < 1.0, (law, ref, r.mean(), upper)
+
+
+def shipped_observations(name, speed=13.0, steps=300):
+    """A shipped law, and observations of its own env on a road driven by on-off skyhook."""
+    from halfcar_gym import agents
+
+    if name not in agents.available():
+        pytest.skip(f"{name} is not shipped")
+    law = agents.load(name)
+    env = gym.make(law.env_id, speed=speed, **{k: v for k, v in law.env_kwargs.items() if k != "speed_range"})
+    return law, env, rollout_observations(env, steps).astype(np.float64)
+
+
+def law_formula(law_json, obs, layout, signed=False):
+    """The law of agents/structured.py's docstring computed from law.json and the observation
+    columns with numpy alone: (N, 2) current fractions."""
+    col = layout.index
+    v = obs[:, col["speed"]]
+    strokes = obs[:, [col["stroke_front"], col["stroke_rear"]]]
+    rate = obs[:, [col["stroke_rate_front"], col["stroke_rate_rear"]]]
+    a, b = layout.config.vehicle.a, layout.config.vehicle.b
+    heave, pitch = obs[:, col["heave_rate"]], obs[:, col["pitch_rate"]]
+    body = np.column_stack([heave + a * pitch, heave - b * pitch])
+    acc = obs[:, [col[k] for k in ("heave_acc", "pitch_acc", "wheel_acc_front", "wheel_acc_rear")]]
+    measured = np.column_stack([strokes, rate, body, acc])
+    h, d = obs[:, layout.preview], np.asarray(layout.preview_points)
+    road = v[:, None] * np.diff(h, axis=1) / np.diff(d)
+    hm = np.column_stack([h[:, :1], obs[:, layout.memory]])
+    dm = np.concatenate([d[:1], layout.memory_points])
+    stored = v[:, None] * np.diff(hm, axis=1) / np.diff(dm) if len(layout.memory_points) else np.zeros((len(v), 0))
+    raw = np.column_stack([measured, road[:, : law_json["road_rates"]], stored[:, : law_json.get("memory_rates", 0)],
+                           np.ones(len(v))])
+    n_plain = raw.shape[1]
+    g = np.asarray(law_json["gains"])
+    s = (v - law_json["speed_center"]) / law_json["speed_half_range"]
+    fd = np.zeros((len(v), 2))
+    for c in range(2):
+        phi = raw
+        if signed:
+            phi = np.column_stack([raw, np.column_stack([measured, np.ones(len(v))]) * np.sign(rate[:, c:c + 1])])
+        phi = phi / np.asarray(law_json["feature_scales"])
+        assert phi.shape[1] == (n_plain + 11 if signed else n_plain) == g.shape[2]
+        fd[:, c] = sum(s ** k * (phi @ g[k, c]) for k in range(g.shape[0]))
+    return np.clip(-fd * np.sign(rate), 0.0, 1.0)
+
+
+@pytest.mark.parametrize("name", ["es-preview-memory", "es-nopreview"])
+def test_shipped_laws_keep_their_formula_with_the_signed_option_off(name):
+    """The shipped laws are the plain law (no ``signed`` in law.json), their currents those of
+    the docstring's formula computed here from the observation columns; the same law carried
+    into the ``signed`` layout (zero gains on the signed features) gives bit-identical actions."""
+    from halfcar_gym import agents
+
+    law, env, obs = shipped_observations(name)
+    saved = json.loads((agents.POLICY_DIR / name / "law.json").read_text())
+    assert "signed" not in saved and not law.signed
+    assert all(law.to_json()[k] == v for k, v in saved.items())
+    np.testing.assert_allclose(law.levels(obs), law_formula(saved, obs, law.layout), rtol=1e-12, atol=1e-12)
+    wide = StructuredLaw(env.unwrapped, start_gains(3, law.road_rates, law.memory_rates, True), law.road_rates,
+                         law.speed_center, law.speed_half_range, memory_rates=law.memory_rates, signed=True)
+    wide.gains = warm_gains(saved, wide)
+    np.testing.assert_array_equal(wide.predict(obs)[0], law.predict(obs)[0])
+
+
+def test_signed_features_follow_the_formula_and_batch_candidates():
+    """With random gains the signed law equals the independent formula; a gain -b on a corner's
+    bias*sign alone asks for the current share clip(b, 0, 1) whichever way the stroke moves;
+    a block of candidates equals each law on its own (bit for bit); the law round-trips law.json."""
+    env = gym.make("halfcar_gym/HalfCarMR-v0", speed=11.0, road_memory=2.814, **KW)
+    obs = rollout_observations(env, 200).astype(np.float64)
+    names = feature_names(9, 4, signed=True)
+    assert names[:len(feature_names(9, 4))] == feature_names(9, 4) and names[-1] == "bias*sign"
+    rng = np.random.default_rng(5)
+    gains = rng.normal(size=(3, 2, 2, len(names)))
+    laws = [StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4, signed=True) for g in gains]
+    for law in laws:
+        np.testing.assert_allclose(law.levels(obs), law_formula(law.to_json(), obs, law.layout, signed=True),
+                                   rtol=1e-12, atol=1e-12)
+        again = law_from_json(env.unwrapped, json.loads(json.dumps(law.to_json())))
+        np.testing.assert_array_equal(again.levels(obs), law.levels(obs))
+    block = laws[0].levels(np.tile(obs, (2, 1)), gains[:2])
+    for i in range(2):
+        np.testing.assert_array_equal(block[i * len(obs):(i + 1) * len(obs)], laws[i].levels(obs))
+    g = np.zeros((1, 2, len(names)))
+    g[0, 0, -1], g[0, 1, -1] = -0.4, -1.7
+    rate = laws[0].layout.strokes(obs)[:, 2:]
+    moving = np.all(rate != 0, axis=1)
+    levels = StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4, signed=True).levels(obs)
+    np.testing.assert_array_equal(levels[moving], np.broadcast_to([0.4, 1.0], levels[moving].shape))
+    assert np.mean(rate[:, 0] > 0) > 0.2 and np.mean(rate[:, 0] < 0) > 0.2
+    with pytest.raises(ValueError, match="signed"):
+        StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4, signed="yes")
+    with pytest.raises(ValueError, match="gains"):
+        StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4)          # signed gains on a plain law
