@@ -56,7 +56,7 @@ from .common import TrainResult, held_out_J_of, policy_folder
 from .policy import EnvBound
 
 __all__ = ["StructuredLaw", "FEATURE_NAMES", "feature_names", "passive_share", "search", "train_search", "load_law",
-           "layout_env", "law_from_json", "start_gains", "warm_gains"]
+           "layout_env", "law_from_json", "start_gains", "start_steps", "warm_gains"]
 
 #: measured features before the road velocities, and the scale each is divided by [SI]
 FEATURE_NAMES: tuple[tuple[str, float], ...] = (
@@ -136,6 +136,9 @@ class StructuredLaw(Policy, EnvBound):
         #: (2,) full currents of the front and rear dampers [A]
         self.current_max = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
         self._scales = np.array([s for _, s in FEATURE_NAMES])
+        plain = feature_names(self.road_rates, self.memory_rates)
+        #: columns of :meth:`features` that the ``signed`` option multiplies by sign(v_rel)
+        self.signed_columns = [plain.index(n) for n in SIGNED_FEATURES]
 
     def features(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N, F) features shared by both corners (without the ``signed`` ones, which
@@ -188,12 +191,6 @@ class StructuredLaw(Policy, EnvBound):
         wide[:, :, 0, nf:nf + ns], wide[:, :, 1, nf + ns:] = g[:, :, 0, nf:], g[:, :, 1, nf:]
         fd = sum(s ** k * np.stack([matmul_rows(row[q], wide[q, k]) for q in range(p)]) for k in range(g.shape[1]))
         return fd.reshape(p * m, 2)
-
-    @property
-    def signed_columns(self) -> list[int]:
-        """Columns of :meth:`features` that the ``signed`` option multiplies by sign(v_rel)."""
-        names = feature_names(self.road_rates, self.memory_rates)
-        return [names.index(n) for n in SIGNED_FEATURES]
 
     def levels(self, obs: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
         """(N, 2) current fractions I / I_max (gains as in :meth:`desired_force`)."""
@@ -280,6 +277,19 @@ def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
         elif np.any(g_old[:, :, j]):
             raise ValueError(f"law 'start' reads {name!r}, which the search's law does not")
     return g
+
+
+def start_steps(start: dict[str, Any] | None, law: StructuredLaw, sigma_start: float, sigma0: float) -> np.ndarray:
+    """Per-gain multipliers of CMA-ES's first step ``sigma0`` (shape of ``law.gains``): the gains of
+    features the start law reads (``law.json`` contents) move by ``sigma_start``, the others by sigma0."""
+    if not isinstance(start, dict):
+        raise ValueError(f"search 'sigma_start' needs a law 'start' naming a shipped law, got {start!r}")
+    if not (sigma_start > 0 and sigma0 > 0):
+        raise ValueError(f"search 'sigma_start' and 'sigma0' must be > 0, got {sigma_start} and {sigma0}")
+    steps = np.ones_like(law.gains)
+    names = feature_names(law.road_rates, law.memory_rates, law.signed)
+    steps[: np.asarray(start["gains"]).shape[0], :, [names.index(n) for n in start["features"]]] = sigma_start / sigma0
+    return steps
 
 
 class _Arena:
@@ -384,8 +394,11 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
         np.random.set_state(state["rng"])            # cma samples from numpy's global generator
     else:
         ref = arena.J(np.broadcast_to(law.gains, (popsize, *shape)))[:, 0, :]       # (S, R)
-        es = cma.CMAEvolutionStrategy(law.gains.ravel(), float(s.get("sigma0", 0.3)),
-                                      {"popsize": popsize, "seed": seed + 1, "verbose": -9})
+        opts = {"popsize": popsize, "seed": seed + 1, "verbose": -9}
+        if "sigma_start" in s:                       # a smaller first step on the start law's own gains
+            opts["CMA_stds"] = start_steps(cfg.law.get("start"), law, float(s["sigma_start"]),
+                                           float(s.get("sigma0", 0.3))).ravel()
+        es = cma.CMAEvolutionStrategy(law.gains.ravel(), float(s.get("sigma0", 0.3)), opts)
         curve, wall0 = [], 0.0
         best_f = 1.0                                 # the starting law, by definition of the objective
         write_atomic(out / "law.json", json.dumps(law.to_json(), indent=1))

@@ -1,7 +1,7 @@
 """Decision time of learned policies per car, against Pendulum-v1, in the same process.
 
-One decision is ``policy.act(obs)`` on the policy's own env (its ``env_kwargs``, at the given
-speed): for a structured law (``agents/structured.py``) the features from the measured
+One decision is ``policy.act(obs)`` (``policy.predict`` for a batch) on the policy's own env
+(its ``env_kwargs``, at the given speed): for a structured law (``agents/structured.py``) the features from the measured
 observation, the speed polynomial of the gains and the passive share of the current.  Two
 cases: one car per call (the cost for one vehicle's controller), and a batch of ``--batch`` cars
 per call divided by the batch (the cost per car in the vector env and the benchmark).  The car
@@ -49,7 +49,7 @@ def time_policy(name: str, speed: float, decisions: int, batch: int, warmup: int
         for k in range(decisions):
             x = obs if case == "one" else many
             t, c = time.perf_counter(), time.thread_time()
-            a = pol.act(x)
+            a = pol.act(x) if case == "one" else pol.predict(x)[0]
             t_wall[k], t_cpu[k] = time.perf_counter() - t, time.thread_time() - c
             t, c = time.perf_counter(), time.thread_time()
             pend()

@@ -327,3 +327,37 @@ def test_signed_features_follow_the_formula_and_batch_candidates():
         StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4, signed="yes")
     with pytest.raises(ValueError, match="gains"):
         StructuredLaw(env, g, 9, 14.5, 9.5, memory_rates=4)          # signed gains on a plain law
+
+
+def test_signed_search_from_a_shipped_law_starts_there(tmp_path):
+    """A ``signed`` search warm-started from es-preview-memory: its generation-0 held-out J is
+    es-preview-memory's own (the signed gains start at zero), the start law's gains take the
+    smaller first step ``sigma_start``, and the saved law is signed and loads as saved."""
+    from halfcar_gym.agents.structured import start_steps
+    from halfcar_gym.agents.train import held_out_J_of
+
+    from halfcar_gym import agents
+
+    if "es-preview-memory" not in agents.available():
+        pytest.skip("es-preview-memory is not shipped")
+    cfg = tiny(1)
+    cfg["env_kwargs"].update(preview_points=20, road_memory=2.814)
+    cfg["law"].update(road_rates=19, memory_rates=12, signed=True, start="es-preview-memory")
+    cfg["search"].update(sigma0=0.3, sigma_start=0.03)
+    cfg["eval"]["every"] = 1
+    res = train(cfg, tmp_path / "run", progress=False)
+    assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview-memory"), cfg)
+    assert all(c["objective"] <= 1.0 for c in res.curve)
+    law = agents.load(str(tmp_path / "run"))
+    saved = json.loads((tmp_path / "run" / "law.json").read_text())
+    assert law.signed and saved["signed"] and saved["features"][-1] == "bias*sign"
+    np.testing.assert_array_equal(law.gains, saved["gains"])
+    start = json.loads((agents.POLICY_DIR / "es-preview-memory" / "law.json").read_text())
+    steps = start_steps(start, law, 0.03, 0.3)
+    n_plain = len(start["features"])
+    np.testing.assert_allclose(steps[:, :, :n_plain], 0.1)
+    np.testing.assert_array_equal(steps[:, :, n_plain:], 1.0)
+    with pytest.raises(ValueError, match="sigma_start"):
+        start_steps(None, law, 0.03, 0.3)
+    with pytest.raises(ValueError, match="sigma_start"):
+        start_steps(start, law, 0.0, 0.3)
