@@ -281,11 +281,13 @@ def warm_gains(start: dict[str, Any], law: StructuredLaw) -> np.ndarray:
 
 def start_steps(start: dict[str, Any] | None, law: StructuredLaw, sigma_start: float, sigma0: float) -> np.ndarray:
     """Per-gain multipliers of CMA-ES's first step ``sigma0`` (shape of ``law.gains``): the gains of
-    features the start law reads (``law.json`` contents) move by ``sigma_start``, the others by sigma0."""
+    features the start law reads (``law.json`` contents) move by ``sigma_start``, the others by sigma0;
+    ``sigma_start`` 0 keeps the start law's gains fixed (the search then learns only the gains of
+    the features it adds, an addition to the start law's force demand)."""
     if not isinstance(start, dict):
         raise ValueError(f"search 'sigma_start' needs a law 'start' naming a shipped law, got {start!r}")
-    if not (sigma_start > 0 and sigma0 > 0):
-        raise ValueError(f"search 'sigma_start' and 'sigma0' must be > 0, got {sigma_start} and {sigma0}")
+    if not (sigma_start >= 0 and sigma0 > 0):
+        raise ValueError(f"search 'sigma_start' must be >= 0 and 'sigma0' > 0, got {sigma_start} and {sigma0}")
     steps = np.ones_like(law.gains)
     names = feature_names(law.road_rates, law.memory_rates, law.signed)
     steps[: np.asarray(start["gains"]).shape[0], :, [names.index(n) for n in start["features"]]] = sigma_start / sigma0
@@ -396,8 +398,11 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
         ref = arena.J(np.broadcast_to(law.gains, (popsize, *shape)))[:, 0, :]       # (S, R)
         opts = {"popsize": popsize, "seed": seed + 1, "verbose": -9}
         if "sigma_start" in s:                       # a smaller first step on the start law's own gains
-            opts["CMA_stds"] = start_steps(cfg.law.get("start"), law, float(s["sigma_start"]),
-                                           float(s.get("sigma0", 0.3))).ravel()
+            steps = start_steps(cfg.law.get("start"), law, float(s["sigma_start"]), float(s.get("sigma0", 0.3))).ravel()
+            if np.any(steps == 0):
+                opts["fixed_variables"] = {int(i): float(law.gains.ravel()[i]) for i in np.flatnonzero(steps == 0)}
+            else:
+                opts["CMA_stds"] = steps
         es = cma.CMAEvolutionStrategy(law.gains.ravel(), float(s.get("sigma0", 0.3)), opts)
         curve, wall0 = [], 0.0
         best_f = 1.0                                 # the starting law, by definition of the objective

@@ -331,8 +331,9 @@ def test_signed_features_follow_the_formula_and_batch_candidates():
 
 def test_signed_search_from_a_shipped_law_starts_there(tmp_path):
     """A ``signed`` search warm-started from es-preview-memory: its generation-0 held-out J is
-    es-preview-memory's own (the signed gains start at zero), the start law's gains take the
-    smaller first step ``sigma_start``, and the saved law is signed and loads as saved."""
+    es-preview-memory's own (the signed gains start at zero), with ``sigma_start`` 0 the start
+    law's gains stay exactly its own (others take the smaller first step ``sigma_start`` > 0), and
+    the saved law is signed and loads as saved."""
     from halfcar_gym.agents.structured import start_steps
     from halfcar_gym.agents.train import held_out_J_of
 
@@ -343,7 +344,7 @@ def test_signed_search_from_a_shipped_law_starts_there(tmp_path):
     cfg = tiny(1)
     cfg["env_kwargs"].update(preview_points=20, road_memory=2.814)
     cfg["law"].update(road_rates=19, memory_rates=12, signed=True, start="es-preview-memory")
-    cfg["search"].update(sigma0=0.3, sigma_start=0.03)
+    cfg["search"].update(sigma0=0.3, sigma_start=0.0, generations=2)
     cfg["eval"]["every"] = 1
     res = train(cfg, tmp_path / "run", progress=False)
     assert res.curve[0]["J"] == held_out_J_of(agents.load("es-preview-memory"), cfg)
@@ -353,11 +354,15 @@ def test_signed_search_from_a_shipped_law_starts_there(tmp_path):
     assert law.signed and saved["signed"] and saved["features"][-1] == "bias*sign"
     np.testing.assert_array_equal(law.gains, saved["gains"])
     start = json.loads((agents.POLICY_DIR / "es-preview-memory" / "law.json").read_text())
-    steps = start_steps(start, law, 0.03, 0.3)
     n_plain = len(start["features"])
+    assert saved["features"][:n_plain] == start["features"]
+    np.testing.assert_array_equal(law.gains[:, :, :n_plain], start["gains"])
+    assert res.curve[-1]["objective"] == 1.0 or np.any(law.gains[:, :, n_plain:])
+    steps = start_steps(start, law, 0.03, 0.3)
     np.testing.assert_allclose(steps[:, :, :n_plain], 0.1)
     np.testing.assert_array_equal(steps[:, :, n_plain:], 1.0)
     with pytest.raises(ValueError, match="sigma_start"):
         start_steps(None, law, 0.03, 0.3)
     with pytest.raises(ValueError, match="sigma_start"):
-        start_steps(start, law, 0.0, 0.3)
+        start_steps(start, law, -0.1, 0.3)
+    np.testing.assert_array_equal(start_steps(start, law, 0.0, 0.3)[:, :, :n_plain], 0.0)
