@@ -130,14 +130,16 @@ def test_parameter_mappings_are_validated(name, cls):
         gym.make(MR, **{name: 3.0})
 
 
-def test_event_objects_need_their_kind_after_json():
-    """``asdict`` drops an event object's kind (a hump and a step have the same fields): the
-    round-tripped spec is refused with an error naming the event and 'kind'."""
-    from halfcar_gym.physics.obstacles import SpeedHump
+def test_event_objects_survive_json_by_their_kind():
+    """An event object keeps its kind through ``asdict`` (a hump and a step have the same other
+    fields): the round-tripped spec gives the same events and the same first observation."""
+    from halfcar_gym.physics.obstacles import Pothole, SineSweep, SpeedHump, Step
 
-    env = gym.make(MR, events=[SpeedHump(at=2.0)])
-    with pytest.raises(EnvArgumentError, match=r"events\[0\].*'kind'"):
-        gym.make(round_trip(env))
+    events = [SpeedHump(at=2.0), Step(at=1.0, height=0.01, length=2.0), Pothole(at=3.0), SineSweep(at=1.0, length=5.0)]
+    env = gym.make(MR, events=events)
+    again = gym.make(round_trip(env))
+    assert env_config(again).events == tuple(events)
+    assert np.array_equal(env.reset(seed=0)[0], again.reset(seed=0)[0])
 
 
 def test_round_tripped_values_are_plain_json_data():

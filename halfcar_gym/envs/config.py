@@ -269,8 +269,8 @@ def build_config(model: str, *, speed: float | None = None,
     are parameter objects or mappings of their fields (:func:`parameter_object`), and every
     argument accepts the plain data ``EnvSpec.to_json`` turns it into (mappings for dataclasses,
     lists for tuples), so ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds the
-    environment; road events survive that round trip as mappings with ``"kind"`` (an event
-    object loses its kind in ``to_json``).  ``damper_front`` / ``damper_rear`` apply to the
+    environment (road events keep their ``kind`` field; a recorded profile round trips when given
+    as a mapping with its ``elevation`` list).  ``damper_front`` / ``damper_rear`` apply to the
     semi-active model only, ``force_max`` to the active model only.  ``integrator``:
     "adaptive" (default; RK4 sub-steps split where the MR dampers are stiff) or "fixed" (one
     RK4 step per ``sub_step``), see :class:`halfcar_gym.physics.simulator.HalfCarBatch`.

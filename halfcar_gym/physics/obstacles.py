@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +68,9 @@ class SpeedHump(_Span):
     at: float = 20.0
     height: float = 0.075
     length: float = 3.7
+    #: the name of :data:`EVENT_KINDS` (not an argument): kept by ``dataclasses.asdict``, so that an
+    #: event in an ``EnvSpec`` survives its JSON round trip
+    kind: str = field(default="hump", init=False, repr=False)
 
     def __post_init__(self):
         check_real("hump at", self.at, 0.0)
@@ -86,6 +89,9 @@ class Pothole(_Span):
     at: float = 20.0
     depth: float = 0.05
     length: float = 0.6
+    #: the name of :data:`EVENT_KINDS` (not an argument): kept by ``dataclasses.asdict``, so that an
+    #: event in an ``EnvSpec`` survives its JSON round trip
+    kind: str = field(default="pothole", init=False, repr=False)
 
     def __post_init__(self):
         check_real("pothole at", self.at, 0.0)
@@ -103,6 +109,9 @@ class Step(_Span):
     at: float = 20.0
     height: float = 0.02
     length: float = 5.0
+    #: the name of :data:`EVENT_KINDS` (not an argument): kept by ``dataclasses.asdict``, so that an
+    #: event in an ``EnvSpec`` survives its JSON round trip
+    kind: str = field(default="step", init=False, repr=False)
 
     def __post_init__(self):
         check_real("step at", self.at, 0.0)
@@ -124,6 +133,9 @@ class SineSweep(_Span):
     length: float = 200.0
     n_start: float = 0.05
     n_end: float = 2.0
+    #: the name of :data:`EVENT_KINDS` (not an argument): kept by ``dataclasses.asdict``, so that an
+    #: event in an ``EnvSpec`` survives its JSON round trip
+    kind: str = field(default="sweep", init=False, repr=False)
 
     def __post_init__(self):
         check_real("sweep at", self.at, 0.0)
