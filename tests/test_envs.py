@@ -163,6 +163,25 @@ def test_non_finite_action_raises(env_id, bad):
         env.step(np.array(bad, dtype=np.float32))
 
 
+def test_action_containers_step_alike():
+    """A list, a tuple, a (1, 2) array, an int array: the same action as the float array of its values."""
+    def first_step(action):
+        env = gym.make(MR).unwrapped
+        env.reset(seed=3)
+        return env.step(action)[0]
+    ref = first_step(np.array([1.0, 0.0]))
+    for action in ([1.0, 0.0], (1, 0), np.array([[1.0, 0.0]]), np.array([1, 0]), np.array([1.0, 0.0], np.float32)):
+        np.testing.assert_array_equal(first_step(action), ref)
+
+
+@pytest.mark.parametrize("bad", ["ab", np.array(["a", "b"]), [None, "x"]])
+def test_non_numeric_action_raises(bad):
+    env = gym.make(MR).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be 2 real numbers"):
+        env.step(bad)
+
+
 def test_wrong_action_shape_raises():
     env = gym.make(MR).unwrapped
     env.reset(seed=0)

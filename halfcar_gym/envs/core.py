@@ -96,41 +96,42 @@ _NO_DRAWS = np.zeros((0, 0, 0))
 
 
 @njit(cache=True)
-def _observe(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
-             low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-             reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights,
-             comfort):  # pragma: no cover - compiled
+def _observe(rows, score, mean_sq, i0, state, applied, params, kind, road, lag, speeds, dt, preview, full,
+             bounds, obs, weights, diverged, stroke_limit, penalty, reward, info, terminated, comfort_in, wk,
+             we, comfort_state):  # pragma: no cover - compiled
     """:func:`_observe_world` in the paper's ideal world (no world options): fewer arguments to
-    pass from Python on the nominal path."""
-    _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
-                   low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-                   reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights, comfort,
+    pass from Python on the nominal path (numba's dispatch costs about 0.15 us per argument)."""
+    _observe_world(rows, score, mean_sq, i0, state, applied, params, kind, road, lag, speeds, dt, preview, full,
+                   bounds, obs, weights, diverged, stroke_limit, penalty, reward, info, terminated, comfort_in,
+                   wk, we, comfort_state,
                    False, _NO_COLUMNS, _NO_STD, _NO_DRAWS, np.empty(0, np.int64), 0, False, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
-def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt, preview, full,
-                   low, high, obs, score, mean_sq, weights, diverged, stroke_limit, penalty,
-                   reward, terms, terminated, comfort_in, wk, we, state_k, state_e, comfort_weights, comfort,
-                   noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
+def _observe_world(rows, score, mean_sq, i0, state, applied, params, kind, road, lag, speeds, dt, preview, full,
+                   bounds, obs, weights, diverged, stroke_limit, penalty, reward, info, terminated, comfort_in,
+                   wk, we, comfort_state, noisy, noise_cols, noise_std, noise_z, noise_pos, n_road0, perr,
                    p_range, p_res, p_latency):  # pragma: no cover - compiled
-    """Observations (and, if ``score``, rewards, terms, comfort and terminations) of the cars in ``rows``.
+    """Observations (and, if ``score``, rewards, info values and terminations) of the cars in ``rows``.
 
-    Road heights are read from the batch's grids exactly as the kernel reads them (front wheel
+    ``mean_sq`` (N, 8) the step's mean squares of the metrics, ``i0`` the front wheel's grid point
+    (the arguments that change between calls come first; the rest are the core's arrays, updated
+    in place).  Road heights are read from the batch's grids exactly as the kernel reads them (front wheel
     at grid point i0, rear :func:`~halfcar_gym.physics.kernels.rear_road`); accelerations come from
-    the kernel's right-hand side.  A diverged car keeps its previous observation, gets the
-    reward ``-penalty``, NaN terms and comfort and terminates.  ``params`` (N, P) holds each car's
-    parameters.
+    the kernel's right-hand side; observations are clipped to ``bounds`` (2, n_obs), the lows then
+    the highs.  ``info`` (N, 10) gets the reward's terms ``weights[q] * mean_sq[:, q]`` (q < 8),
+    then the comfort channels.  A diverged car keeps its previous observation, gets the reward
+    ``-penalty``, NaN terms and terminates.  ``params`` (N, P) holds each car's parameters.
 
     Comfort (ISO 2631-1, if ``score``): the body's heave and pitch accelerations at the end of the
     step (``comfort_in[:, 0]``, ``comfort_in[:, 1]``) pass the Wk and We filters (``wk``, ``we``:
     packed systems, :meth:`~halfcar_gym.analysis.comfort.DiscreteWeighting.packed`), each car's
-    states carried in ``state_k`` / ``state_e`` (N, n); ``comfort`` (N, 2) gets the squares of the
-    weighted samples, the reward ``- comfort_weights . comfort`` more.  Car by car: a car's bits do
-    not depend on its batch.
+    states carried in ``comfort_state`` (N, n_k + n_e), Wk's then We's; the comfort columns of
+    ``info`` get the squares of the weighted samples, the reward ``- weights[8:] . info[:, 8:]``
+    more.  Car by car: a car's bits do not depend on its batch.
 
-    The world options (:mod:`halfcar_gym.envs.world`): if ``noisy``, column ``noise_cols[m]`` gets
-    ``noise_std[m] * noise_z[n, t, m]`` (standard normal draws, t = ``noise_pos[n]``, then advanced;
+    The world options (:mod:`halfcar_gym.envs.world`): if ``noisy``, column ``noise_cols[c]`` gets
+    ``noise_std[c] * noise_z[n, t, c]`` (standard normal draws, t = ``noise_pos[n]``, then advanced;
     a car whose block is used up gets none: it is being reset), before clipping; on the road
     samples (columns from ``n_road0``) the noise is the preview's height noise.  If ``perr``, the
     road samples are read ``V * p_latency`` behind their points, samples beyond ``p_range`` ahead
@@ -143,21 +144,24 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
     vals = np.empty(obs.shape[1])
     add = np.zeros(obs.shape[1] if noisy else 0)
     used_up = False
-    tmp = np.empty(max(state_k.shape[1], state_e.shape[1]))
-    charge = comfort_weights[0] != 0.0 or comfort_weights[1] != 0.0
+    n_k = wk.shape[0] - 1
+    n_e = we.shape[0] - 1
+    tmp = np.empty(max(n_k, n_e))
+    m = kernels.N_METRICS
+    charge = weights[m] != 0.0 or weights[m + 1] != 0.0
     for n in range(n_car):
         if not rows[n]:
             continue
         if score:
-            yk = filter_sample(wk, state_k[n], comfort_in[n, 0], tmp)
-            ye = filter_sample(we, state_e[n], comfort_in[n, 1], tmp)
-            comfort[n, 0] = yk * yk
-            comfort[n, 1] = ye * ye
+            yk = filter_sample(wk, comfort_state[n, :n_k], comfort_in[n, 0], tmp)
+            ye = filter_sample(we, comfort_state[n, n_k:n_k + n_e], comfort_in[n, 1], tmp)
+            info[n, m] = yk * yk
+            info[n, m + 1] = ye * ye
         if diverged[n]:
             if score:
                 reward[n] = -penalty
-                for q in range(kernels.N_METRICS):
-                    terms[n, q] = np.nan
+                for q in range(m):
+                    info[n, q] = np.nan
                 terminated[n] = True
             continue
         x = state[n]
@@ -166,13 +170,13 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
         b = params[n, 11]
         if score:
             s = 0.0
-            for q in range(kernels.N_METRICS):
+            for q in range(m):
                 t = weights[q] * mean_sq[n, q]
-                terms[n, q] = t
+                info[n, q] = t
                 s += t
             reward[n] = -s
             if charge:
-                reward[n] -= comfort_weights[0] * comfort[n, 0] + comfort_weights[1] * comfort[n, 1]
+                reward[n] -= weights[m] * info[n, m] + weights[m + 1] * info[n, m + 1]
             s_f, s_r = kernels.strokes(x, a, b)
             terminated[n] = abs(s_f) > stroke_limit or abs(s_r) > stroke_limit
         j = 0
@@ -200,8 +204,8 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
         if noisy:
             t = noise_pos[n]
             if t < noise_z.shape[1]:
-                for m in range(noise_cols.shape[0]):
-                    add[noise_cols[m]] = noise_std[m] * noise_z[n, t, m]
+                for c in range(noise_cols.shape[0]):
+                    add[noise_cols[c]] = noise_std[c] * noise_z[n, t, c]
                 noise_pos[n] = t + 1
                 used_up |= t + 1 == noise_z.shape[1]
             else:
@@ -230,10 +234,10 @@ def _observe_world(rows, state, applied, params, kind, road, i0, lag, speeds, dt
             vals[j + p] = h
         for q in range(obs.shape[1]):
             v = vals[q]
-            if v < low[q]:
-                v = low[q]
-            elif v > high[q]:
-                v = high[q]
+            if v < bounds[0, q]:
+                v = bounds[0, q]
+            elif v > bounds[1, q]:
+                v = bounds[1, q]
             obs[n, q] = v
     return used_up
 
@@ -266,8 +270,7 @@ class HalfCarCore:
                                   unilateral_tyres=config.unilateral_tyres)
         self.layout = ObservationLayout(config)
         self.low, self.high = observation_bounds(config)
-        self._low64 = self.low.astype(np.float64)
-        self._high64 = self.high.astype(np.float64)
+        self._bounds = np.array([self.low, self.high], dtype=np.float64)
         self.obs_dim = self.low.size
         self._preview_columns = self.layout.preview
         self.obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
@@ -281,6 +284,8 @@ class HalfCarCore:
         self.clipped = np.zeros(self.n, dtype=bool)
         self.speeds = np.full(self.n, config.speed_low)
         self.weights = np.asarray(config.weights, dtype=np.float64)
+        # the reward's weights of the info columns (the terms', then the comfort channels')
+        self._info_weights = np.concatenate([self.weights, np.asarray(config.comfort_weights, dtype=np.float64)])
         self._offset = np.asarray(config.action_offset, dtype=np.float64)
         self._scale = np.asarray(config.action_scale, dtype=np.float64)
         self._physical = np.zeros((self.n, 2))
@@ -291,6 +296,15 @@ class HalfCarCore:
         self._ready = False
         self._setup_world(config)
         self._init_comfort()
+        b = self.batch
+        road, _, lag = b.road_buffer()
+        # what the observer reads and writes besides (rows, score, mean_sq, i0): arrays updated in
+        # place, bound once (a step passes them on without looking them up)
+        self._observer_args = (b.state, b.applied, self._car_params, b.kind, road, lag,
+                               self.speeds, config.sub_step, self._road_points, self._full, self._bounds,
+                               self.obs, self._info_weights, b.diverged, config.stroke_limit,
+                               config.divergence_penalty, self.reward, self.info_values, self.terminated,
+                               b.last, *self._comfort_packed, self._comfort_state)
 
     # -------------------------------------------------------------- the world options
     def _setup_world(self, config: EnvConfig) -> None:
@@ -448,25 +462,13 @@ class HalfCarCore:
         self._compute(self._all, True, mean_sq)
 
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
-        b = self.batch
-        road, i0, lag = b.road_buffer()
-        c = self.config
+        i0 = self.batch.road_buffer()[1]
         if not self._world:
-            _observe(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds, c.sub_step,
-                     self._road_points, self._full, self._low64, self._high64, self.obs, score,
-                     mean_sq, self.weights, b.diverged, c.stroke_limit,
-                     c.divergence_penalty, self.reward, self.terms, self.terminated, b.last, *self._comfort_packed,
-                     *self._comfort_states, self._comfort_weights, self.comfort)
+            _observe(rows, score, mean_sq, i0, *self._observer_args)
             return
-        used_up = _observe_world(rows, b.state, b.applied, self._car_params, b.kind, road, i0, lag, self.speeds,
-                           c.sub_step, self._road_points, self._full, self._low64, self._high64, self.obs, score,
-                           mean_sq, self.weights, b.diverged, c.stroke_limit,
-                           c.divergence_penalty, self.reward, self.terms, self.terminated, b.last,
-                           *self._comfort_packed, *self._comfort_states, self._comfort_weights, self.comfort,
-                           self._noisy,
-                           self._noise_cols, self._noise_std, self._noise_z, self._noise_pos, self._n_road0,
-                           self._perr, self._p_range, self._p_res, self._p_latency)
-        self._refill |= used_up
+        self._refill |= _observe_world(rows, score, mean_sq, i0, *self._observer_args, self._noisy,
+                                       self._noise_cols, self._noise_std, self._noise_z, self._noise_pos,
+                                       self._n_road0, self._perr, self._p_range, self._p_res, self._p_latency)
 
     # -------------------------------------------------------------- ISO 2631-1 comfort
     def _init_comfort(self) -> None:
@@ -475,13 +477,12 @@ class HalfCarCore:
         period = self.config.control_period
         self._comfort_filters = tuple(discretize(name, period, COMFORT_FILTER_METHOD) for name in ("Wk", "We"))
         self._comfort_packed = tuple(d.packed() for d in self._comfort_filters)
-        self._comfort_states = tuple(np.zeros((self.n, d.A.shape[0])) for d in self._comfort_filters)
+        # each car's filter states, Wk's then We's
+        self._comfort_state = np.zeros((self.n, sum(d.A.shape[0] for d in self._comfort_filters)))
         self.comfort = self.info_values[:, kernels.N_METRICS:]
-        self._comfort_weights = np.asarray(self.config.comfort_weights, dtype=np.float64)
 
     def _reset_comfort(self, rows: np.ndarray) -> None:
-        for state in self._comfort_states:
-            state[rows] = 0.0
+        self._comfort_state[rows] = 0.0
         self.comfort[rows] = 0.0
 
     def full_state(self) -> np.ndarray:

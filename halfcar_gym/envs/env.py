@@ -69,6 +69,13 @@ class HalfCarEnv(gym.Env):
         self._key = config.applied_key
         self._renderer = None
         self._ended: str | None = None      # why the episode is over, None while it runs
+        # the core's arrays a step reads (updated in place), looked up once
+        core = self._core
+        self._action = np.zeros((1, 2))
+        self._obs_row, self._info_row, self._applied_row = core.obs[0], core.info_values[0], core.applied[0]
+        self._reward, self._terminated, self._diverged, self._clipped = (core.reward, core.terminated,
+                                                                         core.diverged, core.clipped)
+        self._limits = core.batch.lift_off is not None
 
     # -------------------------------------------------------------- gymnasium API
     def step(self, action):
@@ -77,28 +84,37 @@ class HalfCarEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if self._ended is not None:
             raise gym.error.ResetNeeded(f"the episode is over ({self._ended}): call reset() before step()")
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            self._action[0] = action                # the common case, without a temporary array
+        else:
+            self._action[0] = self._as_action(action)
+        core.set_actions(self._action)
+        core.step()
+        diverged = bool(self._diverged[0])
+        terminated = bool(self._terminated[0])
+        if terminated:
+            self._ended = ("terminated: the numerical solution diverged" if diverged else
+                           f"terminated: a suspension stroke exceeded stroke_limit = {self.config.stroke_limit:g} m")
+        info = dict(zip(core.info_names, self._info_row.tolist()))
+        info[self._key] = self._applied_row.copy()
+        info["action_clipped"] = bool(self._clipped[0])
+        info["diverged"] = diverged
+        if self._limits:
+            info.update(core.limit_info(0))
+        if self.render_mode == "human":
+            self.render()
+        return self._obs_row.copy(), float(self._reward[0]), terminated, False, info
+
+    @staticmethod
+    def _as_action(action) -> np.ndarray:
+        """``action`` as 2 floats, or a ValueError that says what it got."""
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"action must be 2 real numbers, got {action!r}") from None
         if a.size != 2:
             raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
-        core.set_actions(a.reshape(1, 2))
-        core.step()
-        diverged = bool(core.diverged[0])
-        terminated = bool(core.terminated[0])
-        if terminated:
-            self._ended = ("terminated: the numerical solution diverged" if diverged else
-                           f"terminated: a suspension stroke exceeded stroke_limit = {self.config.stroke_limit:g} m")
-        info = dict(zip(core.info_names, core.info_values[0].tolist()))
-        info[self._key] = core.applied[0].copy()
-        info["action_clipped"] = bool(core.clipped[0])
-        info["diverged"] = diverged
-        if core.batch.lift_off is not None:
-            info.update(core.limit_info(0))
-        if self.render_mode == "human":
-            self.render()
-        return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
+        return a.reshape(2)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

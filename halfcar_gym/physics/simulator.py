@@ -185,6 +185,14 @@ class HalfCarBatch:
         self._sub_count = 0
         self._start = np.zeros(n, dtype=np.int64)
         self._result = StepResult(self._ms, self._last, self._clipped, self.diverged)
+        # the kernel's arguments besides (actions, i0, n_sub): arrays updated in place and constants,
+        # bound once (a control step of one car is short enough for the look-ups to show)
+        self._kernel_args = ((self.state, self.applied),
+                             (self.action_low, self.action_high, self._act, self._clipped, self.car_params,
+                              self.kind, self._road),
+                             (self._lag,),
+                             (self.dt, self._lag_coef, self._ms, self._last, self.diverged, self.state_bound,
+                              self._stiff_step, self.lift_off))
 
     # ------------------------------------------------------------------ set-up
     def reset(self, speeds: float | Sequence[float] | np.ndarray, rngs: Sequence[np.random.Generator],
@@ -265,14 +273,12 @@ class HalfCarBatch:
         done = 0
         if self.lift_off is not None:
             self.lift_off[:] = 0.0
+        head, mid, lag, tail = self._kernel_args
         while done < n_sub:
             m = min(n_sub - done, self._chunk)
             if self._i0 + m + 1 + self._ahead >= self._filled:
                 self._ensure(m + 1 + self._ahead)
-            ok = kernels.advance(self.state, self.applied, a, self.action_low, self.action_high,
-                                 self._act, self._clipped, self.car_params, self.kind, self._road, self._i0,
-                                 self._lag, m, self.dt, self._lag_coef, self._ms, self._last,
-                                 self.diverged, self.state_bound, self._stiff_step, self.lift_off)
+            ok = kernels.advance(*head, a, *mid, self._i0, *lag, m, *tail)
             if not ok:
                 raise ValueError("actions must be finite; got NaN or infinite values")
             if done:
