@@ -137,7 +137,8 @@ def simulate(grids: np.ndarray, speed: float, currents, stiff_step: float, n_tra
         a = np.ascontiguousarray(currents(k), dtype=float)
         t = time.process_time()
         kernels.advance(x, cur, a, low, high, act, clipped, p, kernels.SEMI_ACTIVE, grids,
-                        (i0 + k) * refine, lags, per_call * refine, h, ones, ms, last, div, 100.0, stiff_step)
+                        (i0 + k) * refine, lags, per_call * refine, h, ones, ms, last, div, 100.0, stiff_step,
+                        kernels.NO_LIFT_OFF)
         cpu += time.process_time() - t
         if k + per_call > n_trans:
             with np.errstate(invalid="ignore"):

@@ -26,7 +26,7 @@ def kernel_args(n: int, n_sub: int):
     return (np.zeros((n, 12)), np.zeros((n, 2)), np.full((n, 2), 0.5), np.zeros(2), np.full(2, 1.5),
             np.zeros((n, 2)), np.zeros(n, dtype=bool), np.tile(p, (n, 1)), kernels.SEMI_ACTIVE, road, 1000,
             np.full(n, 563.0), n_sub, 5e-4, np.ones(2), np.zeros((n, 8)), np.zeros((n, 8)),
-            np.zeros(n, dtype=bool), 1e3)
+            np.zeros(n, dtype=bool), 1e3, kernels.STIFF_STEP, kernels.NO_LIFT_OFF)
 
 
 def main() -> None:

@@ -66,7 +66,7 @@ def integrate(grid, speed, current, n_steps, stiff_step, refine=1):
         assert kernels.advance(x, cur, act, np.zeros(2), np.full(2, 1.5), np.zeros((n, 2)), np.zeros(n, dtype=bool),
                                np.tile(P, (n, 1)), kernels.SEMI_ACTIVE, grid, (i0 + k) * refine,
                                np.full(n, lag * refine), refine, DT / refine, np.ones(2), ms, last, div, 100.0,
-                               stiff_step)
+                               stiff_step, kernels.NO_LIFT_OFF)
         out[:, k] = last
     assert not div.any()
     return x, out
@@ -112,7 +112,7 @@ def test_fixed_path_is_one_plain_rk4_step_per_sub_step():
     ms, last, div = np.zeros((n, 8)), np.zeros((n, 8)), np.zeros(n, dtype=bool)
     assert kernels.advance(x, np.zeros((n, 2)), np.array([cur]), np.zeros(2), np.full(2, 1.5), np.zeros((n, 2)),
                            np.zeros(n, dtype=bool), P[None, :], kernels.SEMI_ACTIVE, grid[None, :], i0, np.array([lag]),
-                           n_steps, DT, np.ones(2), ms, last, div, 100.0, 0.0)
+                           n_steps, DT, np.ones(2), ms, last, div, 100.0, 0.0, kernels.NO_LIFT_OFF)
 
     def road(t):                           # front and rear heights at time t after the start [m]
         s = i0 + t / DT
@@ -176,7 +176,8 @@ def test_adaptive_path_holds_at_a_10_ms_sub_step():
         div = np.zeros(1, dtype=bool)
         kernels.advance(x, np.zeros((1, 2)), np.full((1, 2), 1.5), np.zeros(2), np.full(2, 1.5), np.zeros((1, 2)),
                         np.zeros(1, dtype=bool), P[None, :], kernels.SEMI_ACTIVE, np.zeros((1, 200)), 10,
-                        np.full(1, 5.0), 100, 0.01, np.ones(2), np.zeros((1, 8)), np.zeros((1, 8)), div, 1e3, stiff)
+                        np.full(1, 5.0), 100, 0.01, np.ones(2), np.zeros((1, 8)), np.zeros((1, 8)), div, 1e3, stiff,
+                        kernels.NO_LIFT_OFF)
         out.append((bool(div[0]), np.abs(x[0]).max()))
     assert out[0][0] and not out[1][0]
     assert out[1][1] < 1.0                 # the 1 m/s wheel kick has died out after 1 s
@@ -198,7 +199,7 @@ def test_a_car_gets_the_same_bits_alone_and_in_a_batch():
                         np.zeros(k, dtype=bool), np.tile(P, (k, 1)), kernels.SEMI_ACTIVE,
                         np.ascontiguousarray(grid[rows]), i0, lag[rows], n_sub, DT, np.ones(2), ms, last,
                         np.zeros(k, dtype=bool), 100.0,
-                        kernels.STIFF_STEP)
+                        kernels.STIFF_STEP, kernels.NO_LIFT_OFF)
         return x, ms, last
 
     xb, sb, lb = go(list(range(n)))

@@ -23,7 +23,7 @@ def run(kind, x, act, road, n_sub, dt=5e-4, lag=None, i0=10, stiff_step=kernels.
     big = np.full(2, np.inf)
     assert kernels.advance(x, np.zeros((n, 2)), np.asarray(act, dtype=float), -big, big, np.zeros((n, 2)),
                            np.zeros(n, dtype=bool), np.tile(P, (n, 1)), kind, road, i0, lag, n_sub, dt, np.ones(2),
-                           mean_sq, last, div, 1e3, stiff_step)
+                           mean_sq, last, div, 1e3, stiff_step, kernels.NO_LIFT_OFF)
     return mean_sq, last, div
 
 

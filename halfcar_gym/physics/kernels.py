@@ -58,6 +58,8 @@ _STOP_FIELDS = ("bump_clearance", "bump_stiffness", "bump_cubic",
 _STOP = _LIM + 3
 _LOAD = _STOP + len(_STOP_FIELDS)   # static wheel loads W_f, W_r [N]
 N_PARAMS = _LOAD + 2
+#: the ``lift_off`` argument of :func:`advance` that tracks nothing (tyres that never leave the road)
+NO_LIFT_OFF = np.zeros((0, 2))
 
 
 def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperParams,
@@ -324,13 +326,17 @@ def _stiff_rate(x, dx, p, kind, cof):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, k2, k3, k4, xs):
+def _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, ks, xs):
     """One classical RK4 step of length h [s] from xn (in place), k1 = dx/dt at xn given.
 
-    The road heights are those at the step's start, middle and end (front hf*, rear hr*).
+    The road heights are those at the step's start, middle and end (front hf*, rear hr*); ``ks``
+    (3, 12) receives k2, k3, k4 and ``xs`` (12,) is scratch.  Inlined: :func:`advance` calls it
+    from one place only, so that the kernel holds four copies of the right-hand side (each adds
+    seconds to its compilation).
     """
     half = 0.5 * h
     sixth = h / 6.0
+    k2, k3, k4 = ks[0], ks[1], ks[2]
     for q in range(N_STATES):
         xs[q] = xn[q] + half * k1[q]
     _rhs(xs, hfm, hrm, p, kind, cof, k2)
@@ -342,6 +348,14 @@ def _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, k2, k3, k4,
     _rhs(xs, hf1, hr1, p, kind, cof, k4)
     for q in range(N_STATES):
         xn[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _rhs_call(x, hf, hr, p, kind, cof, dx):
+    """:func:`_rhs` as a called function (not inlined): for the places of :func:`advance` that
+    run once per control step or micro-step, and for :func:`rhs`: each inlined copy of the
+    right-hand side adds seconds to a compilation."""
+    return _rhs(x, hf, hr, p, kind, cof, dx)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -362,7 +376,7 @@ MAX_SPLIT = 1024
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
-            lag_coef, mean_sq, last, diverged, state_bound, stiff_step=STIFF_STEP, lift_off=None):
+            lag_coef, mean_sq, last, diverged, state_bound, stiff_step, lift_off):
     """Integrate N vehicles over ``n_sub`` sub-steps of ``dt`` seconds, in place.
 
     ``act_in`` (N, 2) commanded currents [A] (or forces [N]) are checked and clipped to
@@ -384,8 +398,10 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
     wheel's height at its middle as the mean of the heights at its ends (exact unless the rear
     straddles a grid point); micro-steps read the linear profile at their own instants.
 
-    ``lift_off`` (N, 2), if given, is increased by ``dt`` [s] for each sub-step at whose start
-    the front / rear wheel is off the ground (:func:`off_ground`, from the car's static loads).
+    ``lift_off`` (N, 2) is increased by ``dt`` [s] for each sub-step at whose start the front /
+    rear wheel is off the ground (:func:`off_ground`, from the car's static loads); an empty
+    (0, 2) array tracks nothing.  (Every argument is always an array of the same kind, so the
+    kernel compiles once; ``stiff_step`` is :data:`STIFF_STEP` for the adaptive integrator.)
     """
     n_veh = x.shape[0]
     for n in range(n_veh):
@@ -404,13 +420,12 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
     sumsq = mean_sq
     sumsq[:] = 0.0
     k1 = np.empty(N_STATES)
-    k2 = np.empty(N_STATES)
-    k3 = np.empty(N_STATES)
-    k4 = np.empty(N_STATES)
+    ks = np.empty((3, N_STATES))
     xs = np.empty(N_STATES)
     cof = np.zeros(8)
     met = np.empty(N_METRICS)
     split_per_rate = dt / stiff_step if stiff_step > 0.0 else 0.0
+    track_lift_off = lift_off.shape[0] > 0
     for n in range(n_veh):
         if diverged[n]:
             continue
@@ -433,32 +448,35 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
             _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
             for q in range(N_METRICS):
                 sumsq[n, q] += met[q] * met[q]
-            if lift_off is not None:
+            if track_lift_off:
                 if off_ground(xn[4], hf0, p[8], p[_LOAD]):
                     lift_off[n, 0] += dt
                 if off_ground(xn[6], hr0, p[9], p[_LOAD + 1]):
                     lift_off[n, 1] += dt
             r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
-            if not r > 1.0:            # also NaN: the divergence check takes over
-                hf1 = row[i + 1]
-                hr1 = _rear_road_at(row, i + 1, nl, fr)
-                _rk4_step(xn, k1, dt, hf0, 0.5 * (hf0 + hf1), hf1, hr0, 0.5 * (hr0 + hr1), hr1,
-                          p, kind, cof, k2, k3, k4, xs)
-                continue
-            m = MAX_SPLIT if r >= MAX_SPLIT else int(math.ceil(r))
-            h = dt / m
+            whole = not r > 1.0        # also NaN: the divergence check takes over
+            m = 1 if whole else (MAX_SPLIT if r >= MAX_SPLIT else int(math.ceil(r)))
+            h = dt if whole else dt / m
             df = row[i + 1] - hf0
-            for s in range(m):
-                t0 = s / m
-                tm = (s + 0.5) / m
-                t1 = (s + 1.0) / m
-                if s > 0:
-                    hf0 = row[i] + t0 * df
-                    hr0 = _road_from(row, ir, 1.0 - fr + t0)
-                    _rhs(xn, hf0, hr0, p, kind, cof, k1)
-                _rk4_step(xn, k1, h, hf0, row[i] + tm * df, row[i] + t1 * df, hr0,
-                          _road_from(row, ir, 1.0 - fr + tm), _road_from(row, ir, 1.0 - fr + t1),
-                          p, kind, cof, k2, k3, k4, xs)
+            for s in range(m):         # one RK4 call site: the kernel holds one copy of it
+                if whole:
+                    hf1 = row[i + 1]
+                    hr1 = _rear_road_at(row, i + 1, nl, fr)
+                    hfm = 0.5 * (hf0 + hf1)
+                    hrm = 0.5 * (hr0 + hr1)
+                else:
+                    t0 = s / m
+                    tm = (s + 0.5) / m
+                    t1 = (s + 1.0) / m
+                    if s > 0:
+                        hf0 = row[i] + t0 * df
+                        hr0 = _road_from(row, ir, 1.0 - fr + t0)
+                        _rhs_call(xn, hf0, hr0, p, kind, cof, k1)
+                    hfm = row[i] + tm * df
+                    hf1 = row[i] + t1 * df
+                    hrm = _road_from(row, ir, 1.0 - fr + tm)
+                    hr1 = _road_from(row, ir, 1.0 - fr + t1)
+                _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, ks, xs)
         ok = True
         for q in range(N_STATES):
             if not abs(xn[q]) < state_bound:   # also catches NaN
@@ -471,7 +489,7 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
         i = i0 + n_sub
         hf = row[i]
         hr = _rear_road_at(row, i, nl, fr)
-        uf, ur = _rhs(xn, hf, hr, p, kind, cof, k1)
+        uf, ur = _rhs_call(xn, hf, hr, p, kind, cof, k1)
         _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
     inv = 1.0 / n_sub
     for n in range(n_veh):
@@ -482,10 +500,10 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def rhs(x, hf, hr, p, kind, cur_f, cur_r, dx):
-    """dx/dt of one vehicle at fixed road heights and currents (or forces); for tests."""
+    """dx/dt of one vehicle at fixed road heights and currents (or forces) (the environments' observer, tests)."""
     cof = np.zeros(8)
     _coefficients(p, kind, cur_f, cur_r, cof)
-    return _rhs(x, hf, hr, p, kind, cof, dx)
+    return _rhs_call(x, hf, hr, p, kind, cof, dx)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)

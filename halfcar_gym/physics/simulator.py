@@ -192,7 +192,7 @@ class HalfCarBatch:
                               self.kind, self._road),
                              (self._lag,),
                              (self.dt, self._lag_coef, self._ms, self._last, self.diverged, self.state_bound,
-                              self._stiff_step, self.lift_off))
+                              self._stiff_step, kernels.NO_LIFT_OFF if self.lift_off is None else self.lift_off))
 
     # ------------------------------------------------------------------ set-up
     def reset(self, speeds: float | Sequence[float] | np.ndarray, rngs: Sequence[np.random.Generator],
