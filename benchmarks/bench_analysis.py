@@ -2,7 +2,8 @@
 
 Times (best of several repeats, seconds): one solve at 10 m/s, 0.5 / 0.5 A from the default
 start; a 48-speed sweep (0.5-24 m/s) at 0 / 0 A and 1.5 / 1.5 A with warm starts; one exact
-covariance (Lyapunov with the delay term) of the 14-state model.  Usage:
+covariance (Lyapunov with the delay term) of the 14-state model; each timed in turns with
+gymnasium's Pendulum-v1 step (the ratios carry over between machines).  Usage:
 ``python benchmarks/bench_analysis.py [--json] [--repeats N]``.
 """
 
@@ -12,7 +13,7 @@ import argparse
 import json
 
 import numpy as np
-from timing import best_of
+from timing import interleaved, pendulum_stepper
 
 from halfcar_gym.analysis.covariance import state_covariance
 from halfcar_gym.analysis.linearization import equivalent_linearization, linearization_sweep
@@ -27,14 +28,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     one = equivalent_linearization(10.0, 0.5, 0.5)
-    t_one = best_of(lambda: equivalent_linearization(10.0, 0.5, 0.5), args.repeats, 20)[1]
 
     def sweep():
         return linearization_sweep(SWEEP_SPEEDS, 0.0, 0.0) + linearization_sweep(SWEEP_SPEEDS, 1.5, 1.5)
 
     res = sweep()
-    t_sweep = best_of(sweep, args.repeats)[1]
-    t_cov = best_of(lambda: state_covariance(one.model), args.repeats, 200)[1]
+    best = interleaved({"one": (lambda: equivalent_linearization(10.0, 0.5, 0.5), 20), "sweep": (sweep, 1),
+                        "cov": (lambda: state_covariance(one.model), 200),
+                        "pendulum": (pendulum_stepper(), 5000)}, args.repeats)
+    t_one, t_sweep, t_cov, t_pend = (best[k][1] for k in ("one", "sweep", "cov", "pendulum"))
     its = [r.iterations for r in res]
     out = {
         "one_solve_s": t_one,
@@ -43,6 +45,9 @@ def main(argv=None) -> int:
         "sweep_iterations_max": int(max(its)),
         "sweep_iterations_mean": float(np.mean(its)),
         "covariance_s": t_cov,
+        "pendulum_step_us": t_pend * 1e6,
+        "one_solve_over_pendulum": t_one / t_pend,
+        "sweep_over_pendulum": t_sweep / t_pend,
     }
     if args.json:
         print(json.dumps(out))

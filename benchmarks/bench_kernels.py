@@ -3,7 +3,7 @@
 Measured in one process as CPU time of that process (what the code costs on one core,
 whatever else the machine runs): one control step (10 RK4 sub-steps of 0.5 ms) of one car,
 through the raw kernel and through HalfCarBatch.step; batch throughput in vehicle-sub-steps
-per second at N = 256, kernel alone and with road generation.  Usage:
+per second at N = 256, kernel alone and with road generation; all timed in turns with Pendulum-v1.  Usage:
 ``python benchmarks/bench_kernels.py [--json]``.
 """
 
@@ -13,7 +13,7 @@ import argparse
 import json
 
 import numpy as np
-from timing import best_of, pendulum_stepper
+from timing import interleaved, pendulum_stepper
 
 from halfcar_gym.physics import kernels
 from halfcar_gym.physics.params import MRDamperParams, VehicleParams
@@ -36,22 +36,21 @@ def main() -> None:
 
     one = kernel_args(1, 10)
     kernels.advance(*one)
-    t_kernel = best_of(lambda: kernels.advance(*one), 5, 20_000)[1]
-
     car = HalfCarBatch(1, min_speed=10.0)
     car.reset(10.0, [np.random.default_rng(0)])
     act = np.array([[0.5, 0.5]])
-    t_batch1 = best_of(lambda: car.step(act), 5, 20_000)[1]
-
     n, n_sub = 256, 2000
     many = kernel_args(n, n_sub)
     kernels.advance(*many)
-    t_many = best_of(lambda: kernels.advance(*many), 3, 3)[1]
     fleet = HalfCarBatch(n, min_speed=10.0)
     fleet.reset(10.0, [np.random.default_rng(i) for i in range(n)])
-    t_fleet = best_of(lambda: fleet.run(0.5, n_sub), 3, 3)[1]
-
-    t_pend = best_of(pendulum_stepper(), 5, 20_000)[1]
+    best = interleaved({"kernel": (lambda: kernels.advance(*one), 20_000),
+                        "batch1": (lambda: car.step(act), 20_000),
+                        "many": (lambda: kernels.advance(*many), 3),
+                        "fleet": (lambda: fleet.run(0.5, n_sub), 3),
+                        "pendulum": (pendulum_stepper(), 20_000)}, 5)
+    t_kernel, t_batch1, t_many, t_fleet, t_pend = (best[k][1] for k in ("kernel", "batch1", "many", "fleet",
+                                                                          "pendulum"))
     res = {
         "pendulum_step_us": t_pend * 1e6,
         "kernel_control_step_us": t_kernel * 1e6,

@@ -23,6 +23,18 @@ def best_of(fn, repeats: int, inner: int = 1) -> tuple[float, float]:
     return wall, cpu
 
 
+def interleaved(subjects: dict, repeats: int) -> dict[str, tuple[float, float]]:
+    """Best mean (wall-clock, CPU) time per call [s] of each ``name: (fn, inner)`` in ``subjects``,
+    timed in turns (one run of each per repeat), so that a ratio between two of them compares
+    times taken under the same conditions of the machine."""
+    best = {name: (np.inf, np.inf) for name in subjects}
+    for _ in range(repeats):
+        for name, (fn, inner) in subjects.items():
+            w, c = best_of(fn, 1, inner)
+            best[name] = (min(best[name][0], w), min(best[name][1], c))
+    return best
+
+
 def pendulum_stepper():
     """One ``gym.make("Pendulum-v1")`` step per call: the reference of every ratio."""
     import gymnasium as gym

@@ -11,7 +11,9 @@ folders; :data:`SOURCE_LAYOUT_PRELUDE` does the same in a subprocess (``python -
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
+import tempfile
 from importlib.abc import MetaPathFinder
 from pathlib import Path
 
@@ -48,3 +50,7 @@ SOURCE_LAYOUT_PRELUDE = (
 )
 
 install_source_layout()
+
+# stable-baselines3 makes a new folder under the temporary directory for every model that logs
+# nowhere; the tests' models share one
+os.environ.setdefault("SB3_LOGDIR", os.path.join(tempfile.gettempdir(), "halfcar-gym-tests-sb3"))

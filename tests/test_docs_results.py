@@ -17,6 +17,7 @@ import pytest
 from scipy import stats
 
 from halfcar_gym.cli import main
+from halfcar_gym.evaluation import performance
 from halfcar_gym.evaluation.benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
 from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate
 
@@ -27,7 +28,7 @@ HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuou
             SHARE_REFERENCE)
 
 
-def _copy_repository(dest: Path, folders=tuple(STORED)) -> Path:
+def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER)) -> Path:
     """README.md, docs/*.md and the stored ``folders`` of the repository, copied under ``dest``."""
     (dest / "docs" / "results").mkdir(parents=True)
     shutil.copy(ROOT / "README.md", dest / "README.md")
@@ -57,6 +58,20 @@ def test_a_changed_cell_changes_the_pages(tmp_path):
     assert main(["pages", "--root", str(root), "--check"]) == 1
     assert main(["pages", "--root", str(root), "--no-figures"]) == 0       # rewrites ...
     assert regenerate(root, check=True) == []                                # ... and then matches
+
+
+def test_a_changed_benchmark_output_changes_the_performance_pages(tmp_path):
+    """The performance table and the README's sentence follow the stored benchmark outputs."""
+    root = _copy_repository(tmp_path)
+    path = root / "docs" / "results" / performance.FOLDER / "bench_env.json"
+    stored = json.loads(path.read_text())
+    stored["result"]["mr_step_over_pendulum_cpu"] += 0.5
+    path.write_text(json.dumps(stored))
+    stale = {p.relative_to(root).as_posix() for p in regenerate(root, check=True)}
+    assert stale == {"README.md", "docs/performance.md"}
+    path.unlink()
+    with pytest.raises(ValueError, match="benchmarks/store.py"):
+        regenerate(root, check=True)
 
 
 def test_headline_table_is_the_cells_mean_over_roads():

@@ -12,7 +12,9 @@ table, the tables quoted in ``docs/*.md``) hold it in a generated block::
 
 whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`), ``bound``
 (:func:`bound_table`) or the name of a file
-the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole.
+the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole; or
+``performance/table`` and ``performance/summary``, written from the stored outputs of the
+benchmark scripts (:mod:`halfcar_gym.evaluation.performance`).
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
 """
@@ -29,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from halfcar_gym.evaluation import performance
 from halfcar_gym.evaluation.benchmark import (
     BOUND_POLICY,
     DIVERGED_MARK,
@@ -186,9 +189,12 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
 
     def render(name: str) -> str:
         folder, _, what = name.partition("/")
+        if folder == performance.FOLDER and what in performance.BLOCKS:
+            return performance.BLOCKS[what](results / folder)
         if folder not in STORED or not what:
             raise ValueError(f"generated block {name!r}: the name must be <folder>/<what> with folder one of "
-                             f"{sorted(STORED)}")
+                             f"{sorted(STORED)}, or {performance.FOLDER}/<what> with what one of "
+                             f"{sorted(performance.BLOCKS)}")
         if what == "headline":
             if folder not in loaded:
                 loaded[folder] = load_cells(results / folder)
