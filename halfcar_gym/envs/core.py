@@ -350,6 +350,9 @@ class HalfCarCore:
         self._command = np.zeros((n, 2))
         self._randomize = config.randomize
         self._world = self._noisy or self._perr or self._actuated or self._randomize is not None
+        # the world observer's further arguments (arrays updated in place, constants), bound once
+        self._world_args = (self._noisy, self._noise_cols, self._noise_std, self._noise_z, self._noise_pos,
+                            self._n_road0, self._perr, self._p_range, self._p_res, self._p_latency)
 
     def _draw_noise(self, rows: np.ndarray) -> None:
         """New blocks of standard normal draws for the cars in ``rows``, each from its own generator
@@ -466,9 +469,7 @@ class HalfCarCore:
         if not self._world:
             _observe(rows, score, mean_sq, i0, *self._observer_args)
             return
-        self._refill |= _observe_world(rows, score, mean_sq, i0, *self._observer_args, self._noisy,
-                                       self._noise_cols, self._noise_std, self._noise_z, self._noise_pos,
-                                       self._n_road0, self._perr, self._p_range, self._p_res, self._p_latency)
+        self._refill |= _observe_world(rows, score, mean_sq, i0, *self._observer_args, *self._world_args)
 
     # -------------------------------------------------------------- ISO 2631-1 comfort
     def _init_comfort(self) -> None:
