@@ -20,7 +20,7 @@ import os
 
 import gymnasium as gym
 import numpy as np
-from timing import best_of
+from timing import interleaved
 
 import halfcar_gym
 
@@ -72,24 +72,23 @@ def main() -> None:
     pendulum = single_stepper("Pendulum-v1", np.zeros(1, dtype=np.float32))
     mr = single_stepper(MR, np.array([0.2, -0.4], dtype=np.float32))
     active = single_stepper(ACTIVE, np.array([0.2, -0.4], dtype=np.float32))
-    single = {"pendulum": [np.inf, np.inf], "mr": [np.inf, np.inf], "active": [np.inf, np.inf]}
-    for _ in range(args.repeats):                 # interleaved: same conditions for each
-        for name, fn in (("pendulum", pendulum), ("mr", mr), ("active", active)):
-            w, c = best_of(fn, 1, 20_000)
-            single[name] = [min(single[name][0], w), min(single[name][1], c)]
+    # in turns: same conditions for each
+    single = interleaved({"pendulum": (pendulum, 20_000), "mr": (mr, 20_000), "active": (active, 20_000)},
+                         args.repeats)
 
     n = args.num_envs
     # a block of steps spans whole road-buffer refills (one per 410 steps of 10 sub-steps),
     # so that the cost of generating the road is included fairly
     block = 820
-    vec = {"mr_vector": best_of(vector_stepper(MR, n), args.repeats, block),
-           "active_vector": best_of(vector_stepper(ACTIVE, n), args.repeats, block)}
+    vectors = {"mr_vector": (vector_stepper(MR, n), block), "active_vector": (vector_stepper(ACTIVE, n), block),
+               "pendulum": (pendulum, 20_000)}
     try:
-        vec["mr_sb3_adapter"] = best_of(sb3_stepper(MR, n), args.repeats, block)
-        vec["mr_sb3_adapter_lean_info"] = best_of(sb3_stepper(MR, n, info_keys=()), args.repeats, block)
+        vectors["mr_sb3_adapter"] = (sb3_stepper(MR, n), block)
+        vectors["mr_sb3_adapter_lean_info"] = (sb3_stepper(MR, n, info_keys=()), block)
     except ImportError:
         pass
-
+    vec = interleaved(vectors, args.repeats)      # in turns with Pendulum-v1, as the single steps
+    pend_vec = vec.pop("pendulum")
     res: dict = {"version": halfcar_gym.__version__,
                  "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
                  "num_envs": n}
@@ -100,6 +99,7 @@ def main() -> None:
             res[f"{name}_step_over_pendulum_{clock}"] = single[name][k] / single["pendulum"][k]
         for name, t in vec.items():
             res[f"{name}_env_steps_per_s_{clock}"] = n / t[k]
+            res[f"{name}_env_steps_per_pendulum_step_{clock}"] = n * pend_vec[k] / t[k]
     if args.json:
         print(json.dumps(res))
         return

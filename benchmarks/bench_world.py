@@ -19,7 +19,7 @@ import os
 
 import gymnasium as gym
 import numpy as np
-from timing import best_of, pendulum_stepper
+from timing import interleaved, pendulum_stepper
 
 import halfcar_gym
 
@@ -71,18 +71,15 @@ def main() -> None:
         for opt in ALONE:
             steppers[f"{name} {opt}"] = single_stepper(env_id, **{opt: ALL_ON[env_id][opt]})
         steppers[f"{name} all on"] = single_stepper(env_id, **ALL_ON[env_id])
-    best = {k: [np.inf, np.inf] for k in steppers}
-    for _ in range(args.repeats):                 # interleaved: same conditions for each
-        for k, fn in steppers.items():
-            w, c = best_of(fn, 1, args.inner)
-            best[k] = [min(best[k][0], w), min(best[k][1], c)]
+    best = interleaved({k: (fn, args.inner) for k, fn in steppers.items()}, args.repeats)   # same conditions
     n = args.num_envs
     block = 820
-    vec = {}
+    vectors = {}
     for env_id in (MR, ACTIVE):
         name = env_id.split("/")[1]
-        vec[f"{name} vector nominal"] = best_of(vector_stepper(env_id, n), args.repeats, block)
-        vec[f"{name} vector all on"] = best_of(vector_stepper(env_id, n, **ALL_ON[env_id]), args.repeats, block)
+        vectors[f"{name} vector nominal"] = (vector_stepper(env_id, n), block)
+        vectors[f"{name} vector all on"] = (vector_stepper(env_id, n, **ALL_ON[env_id]), block)
+    vec = interleaved(vectors, args.repeats)      # in turns too: each ratio under the same conditions
 
     res: dict = {"version": halfcar_gym.__version__, "num_envs": n,
                  "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}

@@ -46,7 +46,7 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
     k, e, w, a = (r[n]["result"] for n in SCRIPTS)
-    pk, pe = k["pendulum_step_us"], e["pendulum_make_step_us_cpu"]
+    pk = k["pendulum_step_us"]
     tp = TARGET_PENDULUM_US
     n = e["num_envs"]
     return [
@@ -65,13 +65,13 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
          f"{e['active_step_over_pendulum_cpu']:.2f} x", ""),
         (f"native vector env HalfCarMR-v0, N = {n}: env-steps",
          f"{e['mr_vector_env_steps_per_s_cpu']:.3g} /s",
-         f"{_per_pendulum(e['mr_vector_env_steps_per_s_cpu'], pe):.1f} per step",
+         f"{e['mr_vector_env_steps_per_pendulum_step_cpu']:.1f} per step",
          f">= {_per_pendulum(5e5, tp):.0f} per step (5e5 /s)"),
         (f"native vector env HalfCarActive-v0, N = {n}", f"{e['active_vector_env_steps_per_s_cpu']:.3g} /s",
-         f"{_per_pendulum(e['active_vector_env_steps_per_s_cpu'], pe):.1f} per step", ""),
+         f"{e['active_vector_env_steps_per_pendulum_step_cpu']:.1f} per step", ""),
         (f"HalfCarMR-v0 through the SB3 `VecEnv` adapter, N = {n}", f"{e['mr_sb3_adapter_env_steps_per_s_cpu']:.3g} /s",
-         f"{_per_pendulum(e['mr_sb3_adapter_env_steps_per_s_cpu'], pe):.1f} per step "
-         f"({_per_pendulum(e['mr_sb3_adapter_lean_info_env_steps_per_s_cpu'], pe):.1f} without per-car info)", ""),
+         f"{e['mr_sb3_adapter_env_steps_per_pendulum_step_cpu']:.1f} per step "
+         f"({e['mr_sb3_adapter_lean_info_env_steps_per_pendulum_step_cpu']:.1f} without per-car info)", ""),
         ("single env step with every world option on, over nominal (MR / Active)",
          f"{w['HalfCarMR-v0 all on over nominal_cpu']:.2f} / {w['HalfCarActive-v0 all on over nominal_cpu']:.2f} x",
          "", "<= 1.2 x"),
@@ -100,7 +100,7 @@ def performance_summary(folder: str | Path) -> str:
     """The README's sentence on performance, from the stored benchmark outputs in ``folder``."""
     r = _load(Path(folder))
     k, e = r["bench_kernels"]["result"], r["bench_env"]["result"]
-    per = _per_pendulum(e["mr_vector_env_steps_per_s_cpu"], e["pendulum_make_step_us_cpu"])
+    per = e["mr_vector_env_steps_per_pendulum_step_cpu"]
     return (f"One control step of one car costs {k['kernel_control_step_over_pendulum']:.2f} Pendulum-v1 steps "
             f"in the kernel and {e['mr_step_over_pendulum_cpu']:.2f} through `gym.make`; the native vector "
             f"environment makes {per:.1f} env-steps in the time of one Pendulum-v1 step with "
