@@ -119,9 +119,9 @@ def test_env_comfort_agrees_with_the_stationary_analysis():
 def test_scenarios_are_named_and_merged_into_the_policy_options():
     assert {"nominal", "speed-hump", "pothole", "noisy-sensors", "preview-error", "heavy-payload",
             "worn-damper"} <= set(scenarios.SCENARIOS)
-    kw = scenarios.scenario_env_kwargs("speed-hump", {"preview_points": 3, "events": []})
-    assert kw == {"preview_points": 3, "events": [{"kind": "hump", "at": 30.0}]}
-    assert scenarios.scenario_env_kwargs("nominal", {"a": 1}) == {"a": 1}
+    kw = scenarios.scenario_env_kwargs("speed-hump", {"preview_points": 3, "events": []}, speed=15.0, transient=2.0)
+    assert kw == {"preview_points": 3, "events": [{"kind": "hump", "at": 15.0 * (2.0 + scenarios.EVENT_AFTER)}]}
+    assert scenarios.scenario_env_kwargs("nominal", {"a": 1}, speed=15.0, transient=2.0) == {"a": 1}
     with pytest.raises(ValueError, match="scenario must be one of"):
         scenarios.scenario("icy")
     for s in scenarios.SCENARIOS.values():
@@ -144,11 +144,11 @@ def test_event_scenario_cells_pair_with_the_nominal_cells(tmp_path):
     """nominal + speed-hump: the nominal cell keeps its file name and record; the hump cell drives
     the same roads (the same J before the hump is met) and raises J and the Wk-weighted heave."""
     kw = dict(realizations=3, duration=3.0, transient=1.0, seed=2, workers=1, progress=False)
-    recs = benchmark.run_grid(["soft"], [20.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)
+    recs = benchmark.run_grid(["soft"], [10.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)
     by = {r["cell"].get("scenario", "nominal"): r for r in recs}
-    assert (tmp_path / "cells" / "soft@20.json").exists() and (tmp_path / "cells" / "soft@20@speed-hump.json").exists()
+    assert (tmp_path / "cells" / "soft@10.json").exists() and (tmp_path / "cells" / "soft@10@speed-hump.json").exists()
     assert "scenario" not in by["nominal"]["cell"]
-    assert by["nominal"]["cell"] == asdict(benchmark.Cell("soft", 20.0, 0, 3, 3.0, 1.0, 2))
+    assert by["nominal"]["cell"] == asdict(benchmark.Cell("soft", 10.0, 0, 3, 3.0, 1.0, 2))
     hump, nom = by["speed-hump"], by["nominal"]
     assert all(h > n for h, n in zip(hump["J_per_road"], nom["J_per_road"]))
     assert hump["rms"]["heave_acc_wk"] > nom["rms"]["heave_acc_wk"]
@@ -160,8 +160,33 @@ def test_event_scenario_cells_pair_with_the_nominal_cells(tmp_path):
     md, csv, tr = benchmark.robustness_tables(recs, tmp_path)
     assert "speed-hump" in md.read_text() and tr is not None and "peak_heave_acc_wk" in tr.read_text()
     # a second run reuses every cell
-    again = benchmark.run_grid(["soft"], [20.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)
+    again = benchmark.run_grid(["soft"], [10.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)
     assert json.dumps(again, sort_keys=True) == json.dumps(recs, sort_keys=True)
+
+
+@pytest.mark.parametrize("name", ["pothole", "speed-hump"])
+def test_event_scenarios_put_the_whole_event_in_the_record_at_every_speed(name):
+    """On a flat road (the event alone) the record after a 2 s discarded start holds the event's
+    whole response at every speed: its summed mean squares equal those of the whole drive
+    (nothing before the event, the response decayed by the end)."""
+    for v in (5.0, 10.0, 20.0):
+        kw = {**scenarios.scenario_env_kwargs(name, {}, speed=v, transient=2.0), "random_road": False}
+        rec = evaluate(ConstantCurrents(), v, env_kwargs=kw, realizations=1, duration=5.0, transient=2.0)
+        whole = evaluate(ConstantCurrents(), v, env_kwargs=kw, realizations=1, duration=7.0, transient=0.0)
+        assert rec.J > 0.0
+        assert rec.J * 5.0 == pytest.approx(whole.J * 7.0, rel=1e-3), v
+
+
+def test_events_outside_the_record_are_refused_with_the_numbers():
+    soft = ConstantCurrents()
+    with pytest.raises(ValueError, match=r"pothole at 30 m is met 1.5 s .* 20 m/s, inside the discarded start of 2 s"):
+        evaluate(soft, 20.0, env_kwargs={"events": [{"kind": "pothole", "at": 30.0}]}, realizations=1, duration=5.0)
+    with pytest.raises(ValueError, match="after the record ends"):
+        evaluate(soft, 10.0, env_kwargs={"events": [{"kind": "hump", "at": 30.0}]}, realizations=1, duration=1.0)
+    with pytest.raises(ValueError, match="scenario 'speed-hump'.*record at least") as exc:
+        benchmark.run_grid(["soft"], [5.0], "unused", realizations=2, duration=1.5, transient=1.0, workers=1,
+                           progress=False, scenarios=["nominal", "speed-hump"])
+    assert "\n" not in str(exc.value)
 
 
 def test_benchmark_cli_names_a_bad_scenario(tmp_path, capsys):

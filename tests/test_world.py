@@ -130,6 +130,21 @@ def test_latency_reads_the_road_v_latency_behind():
     assert not np.allclose(late[:, cols], ideal[:, cols], rtol=0, atol=1e-5)
 
 
+def test_latency_reads_the_stored_road_v_latency_behind_with_a_full_wheelbase_memory():
+    """A road memory of the whole wheelbase with latency: the stored samples are those the ideal
+    sensor stored k steps earlier (read up to V * latency behind the rear wheel), on the same road."""
+    k, kw = 4, dict(speed=12.0, road_memory=VehicleParams().wheelbase)
+    acts = _actions(60, 3)
+    ideal, _ = _run(gym.make(MR, **kw), acts, 5)
+    late_env = gym.make(MR, **kw, preview_error={"latency": k * PERIOD})
+    late, _ = _run(late_env, acts, 5)
+    layout = late_env.unwrapped.layout
+    cols = np.r_[layout.preview, layout.memory]
+    assert layout.memory_points[-1] == pytest.approx(-VehicleParams().wheelbase, abs=0.5)
+    np.testing.assert_allclose(late[k:, cols], ideal[:-k, cols], rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(late[:, :layout.preview.start], ideal[:, :layout.preview.start])   # same road
+
+
 def test_preview_range_and_resolution():
     res, rng_m = 0.004, 2.0
     acts = _actions(50, 4)
@@ -255,7 +270,7 @@ def test_sb3_checker_with_all_options():
     ({"sensor_noise": "loud"}, "sensor_noise must be"),
     ({"preview_error": {"height_noise": -1e-3}}, "preview_error['height_noise']"),
     ({"preview_error": {"lag": 0.1}}, "preview_error: unknown key 'lag'"),
-    ({"preview_error": {"latency": 0.5}, "speed": 20.0}, "preview_error['latency']"),
+    ({"preview_error": {"latency": 1.5}, "speed": 20.0}, "preview_error['latency']"),
     ({"preview_error": "default", "preview_distance": 0.0}, "preview_error needs a preview"),
     ({"action_rate_limit": 0.0}, "action_rate_limit"),
     ({"computation_delay": 1}, "computation_delay"),

@@ -429,11 +429,6 @@ def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, a
             range=_real("preview_error['range']", perr["range"], 0.0, 1e3, "m") if "range" in perr else math.inf,
             resolution=_real("preview_error['resolution']", perr.get("resolution", 0.0), 0.0, 1.0, "m"),
             latency=_real("preview_error['latency']", perr.get("latency", 0.0), 0.0, 1.0, "s"))
-        reach = p.latency * config.speed_high + (-config.memory[-1] if config.memory else 0.0)
-        if reach > config.vehicle.wheelbase:
-            raise EnvArgumentError(f"preview_error['latency'] = {p.latency:g} s: the road seen V * latency "
-                                   f"(+ road_memory) = {reach:g} m behind the front wheel must lie within the "
-                                   f"wheelbase {config.vehicle.wheelbase:g} m")
         out["preview_error"] = p
     if action_rate_limit is not None:
         unit = "A/s" if config.model == "semi-active" else "N/s"

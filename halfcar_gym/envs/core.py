@@ -259,12 +259,15 @@ class HalfCarCore:
         # the road samples the compiled observer reads: ahead (preview), then behind (memory)
         self._road_points = np.asarray(config.preview + config.memory, dtype=np.float64)
         lookahead = self.preview[-1] if self.preview.size else 0.0
+        # the stored road, read V * latency further back by a late preview sensor
+        latency = config.preview_error.latency if config.preview_error is not None else 0.0
+        lookbehind = (-config.memory[-1] if config.memory else 0.0) + latency * config.speed_high
         if render:
             lookahead = max(lookahead + 1.5, 3.0)
         self.batch = HalfCarBatch(self.n, model=config.model, vehicle=config.vehicle,
                                   damper_front=config.damper_front, damper_rear=config.damper_rear,
                                   road=config.road, dt=config.sub_step, substeps=config.substeps,
-                                  min_speed=config.speed_low, max_lookahead=lookahead,
+                                  min_speed=config.speed_low, max_lookahead=lookahead, max_lookbehind=lookbehind,
                                   integrator=config.integrator, events=config.events,
                                   random_road=config.random_road, end_stops=config.end_stops,
                                   unilateral_tyres=config.unilateral_tyres)

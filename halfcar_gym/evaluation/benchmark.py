@@ -114,11 +114,12 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     if cell.policy == BOUND_POLICY:
         raise ValueError(f"no stored {BOUND_POLICY!r} cell for {cell.filename}: run `halfcar-gym bound` with the "
                          "same speeds, realizations, duration, transient and seed into the same --out first")
-    from halfcar_gym.evaluation.scenarios import scenario, scenario_env_kwargs
+    from halfcar_gym.evaluation.scenarios import scenario_env_kwargs
+    from halfcar_gym.physics.obstacles import make_event
 
     pol, env_id, kw = resolve_policy(cell.policy)
-    kw = at_fixed_speed(scenario_env_kwargs(cell_scenario(cell), kw))
-    events = scenario(cell_scenario(cell)).events
+    kw = at_fixed_speed(scenario_env_kwargs(cell_scenario(cell), kw, speed=cell.speed, transient=cell.transient))
+    events = tuple(map(make_event, kw.get("events", ())))
     res = evaluate(pol, cell.speed, env_id=env_id, env_kwargs=kw, realizations=cell.realizations,
                    duration=cell.duration, transient=cell.transient, seed=cell.seed,
                    speed_index=cell.speed_index, record=bool(events))
@@ -205,7 +206,8 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
     settings or policy files, or unreadable); returns all records of the grid.
 
     ``scenarios``: distinct names of :data:`halfcar_gym.evaluation.scenarios.SCENARIOS`; a scenario
-    whose options a policy's environment refuses is a ValueError naming it, before any cell runs.
+    whose options a policy's environment refuses, or whose road events the record of a speed
+    misses, is a ValueError naming it, before any cell runs.
 
     Speeds [m/s] lie in the environments' range and are distinct as cell files name them
     (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
@@ -232,7 +234,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         if name != NOMINAL:
             for env_id, kw in {json.dumps(e, sort_keys=True, default=repr): e
                                for e in (policy_env(p) for p in policies if p != BOUND_POLICY)}.values():
-                check_scenario(name, env_id, kw)
+                check_scenario(name, env_id, kw, speeds=speeds, transient=transient, duration=duration)
     grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
             if sc == NOMINAL else
             ScenarioCell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed), sc)

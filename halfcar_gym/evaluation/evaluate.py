@@ -23,8 +23,9 @@ import gymnasium as gym
 import numpy as np
 
 from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
-from halfcar_gym.envs.config import at_fixed_speed
+from halfcar_gym.envs.config import at_fixed_speed, env_config
 from halfcar_gym.envs.core import core_of
+from halfcar_gym.evaluation.scenarios import check_events_recorded
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index, weight_vector
 from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
 from halfcar_gym.physics.road import road_seeds
@@ -96,7 +97,8 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
 
     The roads are those of :func:`halfcar_gym.physics.road.road_seeds` ``(seed, speed_index,
     realizations)``: drawn from the speed's position in the grid, not its value, so grids that
-    differ give other roads at the same speed."""
+    differ give other roads at the same speed.  Road events in ``env_kwargs`` must be met after the
+    discarded start and left before the record ends (ValueError naming the numbers)."""
     speed = check_real("speed", speed, 0.0, strict_low=True)
     duration = check_real("duration", duration, 0.0, strict_low=True)
     transient = check_real("transient", transient, 0.0)
@@ -111,6 +113,8 @@ def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
     env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
                        max_episode_steps=n_trans + n_rec + 1, **kw)
     try:
+        cfg = env_config(env)
+        check_events_recorded(cfg.events, speed, transient, duration, cfg.vehicle.wheelbase)
         if hasattr(policy, "check_env"):
             policy.check_env(env)      # ValueError if the policy was made for another layout or period
         obs, _ = env.reset(seed=road_seeds(seed, speed_index, int(realizations)))

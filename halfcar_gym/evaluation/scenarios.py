@@ -4,46 +4,56 @@ A scenario is a name, a one-line description and environment options merged into
 policy's own environment options (:func:`scenario_env_kwargs`), so every policy meets the same
 condition on the same roads: the roads are seeded as in the nominal benchmark
 (:func:`halfcar_gym.physics.road.road_seeds`), so a scenario's cell pairs road by road with the
-policy's ``nominal`` cell.  The road events (``speed-hump``, ``pothole``) lie 30 m from the front
-wheel's start on top of the random road (:mod:`halfcar_gym.physics.obstacles`, default sizes):
-the front wheel meets them after 30 m / V, the rear one a wheelbase later.  A scenario whose
-options the installed environments do not accept fails with an error naming it
-(:func:`check_scenario`).
+policy's ``nominal`` cell.  The road events (``speed-hump``, ``pothole``, default sizes of
+:mod:`halfcar_gym.physics.obstacles`) lie on top of the random road where they are measured: the
+front wheel meets them :data:`EVENT_AFTER` = 1 s after the discarded start, at ``V (transient +
+1 s)`` from its start, so every speed meets them at the same time of the record, and the rear
+wheel a wheelbase later.  :func:`check_events_recorded` refuses an event met inside the
+discarded start or left after the record's end.  A scenario whose options the installed
+environments do not accept fails with an error naming it (:func:`check_scenario`).
 """
 
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["NOMINAL", "SCENARIOS", "Scenario", "check_scenario", "scenario", "scenario_env_kwargs"]
+__all__ = ["NOMINAL", "EVENT_AFTER", "SCENARIOS", "Scenario", "check_scenario", "check_events_recorded", "scenario",
+           "scenario_env_kwargs"]
 
 NOMINAL = "nominal"
+#: [s] the front wheel meets a scenario's road events this long after the discarded start
+EVENT_AFTER = 1.0
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A test condition: environment options merged into every policy's (``env_kwargs``)."""
+    """A test condition: environment options merged into every policy's (``env_kwargs``), and
+    road events (mappings of :func:`halfcar_gym.physics.obstacles.make_event` without ``at``)
+    placed at each speed where the record meets them (:meth:`env_kwargs_at`)."""
 
     name: str
     description: str
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    events: tuple[dict[str, Any], ...] = ()
 
-    @property
-    def events(self) -> tuple:
-        """The road events of the scenario (objects of :mod:`halfcar_gym.physics.obstacles`)."""
-        from halfcar_gym.physics.obstacles import make_event
-
-        return tuple(make_event(e) for e in self.env_kwargs.get("events", ()))
+    def env_kwargs_at(self, speed: float, transient: float) -> dict[str, Any]:
+        """The environment options at ``speed`` [m/s] with a discarded start of ``transient`` [s]:
+        the events at ``speed * (transient + EVENT_AFTER)`` m from the front wheel's start."""
+        kw = copy.deepcopy(self.env_kwargs)
+        if self.events:
+            kw["events"] = [{**e, "at": speed * (transient + EVENT_AFTER)} for e in self.events]
+        return kw
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario(NOMINAL, "the paper's world: stationary random road, exact model, perfect sensors", {}),
-    Scenario("speed-hump", "a speed hump (default size) 30 m ahead on the random road",
-             {"events": [{"kind": "hump", "at": 30.0}]}),
-    Scenario("pothole", "a pothole (default size) 30 m ahead on the random road",
-             {"events": [{"kind": "pothole", "at": 30.0}]}),
+    Scenario("speed-hump", "a speed hump (default size) on the random road, met 1 s after the discarded start",
+             events=({"kind": "hump"},)),
+    Scenario("pothole", "a pothole (default size) on the random road, met 1 s after the discarded start",
+             events=({"kind": "pothole"},)),
     Scenario("noisy-sensors", "measurement noise on every observed channel (the environments' default levels)",
              {"sensor_noise": "default"}),
     Scenario("preview-error", "preview sensor with its default height noise, range, resolution and latency",
@@ -63,21 +73,52 @@ def scenario(name: str) -> Scenario:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {name!r}") from None
 
 
-def scenario_env_kwargs(name: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """A policy's environment options with scenario ``name``'s merged in (the scenario's win)."""
-    return {**env_kwargs, **copy.deepcopy(scenario(name).env_kwargs)}
+def scenario_env_kwargs(name: str, env_kwargs: dict[str, Any], *, speed: float, transient: float) -> dict[str, Any]:
+    """A policy's environment options with scenario ``name``'s merged in (the scenario's win), at
+    ``speed`` [m/s] after a discarded start of ``transient`` [s] (:meth:`Scenario.env_kwargs_at`)."""
+    return {**env_kwargs, **scenario(name).env_kwargs_at(speed, transient)}
 
 
-def check_scenario(name: str, env_id: str, env_kwargs: dict[str, Any]) -> None:
+def check_events_recorded(events, speed: float, transient: float, duration: float, wheelbase: float) -> None:
+    """ValueError (one line, naming the numbers) unless the front wheel meets every road event
+    after the discarded start ``transient`` [s] and the rear wheel leaves it, a ``wheelbase`` [m]
+    later, before the record ends at ``transient + duration`` [s], at ``speed`` [m/s]."""
+    from halfcar_gym.physics.obstacles import make_event
+
+    for e in map(make_event, events):
+        kind = getattr(e, "kind", type(e).__name__)
+        if e.at < speed * transient:
+            raise ValueError(f"events: the {kind} at {e.at:g} m is met {e.at / speed:.3g} s into the drive at "
+                             f"{speed:g} m/s, inside the discarded start of {transient:g} s; place it at "
+                             f">= {speed * transient:g} m or shorten the transient")
+        leave = (e.end + wheelbase) / speed
+        if leave > transient + duration:
+            raise ValueError(f"events: the rear wheel leaves the {kind} at {e.at:g} m {leave:.3g} s into the drive at "
+                             f"{speed:g} m/s, after the record ends ({transient:g} s transient + {duration:g} s); "
+                             f"record at least {leave - transient:.3g} s")
+
+
+def check_scenario(name: str, env_id: str, env_kwargs: dict[str, Any], *, speeds=(10.0,), transient: float = 2.0,
+                   duration: float = math.inf) -> None:
     """ValueError (one line, naming the scenario) if the environment ``env_id`` refuses the options
-    of scenario ``name`` on top of ``env_kwargs``."""
+    of scenario ``name`` on top of ``env_kwargs``, or if at one of ``speeds`` [m/s] its road events
+    fall outside the record (:func:`check_events_recorded`)."""
     import gymnasium as gym
 
     import halfcar_gym  # noqa: F401  (registers the environments)
+    from halfcar_gym.envs.config import at_fixed_speed
 
     s = scenario(name)
-    try:
-        gym.make(env_id, **scenario_env_kwargs(name, env_kwargs)).close()
-    except (TypeError, ValueError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ValueError(f"scenario {name!r}: {env_id} refuses its options {s.env_kwargs} ({reason})") from None
+    for v in speeds:
+        kw = at_fixed_speed(scenario_env_kwargs(name, env_kwargs, speed=v, transient=transient))
+        try:
+            env = gym.make(env_id, **kw, speed=v)
+            wheelbase = env.unwrapped.config.vehicle.wheelbase
+            env.close()
+            check_events_recorded(kw.get("events", ()), v, transient, duration, wheelbase)
+        except (TypeError, ValueError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            options = {**s.env_kwargs, **({"events": list(s.events)} if s.events else {})}
+            raise ValueError(f"scenario {name!r}: {env_id} refuses its options {options} ({reason})") from None
+        if not s.events:
+            break                  # the options do not depend on the speed

@@ -91,6 +91,10 @@ class HalfCarBatch:
     substeps : sub-steps per control step (control period = substeps * dt).
     min_speed : slowest speed that will be used [m s^-1]; sizes the road buffers.
     max_lookahead : farthest preview distance ahead of the front wheel that will be read [m].
+    max_lookbehind : farthest distance behind the front wheel that will be read [m] (a stored road,
+        a late preview sensor); the buffers always hold the wheelbase, which the rear wheel reads.
+        A car's road starts a wheelbase behind its front wheel whatever this is (the same road
+        for every value); the points further back repeat the road's first elevation.
     road_source : name of the road generator in ``road.ROAD_SOURCES`` ("ou": exact AR(1)).
     state_bound : a state entry beyond this magnitude counts as a numerical blow-up.
     events : deterministic road events (:mod:`halfcar_gym.physics.obstacles`: objects or mappings
@@ -109,7 +113,8 @@ class HalfCarBatch:
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
                  damper_front: MRDamperParams | None = None, damper_rear: MRDamperParams | None = None,
                  road: RoadParams | None = None, dt: float = SUB_STEP, substeps: int = 10,
-                 min_speed: float = 0.5, max_lookahead: float = 0.0, road_source: str = "ou",
+                 min_speed: float = 0.5, max_lookahead: float = 0.0, max_lookbehind: float = 0.0,
+                 road_source: str = "ou",
                  state_bound: float = 100.0, integrator: str = "adaptive", events: Sequence = (),
                  random_road: bool = True, end_stops=None, unilateral_tyres: bool = False):
         if model not in MODELS:
@@ -140,6 +145,7 @@ class HalfCarBatch:
         self.substeps = int(substeps)
         self.min_speed = check_real("min_speed", min_speed, 0.0, strict_low=True)
         self.max_lookahead = check_real("max_lookahead", max_lookahead, 0.0)
+        self.max_lookbehind = check_real("max_lookbehind", max_lookbehind, 0.0, 1e4)
         self.state_bound = float(state_bound)
         self.end_stops = end_stop_params(end_stops)
         if not isinstance(unilateral_tyres, bool | np.bool_):
@@ -162,7 +168,10 @@ class HalfCarBatch:
             self._lag_coef = np.ones(2)
         # road buffer: history for the rear wheel, the look-ahead, and a chunk to fill
         dx_min = self.min_speed * self.dt
-        self._hist = int(math.ceil(self.vehicle.wheelbase / dx_min)) + 2
+        # (the road of a reset starts a wheelbase behind the front wheel, whatever max_lookbehind is, so
+        # that a car's road does not depend on it; the points further back repeat the road's first one)
+        self._road_hist = int(math.ceil(self.vehicle.wheelbase / dx_min)) + 2
+        self._hist = max(self._road_hist, int(math.ceil(self.max_lookbehind / dx_min)) + 2)
         self._ahead = int(math.ceil(self.max_lookahead / dx_min)) + 2
         self._chunk = max(4096, 4 * self.substeps)
         self._size = self._hist + self._ahead + self._chunk + self.substeps
@@ -212,15 +221,16 @@ class HalfCarBatch:
         if mask is None or self._filled == 0:
             self._filled = self._size
             self._i0 = self._hist
-        start = self._i0 - self._hist     # a car's road depends on its seed only, not on i0
+        start = self._i0 - self._road_hist     # a car's road depends on its seed only, not on i0
         for i in idx:
             v = check_real("speed", sp[i], self.min_speed, 1000.0)
             src = self._source_cls(self.road, v * self.dt) if self.random_road else None
-            if self.events:       # sample k at distance (k - hist) V dt from the front wheel's start
-                src = EventRoad(src, self.events, v * self.dt, origin=self._hist)
+            if self.events:       # sample k at distance (k - road_hist) V dt from the front wheel's start
+                src = EventRoad(src, self.events, v * self.dt, origin=self._road_hist)
             src.start(rngs[i])
             self._sources[i] = src
             self._road[i, start: self._filled] = src.take(self._filled - start)
+            self._road[i, self._i0 - self._hist: start] = self._road[i, start]
             self._lag[i] = self.vehicle.wheelbase / (v * self.dt)
             self.speeds[i] = v
             self._start[i] = self._sub_count
@@ -347,7 +357,8 @@ class HalfCarBatch:
 
         The front wheel of every car is at grid point ``i0``, the rear wheel ``lag[i]`` grid
         points behind it (linear between points), as the kernel reads them; ``max_lookahead``
-        metres ahead of the front and ``wheelbase`` behind it are valid.  The arrays are the
+        metres ahead of the front and the larger of ``wheelbase`` and ``max_lookbehind`` behind
+        it are valid.  The arrays are the
         live buffers (read them, never write), valid until the next step or reset.
         """
         return self._road, self._i0, self._lag
