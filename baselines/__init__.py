@@ -106,7 +106,9 @@ def _checker(name: str):
     def check(env) -> None:
         if not supports(name, env):
             cfg = env_config(env)
-            raise ValueError(f"policy {name!r} runs on {support_matrix()[name]}; the env has the {cfg.model} car, "
+            where = "; ".join(f"{env_id} ({req} observation)" if req == "any" else f"{env_id} with {req}"
+                              for env_id, req in support_matrix()[name].items())
+            raise ValueError(f"policy {name!r} runs on {where}; the env has the {cfg.model} car, "
                              f"{cfg.observation} observation and {len(cfg.preview)} preview points")
     return check
 

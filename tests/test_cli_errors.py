@@ -41,11 +41,14 @@ BAD = [
     (["simulate", "--seed", "-1"], "--seed must be an integer >= 0"),
     (["simulate", "--duration", "nan"], "--duration"),
     (["simulate", "--transient", "-1"], "--transient"),
-    (["simulate", "--current-rear", "1.6"], "--current-rear"),
+    (["simulate", "--current-rear", "1.6"], "--current-rear must lie in [0, 1.5] A"),
     (["simulate", "--no-such-flag"], "--no-such-flag"),
-    (["analyze", "--speed", "1000"], f"--speed must lie in {SPEED_RANGE}"),
-    (["analyze", "--speed", "10", "--speed", "10"], "--speed must be distinct"),
-    (["analyze", "--current-front", "-0.1", "--speed", "10"], "--current-front"),
+    (["analyze", "--speed", "1000"], f"--speeds must lie in {SPEED_RANGE}"),
+    (["analyze", "--speed", "10", "--speed", "10"], "--speeds must be distinct"),
+    (["analyze", "--speeds", "10,,20"], "--speeds/--speed: empty item in '10,,20'"),
+    (["analyze", "--speeds", "10,"], "--speeds/--speed: empty item"),
+    (["analyze", "--current-front", "-0.1", "--speed", "10"], "--current-front must lie in [0, 1.5] A"),
+    (["analyze", "--current-rear", "1.6"], "--current-rear must lie in [0, 1.5] A"),
     (["verify", "--realizations", "1", "--out", "OUT"], "--realizations must be an integer >= 2"),
     (["verify", "--speeds", "5,5.0000001", "--out", "OUT"], "--speeds must be distinct"),
     (["verify", "--speeds", "60", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
@@ -57,6 +60,14 @@ BAD = [
     (["benchmark", "--speeds", "0.5,10", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
     (["benchmark", "--policies", "", "--out", "OUT"], "--policies"),
     (["benchmark", "--policies", ",", "--out", "OUT"], "--policies"),
+    (["benchmark", "--policies", "soft,,hard", "--out", "OUT"], "--policies: empty item"),
+    (["benchmark", "--speeds", "10,,20", "--out", "OUT"], "--speeds: empty item"),
+    (["benchmark", "--speeds", "10,x", "--out", "OUT"], "--speeds: '10,x' must be comma-separated numbers"),
+    (["benchmark", "--policies", "hinf-active", "--scenario", "pothole", "--speeds", "5", "--duration", "1",
+      "--out", "OUT"], "scenario 'pothole'"),
+    (["bound", "--start-from", "hinf-active", "--out", "OUT"], "--start-from: 'hinf-active' runs on"),
+    (["bound", "--start-from", "nope", "--out", "OUT"], "--start-from: policy must be one of"),
+    (["bound", "--speeds", "10,10", "--out", "OUT"], "--speeds must be distinct"),
     (["benchmark", "--policies", "soft,soft", "--out", "OUT"], "--policies"),
     (["benchmark", "--policies", "soft,nope", "--out", "OUT"], "--policies"),
     (["benchmark", "--workers", "0", "--out", "OUT"], "--workers must be an integer >= 1"),
@@ -103,7 +114,22 @@ def test_bad_invocation_is_one_line_naming_the_flag(argv, expected, tmp_path, ca
     assert len(lines) == 1, cap.err
     assert lines[0].startswith(f"halfcar-gym {argv[0]}: error: ") and expected in lines[0], lines[0]
     assert cap.out == ""
-    assert _files(out) == [] and file.read_text() == "not a folder"
+    assert not out.exists() and file.read_text() == "not a folder"        # checked before any folder is made
+
+
+@pytest.mark.parametrize("argv", [["benchmark", "--policies", "soft,sac-preview"],
+                                  ["bound", "--start-from", "sac-preview", "--speeds", "10"]])
+def test_a_policy_without_its_extra_is_refused_before_any_work(argv, tmp_path, capsys, monkeypatch):
+    """As without the [rl] extra (its modules reported missing): one line, exit 2, no bar, no folder."""
+    from halfcar_gym import registry
+
+    spec = registry.spec("sac-preview")
+    monkeypatch.setattr(type(spec), "missing", lambda self: ("torch",) if self is spec else ())
+    out = tmp_path / "X"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'sac-preview' needs the [rl] extra (torch not installed)" in err, err
+    assert not out.exists()
 
 
 @pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes to read-only folders")
@@ -192,13 +218,14 @@ def test_list_flags_have_one_syntax_comma_or_repeated():
     parse = build_parser().parse_args
     for cmd, flag, dest in (("verify", "--speeds", "speeds"), ("verify", "--currents", "currents"),
                             ("benchmark", "--speeds", "speeds"), ("bound", "--speeds", "speeds"),
-                            ("damper", "--currents", "currents"), ("analyze", "--speeds", "speed"),
+                            ("damper", "--currents", "currents"), ("analyze", "--speeds", "speeds"),
                             ("weights", "--speeds", "speeds")):
         comma = getattr(parse([cmd, flag, "1,1.5"]), dest)
         repeated = getattr(parse([cmd, flag, "1", flag, "1.5"]), dest)
         assert comma == repeated == [1.0, 1.5], (cmd, flag)
     names = parse(["benchmark", "--policies", "soft,hard", "--policies", "skyhook"]).policies
     assert names == ["soft", "hard", "skyhook"]
+    assert parse(["analyze"]).speeds == [parse(["simulate"]).speed]          # one default speed
 
 
 def test_version_and_module_entry_point():

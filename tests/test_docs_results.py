@@ -19,7 +19,7 @@ from scipy import stats
 from halfcar_gym.cli import main
 from halfcar_gym.evaluation import performance
 from halfcar_gym.evaluation.benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
-from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate
+from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate, unfilled_cells
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP = ROOT / "docs" / "results" / "top"
@@ -58,6 +58,27 @@ def test_a_changed_cell_changes_the_pages(tmp_path):
     assert main(["pages", "--root", str(root), "--check"]) == 1
     assert main(["pages", "--root", str(root), "--no-figures"]) == 0       # rewrites ...
     assert regenerate(root, check=True) == []                                # ... and then matches
+
+
+def test_every_stored_cell_fills_every_column_of_its_table():
+    assert unfilled_cells(ROOT) == []
+
+
+def test_a_cell_without_a_metric_of_its_table_fails_the_check(tmp_path, capsys):
+    """A cell written before a metric existed leaves that column blank: ``pages --check`` fails
+    and names the cell and the metric, even though the regenerated text matches."""
+    root = _copy_repository(tmp_path)
+    cell = root / "docs" / "results" / "top" / "cells" / "soft@10.json"
+    rec = json.loads(cell.read_text())
+    for key in ("rms", "ci95"):
+        del rec[key]["pitch_acc_we"]
+    cell.write_text(json.dumps(rec))
+    assert main(["pages", "--root", str(root), "--no-figures"]) == 0
+    capsys.readouterr()
+    assert regenerate(root, check=True) == []                   # the texts match their cells ...
+    assert main(["pages", "--root", str(root), "--check"]) == 1     # ... but a column cannot be filled
+    out = capsys.readouterr().out
+    assert f"{cell} has no pitch_acc_we" in out
 
 
 def test_a_changed_benchmark_output_changes_the_performance_pages(tmp_path):

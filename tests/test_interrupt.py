@@ -136,6 +136,45 @@ def test_a_signal_stops_the_benchmark_and_its_workers_at_once(launch, tmp_path, 
     assert not list((out / "cells").glob(".*")), "no temporary file left"
 
 
+def test_signals_that_arrive_together_print_the_one_line(launch, tmp_path):
+    """``timeout -s INT`` signals the command and then its group, a fast double Ctrl-C does the
+    same: the two are one interruption, with its one resume line and exit code 130."""
+    out = tmp_path / "bench"
+    proc = launch("benchmark", *GRID, "--out", str(out))
+    _wait_for("a first cell", lambda: _cells(out), 120, proc)
+    proc.send_signal(signal.SIGINT)
+    elapsed, err = _stop(proc, signal.SIGINT)
+    assert proc.returncode == 130 and elapsed < STOP_LIMIT
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if "resume" in line]
+    assert len(lines) == 1, err
+    assert re.fullmatch(rf"halfcar-gym benchmark: interrupted; {len(_cells(out))} of {CELLS} cells saved in "
+                        rf"{re.escape(str(out))}; run the same command again to resume", lines[0]), lines[0]
+
+
+def test_a_late_second_signal_ends_the_process_with_the_one_line(monkeypatch, capsys):
+    """In-process: a signal after COALESCE s while the first is still handled ends the process
+    at once (os._exit), after the line of the innermost on_interrupt block."""
+    from halfcar_gym.support import interrupt
+
+    exits = []
+    monkeypatch.setattr(interrupt.os, "_exit", lambda code: exits.append(code))
+    monkeypatch.setattr(interrupt, "COALESCE", 0.0)
+    with interruptible("halfcar-gym test"):
+        with pytest.raises(Interrupted):
+            with interrupt.on_interrupt(lambda: "3 of 4 cells saved; run the same command again to resume"):
+                try:
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)
+                finally:                              # the first is being handled: a second arrives
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)
+        interrupt.announce("run the same command again")     # the command line's own line: not repeated
+    assert exits == [130]
+    assert capsys.readouterr().err == ("halfcar-gym test: interrupted; 3 of 4 cells saved; run the same command "
+                                       "again to resume\n")
+
+
 def test_workers_exit_by_themselves_after_kill_9_and_the_run_resumes(launch, tmp_path):
     out = tmp_path / "bench"
     proc = launch("benchmark", *GRID, "--out", str(out))

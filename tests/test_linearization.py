@@ -184,4 +184,4 @@ def test_analyze_cli_table_and_bad_input(capsys):
     text = capsys.readouterr().out
     assert all(k in text for k in METRIC_NAMES) and "iterations" in text
     assert main(["analyze", "--speed", "10", "--current-rear", "1.7"]) == 2
-    assert "current_rear must lie in [0.0, 1.5]" in capsys.readouterr().err
+    assert "--current-rear must lie in [0, 1.5] A, got 1.7" in capsys.readouterr().err

@@ -58,24 +58,32 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    from halfcar_gym.support.interrupt import Interrupted, close_progress_bars, exit_code, interruptible
+    from halfcar_gym.support.interrupt import (
+        GENERIC_RESUME,
+        Interrupted,
+        announce,
+        close_progress_bars,
+        exit_code,
+        interruptible,
+    )
 
-    with interruptible():         # SIGTERM stops a command as Ctrl-C does
+    with interruptible(f"halfcar-gym {args.command}"):         # SIGTERM stops a command as Ctrl-C does
         try:
             return int(args.func(args) or 0)
         except ValueError as exc:     # bad input: one clear line, no traceback
+            close_progress_bars()
             print(f"halfcar-gym {args.command}: error: {exc}", file=sys.stderr)
             return 2
         except ModuleNotFoundError as exc:
             if (exc.name or "").split(".")[0] not in RL_MODULES:
                 raise
+            close_progress_bars()
             print(f"halfcar-gym {args.command}: error: needs the [rl] extra ({exc.name} is not installed): "
                   f"pip install \"halfcar-gym[rl]\"", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:      # one line saying how to resume, exit code 128 + signal
             close_progress_bars()
-            how = str(exc) if isinstance(exc, Interrupted) else "run the same command again"
-            print(f"halfcar-gym {args.command}: interrupted; {how}", file=sys.stderr)
+            announce(str(exc) if isinstance(exc, Interrupted) else GENERIC_RESUME)
             return exit_code()
 
 

@@ -35,17 +35,26 @@ def whole(text: str) -> int:
 whole.__name__ = "int"          # argparse: "invalid int value: 'x'"
 
 
+def _items(text: str) -> list[str]:
+    """The comma-separated items of ``text``; argparse error for an empty one (``10,,20``, ``5,``, ``""``)."""
+    items = [x.strip() for x in text.split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"empty item in {text!r}: give comma-separated values, each non-empty")
+    return items
+
+
 def float_list(text: str) -> list[float]:
     """argparse type: comma-separated numbers."""
-    return [float(x) for x in text.replace(",", " ").split()]
-
-
-float_list.__name__ = "number list"
+    items = _items(text)
+    try:
+        return [float(x) for x in items]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} must be comma-separated numbers") from None
 
 
 def name_list(text: str) -> list[str]:
     """argparse type: comma-separated names."""
-    return [x for x in text.replace(",", " ").split() if x]
+    return _items(text)
 
 
 class _Extend(argparse.Action):
@@ -119,10 +128,10 @@ def check(args, **checks: Callable) -> None:
                 raise ValueError(f"--{dest.replace('_', '-')} {exc}") from None
 
 
-def nonempty(flag: str, values: Sequence) -> None:
-    """ValueError naming ``flag`` if ``values`` is empty (e.g. ``--policies ""``)."""
-    if not values:
-        raise ValueError(f"{flag} must list at least one value, got an empty list")
+def distinct(flag: str, values: Sequence) -> None:
+    """ValueError naming ``flag`` if two of ``values`` are equal."""
+    if len(set(values)) < len(values):
+        raise ValueError(f"{flag} must be distinct, got {', '.join(f'{v:g}' if isinstance(v, float) else str(v) for v in values)}")
 
 
 def distinct_speeds(flag: str, speeds: Sequence[float]) -> list[float]:

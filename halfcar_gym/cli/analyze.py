@@ -15,8 +15,8 @@ def register(sub) -> None:
                                    "delayed rear input; J is Eq. (26) with the paper's weights; "
                                    "heave_acc_wk and pitch_acc_we are the ISO 2631-1 Wk / We weighted "
                                    "accelerations, not part of J (SI units).")
-    _args.add_list(p, "--speeds", "--speed", dest="speed", required=True, metavar="V",
-                   help="distinct vehicle speeds [m/s], comma-separated or the flag repeated")
+    _args.add_list(p, "--speeds", "--speed", dest="speeds", default=[10.0], metavar="V",
+                   help="distinct vehicle speeds [m/s], comma-separated or the flag repeated (default 10)")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
     p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--json", action="store_true",
@@ -26,14 +26,10 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from halfcar_gym.analysis.linearization import linearization_sweep
-    from halfcar_gym.physics.params import ParameterError
 
-    _args.check(args, speed=_args.speed)
-    _args.distinct_speeds("--speed", args.speed)
-    try:
-        results = linearization_sweep(args.speed, args.current_front, args.current_rear)
-    except ParameterError as exc:     # the currents, checked by the model before any iteration
-        raise ValueError(f"--{str(exc).split()[0].replace('_', '-')}: {exc}") from None
+    _args.check(args, speeds=_args.speed, current_front=_args.current, current_rear=_args.current)
+    _args.distinct_speeds("--speeds", args.speeds)
+    results = linearization_sweep(args.speeds, args.current_front, args.current_rear)
     if args.json:
         print(_args.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
                           for r in results]))

@@ -93,24 +93,22 @@ def run(args) -> int:
 
 
 def _run(args, client) -> int:
-    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, flat_record, policy_env, run_grid
+    from halfcar_gym.evaluation.benchmark import (
+        DIVERGED_MARK,
+        check_policies,
+        check_scenarios,
+        flat_record,
+        run_grid,
+    )
     from halfcar_gym.evaluation.pages import write_results
 
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
                 seed=_args.seed, workers=_args.integer(1))
-    _args.nonempty("--speeds", args.speeds)
     _args.distinct_speeds("--speeds", args.speeds)
-    if args.policies is not None:
-        _args.nonempty("--policies", args.policies)
     policies = args.policies or default_policies(quiet=False)
-    if len(set(policies)) < len(policies):
-        raise ValueError(f"--policies must be distinct, got {policies}")
-    for name in policies:
-        try:
-            policy_env(name)
-        except ValueError as exc:
-            raise ValueError(f"--policies: {exc}") from None
+    _args.distinct("--policies", policies)
+    check_policies(policies, "--policies")
     if args.paired is not None and args.paired not in policies:
         raise ValueError(f"--paired {args.paired!r} must be one of the benchmarked policies {policies}")
     from halfcar_gym.evaluation.scenarios import NOMINAL, scenario
@@ -121,6 +119,7 @@ def _run(args, client) -> int:
             scenario(name)
         except ValueError as exc:
             raise ValueError(f"--scenario: {exc}") from None
+    check_scenarios(scenarios, policies, args.speeds, transient=args.transient, duration=args.duration)
     _args.roads_in_memory(args.realizations, args.speeds)
     out = _args.output_folder("--out", args.out)
     recs = run_grid(policies, args.speeds, out, realizations=args.realizations, duration=args.duration,

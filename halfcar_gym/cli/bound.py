@@ -7,7 +7,7 @@ from .benchmark import DEFAULT_SPEEDS, connect
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bound", help="clairvoyant lower bound of J on the benchmark's roads",
+    p = sub.add_parser("bound", help="the clairvoyant optimum of J (an upper estimate) on the benchmark's roads",
                        description="For every benchmark road (same seeds and settings as `benchmark`) the two "
                                    "current histories that minimise J (Eq. 26) with the whole road known in "
                                    "advance, on the nonlinear MR car: L-BFGS-B with an adjoint gradient, started "
@@ -44,8 +44,10 @@ def run(args) -> int:
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
                 seed=_args.seed, workers=_args.integer(1), max_iter=_args.integer(1))
-    _args.nonempty("--speeds", args.speeds)
     _args.distinct_speeds("--speeds", args.speeds)
+    from halfcar_gym.evaluation.benchmark import MR_ENV, check_policies
+
+    check_policies(args.start_from, "--start-from", env_id=MR_ENV)
     out = _args.output_folder("--out", args.out)
     client = connect(args.scheduler) if args.scheduler else None
     try:

@@ -12,13 +12,13 @@ from . import _args
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="Monte-Carlo rms responses at constant damper currents",
                        description="Simulate independent random roads with the nonlinear MR half car "
-                                   "and print the stationary rms of each response with a 95%% "
+                                   "and print the stationary rms of each response with a 95 % "
                                    "confidence interval (SI units), with the ISO 2631-1 Wk / We weighted "
                                    "heave and pitch accelerations (not part of J).  Roads whose solution blows up "
                                    "are counted and left out of the statistics.")
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
-    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A]")
-    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A]")
+    p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
+    p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
     p.add_argument("--duration", type=float, default=100.0,
                    help="recorded time per realisation after the transient [s] (default 100)")
     p.add_argument("--transient", type=float, default=30.0,

@@ -11,7 +11,7 @@ def register(sub) -> None:
     p = sub.add_parser("verify", help="linearization vs Monte-Carlo table and figure",
                        description="Compare the equivalent-linearization rms of every response with "
                                    "Monte-Carlo simulation of the nonlinear MR half car (paper "
-                                   "section 7): relative error of each metric with the 95%% "
+                                   "section 7): relative error of each metric with the 95 % "
                                    "confidence interval, and a PNG of rms vs speed (SI units).  Roads "
                                    "whose solution blows up are counted per row and fail the check.")
     _args.add_list(p, "--speeds", default=[5.0, 10.0, 20.0], help="distinct speeds [m/s] (default 5,10,20)")
@@ -36,8 +36,7 @@ def run(args) -> int:
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
                 realizations=_args.integer(2), seed=_args.seed)
     _args.distinct_speeds("--speeds", args.speeds)
-    if len(set(args.currents)) < len(args.currents):
-        raise ValueError(f"--currents must be distinct, got {args.currents}")
+    _args.distinct("--currents", args.currents)
     _args.roads_in_memory(args.realizations, args.speeds)
     out = _args.output_folder("--out", args.out)
     res = compare(args.speeds, args.currents, duration=args.duration, transient=args.transient,

@@ -37,7 +37,7 @@ from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNI
 from halfcar_gym.support.files import write_atomic, write_csv
 from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
-__all__ = ["Cell", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
+__all__ = ["Cell", "check_policies", "check_scenarios", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
            "cell_rows", "flat_record", "write_cells_csv",
            "share_of_improvement", "share_table", "robustness_tables", "plot_robustness"]
 
@@ -89,6 +89,39 @@ def policy_env(name: str) -> tuple[str, dict[str, Any]]:
     """The environment id and options policy ``name`` was made for (:mod:`halfcar_gym.registry`)."""
     s = registry.spec(name)
     return s.env_id, dict(s.env_kwargs)
+
+
+def check_policies(names: Sequence[str], flag: str = "policies", *, env_id: str | None = None) -> None:
+    """ValueError (one line naming ``flag``) unless every policy of ``names`` is known, has its
+    modules installed (the learned agents need the ``[rl]`` extra) and, with ``env_id``, runs on
+    that environment: checked before any work starts."""
+    for name in names:
+        if name == BOUND_POLICY:
+            continue
+        try:
+            s = registry.spec(name)
+        except ValueError as exc:
+            raise ValueError(f"{flag}: {exc}") from None
+        if s.missing():
+            raise ValueError(f"{flag}: {name!r} needs the [rl] extra ({', '.join(s.missing())} not installed): "
+                             'pip install "halfcar-gym[rl]"')
+        if env_id is not None and s.env_id != env_id:
+            raise ValueError(f"{flag}: {name!r} runs on {s.env_id}, not on {env_id}")
+
+
+def check_scenarios(scenarios: Sequence[str], policies: Sequence[str], speeds: Sequence[float], *,
+                    transient: float, duration: float) -> None:
+    """ValueError naming the scenario if a policy's environment refuses a scenario's options, or
+    if a scenario's road events lie outside the record at one of ``speeds``
+    (:func:`halfcar_gym.evaluation.scenarios.check_scenario`, once per distinct environment)."""
+    from halfcar_gym.evaluation.scenarios import check_scenario
+
+    envs = {json.dumps(e, sort_keys=True, default=repr): e for e in (policy_env(p) for p in policies
+                                                                     if p != BOUND_POLICY)}
+    for name in scenarios:
+        if name != NOMINAL:
+            for env_id, kw in envs.values():
+                check_scenario(name, env_id, kw, speeds=speeds, transient=transient, duration=duration)
 
 
 def resolve_policy(name: str) -> tuple[Any, str, dict[str, Any]]:
@@ -213,7 +246,7 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
     (``f"{speed:g}"``); ``workers`` >= 1.  A cell file that is not a record is named in a warning
     on stderr and evaluated again.  Then ``out/cells.csv`` holds every cell in ``out`` as flat rows
     (:func:`write_cells_csv`)."""
-    from halfcar_gym.evaluation.scenarios import check_scenario, scenario
+    from halfcar_gym.evaluation.scenarios import scenario
     from halfcar_gym.physics.params import SPEED_LIMITS, check_real
 
     if not scenarios:
@@ -224,17 +257,14 @@ def run_grid(policies: Sequence[str], speeds: Sequence[float], out: str | os.Pat
         scenario(name)
     if not policies:
         raise ValueError("policies must name at least one policy")
+    check_policies(policies)
     if not speeds:
         raise ValueError("speeds must hold at least one speed [m/s]")
     for v in speeds:
         check_real("speeds", v, *SPEED_LIMITS)
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    for name in scenarios:
-        if name != NOMINAL:
-            for env_id, kw in {json.dumps(e, sort_keys=True, default=repr): e
-                               for e in (policy_env(p) for p in policies if p != BOUND_POLICY)}.values():
-                check_scenario(name, env_id, kw, speeds=speeds, transient=transient, duration=duration)
+    check_scenarios(scenarios, policies, speeds, transient=transient, duration=duration)
     grid = [Cell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed))
             if sc == NOMINAL else
             ScenarioCell(p, float(v), i, int(realizations), float(duration), float(transient), int(seed), sc)

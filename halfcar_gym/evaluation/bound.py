@@ -35,7 +35,15 @@ from threadpoolctl import threadpool_limits
 
 from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.envs.config import at_fixed_speed
-from halfcar_gym.evaluation.benchmark import ACTIVE_ENV, MR_ENV, Cell, resolve_policy, run_tasks, write_cells_csv
+from halfcar_gym.evaluation.benchmark import (
+    ACTIVE_ENV,
+    MR_ENV,
+    Cell,
+    check_policies,
+    resolve_policy,
+    run_tasks,
+    write_cells_csv,
+)
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
@@ -130,9 +138,8 @@ def policy_currents(name: str, speed: float, *, speed_index: int, realizations: 
     The policy runs through :func:`~halfcar_gym.evaluation.evaluate` on its own environment, as in
     its benchmark cell; the currents are its actions mapped as the MR environment maps them.
     """
+    check_policies([name], "start_from", env_id=MR_ENV)
     pol, env_id, kw = resolve_policy(name)
-    if env_id != MR_ENV:
-        raise ValueError(f"--start-from {name!r} runs on {env_id}; the bound needs a policy of {MR_ENV}")
     rec = _Recorder(pol)
     res = evaluate(rec, speed, env_id=env_id, env_kwargs=at_fixed_speed(kw), realizations=realizations,
                    duration=duration, transient=transient, seed=seed, speed_index=speed_index)
@@ -249,6 +256,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     ``out/bound.csv``, one row per road (:func:`road_row`).  Returns the clairvoyant records,
     then the limit records.
     """
+    check_policies(start_from, "start_from", env_id=MR_ENV)
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     (out / "limits").mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,7 @@ the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in
 benchmark scripts (:mod:`halfcar_gym.evaluation.performance`).
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
+:func:`unfilled_cells` names the stored cells that lack a column of the benchmark table.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from halfcar_gym.evaluation.benchmark import (
     SHARE_REFERENCE,
     bound_cells,
     load_cells,
+    make_cell,
     paired_table,
     plot_grid,
     plot_robustness,
@@ -51,7 +53,7 @@ from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.support.files import write_atomic
 
 __all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "bound_table", "fill_blocks",
-           "regenerate"]
+           "regenerate", "unfilled_cells"]
 
 #: the stored benchmark folders under :data:`RESULTS_DIR` and the ``halfcar-gym benchmark``
 #: options (beyond the grid, which the cells give) their tables were written with
@@ -207,6 +209,23 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         return path.read_text()
 
     return render
+
+
+def unfilled_cells(root: str | os.PathLike = ".", stored: Mapping[str, Mapping[str, Any]] = STORED) -> list[str]:
+    """One line for each stored benchmark cell (the clairvoyant bound's aside, which the benchmark
+    table does not show) that lacks a metric of the benchmark table's columns, a cell written
+    before the metric existed: its column would stay blank until the cell is evaluated again."""
+    from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
+
+    lines = []
+    for name in stored:
+        cells = Path(root) / RESULTS_DIR / name / "cells"
+        for rec in load_cells(cells.parent):
+            missing = [k for k in METRIC_NAMES + COMFORT_METRIC_NAMES if k not in rec["rms"]]
+            if missing and rec["cell"]["policy"] != BOUND_POLICY:
+                lines.append(f"{cells / make_cell(rec['cell']).filename} has no {', '.join(missing)} (written "
+                             "before the metric existed): evaluate it again")
+    return lines
 
 
 def regenerate(root: str | os.PathLike = ".", *, check: bool = False, figures: bool = True,

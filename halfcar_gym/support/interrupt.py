@@ -5,8 +5,12 @@ go.  Stopping one must keep those and drop what is in flight, fast, and say how 
 
 * :func:`interruptible` (entered by the command line) turns SIGTERM into the same
   KeyboardInterrupt as SIGINT; :func:`exit_code` is then 128 + the signal's number (130, 143).
+  Signals that arrive together (``timeout`` signals the process and then its group; a fast
+  double Ctrl-C) count as one; a signal more than :data:`COALESCE` s after the first ends the
+  process at once, after the one line of :func:`announce`.
 * :func:`on_interrupt` turns a KeyboardInterrupt in a long loop into :class:`Interrupted`,
   whose text says what is saved and how to resume.
+* :func:`announce` prints that line once, however many signals arrive.
 * :func:`deferred` holds the signals while a result is written, so that a file set is either
   written completely or not at all (each file itself is written through a rename).
 * :class:`WorkerPool` is a process pool whose workers ignore SIGINT (the parent handles it) and
@@ -26,33 +30,69 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "interruptible", "exit_code", "on_interrupt", "deferred", "WorkerPool",
+__all__ = ["Interrupted", "interruptible", "exit_code", "on_interrupt", "announce", "deferred", "WorkerPool",
            "close_progress_bars"]
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 PARENT_POLL = 0.2          # [s] period at which a worker checks that its parent lives
+COALESCE = 1.0             # [s] signals this close to the first one are the same interruption
+GENERIC_RESUME = "run the same command again"
 
 _received: list[int] = []      # the signals received since interruptible() was entered
+_first_at: list[float] = []    # when the first one arrived (time.monotonic)
+_name: list[str] = []          # the command interruptible() was entered for
+_describers: list[Callable[[], str]] = []    # what the open on_interrupt blocks would say
+_described: list[str] = []     # what the last on_interrupt block said
+_announced: list[bool] = []    # announce() has printed its line
 
 
 class Interrupted(KeyboardInterrupt):
     """A long run stopped by SIGINT or SIGTERM; its text says what is saved and how to resume."""
 
 
+def _describe() -> str:
+    """What is saved and how to resume, as the innermost open :func:`on_interrupt` says it."""
+    if _described:
+        return _described[-1]
+    try:
+        return _describers[-1]() if _describers else GENERIC_RESUME
+    except Exception:          # noqa: BLE001 - a last word must not fail
+        return GENERIC_RESUME
+
+
+def announce(text: str | None = None) -> None:
+    """Print ``<command>: interrupted; <text>`` on stderr, once per :func:`interruptible` block
+    (``text`` default: what the innermost :func:`on_interrupt` block says)."""
+    if _announced:
+        return
+    _announced.append(True)
+    name = _name[-1] if _name else "halfcar-gym"
+    sys.stderr.write(f"{name}: interrupted; {text if text is not None else _describe()}\n")
+    sys.stderr.flush()
+
+
 def _raise_interrupt(signum, frame) -> None:
-    if _received:                      # a second signal while the first is handled: stop now
-        os._exit(128 + signum)
+    if _received:
+        if time.monotonic() - _first_at[0] < COALESCE:
+            return                     # the same interruption, delivered twice
+        close_progress_bars()
+        announce()                     # a second interruption while the first is handled: stop now
+        os._exit(128 + _received[0])
     _received.append(signum)
+    _first_at.append(time.monotonic())
     raise KeyboardInterrupt
 
 
 @contextmanager
-def interruptible() -> Iterator[None]:
-    """SIGINT and SIGTERM raise KeyboardInterrupt in the block (a second one ends the process at once).
+def interruptible(name: str = "halfcar-gym") -> Iterator[None]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the block (see the module docstring for
+    signals that follow); ``name`` begins the line of :func:`announce`.
 
     Only the main thread can set signal handlers; elsewhere the block runs unchanged.
     """
-    _received.clear()
+    for state in (_received, _first_at, _name, _described, _announced):
+        state.clear()
+    _name.append(name)
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -73,12 +113,16 @@ def exit_code() -> int:
 def on_interrupt(describe: str | Callable[[], str]) -> Iterator[None]:
     """A KeyboardInterrupt in the block becomes :class:`Interrupted` with ``describe``'s text
     (what is saved, how to resume), computed when it happens; also usable as a decorator."""
+    _describers.append(lambda: describe if isinstance(describe, str) else describe())
     try:
         yield
     except Interrupted:
         raise
     except KeyboardInterrupt as exc:
-        raise Interrupted(describe if isinstance(describe, str) else describe()) from exc
+        _described.append(_describers[-1]())
+        raise Interrupted(_described[-1]) from exc
+    finally:
+        _describers.pop()
 
 
 @contextmanager
