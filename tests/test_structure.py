@@ -217,6 +217,27 @@ def test_source_map_matches_pyproject():
     assert config["package-dir"].get(PACKAGE, PACKAGE) == PACKAGE
 
 
+def test_every_importable_folder_is_a_listed_package():
+    """setuptools warns ("absent from the packages configuration") about a folder with an
+    importable name under an installed package that ``packages`` does not list; data folders too."""
+    import subprocess
+
+    tomllib = pytest.importorskip("tomllib")
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    if not tracked:
+        pytest.skip("not a git checkout")
+    found = set()
+    for path in map(Path, tracked):
+        parts = path.parts[:-1]
+        if parts and parts[0] in SOURCE_DIRS:
+            for depth in range(1, len(parts) + 1):
+                if not all(x.isidentifier() for x in parts[:depth]):
+                    break
+                found.add(".".join((SOURCE_DIRS[parts[0]], *parts[1:depth])))
+    assert found - listed == set()
+
+
 def test_walker_sees_local_relative_and_from_imports(tmp_path):
     """The walker on a small known file: function-local, relative and ``from pkg import module``
     imports are found, TYPE_CHECKING ones are not."""
