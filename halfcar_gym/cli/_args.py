@@ -131,7 +131,8 @@ def check(args, **checks: Callable) -> None:
 def distinct(flag: str, values: Sequence) -> None:
     """ValueError naming ``flag`` if two of ``values`` are equal."""
     if len(set(values)) < len(values):
-        raise ValueError(f"{flag} must be distinct, got {', '.join(f'{v:g}' if isinstance(v, float) else str(v) for v in values)}")
+        shown = ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in values)
+        raise ValueError(f"{flag} must be distinct, got {shown}")
 
 
 def distinct_speeds(flag: str, speeds: Sequence[float]) -> list[float]:

@@ -119,7 +119,8 @@ class HalfCarEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         if options:
-            raise ValueError(f"options are not used by this environment, got {sorted(options)}")
+            raise ValueError(f"reset(options=...) takes no options (got {sorted(options)}): speed, road and the "
+                             "other settings are keyword arguments of gym.make")
         core = self._core
         core.reset([self.np_random])
         self._ended = None

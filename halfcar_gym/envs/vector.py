@@ -106,7 +106,8 @@ class HalfCarVectorEnv(VectorEnv):
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
-            raise ValueError(f"the only option is 'reset_mask', got {sorted(options)}")
+            raise ValueError(f"reset(options=...) takes only 'reset_mask' (got {sorted(options)}): speed, road and "
+                             "the other settings are keyword arguments of gym.make_vec")
         if mask is not None:
             if not self._core.ready:
                 raise error.ResetNeeded("reset all cars (without reset_mask) before a partial reset")

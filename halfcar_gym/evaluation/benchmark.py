@@ -37,8 +37,8 @@ from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNI
 from halfcar_gym.support.files import write_atomic, write_csv
 from halfcar_gym.support.interrupt import WorkerPool, deferred, on_interrupt
 
-__all__ = ["Cell", "check_policies", "check_scenarios", "resolve_policy", "run_cell", "run_tasks", "run_grid", "load_cells", "write_table", "paired_table",
-           "cell_rows", "flat_record", "write_cells_csv",
+__all__ = ["Cell", "check_policies", "check_scenarios", "resolve_policy", "run_cell", "run_tasks", "run_grid",
+           "load_cells", "write_table", "paired_table", "cell_rows", "flat_record", "write_cells_csv",
            "share_of_improvement", "share_table", "robustness_tables", "plot_robustness"]
 
 MR_ENV = "halfcar_gym/HalfCarMR-v0"

@@ -25,13 +25,13 @@ import numpy as np
 from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
 from halfcar_gym.envs.config import at_fixed_speed, env_config
 from halfcar_gym.envs.core import core_of
-from halfcar_gym.evaluation.scenarios import check_events_recorded
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, performance_index, weight_vector
+from halfcar_gym.physics.obstacles import make_event
 from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
 from halfcar_gym.physics.road import road_seeds
 from halfcar_gym.support.reproducible import weighted_sum
 
-__all__ = ["EvalResult", "evaluate", "road_seeds"]
+__all__ = ["EvalResult", "evaluate", "check_events_recorded", "road_seeds"]
 
 _UNIT_WEIGHTS = {k: 1.0 for k in METRIC_NAMES}   # info terms are then the plain mean squares
 
@@ -88,6 +88,23 @@ class EvalResult:
         warnings.warn("EvalResult.per_realization is deprecated: it holds mean squares; use mean_squares "
                       "(or rms_per_realization for the rms)", DeprecationWarning, stacklevel=2)
         return self.mean_squares
+
+
+def check_events_recorded(events, speed: float, transient: float, duration: float, wheelbase: float) -> None:
+    """ValueError (one line, naming the numbers) unless the front wheel meets every road event
+    after the discarded start ``transient`` [s] and the rear wheel leaves it, a ``wheelbase`` [m]
+    later, before the record ends at ``transient + duration`` [s], at ``speed`` [m/s]."""
+    for e in map(make_event, events):
+        kind = getattr(e, "kind", type(e).__name__)
+        if e.at < speed * transient:
+            raise ValueError(f"events: the {kind} at {e.at:g} m is met {e.at / speed:.3g} s into the drive at "
+                             f"{speed:g} m/s, inside the discarded start of {transient:g} s; place it at "
+                             f">= {speed * transient:g} m or shorten the transient")
+        leave = (e.end + wheelbase) / speed
+        if leave > transient + duration:
+            raise ValueError(f"events: the rear wheel leaves the {kind} at {e.at:g} m {leave:.3g} s into the drive at "
+                             f"{speed:g} m/s, after the record ends ({transient:g} s transient + {duration:g} s); "
+                             f"record at least {leave - transient:.3g} s")
 
 
 def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",

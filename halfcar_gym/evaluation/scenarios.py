@@ -8,7 +8,7 @@ policy's ``nominal`` cell.  The road events (``speed-hump``, ``pothole``, defaul
 :mod:`halfcar_gym.physics.obstacles`) lie on top of the random road where they are measured: the
 front wheel meets them :data:`EVENT_AFTER` = 1 s after the discarded start, at ``V (transient +
 1 s)`` from its start, so every speed meets them at the same time of the record, and the rear
-wheel a wheelbase later.  :func:`check_events_recorded` refuses an event met inside the
+wheel a wheelbase later.  :func:`~halfcar_gym.evaluation.evaluate.check_events_recorded` refuses an event met inside the
 discarded start or left after the record's end.  A scenario whose options the installed
 environments do not accept fails with an error naming it (:func:`check_scenario`).
 """
@@ -20,8 +20,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["NOMINAL", "EVENT_AFTER", "SCENARIOS", "Scenario", "check_scenario", "check_events_recorded", "scenario",
-           "scenario_env_kwargs"]
+__all__ = ["NOMINAL", "EVENT_AFTER", "SCENARIOS", "Scenario", "check_scenario", "scenario", "scenario_env_kwargs"]
 
 NOMINAL = "nominal"
 #: [s] the front wheel meets a scenario's road events this long after the discarded start
@@ -79,34 +78,16 @@ def scenario_env_kwargs(name: str, env_kwargs: dict[str, Any], *, speed: float, 
     return {**env_kwargs, **scenario(name).env_kwargs_at(speed, transient)}
 
 
-def check_events_recorded(events, speed: float, transient: float, duration: float, wheelbase: float) -> None:
-    """ValueError (one line, naming the numbers) unless the front wheel meets every road event
-    after the discarded start ``transient`` [s] and the rear wheel leaves it, a ``wheelbase`` [m]
-    later, before the record ends at ``transient + duration`` [s], at ``speed`` [m/s]."""
-    from halfcar_gym.physics.obstacles import make_event
-
-    for e in map(make_event, events):
-        kind = getattr(e, "kind", type(e).__name__)
-        if e.at < speed * transient:
-            raise ValueError(f"events: the {kind} at {e.at:g} m is met {e.at / speed:.3g} s into the drive at "
-                             f"{speed:g} m/s, inside the discarded start of {transient:g} s; place it at "
-                             f">= {speed * transient:g} m or shorten the transient")
-        leave = (e.end + wheelbase) / speed
-        if leave > transient + duration:
-            raise ValueError(f"events: the rear wheel leaves the {kind} at {e.at:g} m {leave:.3g} s into the drive at "
-                             f"{speed:g} m/s, after the record ends ({transient:g} s transient + {duration:g} s); "
-                             f"record at least {leave - transient:.3g} s")
-
-
 def check_scenario(name: str, env_id: str, env_kwargs: dict[str, Any], *, speeds=(10.0,), transient: float = 2.0,
                    duration: float = math.inf) -> None:
     """ValueError (one line, naming the scenario) if the environment ``env_id`` refuses the options
     of scenario ``name`` on top of ``env_kwargs``, or if at one of ``speeds`` [m/s] its road events
-    fall outside the record (:func:`check_events_recorded`)."""
+    fall outside the record (:func:`~halfcar_gym.evaluation.evaluate.check_events_recorded`)."""
     import gymnasium as gym
 
     import halfcar_gym  # noqa: F401  (registers the environments)
     from halfcar_gym.envs.config import at_fixed_speed
+    from halfcar_gym.evaluation.evaluate import check_events_recorded
 
     s = scenario(name)
     for v in speeds:
