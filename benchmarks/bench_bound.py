@@ -1,9 +1,10 @@
 """Speed of the clairvoyant bound: one adjoint gradient and one road's whole optimisation.
 
 CPU times on one core (best of several repeats for the gradient, one run for the road) of the
-benchmark's record at 10 m/s, 2 s transient + 10 s (2400 control periods, 24,000 RK4 sub-steps),
-and the same as ratios to one ``Pendulum-v1`` step measured in this process.  The target is at
-most 60 s per road.  Usage: ``python benchmarks/bench_bound.py [--json] [--repeats N]``.
+benchmark's record at 10 m/s, 2 s transient + 10 s (2400 control periods, 24,000 RK4 sub-steps;
+``--duration`` shortens the recorded part), and the same as ratios to one ``Pendulum-v1`` step
+measured in this process.  The target is at most 60 s per road.  Usage:
+``python benchmarks/bench_bound.py [--json] [--repeats N] [--duration S]``.
 """
 
 from __future__ import annotations
@@ -22,14 +23,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeats", type=int, default=5, help="repeats of the gradient, best taken (default 5)")
+    ap.add_argument("--duration", type=float, default=10.0,
+                    help="recorded time after the 2 s transient [s] (default 10, the benchmark's)")
     args = ap.parse_args(argv)
+    n_rec = int(round(args.duration / 0.005))                   # 5 ms control periods
+    if n_rec < 1:
+        ap.error(f"--duration must be at least one 5 ms control period, got {args.duration}")
 
-    speed, n_trans, n_rec = 10.0, 400, 2000
+    speed, n_trans = 10.0, 400
     problem = road_problem(speed, road_seeds(0, 0, 1)[0], n_trans + n_rec, n_trans)
     u = np.full((problem.n_steps, 2), 0.75)
     problem.J_and_gradient(u)                                   # compile
     t_grad = best_of(lambda: problem.J_and_gradient(u), args.repeats, 5)[1]
-    sky, _ = policy_currents("skyhook-continuous", speed, speed_index=0, realizations=1, duration=10.0,
+    sky, _ = policy_currents("skyhook-continuous", speed, speed_index=0, realizations=1, duration=args.duration,
                              transient=2.0, seed=0)
     starts = {"skyhook-continuous": sky[0]}
     starts.update({n: np.full((problem.n_steps, 2), c) for n, c in CONSTANT_STARTS.items()})

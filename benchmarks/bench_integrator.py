@@ -17,7 +17,7 @@ Four measurements, each printed as a table (``--json``: one JSON object):
   static load: the wheel would leave the ground, which the linear tyre cannot), rms stroke.
 
 Usage: ``python benchmarks/bench_integrator.py [--sections accuracy,cost,divergence,classes]
-[--quick] [--json]``.
+[--quick] [--time-scale F] [--ref-refine K] [--repeats R] [--json]``.
 """
 
 from __future__ import annotations
@@ -97,8 +97,8 @@ def simulate(grids: np.ndarray, speed: float, currents, stiff_step: float, n_tra
     base steps (1: every DT).
     """
     veh, dmp = VehicleParams(), MRDamperParams()
-    p = kernels.pack_params(veh, dmp, dmp)
     n, m = grids.shape
+    p = np.tile(kernels.pack_params(veh, dmp, dmp), (n, 1))     # the kernel reads each car's parameters
     lag = veh.wheelbase / (speed * DT)
     i0 = int(math.ceil(lag)) + 2
     if n_trans + n_rec + i0 + 2 > m:
@@ -176,7 +176,7 @@ SETTINGS = {"0 A": lambda n: constant(n, 0.0), "1.5 A": lambda n: constant(n, 1.
 def accuracy(speeds, classes, n_cars, t_trans, t_rec, refine) -> list[dict]:
     """J of the 0.5 ms adaptive and fixed paths against the fine fixed-step reference."""
     rows = []
-    n_trans, n_rec = int(round(t_trans / DT)), int(round(t_rec / DT))
+    n_trans, n_rec = int(round(t_trans / DT)), max(1, int(round(t_rec / DT)))
     for cls in classes:
         for v in speeds:
             grids = road_grids(road_params(cls), v, n_cars, n_trans + n_rec + int(8 / (v * DT)) + 8, seed=11)
@@ -196,7 +196,7 @@ def accuracy(speeds, classes, n_cars, t_trans, t_rec, refine) -> list[dict]:
 def cost(cases, n_cars, t_rec, repeats) -> list[dict]:
     """CPU time of whole records, adaptive over fixed, same roads and currents, this process."""
     rows = []
-    n_rec = int(round(t_rec / DT))
+    n_rec = max(1, int(round(t_rec / DT)))
     for cls, v, setting in cases:
         grids = road_grids(road_params(cls), v, n_cars, n_rec + int(8 / (v * DT)) + 8, seed=3)
         times = {}
@@ -250,7 +250,7 @@ def classes(speeds, n_cars, t_trans, t_rec) -> list[dict]:
     veh = VehicleParams()
     loads = wheel_loads(veh)
     tyres = np.array([veh.tire_front, veh.tire_rear])
-    n_trans, n_rec = int(round(t_trans / DT)), int(round(t_rec / DT))
+    n_trans, n_rec = int(round(t_trans / DT)), max(1, int(round(t_rec / DT)))
     rows = []
     for cls in ALL_CLASSES:
         for v in speeds:
@@ -293,6 +293,9 @@ def main() -> None:
     parser.add_argument("--sections", default=",".join(SECTIONS),
                         help=f"comma-separated subset of {SECTIONS} (default: all)")
     parser.add_argument("--quick", action="store_true", help="fewer roads and shorter records (a smoke run)")
+    parser.add_argument("--time-scale", type=float, default=1.0,
+                        help="multiply every transient, record and divergence-run length (the --quick ones with "
+                             "--quick) by this (default 1)")
     parser.add_argument("--ref-refine", type=int, default=10,
                         help="reference sub-step = 0.5 ms / this (default 10: 0.05 ms)")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats, best kept (default 3)")
@@ -304,18 +307,21 @@ def main() -> None:
         parser.error(f"--sections must be a subset of {SECTIONS}, got {sorted(unknown)}")
     if args.ref_refine < 2:
         parser.error(f"--ref-refine must be an integer >= 2, got {args.ref_refine}")
-    q = args.quick
+    if not args.time_scale > 0:
+        parser.error(f"--time-scale must be > 0, got {args.time_scale}")
+    q, f = args.quick, args.time_scale
     out: dict[str, list[dict]] = {}
     if "accuracy" in sections:
-        out["accuracy"] = accuracy((10.0, 30.0), ("C", "E"), 2 if q else 8, 1.0 if q else 5.0, 2.0 if q else 20.0,
-                                   args.ref_refine)
+        out["accuracy"] = accuracy((10.0, 30.0), ("C", "E"), 2 if q else 8, f * (1.0 if q else 5.0),
+                                   f * (2.0 if q else 20.0), args.ref_refine)
     if "cost" in sections:
         out["cost"] = cost([("paper", 10.0, "random"), ("paper", 10.0, "0 A"), ("E", 30.0, "random")],
-                           4 if q else 16, 2.0 if q else 10.0, 1 if q else args.repeats)
+                           4 if q else 16, f * (2.0 if q else 10.0), 1 if q else args.repeats)
     if "divergence" in sections:
-        out["divergence"] = divergence([("E", 30.0), ("paper", 50.0)], 200 if q else 2000)
+        out["divergence"] = divergence([("E", 30.0), ("paper", 50.0)], max(1, round(f * (200 if q else 2000))))
     if "classes" in sections:
-        out["classes"] = classes((1.0, 10.0, 30.0, 50.0), 2 if q else 8, 2.0 if q else 5.0, 4.0 if q else 20.0)
+        out["classes"] = classes((1.0, 10.0, 30.0, 50.0), 2 if q else 8, f * (2.0 if q else 5.0),
+                                 f * (4.0 if q else 20.0))
     if args.json:
         print(json.dumps(out))
         return

@@ -3,8 +3,9 @@
 Measured in one process as CPU time of that process (what the code costs on one core,
 whatever else the machine runs): one control step (10 RK4 sub-steps of 0.5 ms) of one car,
 through the raw kernel and through HalfCarBatch.step; batch throughput in vehicle-sub-steps
-per second at N = 256, kernel alone and with road generation; all timed in turns with Pendulum-v1.  Usage:
-``python benchmarks/bench_kernels.py [--json]``.
+per second at N = 256 (``--num-envs``), kernel alone and with road generation; all timed in turns
+with Pendulum-v1 (``--repeats`` rounds, best kept).  Usage:
+``python benchmarks/bench_kernels.py [--json] [--repeats R] [--num-envs N]``.
 """
 
 from __future__ import annotations
@@ -32,14 +33,20 @@ def kernel_args(n: int, n_sub: int):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--repeats", type=int, default=5, help="repeats, best taken (default 5)")
+    parser.add_argument("--num-envs", type=int, default=256, help="cars of the batch throughput N (default 256)")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1, got {args.repeats}")
+    if args.num_envs < 1:
+        parser.error(f"--num-envs must be at least 1, got {args.num_envs}")
 
     one = kernel_args(1, 10)
     kernels.advance(*one)
     car = HalfCarBatch(1, min_speed=10.0)
     car.reset(10.0, [np.random.default_rng(0)])
     act = np.array([[0.5, 0.5]])
-    n, n_sub = 256, 2000
+    n, n_sub = args.num_envs, 2000
     many = kernel_args(n, n_sub)
     kernels.advance(*many)
     fleet = HalfCarBatch(n, min_speed=10.0)
@@ -48,7 +55,7 @@ def main() -> None:
                         "batch1": (lambda: car.step(act), 20_000),
                         "many": (lambda: kernels.advance(*many), 3),
                         "fleet": (lambda: fleet.run(0.5, n_sub), 3),
-                        "pendulum": (pendulum_stepper(), 20_000)}, 5)
+                        "pendulum": (pendulum_stepper(), 20_000)}, args.repeats)
     t_kernel, t_batch1, t_many, t_fleet, t_pend = (best[k][1] for k in ("kernel", "batch1", "many", "fleet",
                                                                           "pendulum"))
     res = {
@@ -68,9 +75,9 @@ def main() -> None:
           f"({res['kernel_control_step_over_pendulum']:.2f} x Pendulum)")
     print(f"one control step, HalfCarBatch.step      {res['batch1_control_step_us']:8.2f} us "
           f"({res['batch1_control_step_over_pendulum']:.2f} x Pendulum)")
-    print(f"batch N=256, kernel                     {res['kernel_vehicle_substeps_per_s']:.3g} "
+    print(f"batch N={n}, kernel                     {res['kernel_vehicle_substeps_per_s']:.3g} "
           "vehicle-sub-steps/s")
-    print(f"batch N=256, with road generation       {res['batch_with_road_vehicle_substeps_per_s']:.3g} "
+    print(f"batch N={n}, with road generation       {res['batch_with_road_vehicle_substeps_per_s']:.3g} "
           "vehicle-sub-steps/s")
 
 

@@ -10,6 +10,13 @@ to other processes sharing the core), the median over gymnasium's ``Pendulum-v1`
 alternately in the same process, and OSQP's iteration counts.  Targets: median <= 1 ms and
 99th percentile < 5 ms (the control period).  Usage:
 ``python benchmarks/bench_mpc.py [--json] [--decisions K] [--speed V] [--policies a,b] [--pin-core C]``.
+
+The OSQP iterations are not published by the policy (``MPCController`` keeps one OSQP solver per
+car in a private list and reports only each solve's status), and its controllers are rebuilt,
+with new solvers, at every episode start.  They are therefore counted at the solver's own public
+API: ``osqp.OSQP.solve`` is wrapped, for the timed decisions only, so that every solve the policy
+makes in a decision (whichever controller and solver it uses) records ``info.iter``; the
+wrapper adds one Python call to each timed decision.
 """
 
 from __future__ import annotations
@@ -29,6 +36,30 @@ from halfcar_gym import baselines
 MR = "halfcar_gym/HalfCarMR-v0"
 
 
+def counting_osqp_solves():
+    """Wrap ``osqp.OSQP.solve`` to record each result's ``info.iter`` while ``counting[0]`` is true.
+
+    Returns (iterations, counting, restore): the list the counts go to, the switch and the
+    function that puts the original method back.
+    """
+    import osqp
+
+    solve = osqp.OSQP.solve
+    iters: list[int] = []
+    counting = [False]
+
+    def counted(self, *args, **kw):
+        res = solve(self, *args, **kw)
+        if counting[0]:
+            iters.append(int(res.info.iter))
+        return res
+    osqp.OSQP.solve = counted
+
+    def restore():
+        osqp.OSQP.solve = solve
+    return iters, counting, restore
+
+
 def time_policy(name: str, speed: float, decisions: int, warmup: int = 200) -> dict:
     """Per-decision wall and CPU times [s] of ``name`` and of Pendulum-v1 steps between them."""
     env = gym.make(MR, speed=speed)
@@ -37,27 +68,26 @@ def time_policy(name: str, speed: float, decisions: int, warmup: int = 200) -> d
     obs, _ = env.reset(seed=0)
     for _ in range(warmup):
         obs, *_ = env.step(pol.act(obs))
-    ctl = next(iter(pol._ctl.values()))
-    iters: list[int] = []
-    solve = ctl._solvers[0].solve
-
-    def counted(*args, **kw):
-        res = solve(*args, **kw)
-        iters.append(res.info.iter)
-        return res
-    ctl._solvers[0].solve = counted
+    iters, counting, restore = counting_osqp_solves()
     wall, cpu, p_wall, p_cpu = (np.empty(decisions) for _ in range(4))
-    for k in range(decisions):
-        t, c = time.perf_counter(), time.thread_time()
-        a = pol.act(obs)
-        wall[k], cpu[k] = time.perf_counter() - t, time.thread_time() - c
-        t, c = time.perf_counter(), time.thread_time()
-        pend()
-        p_wall[k], p_cpu[k] = time.perf_counter() - t, time.thread_time() - c
-        obs, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            obs, _ = env.reset()
-            pol.reset()
+    try:
+        for k in range(decisions):
+            counting[0] = True
+            t, c = time.perf_counter(), time.thread_time()
+            a = pol.act(obs)
+            wall[k], cpu[k] = time.perf_counter() - t, time.thread_time() - c
+            counting[0] = False
+            t, c = time.perf_counter(), time.thread_time()
+            pend()
+            p_wall[k], p_cpu[k] = time.perf_counter() - t, time.thread_time() - c
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                obs, _ = env.reset()
+                pol.reset()
+    finally:
+        restore()
+    if not iters:
+        raise RuntimeError(f"{name}: no OSQP solve seen in {decisions} decisions")
     out = {"policy": name, "speed": speed, "decisions": decisions, "horizon": pol.horizon,
            "osqp_iterations_median": float(np.median(iters)), "osqp_iterations_max": int(max(iters))}
     for clock, x, p in (("wall", wall, p_wall), ("cpu", cpu, p_cpu)):

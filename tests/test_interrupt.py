@@ -169,7 +169,7 @@ def test_a_late_second_signal_ends_the_process_with_the_one_line(monkeypatch, ca
                 finally:                              # the first is being handled: a second arrives
                     os.kill(os.getpid(), signal.SIGINT)
                     time.sleep(0.05)
-        interrupt.announce("run the same command again")     # the command line's own line: not repeated
+        interrupt.announce(interrupt.GENERIC_RESUME)         # the command line's own line: not repeated
     assert exits == [130]
     assert capsys.readouterr().err == ("halfcar-gym test: interrupted; 3 of 4 cells saved; run the same command "
                                        "again to resume\n")

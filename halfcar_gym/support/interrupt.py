@@ -36,7 +36,7 @@ __all__ = ["Interrupted", "interruptible", "exit_code", "on_interrupt", "announc
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 PARENT_POLL = 0.2          # [s] period at which a worker checks that its parent lives
 COALESCE = 1.0             # [s] signals this close to the first one are the same interruption
-GENERIC_RESUME = "run the same command again"
+GENERIC_RESUME = "run the same command again to resume"
 
 _received: list[int] = []      # the signals received since interruptible() was entered
 _first_at: list[float] = []    # when the first one arrived (time.monotonic)
