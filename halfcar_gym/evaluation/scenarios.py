@@ -8,8 +8,8 @@ policy's ``nominal`` cell.  The road events (``speed-hump``, ``pothole``, defaul
 :mod:`halfcar_gym.physics.obstacles`) lie on top of the random road where they are measured: the
 front wheel meets them :data:`EVENT_AFTER` = 1 s after the discarded start, at ``V (transient +
 1 s)`` from its start, so every speed meets them at the same time of the record, and the rear
-wheel a wheelbase later.  :func:`~halfcar_gym.evaluation.evaluate.check_events_recorded` refuses an event met inside the
-discarded start or left after the record's end.  A scenario whose options the installed
+wheel a wheelbase later.  :func:`~halfcar_gym.evaluation.evaluate.check_events_recorded`
+refuses an event met inside the discarded start or left after the record's end.  A scenario whose options the installed
 environments do not accept fails with an error naming it (:func:`check_scenario`).
 """
 
@@ -94,12 +94,15 @@ def check_scenario(name: str, env_id: str, env_kwargs: dict[str, Any], *, speeds
         kw = at_fixed_speed(scenario_env_kwargs(name, env_kwargs, speed=v, transient=transient))
         try:
             env = gym.make(env_id, **kw, speed=v)
-            wheelbase = env.unwrapped.config.vehicle.wheelbase
-            env.close()
-            check_events_recorded(kw.get("events", ()), v, transient, duration, wheelbase)
         except (TypeError, ValueError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             options = {**s.env_kwargs, **({"events": list(s.events)} if s.events else {})}
             raise ValueError(f"scenario {name!r}: {env_id} refuses its options {options} ({reason})") from None
+        wheelbase = env.unwrapped.config.vehicle.wheelbase
+        env.close()
+        try:
+            check_events_recorded(kw.get("events", ()), v, transient, duration, wheelbase)
+        except ValueError as exc:
+            raise ValueError(f"scenario {name!r}: {exc}") from None
         if not s.events:
             break                  # the options do not depend on the speed
