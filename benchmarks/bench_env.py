@@ -4,11 +4,13 @@
   PassiveEnvChecker) against ``gym.make("Pendulum-v1")`` step, measured alternately in the same
   process (target: ratio <= 1.5);
 * the native vector env at N = 256 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
-  in env-steps per second (target >= 5e5), and the stable-baselines3 adapter at N = 256.
+  in env-steps per second (target >= 5e5), and the stable-baselines3 adapter at N = 256, all on
+  one thread (``threads=1``);
+* the native vector env on every core (``threads`` = ``NUMBA_NUM_THREADS``) against one thread,
+  by the wall clock (``mr_vector_threads_speedup_wall``; target >= 1.8 on 2 cores for N >= 256).
 
-The environments run in one thread (the compiled kernels are not parallel).  Each figure is the
-best of several repeats, timed both by this process's CPU time (the cost on one core, robust
-to other processes sharing the machine) and by the wall clock.  Usage:
+Each figure is the best of several repeats, timed both by this process's CPU time (the cost on
+one core, robust to other processes sharing the machine) and by the wall clock.  Usage:
 ``python benchmarks/bench_env.py [--json] [--repeats R] [--num-envs N] [--pin-core K]``.
 """
 
@@ -19,6 +21,7 @@ import json
 import os
 
 import gymnasium as gym
+import numba
 import numpy as np
 from timing import interleaved
 
@@ -40,8 +43,8 @@ def single_stepper(env_id: str, action: np.ndarray):
     return step
 
 
-def vector_stepper(env_id: str, n: int):
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+def vector_stepper(env_id: str, n: int, threads: int = 1):
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
     venv.reset(seed=0)
     act = np.random.default_rng(0).uniform(-1, 1, size=(n, 2)).astype(np.float32)
     venv.step(act)
@@ -64,7 +67,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (best is kept)")
     parser.add_argument("--num-envs", type=int, default=256, help="vector env size N (default 256)")
     parser.add_argument("--pin-core", type=int, default=None,
-                        help="run on this CPU only (the code is single-threaded either way)")
+                        help="run on this CPU only (the thread-scaling figure is then left out)")
     args = parser.parse_args()
     if args.pin_core is not None:
         os.sched_setaffinity(0, {args.pin_core})
@@ -82,6 +85,9 @@ def main() -> None:
     block = 820
     vectors = {"mr_vector": (vector_stepper(MR, n), block), "active_vector": (vector_stepper(ACTIVE, n), block),
                "pendulum": (pendulum, 20_000)}
+    threads = numba.config.NUMBA_NUM_THREADS
+    if args.pin_core is None and threads > 1:
+        vectors["mr_vector_all_threads"] = (vector_stepper(MR, n, threads), block)
     try:
         vectors["mr_sb3_adapter"] = (sb3_stepper(MR, n), block)
         vectors["mr_sb3_adapter_lean_info"] = (sb3_stepper(MR, n, info_keys=()), block)
@@ -91,7 +97,7 @@ def main() -> None:
     pend_vec = vec.pop("pendulum")
     res: dict = {"version": halfcar_gym.__version__,
                  "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-                 "num_envs": n}
+                 "num_envs": n, "threads": threads}
     for clock, k in (("cpu", 1), ("wall", 0)):
         res[f"pendulum_make_step_us_{clock}"] = single["pendulum"][k] * 1e6
         for name in ("mr", "active"):
@@ -100,6 +106,8 @@ def main() -> None:
         for name, t in vec.items():
             res[f"{name}_env_steps_per_s_{clock}"] = n / t[k]
             res[f"{name}_env_steps_per_pendulum_step_{clock}"] = n * pend_vec[k] / t[k]
+    if "mr_vector_all_threads" in vec:
+        res["mr_vector_threads_speedup_wall"] = vec["mr_vector"][0] / vec["mr_vector_all_threads"][0]
     if args.json:
         print(json.dumps(res))
         return
@@ -116,6 +124,9 @@ def main() -> None:
     print(f"vector HalfCarMR-v0, N = {n}          {both('mr_vector_env_steps_per_s', '.3g')} env-steps/s "
           "(target >= 5e5)")
     print(f"vector HalfCarActive-v0, N = {n}      {both('active_vector_env_steps_per_s', '.3g')} env-steps/s")
+    if "mr_vector_threads_speedup_wall" in res:
+        print(f"vector HalfCarMR-v0, N = {n}, {threads} threads: {res['mr_vector_threads_speedup_wall']:.2f} x one "
+              "thread by the wall clock (target >= 1.8 on 2 cores)")
     if "mr_sb3_adapter" in vec:
         print(f"SB3 adapter HalfCarMR-v0, N = {n}     {both('mr_sb3_adapter_env_steps_per_s', '.3g')} "
               f"env-steps/s; info_keys=(): {both('mr_sb3_adapter_lean_info_env_steps_per_s', '.3g')}")

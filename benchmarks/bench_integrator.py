@@ -216,7 +216,7 @@ def cost(cases, n_cars, t_rec, repeats) -> list[dict]:
 def count_divergences(road: RoadParams, speed: float, integrator: str, n_cars: int = 10,
                       steps: int = 2000, seed: int = 0) -> int:
     """Blow-ups in n_cars x steps control steps of random currents; a blown-up car restarts."""
-    b = HalfCarBatch(n_cars, road=road, dt=DT, substeps=SUBSTEPS, min_speed=speed, integrator=integrator)
+    b = HalfCarBatch(n_cars, road=road, dt=DT, substeps=SUBSTEPS, min_speed=speed, integrator=integrator, threads=1)
     ss = np.random.SeedSequence(seed)
     b.reset(speed, [np.random.default_rng(s) for s in ss.spawn(n_cars)])
     arng = np.random.default_rng(seed + 1)

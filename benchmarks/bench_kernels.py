@@ -49,7 +49,7 @@ def main() -> None:
     n, n_sub = args.num_envs, 2000
     many = kernel_args(n, n_sub)
     kernels.advance(*many)
-    fleet = HalfCarBatch(n, min_speed=10.0)
+    fleet = HalfCarBatch(n, min_speed=10.0, threads=1)          # one core: the per-car cost
     fleet.reset(10.0, [np.random.default_rng(i) for i in range(n)])
     best = interleaved({"kernel": (lambda: kernels.advance(*one), 20_000),
                         "batch1": (lambda: car.step(act), 20_000),

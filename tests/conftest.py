@@ -54,3 +54,10 @@ install_source_layout()
 # stable-baselines3 makes a new folder under the temporary directory for every model that logs
 # nowhere; the tests' models share one
 os.environ.setdefault("SB3_LOGDIR", os.path.join(tempfile.gettempdir(), "halfcar-gym-tests-sb3"))
+
+# pytest-xdist runs one worker per core, so each worker computes on one thread, as the benchmark's
+# worker processes do; the threaded kernel is tested on its own (test_reproducibility.py)
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    import numba
+
+    numba.set_num_threads(1)

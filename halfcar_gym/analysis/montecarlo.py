@@ -133,7 +133,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
                  dt: float = SUB_STEP, model: str = "semi-active", road_source: str = "ou",
                  state_bound: float = 100.0, progress: bool = False,
                  integrator: str = "adaptive", comfort: bool = False,
-                 speed_index: int = 0) -> MonteCarloResult:
+                 speed_index: int = 0, threads: int | None = None) -> MonteCarloResult:
     """Monte-Carlo rms of every metric at constant currents [A] (or forces [N], active model).
 
     ``duration`` [s] of stationary response is recorded after ``transient`` [s]; the damper's
@@ -155,7 +155,8 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     ``seed`` and ``speed_index`` (an integer >= 0, default 0) choose the roads by the package's
     one seeding scheme, :func:`halfcar_gym.physics.road.road_generators`: realisation k is the road
     of :func:`halfcar_gym.evaluation.evaluate.evaluate` (and of the benchmark) at that speed index
-    with the same ``seed``.
+    with the same ``seed``.  ``threads``: the cars split over threads as in
+    :class:`~halfcar_gym.physics.simulator.HalfCarBatch` (default all cores; the same bits).
     """
     speed = check_real("speed", speed, *SPEED_LIMITS)
     duration = check_real("duration", duration, 0.0, strict_low=True)
@@ -164,7 +165,7 @@ def simulate_rms(speed: float, current_front: float, current_rear: float, *, dur
     batch = HalfCarBatch(int(realizations), model=model, vehicle=vehicle, damper_front=damper_front,
                          damper_rear=damper_rear, road=road, dt=dt, min_speed=speed,
                          road_source=road_source, state_bound=math.inf if comfort else state_bound,
-                         integrator=integrator, substeps=1 if comfort else 10)
+                         integrator=integrator, substeps=1 if comfort else 10, threads=threads)
     if batch.kind == kernels.SEMI_ACTIVE:
         check_real("current_front", current_front, 0.0, batch.damper_front.current_max)
         check_real("current_rear", current_rear, 0.0, batch.damper_rear.current_max)

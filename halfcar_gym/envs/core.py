@@ -252,7 +252,7 @@ class HalfCarCore:
     it does not change the road a car meets.
     """
 
-    def __init__(self, config: EnvConfig, n: int, render: bool = False):
+    def __init__(self, config: EnvConfig, n: int, render: bool = False, threads: int | None = None):
         self.config = config
         self.n = int(n)
         self.preview = np.asarray(config.preview, dtype=np.float64)
@@ -270,7 +270,7 @@ class HalfCarCore:
                                   min_speed=config.speed_low, max_lookahead=lookahead, max_lookbehind=lookbehind,
                                   integrator=config.integrator, events=config.events,
                                   random_road=config.random_road, end_stops=config.end_stops,
-                                  unilateral_tyres=config.unilateral_tyres)
+                                  unilateral_tyres=config.unilateral_tyres, threads=threads)
         self.layout = ObservationLayout(config)
         self.low, self.high = observation_bounds(config)
         self._bounds = np.array([self.low, self.high], dtype=np.float64)

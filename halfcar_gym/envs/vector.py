@@ -63,7 +63,8 @@ class HalfCarVectorEnv(VectorEnv):
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, config: EnvConfig, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
-                 render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP):
+                 render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 threads: int | None = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise EnvArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
@@ -81,7 +82,7 @@ class HalfCarVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / config.control_period)),
                          "autoreset_mode": self.autoreset_mode}
         n = self.num_envs
-        self._core = HalfCarCore(config, n, render=render_mode is not None)
+        self._core = HalfCarCore(config, n, render=render_mode is not None, threads=threads)
         self.layout = self._core.layout
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
@@ -292,9 +293,9 @@ class _ModelVectorEnv(HalfCarVectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
                  render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **env_kwargs):
+                 threads: int | None = None, **env_kwargs):
         super().__init__(build_config(self.model, **env_kwargs), num_envs, max_episode_steps, render_mode,
-                         autoreset_mode)
+                         autoreset_mode, threads)
 
 
 class HalfCarMRVectorEnv(_ModelVectorEnv):
@@ -305,6 +306,8 @@ class HalfCarMRVectorEnv(_ModelVectorEnv):
         None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
     :param autoreset_mode: "NextStep" (default), "SameStep" or "Disabled" (see :class:`HalfCarVectorEnv`).
+    :param threads: threads the cars are split over (default: all cores, ``NUMBA_NUM_THREADS``; the
+        same bits per car for any number, see :class:`~halfcar_gym.physics.simulator.HalfCarBatch`).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_mr.HalfCarMREnv`.
     """
 
@@ -319,6 +322,7 @@ class HalfCarActiveVectorEnv(_ModelVectorEnv):
         None: never truncate).
     :param render_mode: None or ``"rgb_array"`` (one frame per car).
     :param autoreset_mode: "NextStep" (default), "SameStep" or "Disabled" (see :class:`HalfCarVectorEnv`).
+    :param threads: threads the cars are split over (as :class:`HalfCarMRVectorEnv`).
     :param env_kwargs: the keyword arguments of :class:`.halfcar_active.HalfCarActiveEnv`.
     """
 

@@ -72,6 +72,9 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         (f"HalfCarMR-v0 through the SB3 `VecEnv` adapter, N = {n}", f"{e['mr_sb3_adapter_env_steps_per_s_cpu']:.3g} /s",
          f"{e['mr_sb3_adapter_env_steps_per_pendulum_step_cpu']:.1f} per step "
          f"({e['mr_sb3_adapter_lean_info_env_steps_per_pendulum_step_cpu']:.1f} without per-car info)", ""),
+        *([(f"native vector env HalfCarMR-v0, N = {n}, on {e['threads']} threads over one (wall clock)",
+             f"{e['mr_vector_threads_speedup_wall']:.2f} x", "", f">= {0.9 * e['threads']:.2g} x")]
+          if "mr_vector_threads_speedup_wall" in e else []),
         ("single env step with every world option on, over nominal (MR / Active)",
          f"{w['HalfCarMR-v0 all on over nominal_cpu']:.2f} / {w['HalfCarActive-v0 all on over nominal_cpu']:.2f} x",
          "", "<= 1.2 x"),

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -374,6 +375,98 @@ STIFF_STEP = 1.0
 MAX_SPLIT = 1024
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _clip_actions(act_in, act_low, act_high, act, clipped):
+    """``act_in`` clipped into ``act`` (``clipped`` flags the changed rows); False, and nothing
+    written, if an action is not finite."""
+    n_veh = act_in.shape[0]
+    for n in range(n_veh):
+        for k in range(2):
+            if not math.isfinite(act_in[n, k]):
+                return False
+    for n in range(n_veh):
+        clipped[n] = False
+        for k in range(2):
+            a = act_in[n, k]
+            c = min(max(a, act_low[k]), act_high[k])
+            act[n, k] = c
+            if c != a:
+                clipped[n] = True
+    return True
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coef, sumsq, last, diverged,
+                 state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met):
+    """Car ``n`` of :func:`advance` over its ``n_sub`` sub-steps; ``k1`` ... ``met`` are scratch
+    arrays, whose contents do not reach the results (a car's bits do not depend on the others)."""
+    if diverged[n]:
+        return
+    p = params[n]
+    row = road[n]
+    lg = lag[n]
+    nl = int(math.floor(lg))
+    fr = lg - nl
+    xn = x[n]
+    track_lift_off = lift_off.shape[0] > 0
+    for j in range(n_sub):
+        cur[n, 0] += lag_coef[0] * (act[n, 0] - cur[n, 0])
+        cur[n, 1] += lag_coef[1] * (act[n, 1] - cur[n, 1])
+        _coefficients(p, kind, cur[n, 0], cur[n, 1], cof)
+        i = i0 + j
+        # rear position i - lg lies between grid points i - nl - 1 and i - nl
+        ir = i - nl - 1
+        hf0 = row[i]
+        hr0 = _rear_road_at(row, i, nl, fr)
+        uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
+        _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
+        for q in range(N_METRICS):
+            sumsq[n, q] += met[q] * met[q]
+        if track_lift_off:
+            if off_ground(xn[4], hf0, p[8], p[_LOAD]):
+                lift_off[n, 0] += dt
+            if off_ground(xn[6], hr0, p[9], p[_LOAD + 1]):
+                lift_off[n, 1] += dt
+        r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
+        whole = not r > 1.0        # also NaN: the divergence check takes over
+        m = 1 if whole else (MAX_SPLIT if r >= MAX_SPLIT else int(math.ceil(r)))
+        h = dt if whole else dt / m
+        df = row[i + 1] - hf0
+        for s in range(m):         # one RK4 call site: the kernel holds one copy of it
+            if whole:
+                hf1 = row[i + 1]
+                hr1 = _rear_road_at(row, i + 1, nl, fr)
+                hfm = 0.5 * (hf0 + hf1)
+                hrm = 0.5 * (hr0 + hr1)
+            else:
+                t0 = s / m
+                tm = (s + 0.5) / m
+                t1 = (s + 1.0) / m
+                if s > 0:
+                    hf0 = row[i] + t0 * df
+                    hr0 = _road_from(row, ir, 1.0 - fr + t0)
+                    _rhs_call(xn, hf0, hr0, p, kind, cof, k1)
+                hfm = row[i] + tm * df
+                hf1 = row[i] + t1 * df
+                hrm = _road_from(row, ir, 1.0 - fr + tm)
+                hr1 = _road_from(row, ir, 1.0 - fr + t1)
+            _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, ks, xs)
+    inv = 1.0 / n_sub
+    for q in range(N_METRICS):
+        sumsq[n, q] *= inv
+    for q in range(N_STATES):
+        if not abs(xn[q]) < state_bound:   # also catches NaN
+            diverged[n] = True
+            for q2 in range(N_METRICS):
+                last[n, q2] = np.nan
+            return
+    i = i0 + n_sub
+    hf = row[i]
+    hr = _rear_road_at(row, i, nl, fr)
+    uf, ur = _rhs_call(xn, hf, hr, p, kind, cof, k1)
+    _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
+
+
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
             lag_coef, mean_sq, last, diverged, state_bound, stiff_step, lift_off):
@@ -403,98 +496,40 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
     (0, 2) array tracks nothing.  (Every argument is always an array of the same kind, so the
     kernel compiles once; ``stiff_step`` is :data:`STIFF_STEP` for the adaptive integrator.)
     """
-    n_veh = x.shape[0]
-    for n in range(n_veh):
-        for k in range(2):
-            a = act_in[n, k]
-            if not math.isfinite(a):
-                return False
-    for n in range(n_veh):
-        clipped[n] = False
-        for k in range(2):
-            a = act_in[n, k]
-            c = min(max(a, act_low[k]), act_high[k])
-            act[n, k] = c
-            if c != a:
-                clipped[n] = True
-    sumsq = mean_sq
-    sumsq[:] = 0.0
-    k1 = np.empty(N_STATES)
-    ks = np.empty((3, N_STATES))
-    xs = np.empty(N_STATES)
-    cof = np.zeros(8)
-    met = np.empty(N_METRICS)
+    if not _clip_actions(act_in, act_low, act_high, act, clipped):
+        return False
+    mean_sq[:] = 0.0
     split_per_rate = dt / stiff_step if stiff_step > 0.0 else 0.0
-    track_lift_off = lift_off.shape[0] > 0
-    for n in range(n_veh):
-        if diverged[n]:
-            continue
-        p = params[n]
-        row = road[n]
-        lg = lag[n]
-        nl = int(math.floor(lg))
-        fr = lg - nl
-        xn = x[n]
-        for j in range(n_sub):
-            cur[n, 0] += lag_coef[0] * (act[n, 0] - cur[n, 0])
-            cur[n, 1] += lag_coef[1] * (act[n, 1] - cur[n, 1])
-            _coefficients(p, kind, cur[n, 0], cur[n, 1], cof)
-            i = i0 + j
-            # rear position i - lg lies between grid points i - nl - 1 and i - nl
-            ir = i - nl - 1
-            hf0 = row[i]
-            hr0 = _rear_road_at(row, i, nl, fr)
-            uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
-            _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
-            for q in range(N_METRICS):
-                sumsq[n, q] += met[q] * met[q]
-            if track_lift_off:
-                if off_ground(xn[4], hf0, p[8], p[_LOAD]):
-                    lift_off[n, 0] += dt
-                if off_ground(xn[6], hr0, p[9], p[_LOAD + 1]):
-                    lift_off[n, 1] += dt
-            r = _stiff_rate(xn, k1, p, kind, cof) * split_per_rate
-            whole = not r > 1.0        # also NaN: the divergence check takes over
-            m = 1 if whole else (MAX_SPLIT if r >= MAX_SPLIT else int(math.ceil(r)))
-            h = dt if whole else dt / m
-            df = row[i + 1] - hf0
-            for s in range(m):         # one RK4 call site: the kernel holds one copy of it
-                if whole:
-                    hf1 = row[i + 1]
-                    hr1 = _rear_road_at(row, i + 1, nl, fr)
-                    hfm = 0.5 * (hf0 + hf1)
-                    hrm = 0.5 * (hr0 + hr1)
-                else:
-                    t0 = s / m
-                    tm = (s + 0.5) / m
-                    t1 = (s + 1.0) / m
-                    if s > 0:
-                        hf0 = row[i] + t0 * df
-                        hr0 = _road_from(row, ir, 1.0 - fr + t0)
-                        _rhs_call(xn, hf0, hr0, p, kind, cof, k1)
-                    hfm = row[i] + tm * df
-                    hf1 = row[i] + t1 * df
-                    hrm = _road_from(row, ir, 1.0 - fr + tm)
-                    hr1 = _road_from(row, ir, 1.0 - fr + t1)
-                _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, ks, xs)
-        ok = True
-        for q in range(N_STATES):
-            if not abs(xn[q]) < state_bound:   # also catches NaN
-                ok = False
-        if not ok:
-            diverged[n] = True
-            for q in range(N_METRICS):
-                last[n, q] = np.nan
-            continue
-        i = i0 + n_sub
-        hf = row[i]
-        hr = _rear_road_at(row, i, nl, fr)
-        uf, ur = _rhs_call(xn, hf, hr, p, kind, cof, k1)
-        _metrics(xn, k1, hf, hr, uf, ur, p, last[n])
-    inv = 1.0 / n_sub
-    for n in range(n_veh):
-        for q in range(N_METRICS):
-            mean_sq[n, q] *= inv
+    k1, ks, xs, cof, met = np.empty(N_STATES), np.empty((3, N_STATES)), np.empty(N_STATES), np.zeros(8), \
+        np.empty(N_METRICS)
+    for n in range(x.shape[0]):
+        _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coef, mean_sq, last, diverged,
+                     state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met)
+    return True
+
+
+#: cars per chunk of :func:`advance_threads`: small enough that the chunks balance the threads
+#: (cars differ in cost by their micro-steps), large enough that a chunk's scratch arrays cost little
+CARS_PER_CHUNK = 8
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, parallel=True)
+def advance_threads(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road, i0, lag, n_sub, dt,
+                    lag_coef, mean_sq, last, diverged, state_bound, stiff_step, lift_off):
+    """:func:`advance` with the cars split over numba's threads (``numba.set_num_threads``), in
+    chunks of :data:`CARS_PER_CHUNK` with scratch arrays of their own: every car runs the same
+    arithmetic as in :func:`advance`, so its bits do not depend on the number of threads."""
+    if not _clip_actions(act_in, act_low, act_high, act, clipped):
+        return False
+    mean_sq[:] = 0.0
+    split_per_rate = dt / stiff_step if stiff_step > 0.0 else 0.0
+    n_veh = x.shape[0]
+    for c in numba.prange((n_veh + CARS_PER_CHUNK - 1) // CARS_PER_CHUNK):
+        k1, ks, xs, cof, met = np.empty(N_STATES), np.empty((3, N_STATES)), np.empty(N_STATES), np.zeros(8), \
+            np.empty(N_METRICS)
+        for n in range(c * CARS_PER_CHUNK, min(n_veh, (c + 1) * CARS_PER_CHUNK)):
+            _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coef, mean_sq, last, diverged,
+                         state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met)
     return True
 
 

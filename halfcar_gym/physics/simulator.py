@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from halfcar_gym.physics import kernels
@@ -34,6 +35,8 @@ MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
 #: splits a sub-step where the MR dampers are stiff (no divergence over the advertised speeds,
 #: roads and currents); "fixed" is one RK4 step per sub-step whatever the state.
 INTEGRATORS = {"adaptive": kernels.STIFF_STEP, "fixed": 0.0}
+#: the smallest batch split over threads (below it, starting the threads costs more than it saves)
+THREADED_MIN_CARS = 16
 
 
 class SimulationDiverged(RuntimeError):
@@ -108,6 +111,13 @@ class HalfCarBatch:
     unilateral_tyres : tyres that cannot pull (no tension when the wheel leaves the ground; off
         by default, the paper's linear tyres); then :attr:`lift_off` (N, 2) holds the seconds each
         wheel (front, rear) spent off the ground during the last :meth:`run` / :meth:`step`.
+    threads : threads the cars are split over (:func:`~halfcar_gym.physics.kernels.advance_threads`),
+        default numba's current number (``NUMBA_NUM_THREADS``, all cores; 1 in the benchmark's
+        worker processes, which use the cores themselves).  With one thread, or fewer than
+        :data:`THREADED_MIN_CARS` cars, the cars run in :func:`~halfcar_gym.physics.kernels.advance`,
+        which starts no thread pool (numba's OpenMP layer must not run in a forked child once the
+        parent has used it: forked workers keep to one thread).  A car's results are the same bits
+        for every number of threads and either kernel.
     """
 
     def __init__(self, n: int = 1, *, model: str = "semi-active", vehicle: VehicleParams | None = None,
@@ -116,7 +126,8 @@ class HalfCarBatch:
                  min_speed: float = 0.5, max_lookahead: float = 0.0, max_lookbehind: float = 0.0,
                  road_source: str = "ou",
                  state_bound: float = 100.0, integrator: str = "adaptive", events: Sequence = (),
-                 random_road: bool = True, end_stops=None, unilateral_tyres: bool = False):
+                 random_road: bool = True, end_stops=None, unilateral_tyres: bool = False,
+                 threads: int | None = None):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if int(n) < 1:
@@ -132,6 +143,15 @@ class HalfCarBatch:
             raise ParameterError("random_road=False needs events (a flat road without events is no test)")
         self.random_road = bool(random_road)
         self.n = int(n)
+        if threads is None:
+            threads = numba.get_num_threads()
+        if isinstance(threads, bool) or int(threads) != threads or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+            raise ParameterError(f"threads must be an integer in [1, {numba.config.NUMBA_NUM_THREADS}] "
+                                 f"(NUMBA_NUM_THREADS), got {threads!r}")
+        self.threads = int(threads)
+        # one thread: the serial kernel, which starts no thread pool (safe in forked worker processes)
+        self._kernel = kernels.advance_threads if self.threads > 1 and self.n >= THREADED_MIN_CARS \
+            else kernels.advance
         self.integrator = integrator
         self._stiff_step = INTEGRATORS[integrator]
         self._source_cls = ROAD_SOURCES[road_source]
@@ -288,7 +308,9 @@ class HalfCarBatch:
             m = min(n_sub - done, self._chunk)
             if self._i0 + m + 1 + self._ahead >= self._filled:
                 self._ensure(m + 1 + self._ahead)
-            ok = kernels.advance(*head, a, *mid, self._i0, *lag, m, *tail)
+            if self._kernel is not kernels.advance:
+                numba.set_num_threads(self.threads)
+            ok = self._kernel(*head, a, *mid, self._i0, *lag, m, *tail)
             if not ok:
                 raise ValueError("actions must be finite; got NaN or infinite values")
             if done:

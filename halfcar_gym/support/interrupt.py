@@ -155,6 +155,18 @@ def _killed_with_parent() -> None:
             pass
 
 
+def _one_thread() -> None:
+    """A pool worker computes on one thread: the workers themselves use the cores (numba's
+    kernels, torch and BLAS would otherwise each start one thread per core in every worker)."""
+    os.environ.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        numba.set_num_threads(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def _die_with_parent(creator: int) -> None:
     """Pool initializer: ignore SIGINT, and exit as soon as the parent process is gone.
 
@@ -164,6 +176,7 @@ def _die_with_parent(creator: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)       # Ctrl-C reaches the whole group: the parent acts
     signal.signal(signal.SIGTERM, signal.SIG_DFL)      # a forked worker inherits the parent's handler
+    _one_thread()
     if os.name != "posix":
         return
     _killed_with_parent()
