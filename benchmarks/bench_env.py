@@ -54,7 +54,7 @@ def vector_stepper(env_id: str, n: int, threads: int = 1):
 def sb3_stepper(env_id: str, n: int, info_keys=None):
     from halfcar_gym.envs.sb3 import make_sb3_vec_env
 
-    venv = make_sb3_vec_env(env_id, n, seed=0, info_keys=info_keys)
+    venv = make_sb3_vec_env(env_id, n, seed=0, info_keys=info_keys, threads=1)
     venv.reset()
     act = np.random.default_rng(0).uniform(-1, 1, size=(n, 2)).astype(np.float32)
     venv.step(act)
