@@ -11,7 +11,8 @@ def register(sub) -> None:
                        description="For every benchmark road (same seeds and settings as `benchmark`) the two "
                                    "current histories that minimise J (Eq. 26) with the whole road known in "
                                    "advance, on the nonlinear MR car: L-BFGS-B with an adjoint gradient, started "
-                                   "from policies' histories on the same road and from constant currents. A local "
+                                   "from policies' histories on the same road (mpc-preview's by default), until J "
+                                   "falls by less than --ftol of itself in an iteration. A local "
                                    "optimum of a non-convex problem, hence an upper estimate of the true clairvoyant "
                                    "optimum; its J is re-measured by the environment. Written as benchmark cells of "
                                    "policy 'clairvoyant' (out/cells/), each road as soon as it is done "
@@ -28,10 +29,12 @@ def register(sub) -> None:
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the roads (default 0)")
     _args.add_list(p, "--start-from", of="names", default=[], metavar="POLICIES",
                    help="comma-separated MR policies whose current histories also start the optimiser "
-                        "(skyhook-continuous always does)")
+                        "(mpc-preview always does; soft and hard are the constant 0 and 1.5 A)")
     p.add_argument("--max-iter", type=_args.whole, default=1500,
-                   help="L-BFGS-B iterations per road, at most (default 1500; 100 from each start, then the best "
-                        "one continues)")
+                   help="L-BFGS-B iterations per road, at most (default 1500; with several starts 100 from each, "
+                        "then the best one continues)")
+    p.add_argument("--ftol", type=float, default=None,
+                   help="stop when J falls by less than this share of itself in an iteration (default 1e-7)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--workers", type=_args.whole, default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
@@ -43,7 +46,8 @@ def register(sub) -> None:
 def run(args) -> int:
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
-                seed=_args.seed, workers=_args.integer(1), max_iter=_args.integer(1))
+                seed=_args.seed, workers=_args.integer(1), max_iter=_args.integer(1),
+                ftol=_args.real(0.0, 0.1, strict_low=True))
     _args.distinct_speeds("--speeds", args.speeds)
     from halfcar_gym.evaluation.benchmark import MR_ENV, check_policies
 
@@ -51,11 +55,12 @@ def run(args) -> int:
     out = _args.output_folder("--out", args.out)
     client = connect(args.scheduler) if args.scheduler else None
     try:
-        from halfcar_gym.evaluation.bound import run_bound
+        from halfcar_gym.evaluation.bound import FTOL, run_bound
 
         recs = run_bound(args.speeds, out, realizations=args.realizations, duration=args.duration,
                          transient=args.transient, seed=args.seed, start_from=args.start_from,
-                         workers=args.workers, scheduler=client, progress=not args.json, max_iter=args.max_iter)
+                         workers=args.workers, scheduler=client, progress=not args.json, max_iter=args.max_iter,
+                         ftol=FTOL if args.ftol is None else args.ftol)
     finally:
         if client is not None:
             client.close()

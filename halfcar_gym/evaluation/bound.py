@@ -8,7 +8,8 @@ gradient comes from the discrete adjoint of :mod:`halfcar_gym.analysis.sensitivi
 works on the box.  The problem is not convex: the result is a local optimum, an *upper estimate*
 of the true clairvoyant optimum (no policy on that road can beat the true optimum, but one may
 beat this estimate).  It starts from the current histories of given policies on the same road
-(so it is never worse than they are) and from constant currents, and keeps the best.  Every
+(so it is never worse than they are), by default from the best policy's (``mpc-preview``), and
+stops when J falls by less than a relative :data:`FTOL` per iteration.  Every
 optimum is re-simulated by the environment exactly as :func:`halfcar_gym.evaluation.evaluate`
 measures a policy; that J is the one reported.
 
@@ -50,15 +51,17 @@ from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
 from halfcar_gym.support.files import write_atomic, write_csv
 from halfcar_gym.support.interrupt import on_interrupt
 
-__all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "CONSTANT_STARTS", "road_problem", "policy_currents",
+__all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "FTOL", "road_problem", "policy_currents",
            "resimulate", "optimise_currents", "run_bound", "lq_preview_limit"]
 
 POLICY = "clairvoyant"
 ACTIVE_POLICY = "lq-preview-limit"
-#: Policies whose current histories start the optimiser by default.
-DEFAULT_STARTS = ("skyhook-continuous",)
-#: Constant currents [A] that start it as well: the medium, the soft and the hard damper.
-CONSTANT_STARTS = {"constant-0.75A": 0.75, "soft": 0.0, "hard": 1.5}
+#: Policies whose current histories start the optimiser by default: the best policy of the
+#: benchmark.  From its history L-BFGS-B reaches, in about 100 iterations, the J that four starts
+#: (skyhook-continuous and constant 0, 0.75 and 1.5 A) and 1500 iterations reach (within 0.02 %).
+DEFAULT_STARTS = ("mpc-preview",)
+#: L-BFGS-B stops when J falls by less than this share of itself in an iteration (scipy's ``ftol``)
+FTOL = 1e-7
 
 _CURRENT_MAX = MRDamperParams().current_max
 
@@ -158,11 +161,12 @@ def resimulate(currents: np.ndarray, speed: float, *, speed_index: int, duration
 
 
 def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, max_iter: int = 1500,
-                      probe_iter: int = 100, tol: float = 1e-13) -> dict[str, Any]:
+                      probe_iter: int = 100, tol: float = FTOL) -> dict[str, Any]:
     """Minimise the smoothed J over the box [0, I_max] from several starting histories (T, 2) [A].
 
-    Each start gets ``probe_iter`` L-BFGS-B iterations; the best then continues up to
-    ``max_iter`` in all.  Returns the best currents, their smoothed and exact J, the J of every
+    Each start gets ``probe_iter`` L-BFGS-B iterations (a single start: ``max_iter``); the best
+    then continues up to ``max_iter`` in all, until J falls by less than ``tol`` of itself in an
+    iteration.  Returns the best currents, their smoothed and exact J, the J of every
     start (exact model) and of every probe, the iterations and function evaluations.
     """
     bounds = [(0.0, float(problem.current_max[k % 2])) for k in range(2 * problem.n_steps)]
@@ -179,7 +183,7 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
             return minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=bounds,
                             options={"maxiter": iters, "ftol": tol, "gtol": 1e-12, "maxcor": 20})
 
-    probe_iter = min(probe_iter, max_iter)
+    probe_iter = max_iter if len(starts) == 1 else min(probe_iter, max_iter)
     start_J = {name: problem.J(u, smooth=False) for name, u in starts.items()}
     probes = {}
     n_fev = 0
@@ -216,8 +220,8 @@ def _road_task(task: dict[str, Any]) -> dict[str, Any]:
     k = task["road"]
     problem = road_problem(cell.speed, task["road_seed"], n_trans + n_rec, n_trans)
     starts = {name: np.asarray(u, dtype=np.float64) for name, u in task["starts"].items()}
-    starts.update({name: np.full((problem.n_steps, 2), c) for name, c in CONSTANT_STARTS.items()})
-    res = optimise_currents(problem, starts, max_iter=task["max_iter"], probe_iter=task["probe_iter"])
+    res = optimise_currents(problem, starts, max_iter=task["max_iter"], probe_iter=task["probe_iter"],
+                            tol=task["ftol"])
     t_opt, c_opt = time.perf_counter() - t0, time.process_time() - c0
     # the benchmark's measurement: the environment on roads 0..k, the others at constant currents
     cur = np.full((k + 1, problem.n_steps, 2), 0.75)
@@ -225,7 +229,7 @@ def _road_task(task: dict[str, Any]) -> dict[str, Any]:
     j_env = float(resimulate(cur, cell.speed, speed_index=cell.speed_index, duration=cell.duration,
                              transient=cell.transient, seed=cell.seed).J_per_road[k])
     return {"cell": asdict(cell), "road": k, "road_seed": task["road_seed"], "starts": sorted(starts),
-            "iteration_limits": [task["max_iter"], task["probe_iter"]],
+            "iteration_limits": [task["max_iter"], task["probe_iter"]], "ftol": task["ftol"],
             "J": j_env, "J_optimiser": res["J_smoothed"], "J_optimiser_exact_model": res["J_exact"],
             "optimiser_vs_env": res["J_smoothed"] / j_env - 1.0, "best_start": res["best_start"],
             "start_J": {**res["start_J"], **task["start_J_env"]}, "probe_J": res["probe_J"],
@@ -242,12 +246,12 @@ def _road_path(out: Path, cell: Cell, k: int) -> Path:
 def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: int = 10, duration: float = 20.0,
               transient: float = 2.0, seed: int = 0, start_from: Sequence[str] = DEFAULT_STARTS, workers: int = 2,
               scheduler=None, progress: bool = True, max_iter: int = 1500,
-              probe_iter: int = 100) -> list[dict[str, Any]]:
+              probe_iter: int = 100, ftol: float = FTOL) -> list[dict[str, Any]]:
     """The clairvoyant bound on every benchmark road of the grid, and the active car's limit per speed.
 
     Each road's optimum is written to ``out/bound/clairvoyant@<speed>/road_<k>.json`` as soon as
     it is found (atomic rename); a run resumes from the roads on disk computed for the same
-    cell, starting policies and iteration limits.  Roads run in parallel like the benchmark's cells (local
+    cell, starting policies, iteration limits and ``ftol``.  Roads run in parallel like the benchmark's cells (local
     processes or Dask).  When every road of a speed is done, all optimal histories are played
     together by the environment (the benchmark's measurement) into ``out/cells/clairvoyant@<speed>.json``,
     a benchmark cell record (plus the optimiser's J, the starts and the timings per road); the
@@ -260,8 +264,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     (out / "limits").mkdir(parents=True, exist_ok=True)
-    starts_req = sorted({*DEFAULT_STARTS, *start_from})
-    names = sorted({*starts_req, *CONSTANT_STARTS})
+    starts_req = names = sorted({*DEFAULT_STARTS, *start_from})
     cells = [Cell(POLICY, float(v), i, int(realizations), float(duration), float(transient), int(seed))
              for i, v in enumerate(speeds)]
 
@@ -271,7 +274,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
             return False
         rec = json.loads(path.read_text())
         return (rec.get("cell") == asdict(cell) and rec.get("starts") == names
-                and rec.get("iteration_limits") == [max_iter, probe_iter])
+                and rec.get("iteration_limits") == [max_iter, probe_iter] and rec.get("ftol") == ftol)
 
     tasks = []
     for cell in cells:
@@ -283,7 +286,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         hist = {name: policy_currents(name, cell.speed, speed_index=cell.speed_index, realizations=cell.realizations,
                                       duration=cell.duration, transient=cell.transient, seed=cell.seed)
                 for name in starts_req}
-        tasks += [{"cell": asdict(cell), "road": k, "road_seed": seeds[k], "max_iter": max_iter,
+        tasks += [{"cell": asdict(cell), "road": k, "road_seed": seeds[k], "max_iter": max_iter, "ftol": ftol,
                    "probe_iter": probe_iter, "starts": {n: h[0][k] for n, h in hist.items()},
                    "start_J_env": {n: float(h[1][k]) for n, h in hist.items()}} for k in todo]
     bar = None
