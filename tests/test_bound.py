@@ -119,10 +119,10 @@ def test_bound_lies_below_its_starts_and_the_environment_agrees(tmp_path):
         assert abs(r["J_optimiser"] / r["J"] - 1) < 0.005
         # the cell plays all roads together: a car's J does not depend on its batch
         assert cell["J_per_road"][k] == pytest.approx(r["J"], rel=1e-12)
-    for name in ("skyhook-continuous", *bound.DEFAULT_STARTS):
+    for name in bound.DEFAULT_STARTS:
         ref = run_grid([name], [SPEED], tmp_path, workers=1, progress=False, **SMALL)[0]
         assert all(a < b for a, b in zip(cell["J_per_road"], ref["J_per_road"])), name
-    assert cell["start_J_per_road"][bound.DEFAULT_STARTS[0]] == ref["J_per_road"]
+        assert cell["start_J_per_road"][name] == ref["J_per_road"]
 
     def fail(task):
         raise AssertionError("a finished road was optimised again")

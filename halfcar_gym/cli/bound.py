@@ -11,8 +11,9 @@ def register(sub) -> None:
                        description="For every benchmark road (same seeds and settings as `benchmark`) the two "
                                    "current histories that minimise J (Eq. 26) with the whole road known in "
                                    "advance, on the nonlinear MR car: L-BFGS-B with an adjoint gradient, started "
-                                   "from policies' histories on the same road (mpc-preview's by default), until J "
-                                   "falls by less than --ftol of itself in an iteration. A local "
+                                   "from policies' histories on the same road (mpc-preview's and "
+                                   "skyhook-continuous's by default), until J falls by less than --ftol of itself "
+                                   "in an iteration. A local "
                                    "optimum of a non-convex problem, hence an upper estimate of the true clairvoyant "
                                    "optimum; its J is re-measured by the environment. Written as benchmark cells of "
                                    "policy 'clairvoyant' (out/cells/), each road as soon as it is done "
@@ -29,9 +30,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the roads (default 0)")
     _args.add_list(p, "--start-from", of="names", default=[], metavar="POLICIES",
                    help="comma-separated MR policies whose current histories also start the optimiser "
-                        "(mpc-preview always does; soft and hard are the constant 0 and 1.5 A)")
+                        "(mpc-preview and skyhook-continuous always do; soft and hard are the constant 0 and 1.5 A)")
     p.add_argument("--max-iter", type=_args.whole, default=1500,
-                   help="L-BFGS-B iterations per road, at most (default 1500; with several starts 100 from each, "
+                   help="L-BFGS-B iterations per road, at most (default 1500; with several starts 50 from each, "
                         "then the best one continues)")
     p.add_argument("--ftol", type=float, default=None,
                    help="stop when J falls by less than this share of itself in an iteration (default 1e-7)")

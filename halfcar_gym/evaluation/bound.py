@@ -8,8 +8,8 @@ gradient comes from the discrete adjoint of :mod:`halfcar_gym.analysis.sensitivi
 works on the box.  The problem is not convex: the result is a local optimum, an *upper estimate*
 of the true clairvoyant optimum (no policy on that road can beat the true optimum, but one may
 beat this estimate).  It starts from the current histories of given policies on the same road
-(so it is never worse than they are), by default from the best policy's (``mpc-preview``), and
-stops when J falls by less than a relative :data:`FTOL` per iteration.  Every
+(so it is never worse than they are), by default from the best policy's (``mpc-preview``) and
+skyhook-continuous's, and stops when J falls by less than a relative :data:`FTOL` per iteration.  Every
 optimum is re-simulated by the environment exactly as :func:`halfcar_gym.evaluation.evaluate`
 measures a policy; that J is the one reported.
 
@@ -57,9 +57,12 @@ __all__ = ["POLICY", "ACTIVE_POLICY", "DEFAULT_STARTS", "FTOL", "road_problem", 
 POLICY = "clairvoyant"
 ACTIVE_POLICY = "lq-preview-limit"
 #: Policies whose current histories start the optimiser by default: the best policy of the
-#: benchmark.  From its history L-BFGS-B reaches, in about 100 iterations, the J that four starts
-#: (skyhook-continuous and constant 0, 0.75 and 1.5 A) and 1500 iterations reach (within 0.02 %).
-DEFAULT_STARTS = ("mpc-preview",)
+#: benchmark and skyhook-continuous, whose optimum is the lower one on some roads.  From them, 50
+#: L-BFGS-B iterations each reach the J that four starts (skyhook-continuous and constant 0, 0.75
+#: and 1.5 A) and 1500 iterations reach, within 0.1 % on every road measured.
+DEFAULT_STARTS = ("mpc-preview", "skyhook-continuous")
+#: L-BFGS-B iterations from each start before the best one continues
+PROBE_ITER = 50
 #: L-BFGS-B stops when J falls by less than this share of itself in an iteration (scipy's ``ftol``)
 FTOL = 1e-7
 
@@ -161,7 +164,7 @@ def resimulate(currents: np.ndarray, speed: float, *, speed_index: int, duration
 
 
 def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, max_iter: int = 1500,
-                      probe_iter: int = 100, tol: float = FTOL) -> dict[str, Any]:
+                      probe_iter: int = PROBE_ITER, tol: float = FTOL) -> dict[str, Any]:
     """Minimise the smoothed J over the box [0, I_max] from several starting histories (T, 2) [A].
 
     Each start gets ``probe_iter`` L-BFGS-B iterations (a single start: ``max_iter``); the best
@@ -246,7 +249,7 @@ def _road_path(out: Path, cell: Cell, k: int) -> Path:
 def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: int = 10, duration: float = 20.0,
               transient: float = 2.0, seed: int = 0, start_from: Sequence[str] = DEFAULT_STARTS, workers: int = 2,
               scheduler=None, progress: bool = True, max_iter: int = 1500,
-              probe_iter: int = 100, ftol: float = FTOL) -> list[dict[str, Any]]:
+              probe_iter: int = PROBE_ITER, ftol: float = FTOL) -> list[dict[str, Any]]:
     """The clairvoyant bound on every benchmark road of the grid, and the active car's limit per speed.
 
     Each road's optimum is written to ``out/bound/clairvoyant@<speed>/road_<k>.json`` as soon as
