@@ -23,6 +23,7 @@ from halfcar_gym.physics import kernels
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.simulator import HalfCarBatch, static_equilibrium
+from halfcar_gym.support import compiling
 
 from .config import EnvArgumentError, EnvConfig
 from .observation import ObservationLayout, observation_bounds
@@ -470,9 +471,16 @@ class HalfCarCore:
     def _compute(self, rows: np.ndarray, score: bool, mean_sq: np.ndarray) -> None:
         i0 = self.batch.road_buffer()[1]
         if not self._world:
-            _observe(rows, score, mean_sq, i0, *self._observer_args)
+            if compiling.ready(_observe):
+                _observe(rows, score, mean_sq, i0, *self._observer_args)
+            else:
+                compiling.first_call(_observe, rows, score, mean_sq, i0, *self._observer_args)
             return
-        self._refill |= _observe_world(rows, score, mean_sq, i0, *self._observer_args, *self._world_args)
+        if compiling.ready(_observe_world):
+            self._refill |= _observe_world(rows, score, mean_sq, i0, *self._observer_args, *self._world_args)
+        else:
+            self._refill |= compiling.first_call(_observe_world, rows, score, mean_sq, i0, *self._observer_args,
+                                                 *self._world_args)
 
     # -------------------------------------------------------------- ISO 2631-1 comfort
     def _init_comfort(self) -> None:

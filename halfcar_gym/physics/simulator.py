@@ -27,6 +27,7 @@ from halfcar_gym.physics.params import (
     end_stop_params,
 )
 from halfcar_gym.physics.road import ROAD_SOURCES
+from halfcar_gym.support import compiling
 
 __all__ = ["HalfCarBatch", "StepResult", "SimulationDiverged", "static_equilibrium", "MODELS", "INTEGRATORS"]
 
@@ -310,7 +311,10 @@ class HalfCarBatch:
                 self._ensure(m + 1 + self._ahead)
             if self._kernel is not kernels.advance:
                 numba.set_num_threads(self.threads)
-            ok = self._kernel(*head, a, *mid, self._i0, *lag, m, *tail)
+            if compiling.ready(self._kernel):
+                ok = self._kernel(*head, a, *mid, self._i0, *lag, m, *tail)
+            else:
+                ok = compiling.first_call(self._kernel, *head, a, *mid, self._i0, *lag, m, *tail)
             if not ok:
                 raise ValueError("actions must be finite; got NaN or infinite values")
             if done:
