@@ -24,7 +24,7 @@ __all__ = ["FOLDER", "SCRIPTS", "TARGET_PENDULUM_US", "performance_table", "perf
 #: the folder under ``docs/results`` that holds the stored benchmark outputs
 FOLDER = "performance"
 #: the scripts of ``benchmarks/`` whose ``--json`` outputs the page shows, in the order they run
-SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis")
+SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start")
 #: Pendulum-v1's step [us] on the machine where the absolute targets were set
 TARGET_PENDULUM_US = 10.0
 
@@ -45,7 +45,7 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
-    k, e, w, a = (r[n]["result"] for n in SCRIPTS)
+    k, e, w, a, b, c = (r[n]["result"] for n in SCRIPTS)
     pk = k["pendulum_step_us"]
     tp = TARGET_PENDULUM_US
     n = e["num_envs"]
@@ -85,6 +85,14 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
          f"{a['one_solve_over_pendulum']:.3g} x", f"< {5e3 / tp:.0f} x (5 ms)"),
         ("48 speeds x 2 current pairs, warm-started", f"{a['sweep_48_speeds_2_current_pairs_s']:.2f} s",
          f"{a['sweep_over_pendulum']:.3g} x", f"< {5e5 / tp:.3g} x (0.5 s)"),
+        ("clairvoyant bound, one 12 s road at 10 m/s (2 starts, 50 iterations each)", f"{b['road_s']:.2f} s",
+         f"{b['road_over_pendulum_step']:.3g} x", "<= 2 s"),
+        ("the same as before (4 starts, up to 1500 iterations), in the same run", f"{b['road_s_before']:.2f} s",
+         f"{b['road_speedup_over_before']:.1f} x the new time; the new J {100 * (b['J_bound_over_before'] - 1):+.3f} %",
+         ""),
+        ("first `gym.make` + reset + step in a fresh process, numba's cache empty (wall clock)",
+         f"{c['cold']['total_s']:.1f} s", f"{c['cold']['total_s'] / c['warm']['total_s']:.0f} x a filled cache's "
+         f"{c['warm']['total_s']:.1f} s", "<= 5 s"),
     ]
 
 
