@@ -61,3 +61,14 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     import numba
 
     numba.set_num_threads(1)
+
+
+#: test files that spend minutes in fresh processes with empty caches on a new checkout (numba
+#: compiling the kernels there): collected first, so that the workers run them beside the rest
+#: instead of after it
+STARTED_FIRST = ("test_reproducibility.py", "test_interrupt.py", "test_benchmark_scripts.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(STARTED_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))      # stable: the rest keep their order

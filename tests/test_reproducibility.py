@@ -22,6 +22,71 @@ from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
 SIZES = (1, 3, 4, 7)
 
 
+def _car_bits(n: int, threads: int, model: str, cars: list[int]) -> list[str]:
+    """A digest per car of its states, mean squares, lift-off times and applied actions over 150
+    control steps of random actions, with unilateral tyres and a pothole (speeds 5-30 m/s)."""
+    import hashlib
+
+    from halfcar_gym.physics.simulator import HalfCarBatch
+
+    b = HalfCarBatch(n, model=model, unilateral_tyres=True, max_lookahead=5.0, threads=threads,
+                     events=[{"kind": "pothole", "at": 8.0}])
+    b.reset(np.linspace(5.0, 30.0, 40)[cars], [np.random.default_rng(k) for k in cars])
+    acts = np.random.default_rng(1).uniform(0.0, 1.5 if model == "semi-active" else 2e3, size=(150, 40, 2))[:, cars]
+    digests = [hashlib.sha256() for _ in cars]
+    for a in acts:
+        ms = b.run(a, 10)
+        for i in range(n):
+            for arr in (b.state, ms, b.lift_off, b.applied):
+                digests[i].update(arr[i].tobytes())
+    return [d.hexdigest() for d in digests]
+
+
+#: the same cars on 3 threads, in a fresh process with NUMBA_NUM_THREADS=3 (the machine may have fewer cores)
+THREE_THREADS = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from test_reproducibility import _car_bits
+print(json.dumps({{m: _car_bits(40, 3, m, list(range(40))) for m in ("semi-active", "active")}}))
+"""
+
+
+def test_a_car_gives_the_same_bits_on_1_2_and_3_threads_and_alone():
+    """The threaded kernel (40 cars split over 2 or 3 threads) and the serial one (one thread, and
+    a car alone) give every car the same bits, both car models, with lift-off and a road event;
+    so does the native vector env on 1 and 2 threads."""
+    import json
+
+    import gymnasium as gym
+    import numba
+
+    from halfcar_gym.physics.simulator import THREADED_MIN_CARS
+
+    before = numba.get_num_threads()
+    try:
+        bits = {(m, t): _car_bits(40, t, m, list(range(40))) for m in ("semi-active", "active") for t in (1, 2)}
+        alone = {m: [_car_bits(1, 1, m, [k])[0] for k in (0, 17, 39)] for m in ("semi-active", "active")}
+        obs = []
+        for threads in (1, 2):
+            env = gym.make_vec("halfcar_gym/HalfCarMR-v0", num_envs=THREADED_MIN_CARS,
+                               vectorization_mode="vector_entry_point", threads=threads)
+            o, _ = env.reset(seed=3)
+            for _ in range(20):
+                o, *_ = env.step(np.full((THREADED_MIN_CARS, 2), 0.3))
+            obs.append(o.tobytes())
+    finally:
+        numba.set_num_threads(before)
+    env = dict(os.environ, NUMBA_NUM_THREADS="3", PYTHONPATH=str(ROOT))
+    code = SOURCE_LAYOUT_PRELUDE + THREE_THREADS.format(tests=str(ROOT / "tests"))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    three = json.loads(run.stdout.splitlines()[-1])
+    for m in ("semi-active", "active"):
+        assert bits[m, 1] == bits[m, 2] == three[m], m
+        assert alone[m] == [bits[m, 1][k] for k in (0, 17, 39)], m
+    assert obs[0] == obs[1]
+
+
 @pytest.mark.parametrize("name", ["soft", "skyhook-continuous", "hinf-equivalent-preview", "hinf-active-preview"])
 def test_the_same_road_gives_the_same_bits_in_batches_of_1_3_4_and_7(name):
     import gymnasium as gym
@@ -55,55 +120,3 @@ def test_fixed_order_products_agree_with_numpy_and_do_not_depend_on_the_rows():
     assert weighted_sum(x[:3], w).tobytes() == s[:3].tobytes()
     with pytest.raises(ValueError, match="matmul_rows"):
         matmul_rows(x, m.T)
-
-
-THREADS_SCRIPT = """
-import hashlib, json
-import gymnasium as gym, numpy as np
-import halfcar_gym
-from halfcar_gym.physics.simulator import HalfCarBatch, THREADED_MIN_CARS
-
-def car_bits(n, threads, model, cars):
-    b = HalfCarBatch(n, model=model, unilateral_tyres=True, max_lookahead=5.0, threads=threads,
-                     events=[{"kind": "pothole", "at": 8.0}])
-    b.reset(np.linspace(5.0, 30.0, 40)[cars], [np.random.default_rng(k) for k in cars])
-    acts = np.random.default_rng(1).uniform(0.0, 1.5 if model == "semi-active" else 2e3, size=(150, 40, 2))[:, cars]
-    h = [hashlib.sha256() for _ in cars]
-    for a in acts:
-        ms = b.run(a, 10)
-        for i in range(n):
-            for arr in (b.state, ms, b.lift_off, b.applied):
-                h[i].update(arr[i].tobytes())
-    return [x.hexdigest() for x in h]
-
-out = {}
-for model in ("semi-active", "active"):
-    for threads in (1, 2, 3):
-        out[f"{model} {threads}"] = car_bits(40, threads, model, list(range(40)))
-    out[f"{model} alone"] = [car_bits(1, 3, model, [k])[0] for k in (0, 17, 39)]
-obs = []
-for threads in (1, 2):
-    env = gym.make_vec("halfcar_gym/HalfCarMR-v0", num_envs=THREADED_MIN_CARS, vectorization_mode="vector_entry_point",
-                       threads=threads)
-    o, _ = env.reset(seed=3)
-    for _ in range(20):
-        o, *_ = env.step(np.full((THREADED_MIN_CARS, 2), 0.3))
-    obs.append(hashlib.sha256(o.tobytes()).hexdigest())
-out["vector"] = obs
-print(json.dumps(out))
-"""
-
-
-def test_a_car_gives_the_same_bits_on_1_2_and_3_threads_and_alone():
-    """The threaded kernel (40 cars split over 1, 2 or 3 threads) and the serial one (a car alone)
-    give every car the same bits, both car models, with lift-off and a road event; so does the
-    native vector env with threads=1 and 2.  In a fresh process with NUMBA_NUM_THREADS=3."""
-    env = dict(os.environ, NUMBA_NUM_THREADS="3", PYTHONPATH=str(ROOT))
-    run = subprocess.run([sys.executable, "-c", SOURCE_LAYOUT_PRELUDE + THREADS_SCRIPT], capture_output=True,
-                         text=True, env=env, timeout=900)
-    assert run.returncode == 0, run.stderr[-3000:]
-    out = __import__("json").loads(run.stdout.splitlines()[-1])
-    for model in ("semi-active", "active"):
-        assert out[f"{model} 1"] == out[f"{model} 2"] == out[f"{model} 3"]
-        assert out[f"{model} alone"] == [out[f"{model} 1"][k] for k in (0, 17, 39)]
-    assert out["vector"][0] == out["vector"][1]
