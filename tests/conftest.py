@@ -56,7 +56,7 @@ install_source_layout()
 os.environ.setdefault("SB3_LOGDIR", os.path.join(tempfile.gettempdir(), "halfcar-gym-tests-sb3"))
 
 # pytest-xdist runs one worker per core, so each worker computes on one thread, as the benchmark's
-# worker processes do; the threaded kernel is tested on its own (test_reproducibility.py)
+# worker processes do; the threaded kernel is tested on its own (test_reproducibility.py, -m slow)
 if os.environ.get("PYTEST_XDIST_WORKER"):
     import numba
 

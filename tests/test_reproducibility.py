@@ -51,6 +51,7 @@ print(json.dumps({{m: _car_bits(40, 3, m, list(range(40))) for m in ("semi-activ
 """
 
 
+@pytest.mark.slow      # compiles the threaded kernel: 2-3 min on a new checkout, the default suite's longest test
 def test_a_car_gives_the_same_bits_on_1_2_and_3_threads_and_alone():
     """The threaded kernel (40 cars split over 2 or 3 threads) and the serial one (one thread, and
     a car alone) give every car the same bits, both car models, with lift-off and a road event;
