@@ -76,7 +76,7 @@ def test_out_of_range_currents_are_clipped_and_reported():
 @pytest.mark.parametrize("kw, name", [({"dt": 0.0}, "dt"), ({"n": 0}, "n"), ({"model": "x"}, "model"),
                                       ({"substeps": 0}, "substeps"), ({"road_source": "x"}, "road_source"),
                                       ({"threads": 0}, "threads"), ({"threads": 10**6}, "threads"),
-                                      ({"threads": 1.5}, "threads")])
+                                      ({"threads": 1.5}, "threads"), ({"threads": "2"}, "threads")])
 def test_invalid_construction_names_the_argument(kw, name):
     with pytest.raises(ValueError, match=name):
         HalfCarBatch(**kw)

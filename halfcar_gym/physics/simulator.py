@@ -146,7 +146,8 @@ class HalfCarBatch:
         self.n = int(n)
         if threads is None:
             threads = numba.get_num_threads()
-        if isinstance(threads, bool) or int(threads) != threads or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) \
+                or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
             raise ParameterError(f"threads must be an integer in [1, {numba.config.NUMBA_NUM_THREADS}] "
                                  f"(NUMBA_NUM_THREADS), got {threads!r}")
         self.threads = int(threads)
