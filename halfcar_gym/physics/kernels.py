@@ -21,6 +21,12 @@ The road is a per-vehicle grid ``road[n, i]`` of elevations spaced ``V dt`` apar
 front wheel is at grid point ``i0 + j`` at the start of sub-step ``j``.  Between grid points the
 profile is linear; the rear wheel reads the same profile ``lag = (a + b) / (V dt)`` grid units
 behind, so it sees the front's input delayed by exactly ``t_w = (a + b) / V``.
+
+Compilation time is set by the numba IR each kernel holds: helpers marked ``inline="always"``
+are copied into every caller before type inference, so only the right-hand side's arithmetic,
+whose inlining pays in speed, is copied; :func:`mr_damper` and :func:`_limited_rhs` are called
+(LLVM inlines the small damper where it pays), which halved the first step's compilation with
+the same bits and speed (``benchmarks/bench_cold_start.py``).
 """
 
 from __future__ import annotations
@@ -117,7 +123,7 @@ def off_ground(y_w, h, k_t, load):
     return k_t * (y_w - h) > load
 
 
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, inv_c12, beta, gamma, a_bw, n):
     """Modified Bouc-Wen damper between a body point (yb, vb) and a wheel (yw, vw).
 
@@ -186,7 +192,7 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
     return uf, ur
 
 
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _limited_rhs(x, hf, hr, p, sf, sr, dx):
     """dx/dt of the half car's mechanical states (0-7) with the physical limits switched on.
 
