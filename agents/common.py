@@ -29,16 +29,18 @@ __all__ = ["POLICY_DIR", "POLICY_MARKERS", "POLICY_FILES", "METADATA_FILE", "Tra
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 #: a folder with config.json and one of these is a policy
-POLICY_MARKERS = ("model.zip", "law.json", "schedule.json", "average.json")
+POLICY_MARKERS = ("model.zip", "law.json", "student.npz", "schedule.json", "average.json")
 #: the files of a policy folder that define its behaviour (hashed by :func:`agents.policy_digest`)
-POLICY_FILES = ("config.json", "law.json", "model.zip", "normalization.json", "schedule.json", "average.json")
+POLICY_FILES = ("config.json", "law.json", "student.npz", "model.zip", "normalization.json", "schedule.json",
+                "average.json")
 #: where a policy was trained and how well: env, config, seed, training time [s], held-out J
 METADATA_FILE = "metadata.json"
 
 #: algo -> (module of this package, function ``f(cfg, out, *, timesteps, resume, progress, seed)``)
 TRAINERS: dict[str, tuple[str, str]] = {
     "sac": ("train", "train_sb3"), "td3": ("train", "train_sb3"), "ppo": ("train", "train_sb3"),
-    "cma-es": ("structured", "train_search"), "schedule": ("scheduled", "train_schedule"),
+    "cma-es": ("structured", "train_search"), "imitation": ("imitation", "train_imitation"),
+    "schedule": ("scheduled", "train_schedule"),
     "average": ("averaged", "train_average"),
 }
 

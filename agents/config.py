@@ -28,10 +28,11 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 __all__ = ["ALGOS", "SB3_ALGOS", "ACTIVATIONS", "CONFIG_DIR", "EXPERIMENT_CONFIG_DIR", "Band", "EvalConfig",
+           "ImitationSpec",
            "TrainingConfig", "load_config", "config_path", "training_config"]
 
 SB3_ALGOS = ("sac", "td3", "ppo")
-ALGOS = (*SB3_ALGOS, "cma-es", "schedule", "average")
+ALGOS = (*SB3_ALGOS, "cma-es", "imitation", "schedule", "average")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 #: the configurations of experiments whose policies are not shipped (a source checkout only)
 EXPERIMENT_CONFIG_DIR = Path(__file__).resolve().parent.parent / "experiments" / "configs"
@@ -137,13 +138,54 @@ class Band:
                              f"got {self.speed_range}")
 
 
+@dataclass(frozen=True)
+class ImitationSpec:
+    """An imitation (:mod:`agents.imitation`): the registry policy ``teacher``, the ``labels``
+    ("current" or "force"), ``rounds`` DAgger rounds after the teacher's own drives, each round
+    ``roads`` training roads of ``duration`` [s] at every one of ``speeds`` [m/s]; the MLP's
+    ``hidden`` layer widths, trained ``epochs`` passes per round by Adam (``learning_rate``,
+    ``batch_size``)."""
+
+    teacher: str = "mpc-preview"
+    labels: Literal["current", "force"] = "force"
+    rounds: int = 3
+    speeds: list[float] = field(default_factory=lambda: [5.0, 10.0, 15.0, 20.0, 24.0])
+    roads: int = 8
+    duration: float = 12.0
+    hidden: list[int] = field(default_factory=lambda: [128, 128])
+    epochs: int = 20
+    batch_size: int = 512
+    learning_rate: float = 1e-3
+
+    def __post_init__(self):
+        from halfcar_gym.registry import names
+
+        def need(ok: bool, text: str) -> None:
+            if not ok:
+                raise ValueError(f"config 'imitation' {text}")
+
+        need(self.teacher in names(), f"'teacher' must be a registry policy, one of {names()}, got {self.teacher!r}")
+        need(self.labels == "current" or self.teacher in ("mpc-preview", "mpc"),
+             f"'labels' 'force' needs a teacher with a force demand ('mpc-preview' or 'mpc'), got {self.teacher!r}")
+        need(self.rounds >= 0, f"'rounds' must be an integer >= 0, got {self.rounds}")
+        need(bool(self.speeds) and all(v > 0 for v in self.speeds),
+             f"'speeds' must be a non-empty list of speeds > 0 [m/s], got {self.speeds}")
+        need(self.roads >= 1, f"'roads' must be an integer >= 1, got {self.roads}")
+        need(self.duration > 0, f"'duration' must be > 0 s, got {self.duration}")
+        need(bool(self.hidden) and all(h >= 1 for h in self.hidden),
+             f"'hidden' must be a non-empty list of layer widths >= 1, got {self.hidden}")
+        need(self.epochs >= 1 and self.batch_size >= 1, f"'epochs' and 'batch_size' must be integers >= 1, "
+                                                        f"got {self.epochs} and {self.batch_size}")
+        need(self.learning_rate > 0, f"'learning_rate' must be > 0, got {self.learning_rate}")
+
+
 #: the keys that apply to some algorithms only (every other key applies to all)
 _ONLY = {
     **{k: SB3_ALGOS for k in ("timesteps", "n_envs", "policy_kwargs", "hyperparams", "normalize_reward",
                               "checkpoint_every", "residual", "features", "shaping", "privileged_critic",
                               "actor_delay", "actor_phases", "reward_scale", "lr_schedule", "keep_best",
                               "actor_average", "initial_log_std", "action_noise_std")},
-    "law": ("cma-es",), "search": ("cma-es",),
+    "law": ("cma-es",), "search": ("cma-es",), "imitation": ("imitation",),
     "member": ("schedule", "average"), "seeds": ("schedule", "average"), "bands": ("schedule",),
     "members": ("schedule",),
 }
@@ -164,11 +206,12 @@ class TrainingConfig:
     budget), ``keep_best`` (write the policy of the lowest held-out J), ``actor_average`` (Polyak
     rate tau of the written actor), ``initial_log_std`` (SAC's initial exploration, pre-tanh),
     ``action_noise_std`` (TD3).  CMA-ES: ``law`` and ``search`` (:mod:`agents.structured`, the
-    budget in generations).  Schedules and averages: ``member``, ``seeds`` and ``bands`` (or, for a
+    budget in generations).  Imitation: ``imitation`` (:class:`ImitationSpec`,
+    :mod:`agents.imitation`).  Schedules and averages: ``member``, ``seeds`` and ``bands`` (or, for a
     schedule, ``members``: configurations that differ only in their speed range).
     """
 
-    algo: Literal["sac", "td3", "ppo", "cma-es", "schedule", "average"]
+    algo: Literal["sac", "td3", "ppo", "cma-es", "imitation", "schedule", "average"]
     name: str = ""
     description: str = ""
     env_id: str = ""
@@ -195,6 +238,7 @@ class TrainingConfig:
     action_noise_std: float | None = None
     law: dict = field(default_factory=dict)
     search: dict | None = None
+    imitation: ImitationSpec | None = None
     member: str | dict | None = None
     seeds: list[int] | None = None
     bands: list[Band] | None = None
@@ -240,7 +284,10 @@ class TrainingConfig:
                 raise ValueError(f"{where} {text}")
 
         need(self.seed >= 0, f"'seed' must be an integer >= 0, got {self.seed}")
-        if self.algo in SB3_ALGOS + ("cma-es",):
+        if self.algo == "imitation":
+            need(isinstance(self.imitation, ImitationSpec), "'imitation' must be an object (teacher, labels, rounds, "
+                                                           "speeds, roads, duration, ...)")
+        if self.algo in SB3_ALGOS + ("cma-es", "imitation"):
             need(bool(self.env_id), "'env_id' must name a registered environment, e.g. 'halfcar_gym/HalfCarMR-v0'")
         if self.algo in SB3_ALGOS:
             need(self.timesteps is not None and self.timesteps >= 1,

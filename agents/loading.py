@@ -36,6 +36,10 @@ def load_folder(folder: Path):
     elif (folder / "law.json").exists():
         from .structured import load_law
         policy = load_law(folder)
+    elif (folder / "student.npz").exists():
+        from .imitation import env_config_of, load_student
+        policy = load_student(folder / "student.npz", env_config_of(cfg["env_id"], cfg.get("env_kwargs", {})),
+                              name=folder.name)
     else:
         policy = _load_network(folder, TrainingConfig.from_dict(cfg, str(folder)))
     return policy.bind_env(cfg["env_id"], cfg.get("env_kwargs", {}))

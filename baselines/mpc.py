@@ -17,6 +17,10 @@ c = :data:`TAIL_DAMPING` on the MR car (a tail the damper can realise) and the u
 tail on the active car; None forces the LQ tail, a number [N s/m] a passive tail.
 preview_distance: the look-ahead P_D used by ``mpc-preview`` [m] (default: the env's farthest
 preview point).  osqp_settings: overrides of the OSQP settings.
+
+After each call, ``force_demand`` (N, 2) holds the force [N] each car's plan asks for now (in the
+damper's band on the MR car), from which the currents are found (the labels of an imitation in
+force space, :mod:`halfcar_gym.agents.imitation`).
 """
 
 from __future__ import annotations
@@ -133,9 +137,11 @@ class MPCPreview(Policy):
         applied = lay.columns(obs, "applied_front", "applied_rear")
         road = obs[:, lay.preview].astype(np.float64) if self.mode == "preview" else None
         out = np.empty((n, 2))
+        self.force_demand = np.empty((n, 2))
         for rows, ctl in self.controllers.groups(speed):
             out[rows] = ctl(rows, y[rows], strokes[rows], None if force is None or not self.semi_active
                             else force[rows], None if road is None else road[rows], applied[rows])
+            self.force_demand[rows] = ctl.force[rows]
         return out
 
 

@@ -89,6 +89,8 @@ __all__ = [
     "damper_force",
     "force_band",
     "current_for_force",
+    "force_bands",
+    "currents_for_forces",
     "damper_advance",
     "MODES",
     "FEEDBACKS",
@@ -503,6 +505,27 @@ def current_for_force(force, e, de, y1, z, d):
     return _current(force, e, de, y1, z, d)
 
 
+@njit(cache=True)
+def force_bands(strokes, state, dparams, out):
+    """Force bands of N cars into ``out`` (N, 4) [N]: front lowest, front highest, rear lowest,
+    rear highest, at strokes and rates (N, 4) (front, rear strokes then rates) and damper states
+    (N, 2, 2) (:func:`damper_advance`)."""
+    for n in range(strokes.shape[0]):
+        for c in range(2):
+            out[n, 2 * c], out[n, 2 * c + 1] = _band(strokes[n, c], strokes[n, 2 + c], state[n, c, 0],
+                                                     state[n, c, 1], dparams[c])
+
+
+@njit(cache=True)
+def currents_for_forces(force, strokes, state, dparams, out):
+    """:func:`current_for_force` of N cars' two dampers into ``out`` (N, 2) [A], for forces (N, 2)
+    [N] at strokes and rates (N, 4) and damper states (N, 2, 2)."""
+    for n in range(force.shape[0]):
+        for c in range(2):
+            out[n, c] = _current(force[n, c], strokes[n, c], strokes[n, 2 + c], state[n, c, 0], state[n, c, 1],
+                                 dparams[c])
+
+
 @njit(cache=True, inline="always")
 def _advance_one(y1, z, e0, de0, e1, de1, cur, d, dt, n_sub):
     """Damper internal states after dt along the cubic Hermite stroke through the end values."""
@@ -667,6 +690,7 @@ class MPCController:
         self._hist = np.zeros((self.n, self.history, max(self.n_points, 1)))
         self._fresh = np.ones(self.n, dtype=bool)
         self.status = np.zeros(self.n, dtype=np.int64)   # OSQP status value of each car's last solve
+        self.force = np.zeros((self.n, 2))                 # each car's last force demand [N], in its band
 
     def reset(self, mask=None) -> None:
         """Forget the estimates, damper states, road history and plans of all cars (or ``mask``)."""
@@ -747,6 +771,7 @@ class MPCController:
             sol = np.clip(sol, lo_s, hi_s)
             self._plan[i] = sol
             u0 = sol[:2] * FORCE_SCALE
+            self.force[i] = u0
             if self.semi_active:
                 for c in range(2):
                     out[t, c] = current_for_force(u0[c], strokes[t, c], strokes[t, 2 + c], self._dstate[i, c, 0],

@@ -1,0 +1,418 @@
+"""Imitation of a teacher policy by a small network: behaviour cloning, then DAgger rounds.
+
+The **student** reads what a real car can compute (:class:`StudentFeatures`): the observation
+(with the stored road of ``road_memory`` where the environment keeps one), the previous step's
+observation, the MR dampers' internal states estimated by integrating the damper model
+(Eqs. 8-13) along the measured strokes and applied currents
+(:func:`halfcar_gym.control.mpc.damper_advance`, the observer the MPC keeps) and the force band
+[f(0 A), f(I_max)] of each damper at that estimate (:func:`~halfcar_gym.control.mpc.force_bands`).
+An MLP maps them to
+
+* ``labels="current"``: the two currents, as the environment's normalised action (tanh output), or
+* ``labels="force"`` (teachers with a force demand, ``mpc-preview`` and ``mpc``): the force each
+  damper is asked for [kN], turned into a current by the inverse damper model at the student's
+  own estimate (:func:`~halfcar_gym.control.mpc.currents_for_forces`).  The MPC's currents are
+  bang-bang (0 A or I_max most of the time); its force demand is a continuous function of the
+  state, and the inverse model supplies the switching.
+
+**Rounds** (:func:`train_imitation`): round 0 drives the teacher on ``roads`` training roads at
+each of ``speeds`` and labels the states it visits; round k >= 1 drives the student of round
+k - 1 on new roads while the teacher, fed the same observations (whose applied currents are the
+student's), labels them: the aggregated dataset holds the student's own states.  After each
+round the network is trained on every round so far.  The roads are those of
+:func:`halfcar_gym.physics.road.road_seeds` with seed ``TRAIN_SEED + seed`` (never a seed the
+benchmark or a held-out evaluation uses).  Each round's dataset (``data/round-<k>.npz``) and
+student (``rounds/student-<k>.npz``) are written atomically; ``resume`` continues after the last
+complete round, with the result an uninterrupted run gives (every round's randomness is seeded by
+its number).  The policy folder holds ``config.json``, ``student.npz`` and
+``learning_curve.csv`` (per round: labelled samples, wall time, held-out J).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from halfcar_gym.control import mpc
+from halfcar_gym.support.files import write_atomic
+
+from .common import TrainResult, held_out_J_of, read_curve
+from .policy import EnvBound
+
+__all__ = ["StudentFeatures", "StudentPolicy", "train_imitation", "imitate", "load_student", "TRAIN_SEED",
+           "STUDENT_FILE", "FORCE_TEACHERS", "env_config_of"]
+
+#: road seeds of the training drives: ``road_seeds(TRAIN_SEED + seed, k, roads)``
+TRAIN_SEED = 7_000_000
+#: the weights, input normalisation and label kind of a student (the policy folder's marker)
+STUDENT_FILE = "student.npz"
+#: teachers whose force demand can be the label (``labels="force"``)
+FORCE_TEACHERS = ("mpc-preview", "mpc")
+#: bound on the normalised inputs (as stable-baselines3's VecNormalize clips observations)
+CLIP = 10.0
+#: RK4 sub-steps of the damper observer per control period (as the MPC's)
+DAMPER_SUBSTEPS = 10
+
+
+class StudentFeatures:
+    """The student's inputs for N cars, one call per control step (module docstring).
+
+    Keeps, per car, the damper-state estimate and the previous observation; a car's first call
+    (``start`` or ``reset_rows``) starts the dampers at rest and repeats its observation as the
+    previous one.  ``config`` is the environment's :class:`halfcar_gym.envs.config.EnvConfig`.
+    """
+
+    def __init__(self, config):
+        from halfcar_gym.envs.observation import ObservationLayout
+
+        if config.model != "semi-active":
+            raise ValueError(f"env: the student drives MR dampers (semi-active model), not the {config.model!r} one")
+        self.layout = ObservationLayout(config)
+        self.dparams = np.stack([mpc.damper_vector(config.damper_front), mpc.damper_vector(config.damper_rear)])
+        self.dt = float(config.control_period)
+        self.size = 2 * self.layout.size + 8
+        self.start(0)
+
+    def start(self, n: int) -> None:
+        """Forget every car (n cars from now on)."""
+        self.state = np.zeros((n, 2, 2))
+        self.strokes = np.zeros((n, 4))
+        self._prev = np.zeros((n, self.layout.size))
+        self._fresh = np.ones(n, dtype=bool)
+
+    def reset_rows(self, mask) -> None:
+        """Start the cars in ``mask`` again at their next call."""
+        self._fresh[np.asarray(mask, dtype=bool)] = True
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """(N, size) features of observations (N, d); advances the damper estimate by one period."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape[0] != self.state.shape[0]:
+            self.start(obs.shape[0])
+        lay = self.layout
+        strokes = lay.strokes(obs)
+        applied = lay.columns(obs, "applied_front", "applied_rear")
+        old = self.strokes
+        mpc.damper_advance(self.state, old[:, :2], old[:, 2:], strokes[:, :2], strokes[:, 2:], applied,
+                           self.dparams, self.dt, DAMPER_SUBSTEPS)
+        fresh = self._fresh
+        self.state[fresh] = 0.0
+        self._prev[fresh] = obs[fresh]
+        bands = np.empty((obs.shape[0], 4))
+        mpc.force_bands(strokes, self.state, self.dparams, bands)
+        out = np.hstack([obs, self._prev, self.state.reshape(-1, 4), bands / mpc.FORCE_SCALE])
+        self._prev = obs.copy()
+        self.strokes = strokes
+        self._fresh[:] = False
+        return out
+
+
+def _forward(weights, x: np.ndarray) -> np.ndarray:
+    """The MLP (SiLU hidden layers, linear output) on rows x, in numpy."""
+    h = x
+    for k, (w, b) in enumerate(weights):
+        h = h @ w.T + b
+        if k < len(weights) - 1:
+            h = h * (0.5 + 0.5 * np.tanh(0.5 * h))      # SiLU: h sigmoid(h), without overflow
+    return h
+
+
+class StudentPolicy(EnvBound):
+    """An imitated policy: :class:`StudentFeatures`, the MLP, and the map of its output to actions.
+
+    ``weights``: [(W, b), ...] of the layers; ``mean``, ``scale``: the input normalisation
+    ``(x - mean) * scale``; ``labels``: "current" or "force" (module docstring).  Acts on the
+    environment of ``config`` (an EnvConfig): ``predict`` has stable-baselines3's signature.
+    """
+
+    def __init__(self, config, weights, mean, scale, labels: str, name: str = "student"):
+        if labels not in ("current", "force"):
+            raise ValueError(f"labels must be 'current' or 'force', got {labels!r}")
+        self.name = name
+        self.features = StudentFeatures(config)
+        self.weights = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in weights]
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.labels = labels
+        self._offset = np.asarray(config.action_offset, dtype=float)
+        self._act_scale = np.asarray(config.action_scale, dtype=float)
+
+    def reset(self) -> None:
+        """Forget every car's estimate (start of an episode of a single env)."""
+        self.features.start(0)
+
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """The network's output (N, 2) for features x: normalised actions or forces [kN]."""
+        y = _forward(self.weights, np.clip((x - self.mean) * self.scale, -CLIP, CLIP))
+        return np.tanh(y) if self.labels == "current" else y
+
+    def action_of(self, x: np.ndarray) -> np.ndarray:
+        """Normalised actions (N, 2) float32 for features x just computed by :attr:`features`."""
+        y = self.output(x)
+        if self.labels == "current":
+            return y.astype(np.float32)
+        cur = np.empty_like(y)
+        f = self.features
+        mpc.currents_for_forces(np.ascontiguousarray(y * mpc.FORCE_SCALE), f.strokes, f.state, f.dparams, cur)
+        return np.clip((cur - self._offset) / self._act_scale, -1.0, 1.0).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Actions (N, 2) float32 in [-1, 1] for observations (N, d) (or (d,)), and ``state``."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = obs.reshape(-1, obs.shape[-1])
+        if obs.shape[1] != self.features.layout.size:
+            raise ValueError(f"observation must have {self.features.layout.size} entries, got {obs.shape[1]}")
+        if obs.shape[0] == self.features.state.shape[0] and episode_start is not None:
+            self.features.reset_rows(np.asarray(episode_start, dtype=bool).reshape(-1))
+        act = self.action_of(self.features(obs))
+        return (act[0] if single else act), state
+
+    def act(self, observation) -> np.ndarray:
+        """The action (2,) for one observation."""
+        return self.predict(observation)[0]
+
+    # -- storage -------------------------------------------------------------------------------
+
+    def to_bytes(self) -> bytes:
+        """The student as an ``.npz`` file's bytes (:func:`load_student` reads them)."""
+        arrays = {"mean": self.mean, "scale": self.scale, "labels": np.array(self.labels)}
+        for k, (w, b) in enumerate(self.weights):
+            arrays[f"w{k}"], arrays[f"b{k}"] = w, b
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return buf.getvalue()
+
+
+def load_student(path: str | os.PathLike, config, name: str = "student") -> StudentPolicy:
+    """The :class:`StudentPolicy` stored in ``path`` (``student.npz``) for the env of ``config``."""
+    with np.load(path) as z:
+        n = sum(1 for k in z.files if k.startswith("w"))
+        weights = [(z[f"w{k}"], z[f"b{k}"]) for k in range(n)]
+        return StudentPolicy(config, weights, z["mean"], z["scale"], str(z["labels"]), name=name)
+
+
+# -- training -----------------------------------------------------------------------------------
+
+
+def env_config_of(env_id: str, env_kwargs: dict):
+    """The EnvConfig of ``gymnasium.make(env_id, **env_kwargs)``."""
+    import gymnasium as gym
+
+    from halfcar_gym.envs.config import env_config
+
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        return env_config(env)
+    finally:
+        env.close()
+
+
+def _drive(spec, env_id, env_kwargs, student_features, student, round_index: int, seed: int):
+    """One round's drives: (features, labels) of every step of every training road and speed.
+
+    The teacher acts in round 0 and the student afterwards; the teacher labels every state."""
+    import gymnasium as gym
+
+    from halfcar_gym.envs.config import at_fixed_speed
+    from halfcar_gym.physics.road import road_seeds
+    from halfcar_gym.registry import make as make_policy
+
+    xs, ys = [], []
+    kw = at_fixed_speed(env_kwargs)
+    for i, v in enumerate(spec.speeds):
+        period = env_config_of(env_id, {**kw, "speed": float(v)}).control_period
+        n_steps = int(round(spec.duration / period))
+        env = gym.make_vec(env_id, num_envs=spec.roads, vectorization_mode="vector_entry_point",
+                           max_episode_steps=n_steps + 1, speed=float(v), **kw)
+        try:
+            teacher = make_policy(spec.teacher, env)
+            feats = student.features if student is not None else student_features
+            obs, _ = env.reset(seed=road_seeds(TRAIN_SEED + seed, round_index * len(spec.speeds) + i, spec.roads))
+            feats.start(spec.roads)
+            if hasattr(teacher, "reset"):
+                teacher.reset()
+            alive = np.ones(spec.roads, dtype=bool)
+            start = np.ones(spec.roads, dtype=bool)
+            for _ in range(n_steps):
+                act, _ = teacher.predict(obs, episode_start=start, deterministic=True)
+                start[:] = False
+                label = teacher.force_demand / mpc.FORCE_SCALE if spec.labels == "force" else act
+                x = feats(obs)
+                xs.append(x[alive])
+                ys.append(np.asarray(label, dtype=np.float64)[alive])
+                if student is not None:
+                    act = student.action_of(x)
+                obs, _, term, trunc, info = env.step(act)
+                alive &= ~(np.asarray(info["diverged"]) | term | trunc)
+                if not alive.any():
+                    break
+        finally:
+            env.close()
+    return np.concatenate(xs).astype(np.float32), np.concatenate(ys).astype(np.float32)
+
+
+def _fit(spec, x: np.ndarray, y: np.ndarray, mean, scale, init, seed: int, round_index: int):
+    """Train the MLP on (x, y) (Adam, MSE, ``spec.epochs`` passes), from ``init`` weights or new
+    ones; returns (weights, loss before, loss after) with the losses on the whole dataset."""
+    import torch
+
+    torch.manual_seed(int(np.random.SeedSequence([seed, round_index]).generate_state(1)[0]))
+    sizes = [x.shape[1], *spec.hidden, 2]
+    layers = []
+    for k in range(len(sizes) - 1):
+        layers.append(torch.nn.Linear(sizes[k], sizes[k + 1], dtype=torch.float64))
+        if k < len(sizes) - 2:
+            layers.append(torch.nn.SiLU())
+    net = torch.nn.Sequential(*layers)
+    linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+    if init is not None:
+        with torch.no_grad():
+            for m, (w, b) in zip(linears, init):
+                m.weight.copy_(torch.from_numpy(w))
+                m.bias.copy_(torch.from_numpy(b))
+    xt = torch.from_numpy(np.clip((x.astype(np.float64) - mean) * scale, -CLIP, CLIP))
+    yt = torch.from_numpy(y.astype(np.float64))
+    squash = torch.tanh if spec.labels == "current" else (lambda t: t)
+
+    def loss_all() -> float:
+        with torch.no_grad():
+            return float(torch.mean((squash(net(xt)) - yt) ** 2))
+
+    before = loss_all()
+    opt = torch.optim.Adam(net.parameters(), lr=spec.learning_rate)
+    rng = np.random.default_rng([seed, round_index])
+    n = len(xt)
+    for _ in range(spec.epochs):
+        order = torch.from_numpy(rng.permutation(n))
+        for k in range(0, n, spec.batch_size):
+            idx = order[k:k + spec.batch_size]
+            opt.zero_grad()
+            loss = torch.mean((squash(net(xt[idx])) - yt[idx]) ** 2)
+            loss.backward()
+            opt.step()
+    weights = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
+    return weights, before, loss_all()
+
+
+def _save_npz(path: Path, **arrays) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    write_atomic(path, buf.getvalue())
+
+
+def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
+                    progress: bool = True, seed: int | None = None) -> TrainResult:
+    """The trainer of ``"algo": "imitation"`` (:data:`agents.common.TRAINERS`): the rounds of the
+    module docstring, ``timesteps`` (if given) replacing the number of DAgger rounds."""
+    import dataclasses
+
+    import torch
+    from tqdm.auto import tqdm
+
+    spec = cfg.imitation
+    if timesteps is not None:
+        spec = dataclasses.replace(spec, rounds=int(timesteps))
+    seed = cfg.seed if seed is None else int(seed)
+    cfg = cfg.replace(seed=seed, imitation=asdict(spec))
+    out = Path(out)
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    (out / "rounds").mkdir(exist_ok=True)
+    config = env_config_of(cfg.env_id, cfg.env_kwargs)
+    write_atomic(out / "config.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
+    curve_path = out / "learning_curve.csv"
+    done = 0
+    if resume:
+        while (out / "rounds" / f"student-{done}.npz").exists():
+            done += 1
+    elif (out / "rounds" / "student-0.npz").exists():
+        raise ValueError(f"--out {out} holds an imitation run already; resume it (--resume) or choose another folder")
+    curve = [c for c in read_curve(curve_path) if c["round"] < done] if resume else []
+    student = load_student(out / "rounds" / f"student-{done - 1}.npz", config) if done else None
+    features = StudentFeatures(config)
+    elapsed = curve[-1]["wall_time"] if curve else 0.0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)          # one thread: the same weights on any machine and in a resumed run
+    bar = tqdm(total=spec.rounds + 1, initial=done, disable=not progress, desc="imitation rounds")
+    try:
+        for k in range(done, spec.rounds + 1):
+            t0 = time.perf_counter()
+            data = out / "data" / f"round-{k}.npz"
+            if data.exists():
+                with np.load(data) as z:
+                    x_new, y_new = z["x"], z["y"]
+            else:
+                x_new, y_new = _drive(spec, cfg.env_id, cfg.env_kwargs, features, student, k, seed)
+                _save_npz(data, x=x_new, y=y_new)
+            xs, ys = [], []
+            for j in range(k + 1):
+                with np.load(out / "data" / f"round-{j}.npz") as z:
+                    xs.append(z["x"])
+                    ys.append(z["y"])
+            x, y = np.concatenate(xs), np.concatenate(ys)
+            if student is None:         # the input normalisation of round 0's (the teacher's) states
+                mean = x.astype(np.float64).mean(axis=0)
+                std = x.astype(np.float64).std(axis=0)
+                scale = np.where(std > 1e-12, 1.0 / np.maximum(std, 1e-12), 0.0)   # a constant input is left out
+                init = None
+            else:
+                mean, scale, init = student.mean, student.scale, student.weights
+            weights, before, after = _fit(spec, x, y, mean, scale, init, seed, k)
+            student = StudentPolicy(config, weights, mean, scale, spec.labels, name=out.name)
+            write_atomic(out / "rounds" / f"student-{k}.npz", student.to_bytes())
+            write_atomic(out / STUDENT_FILE, student.to_bytes())
+            elapsed += time.perf_counter() - t0
+            j_held = held_out_J_of(student.bind_env(cfg.env_id, cfg.env_kwargs), cfg) if cfg.eval.speeds else \
+                float("nan")
+            curve.append({"round": k, "timesteps": len(x), "wall_time": round(elapsed, 2), "loss_before": before,
+                          "loss": after, "J": j_held})
+            _write_curve(curve_path, curve)
+            bar.set_postfix(loss=f"{after:.3g}", J=f"{j_held:.4g}")
+            bar.update()
+    finally:
+        bar.close()
+        torch.set_num_threads(threads)
+    return TrainResult(out=out, timesteps=int(curve[-1]["timesteps"]), wall_time=float(elapsed), curve=curve)
+
+
+def _write_curve(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(path, buf.getvalue())
+
+
+def imitate(teacher: str, out: str | os.PathLike, *, labels: str = "force", rounds: int = 3,
+            speeds=(5.0, 10.0, 15.0, 20.0, 24.0), roads: int = 8, duration: float = 12.0, env_kwargs=None,
+            seed: int = 1, eval_roads: int = 4, resume: bool = False, progress: bool = True, **spec) -> TrainResult:
+    """Imitate the registry policy ``teacher`` into ``out`` (module docstring); the Python face of
+    ``halfcar-gym imitate``.  ``env_kwargs`` default: the preview and stored road of
+    ``es-preview-memory``'s environment; ``spec`` other :class:`agents.config.ImitationSpec` keys.
+    After every round the student is evaluated on ``eval_roads`` held-out roads per speed (10 s
+    after 2 s, road seed 12345 as the shipped configurations'; 0: no evaluation)."""
+    from .common import run_trainer
+    from .config import training_config
+
+    kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
+    cfg = training_config({"name": Path(out).name, "algo": "imitation", "env_id": "halfcar_gym/HalfCarMR-v0",
+                           "env_kwargs": kw, "seed": int(seed),
+                           "eval": {"speeds": [float(v) for v in speeds], "realizations": int(eval_roads),
+                                    "duration": 10.0, "transient": 2.0, "seed": 12345, "every": 1} if eval_roads
+                           else {},
+                           "imitation": {"teacher": teacher, "labels": labels, "rounds": int(rounds),
+                                         "speeds": [float(v) for v in speeds], "roads": int(roads),
+                                         "duration": float(duration), **spec}})
+    return run_trainer(cfg, out, resume=resume, progress=progress)
+
+
+#: the environment of an imitation by default: preview 5 m (20 points) and a wheelbase of stored road
+DEFAULT_ENV_KWARGS = {"speed_range": [5.0, 24.0], "preview_distance": 5.0, "preview_points": 20,
+                      "control_period": 0.005, "road_memory": 2.814}

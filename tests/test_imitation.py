@@ -1,0 +1,101 @@
+"""Imitation (behaviour cloning + DAgger) of a registry policy by a small network."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from halfcar_gym.agents import load  # noqa: E402
+from halfcar_gym.agents.config import training_config  # noqa: E402
+from halfcar_gym.agents.imitation import StudentFeatures, env_config_of, imitate, load_student  # noqa: E402
+
+pytestmark = pytest.mark.rl
+
+ROADS = 2
+TINY = dict(speeds=[10.0], roads=ROADS, duration=0.4, epochs=4, hidden=[16], eval_roads=0, progress=False)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """One round of behaviour cloning and one of DAgger, imitating mpc-preview's currents."""
+    out = tmp_path_factory.mktemp("imitate") / "student"
+    res = imitate("mpc-preview", out, labels="current", rounds=1, **TINY)
+    return out, res
+
+
+def test_imitation_lowers_the_students_imitation_loss(run):
+    _, res = run
+    for row in res.curve:
+        assert row["loss"] < row["loss_before"]
+
+
+def _applied(out, k):
+    """(steps, roads, 2) applied currents [A] of round k's observations, and the features."""
+    with np.load(out / "data" / f"round-{k}.npz") as z:
+        x = z["x"]
+    cfg = json.loads((out / "config.json").read_text())
+    feats = StudentFeatures(env_config_of(cfg["env_id"], cfg["env_kwargs"]))
+    cols = [feats.layout.index["applied_front"], feats.layout.index["applied_rear"]]
+    return x[:, cols].reshape(-1, ROADS, 2).astype(np.float64), x
+
+
+def test_round_zero_holds_the_teachers_states_and_dagger_the_students(run):
+    """The applied currents in each round's observations are the previous step's actions of the
+    policy that drove: the teacher's labels in round 0, the round-0 student's outputs in round 1."""
+    out, _ = run
+    cfg = json.loads((out / "config.json").read_text())
+    config = env_config_of(cfg["env_id"], cfg["env_kwargs"])
+    offset, scale = np.asarray(config.action_offset), np.asarray(config.action_scale)
+    applied0, _ = _applied(out, 0)
+    with np.load(out / "data" / "round-0.npz") as z:
+        labels = z["y"].reshape(-1, ROADS, 2).astype(np.float64)
+    np.testing.assert_allclose(applied0[1:], offset + scale * labels[:-1], atol=1e-5)
+    applied1, x1 = _applied(out, 1)
+    student = load_student(out / "rounds" / "student-0.npz", config)
+    driven = offset + scale * student.output(x1.astype(np.float64)).reshape(-1, ROADS, 2)
+    np.testing.assert_allclose(applied1[1:], driven[:-1], atol=1e-5)
+    assert np.max(np.abs(applied1[1:] - (offset + scale * labels[:-1]))) > 1e-3      # not the teacher's drive
+
+
+def test_resumed_run_gives_the_uninterrupted_result(run, tmp_path):
+    out, _ = run
+    part = tmp_path / "student"
+    imitate("mpc-preview", part, labels="current", rounds=0, **TINY)
+    imitate("mpc-preview", part, labels="current", rounds=1, resume=True, **TINY)
+    with np.load(out / "student.npz") as a, np.load(part / "student.npz") as b:
+        for key in a.files:
+            np.testing.assert_allclose(b[key].astype(float) if key != "labels" else 0,
+                                       a[key].astype(float) if key != "labels" else 0, rtol=1e-9, atol=1e-12)
+
+
+def test_a_finished_folder_is_not_overwritten_without_resume(run):
+    out, _ = run
+    with pytest.raises(ValueError, match="resume"):
+        imitate("mpc-preview", out, labels="current", rounds=1, **TINY)
+
+
+def test_the_folder_loads_as_a_policy_that_acts_deterministically(run):
+    out, _ = run
+    a, b = load(str(out)), load(str(out))
+    env = a.make_env()
+    obs, _ = env.reset(seed=3)
+    for _ in range(5):
+        act = a.act(obs)
+        np.testing.assert_array_equal(act, b.act(obs))
+        assert act.dtype == np.float32 and np.all(np.abs(act) <= 1.0)
+        obs, *_ = env.step(act)
+    env.close()
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"teacher": "no-such-policy"}, "teacher"),
+    ({"teacher": "skyhook-continuous", "labels": "force"}, "force demand"),
+    ({"roads": 0}, "roads"),
+    ({"speeds": []}, "speeds"),
+])
+def test_an_imitation_config_names_the_bad_key(change, message):
+    spec = {"teacher": "mpc-preview", **change}
+    with pytest.raises(ValueError, match=message):
+        training_config({"algo": "imitation", "env_id": "halfcar_gym/HalfCarMR-v0", "imitation": spec})
