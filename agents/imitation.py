@@ -33,12 +33,15 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import time
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from numba import njit
+from numba.typed import List
 
 from halfcar_gym.control import mpc
 from halfcar_gym.support.files import write_atomic
@@ -77,7 +80,13 @@ class StudentFeatures:
         self.layout = ObservationLayout(config)
         self.dparams = np.stack([mpc.damper_vector(config.damper_front), mpc.damper_vector(config.damper_rear)])
         self.dt = float(config.control_period)
+        if config.observation != "measured":
+            raise ValueError("env: the student reads measured observations (observation='measured'), "
+                             f"not {config.observation!r} ones")
         self.size = 2 * self.layout.size + 8
+        lay = self.layout
+        self._cols = np.array([lay.column(k) for k in ("stroke_front", "stroke_rear", "stroke_rate_front",
+                                                        "stroke_rate_rear", "applied_front", "applied_rear")])
         self.start(0)
 
     def start(self, n: int) -> None:
@@ -93,35 +102,66 @@ class StudentFeatures:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """(N, size) features of observations (N, d); advances the damper estimate by one period."""
-        obs = np.asarray(obs, dtype=np.float64)
+        obs = np.ascontiguousarray(obs, dtype=np.float64)
         if obs.shape[0] != self.state.shape[0]:
             self.start(obs.shape[0])
-        lay = self.layout
-        strokes = lay.strokes(obs)
-        applied = lay.columns(obs, "applied_front", "applied_rear")
-        old = self.strokes
-        mpc.damper_advance(self.state, old[:, :2], old[:, 2:], strokes[:, :2], strokes[:, 2:], applied,
-                           self.dparams, self.dt, DAMPER_SUBSTEPS)
-        fresh = self._fresh
-        self.state[fresh] = 0.0
-        self._prev[fresh] = obs[fresh]
-        bands = np.empty((obs.shape[0], 4))
-        mpc.force_bands(strokes, self.state, self.dparams, bands)
-        out = np.hstack([obs, self._prev, self.state.reshape(-1, 4), bands / mpc.FORCE_SCALE])
-        self._prev = obs.copy()
-        self.strokes = strokes
-        self._fresh[:] = False
+        out = np.empty((obs.shape[0], self.size))
+        _features(obs, self._cols, self._prev, self.state, self.strokes, self._fresh, self.dparams, self.dt,
+                  DAMPER_SUBSTEPS, out)
         return out
 
 
-def _forward(weights, x: np.ndarray) -> np.ndarray:
-    """The MLP (SiLU hidden layers, linear output) on rows x, in numpy."""
-    h = x
-    for k, (w, b) in enumerate(weights):
-        h = h @ w.T + b
-        if k < len(weights) - 1:
-            h = h * (0.5 + 0.5 * np.tanh(0.5 * h))      # SiLU: h sigmoid(h), without overflow
-    return h
+@njit(cache=True)
+def _features(obs, cols, prev, state, strokes, fresh, dparams, dt, n_sub, out):
+    """:meth:`StudentFeatures.__call__` for N cars: reads the strokes, rates and applied currents at
+    columns ``cols`` of ``obs``, advances the damper states from the previous strokes ``strokes``
+    (then updated), and writes [obs, previous obs, damper states, force bands / FORCE_SCALE]."""
+    n, d = obs.shape
+    new = np.empty((n, 4))
+    cur = np.empty((n, 2))
+    for i in range(n):
+        for q in range(4):
+            new[i, q] = obs[i, cols[q]]
+        cur[i, 0] = obs[i, cols[4]]
+        cur[i, 1] = obs[i, cols[5]]
+    mpc.damper_advance(state, strokes[:, :2], strokes[:, 2:], new[:, :2], new[:, 2:], cur, dparams, dt, n_sub)
+    for i in range(n):
+        if fresh[i]:
+            state[i] = 0.0
+            prev[i] = obs[i]
+    bands = np.empty((n, 4))
+    mpc.force_bands(new, state, dparams, bands)
+    for i in range(n):
+        out[i, :d] = obs[i]
+        out[i, d:2 * d] = prev[i]
+        for c in range(2):
+            out[i, 2 * d + 2 * c] = state[i, c, 0]
+            out[i, 2 * d + 2 * c + 1] = state[i, c, 1]
+        for q in range(4):
+            out[i, 2 * d + 4 + q] = bands[i, q] / mpc.FORCE_SCALE
+        prev[i] = obs[i]
+        strokes[i] = new[i]
+        fresh[i] = False
+
+
+@njit(cache=True, fastmath=True)
+def _mlp(x, mean, scale, clip, weights, biases, out):
+    """The MLP (SiLU hidden layers, linear output) on rows x normalised as ``clip((x - mean) scale)``."""
+    for i in range(x.shape[0]):
+        h = np.minimum(np.maximum((x[i] - mean) * scale, -clip), clip)
+        for k in range(len(weights)):
+            w, b = weights[k], biases[k]
+            z = b.copy()
+            for r in range(w.shape[0]):
+                acc = 0.0
+                for c in range(w.shape[1]):
+                    acc += w[r, c] * h[c]
+                z[r] += acc
+            if k < len(weights) - 1:
+                for r in range(z.shape[0]):
+                    z[r] = z[r] * (0.5 + 0.5 * math.tanh(0.5 * z[r]))      # SiLU, without overflow
+            h = z
+        out[i] = h
 
 
 class StudentPolicy(EnvBound):
@@ -137,7 +177,9 @@ class StudentPolicy(EnvBound):
             raise ValueError(f"labels must be 'current' or 'force', got {labels!r}")
         self.name = name
         self.features = StudentFeatures(config)
-        self.weights = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in weights]
+        self.weights = [(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64))
+                        for w, b in weights]
+        self._w, self._b = List([w for w, _ in self.weights]), List([b for _, b in self.weights])
         self.mean = np.asarray(mean, dtype=np.float64)
         self.scale = np.asarray(scale, dtype=np.float64)
         self.labels = labels
@@ -150,7 +192,8 @@ class StudentPolicy(EnvBound):
 
     def output(self, x: np.ndarray) -> np.ndarray:
         """The network's output (N, 2) for features x: normalised actions or forces [kN]."""
-        y = _forward(self.weights, np.clip((x - self.mean) * self.scale, -CLIP, CLIP))
+        y = np.empty((x.shape[0], self.weights[-1][0].shape[0]))
+        _mlp(np.ascontiguousarray(x, dtype=np.float64), self.mean, self.scale, CLIP, self._w, self._b, y)
         return np.tanh(y) if self.labels == "current" else y
 
     def action_of(self, x: np.ndarray) -> np.ndarray:
