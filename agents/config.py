@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 __all__ = ["ALGOS", "SB3_ALGOS", "ACTIVATIONS", "CONFIG_DIR", "EXPERIMENT_CONFIG_DIR", "Band", "EvalConfig",
-           "ImitationSpec",
+           "ImitationSpec", "FORCE_TEACHERS",
            "TrainingConfig", "load_config", "config_path", "training_config"]
 
 SB3_ALGOS = ("sac", "td3", "ppo")
@@ -138,6 +138,10 @@ class Band:
                              f"got {self.speed_range}")
 
 
+#: teachers whose force demand can be an imitation's label (``"labels": "force"``)
+FORCE_TEACHERS = ("mpc-preview", "mpc")
+
+
 @dataclass(frozen=True)
 class ImitationSpec:
     """An imitation (:mod:`agents.imitation`): the registry policy ``teacher``, the ``labels``
@@ -165,8 +169,8 @@ class ImitationSpec:
                 raise ValueError(f"config 'imitation' {text}")
 
         need(self.teacher in names(), f"'teacher' must be a registry policy, one of {names()}, got {self.teacher!r}")
-        need(self.labels == "current" or self.teacher in ("mpc-preview", "mpc"),
-             f"'labels' 'force' needs a teacher with a force demand ('mpc-preview' or 'mpc'), got {self.teacher!r}")
+        need(self.labels == "current" or self.teacher in FORCE_TEACHERS,
+             f"'labels' 'force' needs a teacher with a force demand {FORCE_TEACHERS}, got {self.teacher!r}")
         need(self.rounds >= 0, f"'rounds' must be an integer >= 0, got {self.rounds}")
         need(bool(self.speeds) and all(v > 0 for v in self.speeds),
              f"'speeds' must be a non-empty list of speeds > 0 [m/s], got {self.speeds}")

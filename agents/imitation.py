@@ -47,6 +47,7 @@ from halfcar_gym.control import mpc
 from halfcar_gym.support.files import write_atomic
 
 from .common import TrainResult, held_out_J_of, read_curve
+from .config import FORCE_TEACHERS
 from .policy import EnvBound
 
 __all__ = ["StudentFeatures", "StudentPolicy", "train_imitation", "imitate", "load_student", "TRAIN_SEED",
@@ -56,8 +57,6 @@ __all__ = ["StudentFeatures", "StudentPolicy", "train_imitation", "imitate", "lo
 TRAIN_SEED = 7_000_000
 #: the weights, input normalisation and label kind of a student (the policy folder's marker)
 STUDENT_FILE = "student.npz"
-#: teachers whose force demand can be the label (``labels="force"``)
-FORCE_TEACHERS = ("mpc-preview", "mpc")
 #: bound on the normalised inputs (as stable-baselines3's VecNormalize clips observations)
 CLIP = 10.0
 #: RK4 sub-steps of the damper observer per control period (as the MPC's)

@@ -41,6 +41,11 @@ def run(args) -> int:
 
     if args.teacher not in names():
         raise ValueError(f"--teacher must be a registry policy, one of {', '.join(names())}; got {args.teacher!r}")
+    from halfcar_gym.agents.config import FORCE_TEACHERS
+
+    if args.labels == "force" and args.teacher not in FORCE_TEACHERS:
+        raise ValueError(f"--labels force needs a teacher with a force demand ({', '.join(FORCE_TEACHERS)}); "
+                         f"give --labels current for {args.teacher!r}")
     try:
         from halfcar_gym.agents.imitation import imitate
     except ImportError as exc:      # pragma: no cover - depends on the installation
