@@ -310,7 +310,7 @@ def _fit(spec, x: np.ndarray, y: np.ndarray, mean, scale, init, seed: int, round
     sizes = [x.shape[1], *spec.hidden, 2]
     layers = []
     for k in range(len(sizes) - 1):
-        layers.append(torch.nn.Linear(sizes[k], sizes[k + 1], dtype=torch.float64))
+        layers.append(torch.nn.Linear(sizes[k], sizes[k + 1]))          # float32: twice as fast as float64
         if k < len(sizes) - 2:
             layers.append(torch.nn.SiLU())
     net = torch.nn.Sequential(*layers)
@@ -320,8 +320,8 @@ def _fit(spec, x: np.ndarray, y: np.ndarray, mean, scale, init, seed: int, round
             for m, (w, b) in zip(linears, init):
                 m.weight.copy_(torch.from_numpy(w))
                 m.bias.copy_(torch.from_numpy(b))
-    xt = torch.from_numpy(np.clip((x.astype(np.float64) - mean) * scale, -CLIP, CLIP))
-    yt = torch.from_numpy(y.astype(np.float64))
+    xt = torch.from_numpy(np.clip((x.astype(np.float64) - mean) * scale, -CLIP, CLIP).astype(np.float32))
+    yt = torch.from_numpy(y.astype(np.float32))
     squash = torch.tanh if spec.labels == "current" else (lambda t: t)
 
     def loss_all() -> float:
@@ -340,7 +340,8 @@ def _fit(spec, x: np.ndarray, y: np.ndarray, mean, scale, init, seed: int, round
             loss = torch.mean((squash(net(xt[idx])) - yt[idx]) ** 2)
             loss.backward()
             opt.step()
-    weights = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
+    weights = [(m.weight.detach().numpy().astype(np.float64), m.bias.detach().numpy().astype(np.float64))
+               for m in linears]
     return weights, before, loss_all()
 
 
