@@ -50,8 +50,9 @@ from halfcar_gym.baselines.base import Policy
 
 from halfcar_gym.envs.config import at_fixed_speed, env_config
 from halfcar_gym.support.files import write_atomic
-from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
+from halfcar_gym.support.reproducible import matmul_rows
 
+from .arena import RoadArena
 from .common import TrainResult, held_out_J_of, policy_folder
 from .policy import EnvBound
 
@@ -70,7 +71,6 @@ FEATURE_NAMES: tuple[tuple[str, float], ...] = (
 SIGNED_FEATURES: tuple[str, ...] = (*(n for n, _ in FEATURE_NAMES), "bias")
 ROAD_RATE_SCALE = 0.3      # m/s
 SKYHOOK_SATURATION = 0.1   # m/s, the continuous skyhook the search starts from
-DIVERGED_SCORE = 1e6       # J given to a car that diverged or hit its stroke limit
 
 
 def passive_share(force: np.ndarray, stroke_rate: np.ndarray) -> np.ndarray:
@@ -294,48 +294,17 @@ def start_steps(start: dict[str, Any] | None, law: StructuredLaw, sigma_start: f
     return steps
 
 
-class _Arena:
-    """P candidates x R common roads at each training speed, one vector env per speed."""
+def _law_arena(cfg, popsize: int) -> RoadArena:
+    """The common roads of ``cfg.search`` for ``popsize`` candidate laws."""
+    s = cfg.search
+    return RoadArena(cfg.env_id, cfg.env_kwargs, speeds=s["speeds"], realizations=int(s["realizations"]),
+                     duration=float(s["duration"]), transient=float(s["transient"]), seed=int(s["seed"]),
+                     popsize=popsize)
 
-    def __init__(self, cfg, law: StructuredLaw, popsize: int):
-        from halfcar_gym.physics.metrics import METRIC_NAMES, weight_vector
-        from halfcar_gym.physics.road import road_seeds
 
-        s = cfg.search
-        self.law, self.p, self.r = law, popsize, int(s["realizations"])
-        period = law.config.control_period
-        self.n_trans = int(round(float(s["transient"]) / period))
-        self.n_rec = int(round(float(s["duration"]) / period))
-        kw = at_fixed_speed(cfg.env_kwargs)
-        unit = {k: 1.0 for k in METRIC_NAMES}
-        self.envs = [gym.make_vec(cfg.env_id, num_envs=self.p * self.r, vectorization_mode="vector_entry_point",
-                                  max_episode_steps=self.n_trans + self.n_rec + 1, speed=float(v),
-                                  reward_weights=unit, **kw) for v in s["speeds"]]
-        self.seeds = [road_seeds(int(s["seed"]), i, self.r) for i in range(len(self.envs))]
-        self.names, self.w = METRIC_NAMES, weight_vector()
-        self.steps_per_call = len(self.envs) * self.p * self.r * (self.n_trans + self.n_rec)
-
-    def J(self, gains: np.ndarray) -> np.ndarray:
-        """(S, P, R) J of Eq. (26) of each candidate on each road (DIVERGED_SCORE if it diverged)."""
-        out = np.empty((len(self.envs), self.p, self.r))
-        for i, env in enumerate(self.envs):
-            obs, _ = env.reset(seed=self.seeds[i] * self.p)
-            acc = np.zeros((env.num_envs, len(self.names)))
-            bad = np.zeros(env.num_envs, dtype=bool)
-            for t in range(self.n_trans + self.n_rec):
-                current = self.law.current_max * self.law.levels(obs.astype(np.float64), gains)
-                obs, _, term, _, info = env.step(self.law.action_of_current(current))
-                bad |= info["diverged"] | term
-                if t >= self.n_trans:
-                    acc += np.column_stack([info[k] for k in self.names])
-            j = weighted_sum(acc / self.n_rec, self.w)
-            j[bad] = DIVERGED_SCORE
-            out[i] = j.reshape(self.p, self.r)
-        return out
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
+def _law_J(arena: RoadArena, law: StructuredLaw, gains: np.ndarray) -> np.ndarray:
+    """(S, P, R) J of the laws with ``gains`` (P, ...) on the arena's roads."""
+    return arena.J(lambda obs, _i: law.action_of_current(law.current_max * law.levels(obs.astype(np.float64), gains)))
 
 
 def train_search(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
@@ -387,7 +356,7 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
     finally:
         env.close()
     shape = law.gains.shape
-    arena = _Arena(cfg, law, popsize)
+    arena = _law_arena(cfg, popsize)
     ckpt = out / "checkpoints" / "search.pkl"
     if resume and ckpt.exists():
         state = pickle.loads(ckpt.read_bytes())
@@ -395,7 +364,7 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
         best_f, law.gains = state["best"]
         np.random.set_state(state["rng"])            # cma samples from numpy's global generator
     else:
-        ref = arena.J(np.broadcast_to(law.gains, (popsize, *shape)))[:, 0, :]       # (S, R)
+        ref = _law_J(arena, law, np.broadcast_to(law.gains, (popsize, *shape)))[:, 0, :]       # (S, R)
         opts = {"popsize": popsize, "seed": seed + 1, "verbose": -9}
         if "sigma_start" in s:                       # a smaller first step on the start law's own gains
             steps = start_steps(cfg.law.get("start"), law, float(s["sigma_start"]), float(s.get("sigma0", 0.3))).ravel()
@@ -425,7 +394,7 @@ def search(cfg, out: str | os.PathLike, *, generations: int | None = None,
     try:
         while es.countiter < total:
             xs = es.ask()
-            j = arena.J(np.array(xs).reshape(popsize, *shape))
+            j = _law_J(arena, law, np.array(xs).reshape(popsize, *shape))
             es.tell(xs, np.mean(j / ref[:, None, :], axis=(0, 2)).tolist())
             if es.result.fbest < best_f:             # law.json: the best law evaluated so far
                 best_f, law.gains = float(es.result.fbest), np.asarray(es.result.xbest).reshape(shape)
