@@ -24,8 +24,9 @@ round the network is trained on every round so far.  The roads are those of
 benchmark or a held-out evaluation uses).  Each round's dataset (``data/round-<k>.npz``) and
 student (``rounds/student-<k>.npz``) are written atomically; ``resume`` continues after the last
 complete round, with the result an uninterrupted run gives (every round's randomness is seeded by
-its number).  The policy folder holds ``config.json``, ``student.npz`` and
-``learning_curve.csv`` (per round: labelled samples, wall time, held-out J).
+its number).  The policy folder holds ``config.json``, ``learning_curve.csv`` (per round:
+labelled samples, wall time, imitation loss, held-out J) and, once every round is done,
+``student.npz``.
 """
 
 from __future__ import annotations
@@ -99,48 +100,57 @@ class StudentFeatures:
         """Start the cars in ``mask`` again at their next call."""
         self._fresh[np.asarray(mask, dtype=bool)] = True
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """(N, size) features of observations (N, d); advances the damper estimate by one period."""
+    def __call__(self, obs: np.ndarray, rows=None, n: int | None = None) -> np.ndarray:
+        """(R, size) features of the cars ``rows`` (default all) of a batch of ``n`` cars, their
+        observations (R, d) given; advances their damper estimates by one period."""
         obs = np.ascontiguousarray(obs, dtype=np.float64)
-        if obs.shape[0] != self.state.shape[0]:
-            self.start(obs.shape[0])
+        rows = np.arange(obs.shape[0]) if rows is None else np.asarray(rows, dtype=np.int64)
+        n = obs.shape[0] if n is None else int(n)
+        if self.state.shape[0] != n:
+            self.start(n)
         out = np.empty((obs.shape[0], self.size))
-        _features(obs, self._cols, self._prev, self.state, self.strokes, self._fresh, self.dparams, self.dt,
+        _features(obs, rows, self._cols, self._prev, self.state, self.strokes, self._fresh, self.dparams, self.dt,
                   DAMPER_SUBSTEPS, out)
         return out
 
 
 @njit(cache=True)
-def _features(obs, cols, prev, state, strokes, fresh, dparams, dt, n_sub, out):
-    """:meth:`StudentFeatures.__call__` for N cars: reads the strokes, rates and applied currents at
-    columns ``cols`` of ``obs``, advances the damper states from the previous strokes ``strokes``
-    (then updated), and writes [obs, previous obs, damper states, force bands / FORCE_SCALE]."""
+def _features(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, out):
+    """:meth:`StudentFeatures.__call__` for the cars ``rows``: reads the strokes, rates and applied
+    currents at columns ``cols`` of ``obs``, advances the damper states from the previous strokes
+    ``strokes`` (then updated), and writes [obs, previous obs, damper states, bands / FORCE_SCALE]."""
     n, d = obs.shape
     new = np.empty((n, 4))
     cur = np.empty((n, 2))
+    old = np.empty((n, 4))
+    st = np.empty((n, 2, 2))
     for i in range(n):
         for q in range(4):
             new[i, q] = obs[i, cols[q]]
         cur[i, 0] = obs[i, cols[4]]
         cur[i, 1] = obs[i, cols[5]]
-    mpc.damper_advance(state, strokes[:, :2], strokes[:, 2:], new[:, :2], new[:, 2:], cur, dparams, dt, n_sub)
+        old[i] = strokes[rows[i]]
+        st[i] = state[rows[i]]
+    mpc.damper_advance(st, old[:, :2], old[:, 2:], new[:, :2], new[:, 2:], cur, dparams, dt, n_sub)
     for i in range(n):
-        if fresh[i]:
-            state[i] = 0.0
-            prev[i] = obs[i]
+        if fresh[rows[i]]:
+            st[i] = 0.0
+            prev[rows[i]] = obs[i]
     bands = np.empty((n, 4))
-    mpc.force_bands(new, state, dparams, bands)
+    mpc.force_bands(new, st, dparams, bands)
     for i in range(n):
+        car = rows[i]
         out[i, :d] = obs[i]
-        out[i, d:2 * d] = prev[i]
+        out[i, d:2 * d] = prev[car]
         for c in range(2):
-            out[i, 2 * d + 2 * c] = state[i, c, 0]
-            out[i, 2 * d + 2 * c + 1] = state[i, c, 1]
+            out[i, 2 * d + 2 * c] = st[i, c, 0]
+            out[i, 2 * d + 2 * c + 1] = st[i, c, 1]
         for q in range(4):
             out[i, 2 * d + 4 + q] = bands[i, q] / mpc.FORCE_SCALE
-        prev[i] = obs[i]
-        strokes[i] = new[i]
-        fresh[i] = False
+        prev[car] = obs[i]
+        strokes[car] = new[i]
+        state[car] = st[i]
+        fresh[car] = False
 
 
 @njit(cache=True, fastmath=True)
@@ -195,26 +205,41 @@ class StudentPolicy(EnvBound):
         _mlp(np.ascontiguousarray(x, dtype=np.float64), self.mean, self.scale, CLIP, self._w, self._b, y)
         return np.tanh(y) if self.labels == "current" else y
 
-    def action_of(self, x: np.ndarray) -> np.ndarray:
-        """Normalised actions (N, 2) float32 for features x just computed by :attr:`features`."""
+    def action_of(self, x: np.ndarray, rows=None) -> np.ndarray:
+        """Normalised actions (R, 2) float32 for features x of the cars ``rows`` (default all)
+        just computed by :attr:`features`."""
         y = self.output(x)
         if self.labels == "current":
             return y.astype(np.float32)
         cur = np.empty_like(y)
         f = self.features
-        mpc.currents_for_forces(np.ascontiguousarray(y * mpc.FORCE_SCALE), f.strokes, f.state, f.dparams, cur)
+        rows = slice(None) if rows is None else rows
+        mpc.currents_for_forces(np.ascontiguousarray(y * mpc.FORCE_SCALE), f.strokes[rows], f.state[rows],
+                                f.dparams, cur)
         return np.clip((cur - self._offset) / self._act_scale, -1.0, 1.0).astype(np.float32)
+
+    #: a car's action depends on its own observations only (a speed schedule runs it on its rows)
+    separable = True
+
+    def predict_rows(self, observation, rows, n: int, episode_start=None, deterministic: bool = True) -> np.ndarray:
+        """(len(rows), 2) actions for the cars ``rows`` of a batch of ``n`` cars, their observations
+        given; ``episode_start`` flags those cars' new episodes."""
+        obs = np.asarray(observation, dtype=np.float64).reshape(len(rows), -1)
+        if obs.shape[1] != self.features.layout.size:
+            raise ValueError(f"observation must have {self.features.layout.size} entries, got {obs.shape[1]}")
+        rows = np.asarray(rows, dtype=np.int64)
+        if self.features.state.shape[0] == n and episode_start is not None:
+            start = np.zeros(n, dtype=bool)
+            start[rows] = np.asarray(episode_start, dtype=bool).reshape(len(rows))
+            self.features.reset_rows(start)
+        return self.action_of(self.features(obs, rows, n), rows)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions (N, 2) float32 in [-1, 1] for observations (N, d) (or (d,)), and ``state``."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        obs = obs.reshape(-1, obs.shape[-1])
-        if obs.shape[1] != self.features.layout.size:
-            raise ValueError(f"observation must have {self.features.layout.size} entries, got {obs.shape[1]}")
-        if obs.shape[0] == self.features.state.shape[0] and episode_start is not None:
-            self.features.reset_rows(np.asarray(episode_start, dtype=bool).reshape(-1))
-        act = self.action_of(self.features(obs))
+        flat = obs.reshape(-1, obs.shape[-1])
+        act = self.predict_rows(flat, np.arange(len(flat)), len(flat), episode_start, deterministic)
         return (act[0] if single else act), state
 
     def act(self, observation) -> np.ndarray:
@@ -410,7 +435,6 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
             weights, before, after = _fit(spec, x, y, mean, scale, init, seed, k)
             student = StudentPolicy(config, weights, mean, scale, spec.labels, name=out.name)
             write_atomic(out / "rounds" / f"student-{k}.npz", student.to_bytes())
-            write_atomic(out / STUDENT_FILE, student.to_bytes())
             elapsed += time.perf_counter() - t0
             j_held = held_out_J_of(student.bind_env(cfg.env_id, cfg.env_kwargs), cfg) if cfg.eval.speeds else \
                 float("nan")
@@ -422,6 +446,7 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
     finally:
         bar.close()
         torch.set_num_threads(threads)
+    write_atomic(out / STUDENT_FILE, student.to_bytes())       # the folder is a policy once every round is done
     return TrainResult(out=out, timesteps=int(curve[-1]["timesteps"]), wall_time=float(elapsed), curve=curve)
 
 

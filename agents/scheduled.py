@@ -175,7 +175,8 @@ def train_schedule(cfg, out: str | Path, *, timesteps: int | None = None, resume
         sub = out / name
         if is_policy(sub):
             continue
-        res = run_trainer(member, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
+        started = (sub / "checkpoints").exists() or (sub / "rounds").exists()     # SB3 / CMA-ES, imitation
+        res = run_trainer(member, sub, timesteps=timesteps, resume=resume and started,
                           progress=progress, seed=None if member.algo == "average" else seed)
         steps, wall = steps + res.timesteps, wall + res.wall_time
         curve += [dict(c, member=name) for c in res.curve]

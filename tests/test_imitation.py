@@ -99,3 +99,23 @@ def test_an_imitation_config_names_the_bad_key(change, message):
     spec = {"teacher": "mpc-preview", **change}
     with pytest.raises(ValueError, match=message):
         training_config({"algo": "imitation", "env_id": "halfcar_gym/HalfCarMR-v0", "imitation": spec})
+
+
+def test_each_car_acts_as_it_would_alone(run):
+    """The student keeps its state per car, so a speed schedule can run it on some cars of a batch."""
+    out, _ = run
+    whole, parts = load(str(out)), load(str(out))
+    env = whole.make_env()
+    obs = []
+    for seed in range(3):
+        o, _ = env.reset(seed=seed)
+        obs.append(o)
+    batch = np.array(obs)
+    for _ in range(4):
+        act = whole.predict(batch)[0]
+        split = np.empty_like(act)
+        for rows in ([0, 2], [1]):
+            split[rows] = parts.predict_rows(batch[rows], np.array(rows), 3)
+        np.testing.assert_array_equal(split, act)
+        batch = batch + 1e-3 * act.sum()          # any next observation, the same for both
+    env.close()
