@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 __all__ = ["ALGOS", "SB3_ALGOS", "ACTIVATIONS", "CONFIG_DIR", "EXPERIMENT_CONFIG_DIR", "Band", "EvalConfig",
-           "ImitationSpec", "FORCE_TEACHERS",
+           "ImitationSpec", "FinetuneSpec", "FORCE_TEACHERS",
            "TrainingConfig", "load_config", "config_path", "training_config"]
 
 SB3_ALGOS = ("sac", "td3", "ppo")
@@ -143,12 +143,38 @@ FORCE_TEACHERS = ("mpc-preview", "mpc")
 
 
 @dataclass(frozen=True)
+class FinetuneSpec:
+    """CMA-ES on an imitated network's output layer for J itself (:mod:`agents.imitation`):
+    ``generations`` of ``popsize`` candidates, each driving the same ``roads`` training roads at
+    each of ``speeds`` [m/s] (default: the imitation's) for ``duration`` [s] after ``transient``
+    [s]; the first step ``sigma0`` times the layer's rms weight."""
+
+    generations: int = 0
+    popsize: int = 16
+    roads: int = 6
+    speeds: list[float] | None = None
+    duration: float = 8.0
+    transient: float = 2.0
+    sigma0: float = 0.1
+
+    def __post_init__(self):
+        if self.generations < 0 or self.popsize < 2 or self.roads < 1:
+            raise ValueError(f"config 'imitation' 'finetune': 'generations' >= 0, 'popsize' >= 2 and 'roads' >= 1 "
+                             f"are needed, got {self.generations}, {self.popsize} and {self.roads}")
+        if not (self.duration > 0 and self.transient >= 0 and self.sigma0 > 0):
+            raise ValueError(f"config 'imitation' 'finetune': 'duration' > 0 s, 'transient' >= 0 s and 'sigma0' > 0 "
+                             f"are needed, got {self.duration}, {self.transient} and {self.sigma0}")
+        if self.speeds is not None and not (self.speeds and all(v > 0 for v in self.speeds)):
+            raise ValueError(f"config 'imitation' 'finetune' 'speeds' must be speeds > 0 [m/s], got {self.speeds}")
+
+
+@dataclass(frozen=True)
 class ImitationSpec:
     """An imitation (:mod:`agents.imitation`): the registry policy ``teacher``, the ``labels``
     ("current" or "force"), ``rounds`` DAgger rounds after the teacher's own drives, each round
     ``roads`` training roads of ``duration`` [s] at every one of ``speeds`` [m/s]; the MLP's
     ``hidden`` layer widths, trained ``epochs`` passes per round by Adam (``learning_rate``,
-    ``batch_size``)."""
+    ``batch_size``); then, with ``finetune`` (:class:`FinetuneSpec`), CMA-ES on the output layer."""
 
     teacher: str = "mpc-preview"
     labels: Literal["current", "force"] = "force"
@@ -160,6 +186,7 @@ class ImitationSpec:
     epochs: int = 20
     batch_size: int = 512
     learning_rate: float = 1e-3
+    finetune: FinetuneSpec | None = None
 
     def __post_init__(self):
         from halfcar_gym.registry import names

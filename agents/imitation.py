@@ -154,8 +154,9 @@ def _features(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, 
 
 
 @njit(cache=True, fastmath=True)
-def _mlp(x, mean, scale, clip, weights, biases, out):
-    """The MLP (SiLU hidden layers, linear output) on rows x normalised as ``clip((x - mean) scale)``."""
+def _mlp(x, mean, scale, clip, weights, biases, out, silu_last=False):
+    """The MLP (SiLU hidden layers, linear output; SiLU there too if ``silu_last``: the hidden
+    stack alone) on rows x normalised as ``clip((x - mean) scale)``."""
     for i in range(x.shape[0]):
         h = np.minimum(np.maximum((x[i] - mean) * scale, -clip), clip)
         for k in range(len(weights)):
@@ -166,7 +167,7 @@ def _mlp(x, mean, scale, clip, weights, biases, out):
                 for c in range(w.shape[1]):
                     acc += w[r, c] * h[c]
                 z[r] += acc
-            if k < len(weights) - 1:
+            if silu_last or k < len(weights) - 1:
                 for r in range(z.shape[0]):
                     z[r] = z[r] * (0.5 + 0.5 * math.tanh(0.5 * z[r]))      # SiLU, without overflow
             h = z
@@ -185,6 +186,7 @@ class StudentPolicy(EnvBound):
         if labels not in ("current", "force"):
             raise ValueError(f"labels must be 'current' or 'force', got {labels!r}")
         self.name = name
+        self.features_config = config
         self.features = StudentFeatures(config)
         self.weights = [(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64))
                         for w, b in weights]
@@ -208,7 +210,11 @@ class StudentPolicy(EnvBound):
     def action_of(self, x: np.ndarray, rows=None) -> np.ndarray:
         """Normalised actions (R, 2) float32 for features x of the cars ``rows`` (default all)
         just computed by :attr:`features`."""
-        y = self.output(x)
+        return self.action_of_output(self.output(x), rows)
+
+    def action_of_output(self, y: np.ndarray, rows=None) -> np.ndarray:
+        """Normalised actions (R, 2) float32 for the network's outputs y (:meth:`output`) of the
+        cars ``rows`` (default all)."""
         if self.labels == "current":
             return y.astype(np.float32)
         cur = np.empty_like(y)
@@ -446,8 +452,109 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
     finally:
         bar.close()
         torch.set_num_threads(threads)
-    write_atomic(out / STUDENT_FILE, student.to_bytes())       # the folder is a policy once every round is done
+    if spec.finetune is not None and spec.finetune.generations > 0:
+        student, ft_curve, elapsed = _finetune(cfg, student, out, resume=resume, progress=progress, elapsed=elapsed)
+        curve = curve + [dict(c, round=spec.rounds) for c in ft_curve]
+    write_atomic(out / STUDENT_FILE, student.to_bytes())       # the folder is a policy once every step is done
     return TrainResult(out=out, timesteps=int(curve[-1]["timesteps"]), wall_time=float(elapsed), curve=curve)
+
+
+class _OutputLayerActor:
+    """P copies of a student that differ in the output layer, driving P x R cars of a
+    :class:`agents.arena.RoadArena` (car ``p R + r`` is candidate p); ``theta`` (P, 2, H + 1)."""
+
+    def __init__(self, student: StudentPolicy, popsize: int, roads: int):
+        self.student, self.p, self.r = student, int(popsize), int(roads)
+        self._w = List([w for w, _ in student.weights[:-1]])
+        self._b = List([b for _, b in student.weights[:-1]])
+        self.theta = None
+
+    def start(self, _speed_index: int) -> None:
+        self.student.features.start(self.p * self.r)
+
+    def __call__(self, obs, _speed_index: int) -> np.ndarray:
+        st = self.student
+        x = st.features(obs)
+        h = np.empty((len(x), self._w[-1].shape[0]))
+        _mlp(x, st.mean, st.scale, CLIP, self._w, self._b, h, True)
+        h = h.reshape(self.p, self.r, -1)
+        y = np.einsum("prh,pkh->prk", h, self.theta[:, :, :-1]) + self.theta[:, None, :, -1]
+        y = y.reshape(self.p * self.r, -1)
+        return st.action_of_output(np.tanh(y) if st.labels == "current" else y)
+
+
+def output_layer(student: StudentPolicy) -> np.ndarray:
+    """(2, H + 1) the student's output layer: weights, then the bias."""
+    w, b = student.weights[-1]
+    return np.hstack([w, b[:, None]])
+
+
+def with_output_layer(student: StudentPolicy, theta: np.ndarray) -> StudentPolicy:
+    """The student with output layer ``theta`` (2, H + 1)."""
+    weights = [*student.weights[:-1], (theta[:, :-1], theta[:, -1])]
+    return StudentPolicy(student.features_config, weights, student.mean, student.scale, student.labels,
+                         name=student.name)
+
+
+def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress: bool, elapsed: float):
+    """CMA-ES on the output layer of ``student`` for J itself (the spec's ``finetune``) on common
+    training roads; returns (the best student, its curve rows, the wall time [s] so far)."""
+    import pickle
+
+    import cma
+    from tqdm.auto import tqdm
+
+    from .arena import RoadArena
+
+    ft = cfg.imitation.finetune
+    speeds = ft.speeds or cfg.imitation.speeds
+    arena = RoadArena(cfg.env_id, cfg.env_kwargs, speeds=speeds, realizations=ft.roads, duration=ft.duration,
+                      transient=ft.transient, seed=TRAIN_SEED + cfg.seed + 1, popsize=ft.popsize)
+    actor = _OutputLayerActor(student, ft.popsize, ft.roads)
+    theta0 = output_layer(student)
+    ckpt = out / "finetune.pkl"
+    curve_path = out / "finetune_curve.csv"
+    t0 = time.perf_counter()
+    try:
+        if resume and ckpt.exists():
+            state = pickle.loads(ckpt.read_bytes())
+            es, ref, curve, best_f, best = state["es"], state["ref"], state["curve"], state["best_f"], state["best"]
+            elapsed = state["wall_time"]
+            np.random.set_state(state["rng"])         # cma samples from numpy's global generator
+        else:
+            actor.theta = np.broadcast_to(theta0, (ft.popsize, *theta0.shape))
+            ref = arena.J(actor)[:, 0, :]              # (S, R): the imitated student on each road
+            es = cma.CMAEvolutionStrategy(theta0.ravel(), ft.sigma0 * float(np.sqrt(np.mean(theta0 ** 2))),
+                                          {"popsize": ft.popsize, "seed": cfg.seed + 1, "verbose": -9})
+            curve, best_f, best = [], 1.0, theta0
+        bar = tqdm(total=ft.generations, initial=es.countiter, disable=not progress, desc="fine-tuning generations")
+        try:
+            while es.countiter < ft.generations:
+                xs = es.ask()
+                actor.theta = np.array(xs).reshape(ft.popsize, *theta0.shape)
+                j = arena.J(actor)
+                es.tell(xs, np.mean(j / ref[:, None, :], axis=(0, 2)).tolist())
+                if es.result.fbest < best_f:
+                    best_f, best = float(es.result.fbest), np.asarray(es.result.xbest).reshape(theta0.shape)
+                gen = es.countiter
+                every = cfg.eval.every
+                j_held = float("nan")
+                if cfg.eval.speeds and every and (gen % every == 0 or gen == ft.generations):
+                    j_held = held_out_J_of(with_output_layer(student, best).bind_env(cfg.env_id, cfg.env_kwargs), cfg)
+                curve.append({"generation": gen, "timesteps": gen * arena.steps_per_call,
+                              "wall_time": round(elapsed + time.perf_counter() - t0, 2), "objective": best_f,
+                              "J": j_held})
+                _write_curve(curve_path, curve)
+                write_atomic(ckpt, pickle.dumps({"es": es, "ref": ref, "curve": curve, "best_f": best_f, "best": best,
+                                                 "rng": np.random.get_state(),
+                                                 "wall_time": elapsed + time.perf_counter() - t0}))
+                bar.update(1)
+                bar.set_postfix(objective=f"{best_f:.4f}")
+        finally:
+            bar.close()
+    finally:
+        arena.close()
+    return with_output_layer(student, best), curve, elapsed + time.perf_counter() - t0
 
 
 def _write_curve(path: Path, rows: list[dict]) -> None:

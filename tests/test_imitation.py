@@ -119,3 +119,49 @@ def test_each_car_acts_as_it_would_alone(run):
         np.testing.assert_array_equal(split, act)
         batch = batch + 1e-3 * act.sum()          # any next observation, the same for both
     env.close()
+
+
+FINETUNE = {"generations": 2, "popsize": 4, "roads": 2, "duration": 0.3, "transient": 0.1}
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    """Behaviour cloning, then CMA-ES on the output layer."""
+    out = tmp_path_factory.mktemp("finetune") / "student"
+    imitate("mpc-preview", out, labels="current", rounds=0, finetune=FINETUNE, **TINY)
+    return out
+
+
+def test_finetuning_changes_only_the_output_layer_and_its_objective_is_the_evaluated_J_ratio(tuned):
+    """The recorded objective (mean J ratio to the imitated student on the fine-tuning roads) is
+    what ``evaluate`` gives for the written student on those roads, a second computation of J."""
+    from halfcar_gym.agents.imitation import TRAIN_SEED
+
+    from halfcar_gym.evaluation.evaluate import evaluate
+
+    cfg = json.loads((tuned / "config.json").read_text())
+    config = env_config_of(cfg["env_id"], cfg["env_kwargs"])
+    imitated, final = load_student(tuned / "rounds" / "student-0.npz", config), load(str(tuned))
+    for (w0, b0), (w1, b1) in zip(imitated.weights[:-1], final.weights[:-1]):
+        np.testing.assert_array_equal(w0, w1)
+        np.testing.assert_array_equal(b0, b1)
+    with open(tuned / "finetune_curve.csv") as f:
+        best = float(f.read().splitlines()[-1].split(",")[3])
+    imitated.bind_env(cfg["env_id"], cfg["env_kwargs"])
+    ratios = []
+    for i, v in enumerate(cfg["imitation"]["speeds"]):
+        kw = dict(env_kwargs=cfg["env_kwargs"], realizations=FINETUNE["roads"], duration=FINETUNE["duration"],
+                  transient=FINETUNE["transient"], seed=TRAIN_SEED + cfg["seed"] + 1, speed_index=i)
+        ratios.append(evaluate(final, v, **kw).J_per_road / evaluate(imitated, v, **kw).J_per_road)
+    assert np.mean(ratios) == pytest.approx(best, rel=1e-9)
+    assert best <= 1.0
+
+
+def test_resumed_finetuning_gives_the_uninterrupted_result(tuned, tmp_path):
+    part = tmp_path / "student"
+    imitate("mpc-preview", part, labels="current", rounds=0, finetune=dict(FINETUNE, generations=1), **TINY)
+    imitate("mpc-preview", part, labels="current", rounds=0, finetune=FINETUNE, resume=True, **TINY)
+    with np.load(tuned / "student.npz") as a, np.load(part / "student.npz") as b:
+        for key in a.files:
+            if key != "labels":
+                np.testing.assert_array_equal(b[key], a[key])
