@@ -85,8 +85,9 @@ class ScheduledPolicy(EnvBound):
             return np.stack(acts)[pick, np.arange(len(flat))], state
         start = None if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(len(flat))
         out = None
-        for k in np.unique(pick):
-            rows = np.flatnonzero(pick == k)
+        bands = (int(pick[0]),) if len(pick) == 1 else np.unique(pick)          # one car: no search
+        for k in bands:
+            rows = np.arange(len(flat)) if len(bands) == 1 else np.flatnonzero(pick == k)
             act = self.members[k].predict_rows(flat[rows], rows, len(flat), None if start is None else start[rows],
                                                deterministic)
             if out is None:

@@ -1,7 +1,8 @@
 """Decision time of learned policies per car, against Pendulum-v1, in the same process.
 
 One decision is ``policy.act(obs)`` (``policy.predict`` for a batch) on the policy's own env
-(its ``env_kwargs``, at the given speed): for a structured law (``agents/structured.py``) the features from the measured
+(its ``env_kwargs``, at the given speed; a registry policy such as ``mpc-preview`` on its
+registered env): for a structured law (``agents/structured.py``) the features from the measured
 observation, the speed polynomial of the gains and the passive share of the current.  Two
 cases: one car per call (the cost for one vehicle's controller), and a batch of ``--batch`` cars
 per call divided by the batch (the cost per car in the vector env and the benchmark).  The car
@@ -31,11 +32,18 @@ TARGET_US = 250.0
 
 def time_policy(name: str, speed: float, decisions: int, batch: int, warmup: int = 100) -> dict:
     """Per-car decision times [s] of ``name`` for one car and for ``batch`` cars per call."""
-    from halfcar_gym import agents
+    from halfcar_gym import agents, registry
 
-    pol = agents.load(name)
-    kw = {k: v for k, v in pol.env_kwargs.items() if k != "speed_range"}
-    env = gym.make(pol.env_id, speed=speed, **kw)
+    if agents.policy_folder(name) is not None:
+        pol = agents.load(name)
+        env_id, env_kwargs = pol.env_id, pol.env_kwargs
+    else:                               # a policy of the registry (mpc-preview, ...)
+        spec = registry.spec(name)
+        env_id, env_kwargs, pol = spec.env_id, spec.env_kwargs, None
+    kw = {k: v for k, v in env_kwargs.items() if k not in ("speed_range", "speed")}
+    env = gym.make(env_id, speed=speed, **kw)
+    if pol is None:
+        pol = registry.make(name, env)
     pend = pendulum_stepper()
     obs, _ = env.reset(seed=0)
     rows = []
