@@ -174,7 +174,8 @@ class ImitationSpec:
     ("current" or "force"), ``rounds`` DAgger rounds after the teacher's own drives, each round
     ``roads`` training roads of ``duration`` [s] at every one of ``speeds`` [m/s]; the MLP's
     ``hidden`` layer widths, trained ``epochs`` passes per round by Adam (``learning_rate``,
-    ``batch_size``); then, with ``finetune`` (:class:`FinetuneSpec`), CMA-ES on the output layer."""
+    ``batch_size``), reading ``history`` previous observations; then, with ``finetune``
+    (:class:`FinetuneSpec`), CMA-ES on the output layer."""
 
     teacher: str = "mpc-preview"
     labels: Literal["current", "force"] = "force"
@@ -186,6 +187,7 @@ class ImitationSpec:
     epochs: int = 20
     batch_size: int = 512
     learning_rate: float = 1e-3
+    history: int = 1
     finetune: FinetuneSpec | None = None
 
     def __post_init__(self):
@@ -208,6 +210,8 @@ class ImitationSpec:
         need(self.epochs >= 1 and self.batch_size >= 1, f"'epochs' and 'batch_size' must be integers >= 1, "
                                                         f"got {self.epochs} and {self.batch_size}")
         need(self.learning_rate > 0, f"'learning_rate' must be > 0, got {self.learning_rate}")
+        need(1 <= self.history <= 50, f"'history' must be an integer in [1, 50] (previous observations), "
+                                      f"got {self.history}")
 
 
 #: the keys that apply to some algorithms only (every other key applies to all)

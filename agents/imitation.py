@@ -1,8 +1,8 @@
 """Imitation of a teacher policy by a small network: behaviour cloning, then DAgger rounds.
 
 The **student** reads what a real car can compute (:class:`StudentFeatures`): the observation
-(with the stored road of ``road_memory`` where the environment keeps one), the previous step's
-observation, the MR dampers' internal states estimated by integrating the damper model
+(with the stored road of ``road_memory`` where the environment keeps one), the ``history``
+previous steps' observations (default 1), the MR dampers' internal states estimated by integrating the damper model
 (Eqs. 8-13) along the measured strokes and applied currents
 (:func:`halfcar_gym.control.mpc.damper_advance`, the observer the MPC keeps) and the force band
 [f(0 A), f(I_max)] of each damper at that estimate (:func:`~halfcar_gym.control.mpc.force_bands`).
@@ -72,7 +72,7 @@ class StudentFeatures:
     previous one.  ``config`` is the environment's :class:`halfcar_gym.envs.config.EnvConfig`.
     """
 
-    def __init__(self, config):
+    def __init__(self, config, history: int = 1):
         from halfcar_gym.envs.observation import ObservationLayout
 
         if config.model != "semi-active":
@@ -83,7 +83,10 @@ class StudentFeatures:
         if config.observation != "measured":
             raise ValueError("env: the student reads measured observations (observation='measured'), "
                              f"not {config.observation!r} ones")
-        self.size = 2 * self.layout.size + 8
+        if isinstance(history, bool) or not isinstance(history, (int, np.integer)) or history < 1:
+            raise ValueError(f"history must be an integer >= 1 (previous observations), got {history!r}")
+        self.history = int(history)
+        self.size = (1 + self.history) * self.layout.size + 8
         lay = self.layout
         self._cols = np.array([lay.column(k) for k in ("stroke_front", "stroke_rear", "stroke_rate_front",
                                                         "stroke_rate_rear", "applied_front", "applied_rear")])
@@ -93,7 +96,7 @@ class StudentFeatures:
         """Forget every car (n cars from now on)."""
         self.state = np.zeros((n, 2, 2))
         self.strokes = np.zeros((n, 4))
-        self._prev = np.zeros((n, self.layout.size))
+        self._prev = np.zeros((n, self.history, self.layout.size))
         self._fresh = np.ones(n, dtype=bool)
 
     def reset_rows(self, mask) -> None:
@@ -132,22 +135,28 @@ def _features(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, 
         old[i] = strokes[rows[i]]
         st[i] = state[rows[i]]
     mpc.damper_advance(st, old[:, :2], old[:, 2:], new[:, :2], new[:, 2:], cur, dparams, dt, n_sub)
+    k = prev.shape[1]
     for i in range(n):
         if fresh[rows[i]]:
             st[i] = 0.0
-            prev[rows[i]] = obs[i]
+            for j in range(k):
+                prev[rows[i], j] = obs[i]
     bands = np.empty((n, 4))
     mpc.force_bands(new, st, dparams, bands)
     for i in range(n):
         car = rows[i]
         out[i, :d] = obs[i]
-        out[i, d:2 * d] = prev[car]
+        for j in range(k):
+            out[i, (1 + j) * d:(2 + j) * d] = prev[car, j]
+        e = (1 + k) * d
         for c in range(2):
-            out[i, 2 * d + 2 * c] = st[i, c, 0]
-            out[i, 2 * d + 2 * c + 1] = st[i, c, 1]
+            out[i, e + 2 * c] = st[i, c, 0]
+            out[i, e + 2 * c + 1] = st[i, c, 1]
         for q in range(4):
-            out[i, 2 * d + 4 + q] = bands[i, q] / mpc.FORCE_SCALE
-        prev[car] = obs[i]
+            out[i, e + 4 + q] = bands[i, q] / mpc.FORCE_SCALE
+        for j in range(k - 1, 0, -1):
+            prev[car, j] = prev[car, j - 1]
+        prev[car, 0] = obs[i]
         strokes[car] = new[i]
         state[car] = st[i]
         fresh[car] = False
@@ -182,12 +191,12 @@ class StudentPolicy(EnvBound):
     environment of ``config`` (an EnvConfig): ``predict`` has stable-baselines3's signature.
     """
 
-    def __init__(self, config, weights, mean, scale, labels: str, name: str = "student"):
+    def __init__(self, config, weights, mean, scale, labels: str, name: str = "student", history: int = 1):
         if labels not in ("current", "force"):
             raise ValueError(f"labels must be 'current' or 'force', got {labels!r}")
         self.name = name
         self.features_config = config
-        self.features = StudentFeatures(config)
+        self.features = StudentFeatures(config, history)
         self.weights = [(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64))
                         for w, b in weights]
         self._w, self._b = List([w for w, _ in self.weights]), List([b for _, b in self.weights])
@@ -256,7 +265,8 @@ class StudentPolicy(EnvBound):
 
     def to_bytes(self) -> bytes:
         """The student as an ``.npz`` file's bytes (:func:`load_student` reads them)."""
-        arrays = {"mean": self.mean, "scale": self.scale, "labels": np.array(self.labels)}
+        arrays = {"mean": self.mean, "scale": self.scale, "labels": np.array(self.labels),
+                  "history": np.array(self.features.history)}
         for k, (w, b) in enumerate(self.weights):
             arrays[f"w{k}"], arrays[f"b{k}"] = w, b
         buf = io.BytesIO()
@@ -269,7 +279,8 @@ def load_student(path: str | os.PathLike, config, name: str = "student") -> Stud
     with np.load(path) as z:
         n = sum(1 for k in z.files if k.startswith("w"))
         weights = [(z[f"w{k}"], z[f"b{k}"]) for k in range(n)]
-        return StudentPolicy(config, weights, z["mean"], z["scale"], str(z["labels"]), name=name)
+        history = int(z["history"]) if "history" in z.files else 1
+        return StudentPolicy(config, weights, z["mean"], z["scale"], str(z["labels"]), name=name, history=history)
 
 
 # -- training -----------------------------------------------------------------------------------
@@ -410,7 +421,7 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
         raise ValueError(f"--out {out} holds an imitation run already; resume it (--resume) or choose another folder")
     curve = [c for c in read_curve(curve_path) if c["round"] < done] if resume else []
     student = load_student(out / "rounds" / f"student-{done - 1}.npz", config) if done else None
-    features = StudentFeatures(config)
+    features = StudentFeatures(config, spec.history)
     elapsed = curve[-1]["wall_time"] if curve else 0.0
     threads = torch.get_num_threads()
     torch.set_num_threads(1)          # one thread: the same weights on any machine and in a resumed run
@@ -439,7 +450,7 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
             else:
                 mean, scale, init = student.mean, student.scale, student.weights
             weights, before, after = _fit(spec, x, y, mean, scale, init, seed, k)
-            student = StudentPolicy(config, weights, mean, scale, spec.labels, name=out.name)
+            student = StudentPolicy(config, weights, mean, scale, spec.labels, name=out.name, history=spec.history)
             write_atomic(out / "rounds" / f"student-{k}.npz", student.to_bytes())
             elapsed += time.perf_counter() - t0
             j_held = held_out_J_of(student.bind_env(cfg.env_id, cfg.env_kwargs), cfg) if cfg.eval.speeds else \
@@ -493,7 +504,7 @@ def with_output_layer(student: StudentPolicy, theta: np.ndarray) -> StudentPolic
     """The student with output layer ``theta`` (2, H + 1)."""
     weights = [*student.weights[:-1], (theta[:, :-1], theta[:, -1])]
     return StudentPolicy(student.features_config, weights, student.mean, student.scale, student.labels,
-                         name=student.name)
+                         name=student.name, history=student.features.history)
 
 
 def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress: bool, elapsed: float):

@@ -165,3 +165,20 @@ def test_resumed_finetuning_gives_the_uninterrupted_result(tuned, tmp_path):
         for key in a.files:
             if key != "labels":
                 np.testing.assert_array_equal(b[key], a[key])
+
+
+def test_features_hold_the_previous_observations_newest_first(run):
+    out, _ = run
+    cfg = json.loads((out / "config.json").read_text())
+    feats = StudentFeatures(env_config_of(cfg["env_id"], cfg["env_kwargs"]), history=3)
+    d = feats.layout.size
+    rng = np.random.default_rng(0)
+    seen = []
+    for t in range(5):
+        obs = 1e-3 * rng.standard_normal((2, d))
+        x = feats(obs)
+        seen.append(obs)
+        for j in range(3):
+            expected = seen[max(t - 1 - j, 0)]          # the first observation stands in before the start
+            np.testing.assert_array_equal(x[:, (1 + j) * d:(2 + j) * d], expected)
+        np.testing.assert_array_equal(x[:, :d], obs)
