@@ -24,9 +24,9 @@ round the network is trained on every round so far.  The roads are those of
 benchmark or a held-out evaluation uses).  Each round's dataset (``data/round-<k>.npz``) and
 student (``rounds/student-<k>.npz``) are written atomically; ``resume`` continues after the last
 complete round, with the result an uninterrupted run gives (every round's randomness is seeded by
-its number).  The policy folder holds ``config.json``, ``learning_curve.csv`` (per round:
-labelled samples, wall time, imitation loss, held-out J) and, once every round is done,
-``student.npz``.
+its number).  The policy folder holds ``config.json``, ``learning_curve.csv`` (per round and
+fine-tuning generation: environment steps, wall time [s], imitation loss or fine-tuning
+objective, held-out J) and, once every step is done, ``student.npz``.
 """
 
 from __future__ import annotations
@@ -419,7 +419,7 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
             done += 1
     elif (out / "rounds" / "student-0.npz").exists():
         raise ValueError(f"--out {out} holds an imitation run already; resume it (--resume) or choose another folder")
-    curve = [c for c in read_curve(curve_path) if c["round"] < done] if resume else []
+    curve = [c for c in read_curve(curve_path) if c["round"] < done and not c.get("generation", 0)] if resume else []
     student = load_student(out / "rounds" / f"student-{done - 1}.npz", config) if done else None
     features = StudentFeatures(config, spec.history)
     elapsed = curve[-1]["wall_time"] if curve else 0.0
@@ -455,8 +455,8 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
             elapsed += time.perf_counter() - t0
             j_held = held_out_J_of(student.bind_env(cfg.env_id, cfg.env_kwargs), cfg) if cfg.eval.speeds else \
                 float("nan")
-            curve.append({"round": k, "timesteps": len(x), "wall_time": round(elapsed, 2), "loss_before": before,
-                          "loss": after, "J": j_held})
+            curve.append({"round": k, "generation": 0, "timesteps": len(x), "wall_time": round(elapsed, 2),
+                          "loss_before": before, "loss": after, "objective": math.nan, "J": j_held})
             _write_curve(curve_path, curve)
             bar.set_postfix(loss=f"{after:.3g}", J=f"{j_held:.4g}")
             bar.update()
@@ -464,8 +464,7 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
         bar.close()
         torch.set_num_threads(threads)
     if spec.finetune is not None and spec.finetune.generations > 0:
-        student, ft_curve, elapsed = _finetune(cfg, student, out, resume=resume, progress=progress, elapsed=elapsed)
-        curve = curve + [dict(c, round=spec.rounds) for c in ft_curve]
+        student, curve, elapsed = _finetune(cfg, student, out, curve, resume=resume, progress=progress)
     write_atomic(out / STUDENT_FILE, student.to_bytes())       # the folder is a policy once every step is done
     return TrainResult(out=out, timesteps=int(curve[-1]["timesteps"]), wall_time=float(elapsed), curve=curve)
 
@@ -507,9 +506,10 @@ def with_output_layer(student: StudentPolicy, theta: np.ndarray) -> StudentPolic
                          name=student.name, history=student.features.history)
 
 
-def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress: bool, elapsed: float):
+def _finetune(cfg, student: StudentPolicy, out: Path, rounds_curve: list[dict], *, resume: bool, progress: bool):
     """CMA-ES on the output layer of ``student`` for J itself (the spec's ``finetune``) on common
-    training roads; returns (the best student, its curve rows, the wall time [s] so far)."""
+    training roads, its generations appended to the rounds' learning curve ``rounds_curve``;
+    returns (the best student, the whole curve, the wall time [s] so far)."""
     import pickle
 
     import cma
@@ -524,7 +524,8 @@ def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress:
     actor = _OutputLayerActor(student, ft.popsize, ft.roads)
     theta0 = output_layer(student)
     ckpt = out / "finetune.pkl"
-    curve_path = out / "finetune_curve.csv"
+    curve_path = out / "learning_curve.csv"
+    elapsed, steps0 = rounds_curve[-1]["wall_time"], rounds_curve[-1]["timesteps"]
     t0 = time.perf_counter()
     try:
         if resume and ckpt.exists():
@@ -552,10 +553,11 @@ def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress:
                 j_held = float("nan")
                 if cfg.eval.speeds and every and (gen % every == 0 or gen == ft.generations):
                     j_held = held_out_J_of(with_output_layer(student, best).bind_env(cfg.env_id, cfg.env_kwargs), cfg)
-                curve.append({"generation": gen, "timesteps": gen * arena.steps_per_call,
-                              "wall_time": round(elapsed + time.perf_counter() - t0, 2), "objective": best_f,
-                              "J": j_held})
-                _write_curve(curve_path, curve)
+                curve.append({"round": cfg.imitation.rounds, "generation": gen,
+                              "timesteps": steps0 + gen * arena.steps_per_call,
+                              "wall_time": round(elapsed + time.perf_counter() - t0, 2), "loss_before": math.nan,
+                              "loss": math.nan, "objective": best_f, "J": j_held})
+                _write_curve(curve_path, rounds_curve + curve)
                 write_atomic(ckpt, pickle.dumps({"es": es, "ref": ref, "curve": curve, "best_f": best_f, "best": best,
                                                  "rng": np.random.get_state(),
                                                  "wall_time": elapsed + time.perf_counter() - t0}))
@@ -565,7 +567,7 @@ def _finetune(cfg, student: StudentPolicy, out: Path, *, resume: bool, progress:
             bar.close()
     finally:
         arena.close()
-    return with_output_layer(student, best), curve, elapsed + time.perf_counter() - t0
+    return with_output_layer(student, best), rounds_curve + curve, elapsed + time.perf_counter() - t0
 
 
 def _write_curve(path: Path, rows: list[dict]) -> None:

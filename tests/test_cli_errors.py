@@ -91,6 +91,7 @@ BAD = [
     (["imitate", "--speeds", "1000", "--out", "OUT"], f"--speeds must lie in {SPEED_RANGE}"),
     (["imitate", "--speeds", "10,10", "--out", "OUT"], "--speeds"),
     (["imitate", "--duration", "0", "--out", "OUT"], "--duration"),
+    (["imitate", "--history", "0", "--out", "OUT"], "--history must be an integer in [1, 50]"),
     (["train", "--timesteps", "0", "--out", "OUT"], "--timesteps"),
     (["train", "--preview-distance", "-1", "--out", "OUT"], "--preview-distance"),
     (["train", "--preview-distance", "60", "--out", "OUT"], "--preview-distance"),

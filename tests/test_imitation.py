@@ -145,8 +145,9 @@ def test_finetuning_changes_only_the_output_layer_and_its_objective_is_the_evalu
     for (w0, b0), (w1, b1) in zip(imitated.weights[:-1], final.weights[:-1]):
         np.testing.assert_array_equal(w0, w1)
         np.testing.assert_array_equal(b0, b1)
-    with open(tuned / "finetune_curve.csv") as f:
-        best = float(f.read().splitlines()[-1].split(",")[3])
+    from halfcar_gym.agents.common import read_curve
+
+    best = read_curve(tuned / "learning_curve.csv")[-1]["objective"]
     imitated.bind_env(cfg["env_id"], cfg["env_kwargs"])
     ratios = []
     for i, v in enumerate(cfg["imitation"]["speeds"]):

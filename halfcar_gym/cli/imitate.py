@@ -23,6 +23,10 @@ def register(sub) -> None:
     p.add_argument("--roads", type=_args.whole, default=8, help="training roads per speed and round (default 8)")
     p.add_argument("--duration", type=float, default=12.0, help="length of each drive [s] (default 12)")
     p.add_argument("--epochs", type=_args.whole, default=20, help="passes over the data per round (default 20)")
+    p.add_argument("--finetune", type=_args.whole, default=0, metavar="GENERATIONS",
+                   help="then CMA-ES generations on the network's output layer for J itself (default 0: none)")
+    p.add_argument("--history", type=_args.whole, default=1, help="previous observations the student reads "
+                                                                  "(default 1)")
     p.add_argument("--eval-roads", type=_args.whole, default=4,
                    help="held-out roads per speed after every round (default 4; 0: none)")
     p.add_argument("--seed", type=_args.whole, default=1, help="seed of the training roads and the network")
@@ -34,6 +38,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     _args.check(args, rounds=_args.integer(0), roads=_args.integer(1), epochs=_args.integer(1),
+                finetune=_args.integer(0), history=_args.integer(1, 50),
                 eval_roads=_args.integer(0), seed=_args.seed, speeds=_args.speed,
                 duration=_args.real(0.0, unit="s", strict_low=True))
     speeds = _args.distinct_speeds("--speeds", args.speeds)
@@ -53,6 +58,7 @@ def run(args) -> int:
     out = _args.output_folder("--out", args.out or f"runs/imitate-{args.teacher}")
     res = imitate(args.teacher, out, labels=args.labels, rounds=args.rounds, speeds=speeds, roads=args.roads,
                   duration=args.duration, epochs=args.epochs, seed=args.seed, eval_roads=args.eval_roads,
+                  history=args.history, finetune={"generations": args.finetune} if args.finetune else None,
                   resume=args.resume, progress=not args.json)
     summary = {"out": str(res.out), "labelled_steps": res.timesteps, "wall_time_s": res.wall_time,
                "learning_curve": res.curve}
@@ -61,6 +67,8 @@ def run(args) -> int:
     else:
         print(f"imitated {args.teacher} on {res.timesteps} labelled steps in {res.wall_time:.0f} s -> {res.out}")
         for c in res.curve:
-            print(f"  round {int(c['round'])}: {int(c['timesteps']):>8d} steps  {c['wall_time']:7.0f} s  "
-                  f"imitation loss {c['loss']:.4g}  held-out J = {c['J']:.4g}")
+            step = f"generation {int(c['generation'])}" if c["generation"] else f"round {int(c['round'])}"
+            what = f"objective {c['objective']:.4g}" if c["generation"] else f"imitation loss {c['loss']:.4g}"
+            print(f"  {step}: {int(c['timesteps']):>8d} steps  {c['wall_time']:7.0f} s  {what}  "
+                  f"held-out J = {c['J']:.4g}")
     return 0
