@@ -60,12 +60,12 @@ def run(args) -> int:
                   duration=args.duration, epochs=args.epochs, seed=args.seed, eval_roads=args.eval_roads,
                   history=args.history, finetune={"generations": args.finetune} if args.finetune else None,
                   resume=args.resume, progress=not args.json)
-    summary = {"out": str(res.out), "labelled_steps": res.timesteps, "wall_time_s": res.wall_time,
+    summary = {"out": str(res.out), "env_steps": res.timesteps, "wall_time_s": res.wall_time,
                "learning_curve": res.curve}
     if args.json:
         print(_args.dumps(summary))
     else:
-        print(f"imitated {args.teacher} on {res.timesteps} labelled steps in {res.wall_time:.0f} s -> {res.out}")
+        print(f"imitated {args.teacher} in {res.timesteps} environment steps, {res.wall_time:.0f} s -> {res.out}")
         for c in res.curve:
             step = f"generation {int(c['generation'])}" if c["generation"] else f"round {int(c['round'])}"
             what = f"objective {c['objective']:.4g}" if c["generation"] else f"imitation loss {c['loss']:.4g}"
