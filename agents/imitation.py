@@ -567,6 +567,7 @@ def _finetune(cfg, student: StudentPolicy, out: Path, rounds_curve: list[dict], 
             bar.close()
     finally:
         arena.close()
+    _write_curve(curve_path, rounds_curve + curve)
     return with_output_layer(student, best), rounds_curve + curve, elapsed + time.perf_counter() - t0
 
 
