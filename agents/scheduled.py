@@ -40,6 +40,7 @@ __all__ = ["ScheduledPolicy", "SCHEDULE_FILE", "compose", "member_folder", "sche
            "train_schedule"]
 
 SCHEDULE_FILE = "schedule.json"
+_ONE_ROW = np.zeros(1, dtype=np.int64)
 
 
 class ScheduledPolicy(EnvBound):
@@ -84,10 +85,12 @@ class ScheduledPolicy(EnvBound):
                 return acts[int(pick[0])], state
             return np.stack(acts)[pick, np.arange(len(flat))], state
         start = None if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(len(flat))
+        if len(flat) == 1:                  # one car: its band's member acts alone
+            out = self.members[int(pick[0])].predict_rows(flat, _ONE_ROW, 1, start, deterministic)
+            return (out[0] if single else out), state
         out = None
-        bands = (int(pick[0]),) if len(pick) == 1 else np.unique(pick)          # one car: no search
-        for k in bands:
-            rows = np.arange(len(flat)) if len(bands) == 1 else np.flatnonzero(pick == k)
+        for k in np.unique(pick):
+            rows = np.flatnonzero(pick == k)
             act = self.members[k].predict_rows(flat[rows], rows, len(flat), None if start is None else start[rows],
                                                deterministic)
             if out is None:
