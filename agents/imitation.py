@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit
-from numba.typed import List
 
 from halfcar_gym.control import mpc
 from halfcar_gym.support.files import write_atomic
@@ -162,33 +161,76 @@ def _features(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, 
         fresh[car] = False
 
 
-@njit(cache=True, fastmath=True)
-def _mlp(x, mean, scale, clip, weights, biases, out, silu_last=False):
-    """The MLP (SiLU hidden layers, linear output; SiLU there too if ``silu_last``: the hidden
-    stack alone) on rows x normalised as ``clip((x - mean) scale)``."""
+@njit(cache=True)
+def _dense(h, w, b, silu, out):
+    """One layer in float32: ``out = h @ w + b`` for rows h (N, n) and weights w (n, m), each
+    output summed over the inputs in their order with fused multiply-adds (the same instructions
+    for every row, so a row's result does not depend on the other rows), then SiLU if ``silu``."""
+    for i in range(h.shape[0]):
+        out[i, :] = b
+    for c in range(h.shape[1]):
+        wc = w[c]
+        for i in range(h.shape[0]):
+            hc = h[i, c]
+            oi = out[i]
+            for r in range(wc.shape[0]):
+                oi[r] += wc[r] * hc
+    if silu:
+        for i in range(h.shape[0]):
+            for r in range(out.shape[1]):
+                v = out[i, r]
+                out[i, r] = v / (np.float32(1.0) + np.exp(-v))
+
+
+@njit(cache=True)
+def _mlp(x, mean, scale, clip, ws, bs, n_layers, out):
+    """The first ``n_layers`` layers of the MLP (weights ``ws`` (n, m), biases ``bs``, float32;
+    SiLU after every layer but the network's last) on rows x normalised as
+    ``clip((x - mean) scale)``, into ``out`` (float32)."""
+    h = np.empty((x.shape[0], x.shape[1]), dtype=np.float32)
     for i in range(x.shape[0]):
-        h = np.minimum(np.maximum((x[i] - mean) * scale, -clip), clip)
-        for k in range(len(weights)):
-            w, b = weights[k], biases[k]
-            z = b.copy()
-            for r in range(w.shape[0]):
-                acc = 0.0
-                for c in range(w.shape[1]):
-                    acc += w[r, c] * h[c]
-                z[r] += acc
-            if silu_last or k < len(weights) - 1:
-                for r in range(z.shape[0]):
-                    z[r] = z[r] * (0.5 + 0.5 * math.tanh(0.5 * z[r]))      # SiLU, without overflow
-            h = z
-        out[i] = h
+        for c in range(x.shape[1]):
+            h[i, c] = min(max((x[i, c] - mean[c]) * scale[c], -clip), clip)
+    for k in range(n_layers):
+        z = out if k == n_layers - 1 else np.empty((x.shape[0], ws[k].shape[1]), dtype=np.float32)
+        _dense(h, ws[k], bs[k], k < len(ws) - 1, z)
+        h = z
+
+
+@njit(cache=True)
+def _actions(y, rows, strokes, state, dparams, force, offset, scale, out):
+    """Normalised actions (R, 2) into ``out`` for the network's outputs y of the cars ``rows``:
+    tanh(y), or for force labels the currents of the forces y [kN] by the inverse damper model
+    at the cars' current strokes and damper states."""
+    for i in range(y.shape[0]):
+        car = rows[i]
+        for c in range(2):
+            if force:
+                cur = mpc.current_for_force(y[i, c] * mpc.FORCE_SCALE, strokes[car, c], strokes[car, 2 + c],
+                                            state[car, c, 0], state[car, c, 1], dparams[c])
+                out[i, c] = min(max((cur - offset[c]) / scale[c], -1.0), 1.0)
+            else:
+                out[i, c] = math.tanh(y[i, c])
+
+
+@njit(cache=True)
+def _decide(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, mean, scale, clip, ws, bs, force,
+            offset, act_scale, out):
+    """:meth:`StudentPolicy.predict_rows` in one call: features, network, actions."""
+    x = np.empty((obs.shape[0], mean.shape[0]))
+    _features(obs, rows, cols, prev, state, strokes, fresh, dparams, dt, n_sub, x)
+    y = np.empty((obs.shape[0], bs[len(bs) - 1].shape[0]), dtype=np.float32)
+    _mlp(x, mean, scale, clip, ws, bs, len(ws), y)
+    _actions(y, rows, strokes, state, dparams, force, offset, act_scale, out)
 
 
 class StudentPolicy(EnvBound):
     """An imitated policy: :class:`StudentFeatures`, the MLP, and the map of its output to actions.
 
     ``weights``: [(W, b), ...] of the layers; ``mean``, ``scale``: the input normalisation
-    ``(x - mean) * scale``; ``labels``: "current" or "force" (module docstring).  Acts on the
-    environment of ``config`` (an EnvConfig): ``predict`` has stable-baselines3's signature.
+    ``(x - mean) * scale``; ``labels``: "current" or "force" (module docstring).  The network runs
+    in float32, the precision it is trained in.  Acts on the environment of ``config`` (an
+    EnvConfig): ``predict`` has stable-baselines3's signature.
     """
 
     def __init__(self, config, weights, mean, scale, labels: str, name: str = "student", history: int = 1):
@@ -199,7 +241,8 @@ class StudentPolicy(EnvBound):
         self.features = StudentFeatures(config, history)
         self.weights = [(np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64))
                         for w, b in weights]
-        self._w, self._b = List([w for w, _ in self.weights]), List([b for _, b in self.weights])
+        self._ws = tuple(np.ascontiguousarray(w.T, dtype=np.float32) for w, _ in self.weights)
+        self._bs = tuple(b.astype(np.float32) for _, b in self.weights)
         self.mean = np.asarray(mean, dtype=np.float64)
         self.scale = np.asarray(scale, dtype=np.float64)
         self.labels = labels
@@ -210,28 +253,32 @@ class StudentPolicy(EnvBound):
         """Forget every car's estimate (start of an episode of a single env)."""
         self.features.start(0)
 
+    def raw_output(self, x: np.ndarray, n_layers: int | None = None) -> np.ndarray:
+        """(N, m) float32 output of the first ``n_layers`` layers (default all) for features x."""
+        n_layers = len(self._ws) if n_layers is None else n_layers
+        y = np.empty((x.shape[0], self._ws[n_layers - 1].shape[1]), dtype=np.float32)
+        _mlp(np.ascontiguousarray(x, dtype=np.float64), self.mean, self.scale, CLIP, self._ws, self._bs, n_layers, y)
+        return y
+
     def output(self, x: np.ndarray) -> np.ndarray:
         """The network's output (N, 2) for features x: normalised actions or forces [kN]."""
-        y = np.empty((x.shape[0], self.weights[-1][0].shape[0]))
-        _mlp(np.ascontiguousarray(x, dtype=np.float64), self.mean, self.scale, CLIP, self._w, self._b, y)
+        y = self.raw_output(x).astype(np.float64)
         return np.tanh(y) if self.labels == "current" else y
 
     def action_of(self, x: np.ndarray, rows=None) -> np.ndarray:
         """Normalised actions (R, 2) float32 for features x of the cars ``rows`` (default all)
         just computed by :attr:`features`."""
-        return self.action_of_output(self.output(x), rows)
+        return self.action_of_output(self.raw_output(x), rows)
 
     def action_of_output(self, y: np.ndarray, rows=None) -> np.ndarray:
-        """Normalised actions (R, 2) float32 for the network's outputs y (:meth:`output`) of the
-        cars ``rows`` (default all)."""
-        if self.labels == "current":
-            return y.astype(np.float32)
-        cur = np.empty_like(y)
+        """Normalised actions (R, 2) float32 for the network's raw outputs y (:meth:`raw_output`)
+        of the cars ``rows`` (default all)."""
+        rows = np.arange(len(y)) if rows is None else np.asarray(rows, dtype=np.int64)
+        out = np.empty((len(y), 2), dtype=np.float32)
         f = self.features
-        rows = slice(None) if rows is None else rows
-        mpc.currents_for_forces(np.ascontiguousarray(y * mpc.FORCE_SCALE), f.strokes[rows], f.state[rows],
-                                f.dparams, cur)
-        return np.clip((cur - self._offset) / self._act_scale, -1.0, 1.0).astype(np.float32)
+        _actions(np.ascontiguousarray(y, dtype=np.float32), rows, f.strokes, f.state, f.dparams,
+                 self.labels == "force", self._offset, self._act_scale, out)
+        return out
 
     #: a car's action depends on its own observations only (a speed schedule runs it on its rows)
     separable = True
@@ -239,15 +286,20 @@ class StudentPolicy(EnvBound):
     def predict_rows(self, observation, rows, n: int, episode_start=None, deterministic: bool = True) -> np.ndarray:
         """(len(rows), 2) actions for the cars ``rows`` of a batch of ``n`` cars, their observations
         given; ``episode_start`` flags those cars' new episodes."""
-        obs = np.asarray(observation, dtype=np.float64).reshape(len(rows), -1)
-        if obs.shape[1] != self.features.layout.size:
-            raise ValueError(f"observation must have {self.features.layout.size} entries, got {obs.shape[1]}")
+        f = self.features
+        obs = np.ascontiguousarray(observation, dtype=np.float64).reshape(len(rows), -1)
+        if obs.shape[1] != f.layout.size:
+            raise ValueError(f"observation must have {f.layout.size} entries, got {obs.shape[1]}")
         rows = np.asarray(rows, dtype=np.int64)
-        if self.features.state.shape[0] == n and episode_start is not None:
-            start = np.zeros(n, dtype=bool)
-            start[rows] = np.asarray(episode_start, dtype=bool).reshape(len(rows))
-            self.features.reset_rows(start)
-        return self.action_of(self.features(obs, rows, n), rows)
+        if f.state.shape[0] != n:
+            f.start(n)
+        elif episode_start is not None:
+            f._fresh[rows] |= np.asarray(episode_start, dtype=bool).reshape(len(rows))
+        out = np.empty((len(rows), 2), dtype=np.float32)
+        _decide(obs, rows, f._cols, f._prev, f.state, f.strokes, f._fresh, f.dparams, f.dt, DAMPER_SUBSTEPS,
+                self.mean, self.scale, CLIP, self._ws, self._bs, self.labels == "force", self._offset,
+                self._act_scale, out)
+        return out
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions (N, 2) float32 in [-1, 1] for observations (N, d) (or (d,)), and ``state``."""
@@ -471,12 +523,13 @@ def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None
 
 class _OutputLayerActor:
     """P copies of a student that differ in the output layer, driving P x R cars of a
-    :class:`agents.arena.RoadArena` (car ``p R + r`` is candidate p); ``theta`` (P, 2, H + 1)."""
+    :class:`agents.arena.RoadArena` (car ``p R + r`` is candidate p); ``theta`` (P, 2, H + 1).
+
+    Candidate p's actions are those of ``with_output_layer(student, theta[p])`` (the same
+    float32 arithmetic, row by row)."""
 
     def __init__(self, student: StudentPolicy, popsize: int, roads: int):
         self.student, self.p, self.r = student, int(popsize), int(roads)
-        self._w = List([w for w, _ in student.weights[:-1]])
-        self._b = List([b for _, b in student.weights[:-1]])
         self.theta = None
 
     def start(self, _speed_index: int) -> None:
@@ -484,13 +537,14 @@ class _OutputLayerActor:
 
     def __call__(self, obs, _speed_index: int) -> np.ndarray:
         st = self.student
-        x = st.features(obs)
-        h = np.empty((len(x), self._w[-1].shape[0]))
-        _mlp(x, st.mean, st.scale, CLIP, self._w, self._b, h, True)
-        h = h.reshape(self.p, self.r, -1)
-        y = np.einsum("prh,pkh->prk", h, self.theta[:, :, :-1]) + self.theta[:, None, :, -1]
-        y = y.reshape(self.p * self.r, -1)
-        return st.action_of_output(np.tanh(y) if st.labels == "current" else y)
+        h = st.raw_output(st.features(obs), len(st._ws) - 1)
+        w = np.ascontiguousarray(self.theta[:, :, :-1].transpose(0, 2, 1), dtype=np.float32)
+        b = np.ascontiguousarray(self.theta[:, :, -1], dtype=np.float32)
+        y = np.empty((len(h), w.shape[2]), dtype=np.float32)
+        for p in range(self.p):
+            part = slice(p * self.r, (p + 1) * self.r)
+            _dense(h[part], w[p], b[p], False, y[part])
+        return st.action_of_output(y)
 
 
 def output_layer(student: StudentPolicy) -> np.ndarray:

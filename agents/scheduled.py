@@ -21,6 +21,7 @@ of their ranges, which the benchmark evaluates on) and ``out/schedule.json``.
 
 from __future__ import annotations
 
+import bisect
 import json
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,7 @@ class ScheduledPolicy(EnvBound):
             raise ValueError("a schedule needs one upper speed per member and at least one member")
         self.members = list(members)
         self._bounds = np.asarray(upper_speeds[:-1], dtype=float)
+        self._bound_list = [float(b) for b in self._bounds]
         self._speed = int(speed_index)
         self.name = name
         #: whether each member acts for its band's cars only (else every member on the whole batch)
@@ -77,6 +79,11 @@ class ScheduledPolicy(EnvBound):
         obs = np.asarray(observation)
         single = obs.ndim == 1
         flat = obs.reshape(-1, obs.shape[-1])
+        if len(flat) == 1 and self.by_rows:          # one car: its band's member acts alone
+            member = self.members[bisect.bisect_left(self._bound_list, float(flat[0, self._speed]))]
+            start = None if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(1)
+            out = member.predict_rows(flat, _ONE_ROW, 1, start, deterministic)
+            return (out[0] if single else out), state
         pick = self.member_index(flat[:, self._speed])
         if not self.by_rows:
             acts = [m.predict(obs, state=None, episode_start=episode_start, deterministic=deterministic)[0]
@@ -85,9 +92,6 @@ class ScheduledPolicy(EnvBound):
                 return acts[int(pick[0])], state
             return np.stack(acts)[pick, np.arange(len(flat))], state
         start = None if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(len(flat))
-        if len(flat) == 1:                  # one car: its band's member acts alone
-            out = self.members[int(pick[0])].predict_rows(flat, _ONE_ROW, 1, start, deterministic)
-            return (out[0] if single else out), state
         out = None
         for k in np.unique(pick):
             rows = np.flatnonzero(pick == k)

@@ -80,9 +80,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--decisions", type=int, default=2000, help="timed decisions per case (default 2000)")
-    parser.add_argument("--batch", type=int, default=20, help="cars per call in the batched case (default 20)")
+    parser.add_argument("--batch", type=int, default=64, help="cars per call in the batched case (default 64)")
     parser.add_argument("--speed", type=float, default=10.0, help="car speed [m/s] (default 10)")
-    parser.add_argument("--policies", default="es-preview-memory", help="comma-separated policies or folders")
+    parser.add_argument("--policies", default="learned-fast,mpc-preview",
+                        help="comma-separated policies or folders (default learned-fast,mpc-preview)")
     parser.add_argument("--pin-core", type=int, default=None, help="run on this CPU only")
     args = parser.parse_args()
     if args.decisions < 100:

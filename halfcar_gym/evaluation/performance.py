@@ -24,7 +24,8 @@ __all__ = ["FOLDER", "SCRIPTS", "TARGET_PENDULUM_US", "performance_table", "perf
 #: the folder under ``docs/results`` that holds the stored benchmark outputs
 FOLDER = "performance"
 #: the scripts of ``benchmarks/`` whose ``--json`` outputs the page shows, in the order they run
-SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start")
+SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start",
+           "bench_inference")
 #: Pendulum-v1's step [us] on the machine where the absolute targets were set
 TARGET_PENDULUM_US = 10.0
 
@@ -45,7 +46,9 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
-    k, e, w, a, b, c = (r[n]["result"] for n in SCRIPTS)
+    k, e, w, a, b, c, d = (r[n]["result"] for n in SCRIPTS)
+    by = {row["policy"]: row for row in d["policies"]}
+    fast, mpc = by["learned-fast"], by["mpc-preview"]
     pk = k["pendulum_step_us"]
     tp = TARGET_PENDULUM_US
     n = e["num_envs"]
@@ -90,6 +93,12 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         ("the same as before (4 starts, up to 1500 iterations), in the same run", f"{b['road_s_before']:.2f} s",
          f"{b['road_speedup_over_before']:.1f} x the new time; the new J {100 * (b['J_bound_over_before'] - 1):+.3f} %",
          ""),
+        ("`learned-fast`: one decision, one car per call", f"{fast['one_median_us_cpu']:.1f} us",
+         f"{fast['one_over_pendulum_cpu']:.2f} x; 1/{mpc['one_median_us_cpu'] / fast['one_median_us_cpu']:.0f} of "
+         f"`mpc-preview`'s {mpc['one_median_us_cpu']:.0f} us", "<= 1/10 of `mpc-preview`'s"),
+        (f"`learned-fast`: one decision per car, {fast['batch']} cars per call",
+         f"{fast['batch_median_us_cpu']:.1f} us",
+         f"{fast['batch_over_pendulum_cpu']:.2f} x", f"<= {10.0 / tp:.1f} x (10 us)"),
         ("first `gym.make` + reset + step in a fresh process, numba's cache empty (wall clock)",
          f"{c['cold']['total_s']:.1f} s", f"{c['cold']['total_s'] / c['warm']['total_s']:.0f} x a filled cache's "
          f"{c['warm']['total_s']:.1f} s", "<= 5 s"),
