@@ -96,6 +96,9 @@ BAD = [
     (["train", "--preview-distance", "-1", "--out", "OUT"], "--preview-distance"),
     (["train", "--preview-distance", "60", "--out", "OUT"], "--preview-distance"),
     (["train", "--out", "FILE"], "--out"),
+    (["curves", "no-such-policy", "--out", "OUT"], "policies: no trained policy 'no-such-policy'"),
+    (["curves", "learned-fast", "--workers", "0", "--out", "OUT"], "--workers must be an integer >= 1"),
+    (["curves", "learned-fast", "--out", "FILE"], "--out"),
 ]
 
 

@@ -17,7 +17,7 @@ import pytest
 from scipy import stats
 
 from halfcar_gym.cli import main
-from halfcar_gym.evaluation import performance
+from halfcar_gym.evaluation import learning, performance
 from halfcar_gym.evaluation.benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
 from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate, unfilled_cells
 
@@ -28,7 +28,7 @@ HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuou
             SHARE_REFERENCE)
 
 
-def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER)) -> Path:
+def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER, learning.FOLDER)) -> Path:
     """README.md, docs/*.md and the stored ``folders`` of the repository, copied under ``dest``."""
     (dest / "docs" / "results").mkdir(parents=True)
     shutil.copy(ROOT / "README.md", dest / "README.md")

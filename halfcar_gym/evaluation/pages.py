@@ -14,7 +14,8 @@ whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`), ``boun
 (:func:`bound_table`) or the name of a file
 the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole; or
 ``performance/table`` and ``performance/summary``, written from the stored outputs of the
-benchmark scripts (:mod:`halfcar_gym.evaluation.performance`).
+benchmark scripts (:mod:`halfcar_gym.evaluation.performance`); or ``learning/learning.md``, the
+learning curves' table (:mod:`halfcar_gym.evaluation.learning`).
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
 :func:`unfilled_cells` names the stored cells that lack a column of the benchmark table.
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from halfcar_gym.evaluation import performance
+from halfcar_gym.evaluation import learning, performance
 from halfcar_gym.evaluation.benchmark import (
     BOUND_POLICY,
     DIVERGED_MARK,
@@ -193,10 +194,15 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         folder, _, what = name.partition("/")
         if folder == performance.FOLDER and what in performance.BLOCKS:
             return performance.BLOCKS[what](results / folder)
+        if folder == learning.FOLDER and what == "learning.md":
+            if not (tables / folder / what).is_file():
+                raise ValueError(f"generated block {name!r}: {results / folder} holds no learning curves "
+                                 "(run `halfcar-gym curves ... --out` there)")
+            return (tables / folder / what).read_text()
         if folder not in STORED or not what:
             raise ValueError(f"generated block {name!r}: the name must be <folder>/<what> with folder one of "
-                             f"{sorted(STORED)}, or {performance.FOLDER}/<what> with what one of "
-                             f"{sorted(performance.BLOCKS)}")
+                             f"{sorted(STORED)}, {performance.FOLDER}/<what> with what one of "
+                             f"{sorted(performance.BLOCKS)}, or {learning.FOLDER}/learning.md")
         if what == "headline":
             if folder not in loaded:
                 loaded[folder] = load_cells(results / folder)
@@ -250,6 +256,12 @@ def regenerate(root: str | os.PathLike = ".", *, check: bool = False, figures: b
                                     figures=figures and not check)
             texts = {n: p for n, p in written.items() if isinstance(p, Path) and p.suffix in (".md", ".csv")}
             changed += [src / n for n, p in texts.items() if p.read_text() != before.get(n)]
+        src = results / learning.FOLDER
+        if (src / learning.POLICIES_FILE).is_file():
+            before = {p.name: p.read_text() for p in src.iterdir() if p.suffix in (".md", ".csv")}
+            for p in learning.write_learning(src, target=target / learning.FOLDER, figures=figures and not check):
+                if p.suffix in (".md", ".csv") and p.read_text() != before.get(p.name):
+                    changed.append(src / p.name)
         render = _block_renderer(results, target)
         for page in sorted({p for pattern in PAGES for p in root.glob(pattern)}):
             text = page.read_text()
