@@ -8,12 +8,13 @@ window, each metric sampled at the start of every sub-step as the kernel samples
 ``J = sum_q rho_q mean_j m_q(x_j)^2`` over the sub-steps j of the last ``n_record`` control
 periods.
 
-The backward pass is the exact adjoint of those arithmetic steps (reverse-mode, hand-derived
-vector-Jacobian products of the right-hand side), so the gradient is that of the discrete J,
-not of a continuous-time approximation.  The Bouc-Wen law has |v| and |z|, which have no
-derivative at 0; here (and only here, for the optimiser) they are smoothed as
-``sqrt(v^2 + eps_v^2)`` and ``sqrt(z^2 + eps_z^2)``.  With ``eps_v = eps_z = 0`` the forward
-pass is the project's model again (sqrt(v^2) = |v| exactly in IEEE arithmetic, barring underflow).
+The right-hand side is the kernel's (:func:`halfcar_gym.physics.kernels._rhs`, with the dampers
+of :func:`halfcar_gym.physics.damper.mr_damper`); the backward pass is the exact adjoint of those
+arithmetic steps (reverse-mode, hand-derived vector-Jacobian products of the right-hand side), so
+the gradient is that of the discrete J, not of a continuous-time approximation.  The Bouc-Wen law
+has |v| and |z|, which have no derivative at 0; here (and only here, for the optimiser) they are
+smoothed as ``sqrt(v^2 + eps_v^2)`` and ``sqrt(z^2 + eps_z^2)``; with ``eps_v = eps_z = 0`` the
+forward pass is the model itself.
 """
 
 from __future__ import annotations
@@ -40,21 +41,10 @@ _DF, _DR, _INV = kernels._DF, kernels._DR, kernels._INV
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, eps_v, eps_z):
-    """Eqs. (8)-(13) with n = 1 and smoothed |v|, |z|: force on the body [N], dy1/dt, dz/dt."""
-    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) * ic
-    v = dy1 - vw
-    av = math.sqrt(v * v + eps_v * eps_v)
-    az = math.sqrt(z * z + eps_z * eps_z)
-    dz = -gamma * av * z - beta * v * az + a_bw * v
-    force = k2 * (yw - yb) + c2 * (dy1 - vb)
-    return force, dy1, dz
-
-
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _damper_vjp(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, eps_v, eps_z,
                 g_force, g_dy1, g_dz, g):
-    """Pull the gradients of (force, dy1, dz) back to the inputs.
+    """Pull the gradients of :func:`halfcar_gym.physics.damper.mr_damper`'s (force, dy1, dz)
+    (n = 1, smoothed by eps_v, eps_z > 0) back to the inputs: its derivative, by hand.
 
     Returns (g_yb, g_vb, g_yw, g_vw, g_y1, g_z); adds those of alpha, C1, C2 to g[0:3].
     """
@@ -92,33 +82,8 @@ def _damper_vjp(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
 def _rhs(x, hf, hr, p, cof, eps_v, eps_z, dx):
-    """dx/dt of the semi-active half car, Eqs. (4)-(13) (as kernels._rhs); returns (uf, ur)."""
-    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
-    kf, kr, ktf, ktr, a, b = p[4], p[5], p[8], p[9], p[10], p[11]
-    yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
-    ybf = yc + a * th
-    vbf = vc + a * om
-    ybr = yc - b * th
-    vbr = vc - b * om
-    uf, dy1f, dzf = _damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1], cof[2], cof[6],
-                            p[_DF + 8], p[_DF + 9], p[_DF + 10], eps_v, eps_z)
-    ur, dy1r, dzr = _damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4], cof[5], cof[7],
-                            p[_DR + 8], p[_DR + 9], p[_DR + 10], eps_v, eps_z)
-    sf = -kf * (ybf - yf) + uf
-    sr = -kr * (ybr - yr) + ur
-    dx[0] = vc
-    dx[1] = (sf + sr) * im
-    dx[2] = om
-    dx[3] = (a * sf - b * sr) * iinertia
-    dx[4] = vf
-    dx[5] = (-ktf * (yf - hf) - sf) * imf
-    dx[6] = vr
-    dx[7] = (-ktr * (yr - hr) - sr) * imr
-    dx[8] = dy1f
-    dx[9] = dzf
-    dx[10] = dy1r
-    dx[11] = dzr
-    return uf, ur
+    """dx/dt of the semi-active half car with smoothed dampers: the kernel's right-hand side."""
+    return kernels._rhs(x, hf, hr, p, kernels.SEMI_ACTIVE, cof, dx, eps_v, eps_z)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)

@@ -73,7 +73,8 @@ from numba import njit
 from halfcar_gym.analysis.linear import LinearModel, active_model
 from halfcar_gym.control.hinf.synthesis import index_matrices
 from halfcar_gym.control.sampling import advance_history, interpolation_row, preview_tracks, zero_order_hold
-from halfcar_gym.physics import kernels
+from halfcar_gym.physics import damper
+from halfcar_gym.physics.damper import damper_vector
 from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 from halfcar_gym.support.reproducible import matmul_rows
 
@@ -100,8 +101,6 @@ MODES = ("preview", "mean")
 FEEDBACKS = ("filter", "state")
 N_X = 8                     # mechanical states (the order of halfcar_gym.analysis.linear.VEHICLE_STATES)
 FORCE_SCALE = 1000.0        # QP variables are forces in kN (a well-scaled problem for OSQP)
-_DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_b", "beta", "gamma", "a_bw", "n",
-                  "current_max")
 #: sensor resolutions of the Kalman filter [SI]: strokes, stroke rates, body rates, tyre deflections, road
 _SENSOR_SD = {"stroke": 1e-4, "stroke_rate": 1e-3, "body_rate": 1e-3, "tire": 1e-4, "road": 1e-4,
               "position": 1e-5, "velocity": 1e-4}
@@ -396,45 +395,23 @@ def kalman_filter(model: PredictionModel, *, feedback: str = "filter", road_meas
 
 
 # ---------------------------------------------------------------------------- MR damper
-def damper_vector(damper: MRDamperParams) -> np.ndarray:
-    """The damper's parameters as the vector the compiled functions below read."""
-    return np.array([float(getattr(damper, k)) for k in _DAMPER_FIELDS])
-
-
-@njit(cache=True, inline="always")
-def _force(e, de, y1, z, cur, d):
-    """MR force on the body [N] at stroke e [m], rate de [m/s], internal y1 - y_w [m], z [m].
-
-    Eqs. (8)-(11) solved for dy_1/dt: ``F = -K2 e - C2 (C1 de + K1 y1 + alpha z) / (C1 + C2)``.
-    """
-    c1 = d[4] + d[5] * cur
-    c2 = d[6] + d[7] * cur
-    al = d[2] + d[3] * cur
-    return -d[1] * e - c2 * (c1 * de + d[0] * y1 + al * z) / (c1 + c2)
+# The damper model is halfcar_gym.physics.damper's: a damper's vector ``d`` is its damper_vector
+# (the kernels' block, then the largest current at index damper.SIZE).
+_IMAX = damper.SIZE
 
 
 @njit(cache=True)
 def damper_force(e, de, y1, z, cur, d):
-    """:func:`_force` for scalars (for tests and tools)."""
-    return _force(e, de, y1, z, cur, d)
-
-
-@njit(cache=True, inline="always")
-def _ratio_coefficients(de, y1, z, d):
-    """(n0, n1, n2, d0, d1) of ``g(I) = -K2 e - F = N(I) / D(I)`` at rate de [m/s], internal states y1, z [m]:
-    ``N = C2 (C1 de + K1 y1 + alpha z) = n0 + n1 I + n2 I^2`` and ``D = C1 + C2 = d0 + d1 I`` (C1, C2, alpha
-    linear in the current I, Eqs. 8-11)."""
-    s0 = d[4] * de + d[0] * y1 + d[2] * z
-    s1 = d[5] * de + d[3] * z
-    return d[6] * s0, d[6] * s1 + d[7] * s0, d[7] * s1, d[4] + d[6], d[5] + d[7]
+    """:func:`halfcar_gym.physics.damper.stroke_force` for scalars (for tests and tools)."""
+    return damper.stroke_force(e, de, y1, z, cur, d)
 
 
 @njit(cache=True, inline="always")
 def _stationary(e, de, y1, z, d, out):
     """Currents in (0, I_max) where the force is stationary (g = N / D, N quadratic, D linear
     in the current); writes them to ``out`` and returns their number (0-2)."""
-    imax = d[12]
-    n0, n1, n2, d0, d1 = _ratio_coefficients(de, y1, z, d)
+    imax = d[_IMAX]
+    n0, n1, n2, d0, d1 = damper.rational_form(de, y1, z, d)
     qa, qb, qc = n2 * d1, 2.0 * n2 * d0, n1 * d0 - n0 * d1
     k = 0
     if qa != 0.0:
@@ -451,12 +428,12 @@ def _stationary(e, de, y1, z, d, out):
 @njit(cache=True, inline="always")
 def _band(e, de, y1, z, d):
     """(lowest, highest) force over currents in [0, I_max] at one state."""
-    f0 = _force(e, de, y1, z, 0.0, d)
-    f1 = _force(e, de, y1, z, d[12], d)
+    f0 = damper.stroke_force(e, de, y1, z, 0.0, d)
+    f1 = damper.stroke_force(e, de, y1, z, d[_IMAX], d)
     lo, hi = min(f0, f1), max(f0, f1)
     st = np.empty(2)
     for k in range(_stationary(e, de, y1, z, d, st)):
-        fr = _force(e, de, y1, z, st[k], d)
+        fr = damper.stroke_force(e, de, y1, z, st[k], d)
         lo, hi = min(lo, fr), max(hi, fr)
     return lo, hi
 
@@ -470,9 +447,9 @@ def force_band(e, de, y1, z, d):
 @njit(cache=True, inline="always")
 def _current(force, e, de, y1, z, d):
     """The current in [0, I_max] whose force is closest to ``force`` (the smallest on ties)."""
-    imax = d[12]
+    imax = d[_IMAX]
     t = -d[1] * e - force               # g(I) = t
-    n0, n1, n2, d0, d1 = _ratio_coefficients(de, y1, z, d)
+    n0, n1, n2, d0, d1 = damper.rational_form(de, y1, z, d)
     qa, qb, qc = n2, n1 - t * d1, n0 - t * d0
     cands = np.empty(5)
     cands[0] = imax
@@ -488,11 +465,11 @@ def _current(force, e, de, y1, z, d):
         cands[nc] = -qc / qb
         nc += 1
     best = 0.0
-    err = abs(_force(e, de, y1, z, 0.0, d) - force)
+    err = abs(damper.stroke_force(e, de, y1, z, 0.0, d) - force)
     for k in range(nc):
         c = cands[k]
         if 0.0 < c <= imax:
-            er = abs(_force(e, de, y1, z, c, d) - force)
+            er = abs(damper.stroke_force(e, de, y1, z, c, d) - force)
             if er < err or (er == err and c < best):
                 best, err = c, er
     return best
@@ -530,10 +507,7 @@ def currents_for_forces(force, strokes, state, dparams, out):
 def _advance_one(y1, z, e0, de0, e1, de1, cur, d, dt, n_sub):
     """Damper internal states after dt along the cubic Hermite stroke through the end values."""
     k1, k2, beta, gamma, a_bw, nexp = d[0], d[1], d[8], d[9], d[10], d[11]
-    al = d[2] + d[3] * cur
-    c1 = d[4] + d[5] * cur
-    c2 = d[6] + d[7] * cur
-    ic = 1.0 / (c1 + c2)
+    al, c1, c2, ic = damper.coefficients(d, 0, cur)
     h = dt / n_sub
     for j in range(n_sub):
         y1k = y1
@@ -555,8 +529,8 @@ def _advance_one(y1, z, e0, de0, e1, de1, cur, d, dt, n_sub):
                 + (t3 - t2) * dt * de1
             de = ((6 * t2 - 6 * tau) * e0 + (3 * t2 - 4 * tau + 1) * dt * de0 + (-6 * t2 + 6 * tau) * e1
                   + (3 * t2 - 2 * tau) * dt * de1) / dt
-            _, dy1, dz = kernels.mr_damper(e, de, 0.0, 0.0, ys, zs, k1, k2, al, c1, c2, ic, beta, gamma,
-                                           a_bw, nexp)
+            _, dy1, dz = damper.mr_damper(e, de, 0.0, 0.0, ys, zs, k1, k2, al, c1, c2, ic, beta, gamma,
+                                          a_bw, nexp, 0.0, 0.0)
             ry[stage] = dy1
             rz[stage] = dz
         y1 = y1k + h / 6.0 * (ry[0] + 2.0 * (ry[1] + ry[2]) + ry[3])
@@ -667,7 +641,7 @@ class MPCController:
 
         self.design, self.kf, self.n = design, kf, int(n)
         self.semi_active = dampers is not None
-        self.dparams = np.stack([damper_vector(d) for d in dampers]) if dampers else np.zeros((2, 13))
+        self.dparams = np.stack([damper_vector(d) for d in dampers]) if dampers else np.zeros((2, damper.SIZE + 1))
         self.force_max = float(force_max)
         self.damper_substeps = int(damper_substeps)
         self.n_points = int(preview_points)

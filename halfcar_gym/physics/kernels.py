@@ -24,9 +24,10 @@ behind, so it sees the front's input delayed by exactly ``t_w = (a + b) / V``.
 
 Compilation time is set by the numba IR each kernel holds: helpers marked ``inline="always"``
 are copied into every caller before type inference, so only the right-hand side's arithmetic,
-whose inlining pays in speed, is copied; :func:`mr_damper` and :func:`_limited_rhs` are called
-(LLVM inlines the small damper where it pays), which halved the first step's compilation with
-the same bits and speed (``benchmarks/bench_cold_start.py``).
+whose inlining pays in speed, is copied; the damper (:func:`halfcar_gym.physics.damper.mr_damper`,
+the model's one definition) and :func:`_limited_rhs` are called (LLVM inlines the small damper
+where it pays), which halved the first step's compilation with the same bits and speed
+(``benchmarks/bench_cold_start.py``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ import numba
 import numpy as np
 from numba import njit
 
+from halfcar_gym.physics import damper
+from halfcar_gym.physics.damper import mr_damper
 from halfcar_gym.physics.params import EndStopParams, MRDamperParams, VehicleParams, static_wheel_loads
 
 # IEEE-safe fast-math subset: fused multiply-add and reciprocal, NaN/inf semantics kept
@@ -52,11 +55,9 @@ N_METRICS = 8
 _VEHICLE_FIELDS = ("sprung_mass", "pitch_inertia", "unsprung_mass_front", "unsprung_mass_rear",
                    "spring_front", "spring_rear", "damping_front", "damping_rear",
                    "tire_front", "tire_rear", "a", "b")
-_DAMPER_FIELDS = ("k1", "k2", "alpha_a", "alpha_b", "c1_a", "c1_b", "c2_a", "c2_b",
-                  "beta", "gamma", "a_bw", "n")
-_DF = len(_VEHICLE_FIELDS)          # offset of the front damper block
-_DR = _DF + len(_DAMPER_FIELDS)     # offset of the rear damper block
-_INV = _DR + len(_DAMPER_FIELDS)    # offset of 1/M, 1/I, 1/m_f, 1/m_r
+_DF = len(_VEHICLE_FIELDS)          # offset of the front damper block (damper.FIELDS)
+_DR = _DF + damper.SIZE             # offset of the rear damper block
+_INV = _DR + damper.SIZE            # offset of 1/M, 1/I, 1/m_f, 1/m_r
 # The physical limits (options outside the paper): p[_LIM] = 1 if any is on, p[_LIM + 1] end
 # stops on, p[_LIM + 2] unilateral tyres on, then the EndStopParams fields and the static wheel loads.
 _LIM = _INV + 4
@@ -77,8 +78,8 @@ def pack_params(vehicle: VehicleParams, front: MRDamperParams, rear: MRDamperPar
     :func:`_limited_forces`; with both off the kernels run the paper's model exactly.
     """
     vals = [getattr(vehicle, f) for f in _VEHICLE_FIELDS]
-    vals += [getattr(front, f) for f in _DAMPER_FIELDS]
-    vals += [getattr(rear, f) for f in _DAMPER_FIELDS]
+    vals += [getattr(front, f) for f in damper.FIELDS]
+    vals += [getattr(rear, f) for f in damper.FIELDS]
     vals += [1.0 / vehicle.sprung_mass, 1.0 / vehicle.pitch_inertia,
              1.0 / vehicle.unsprung_mass_front, 1.0 / vehicle.unsprung_mass_rear]
     stops = end_stops is not None
@@ -123,33 +124,14 @@ def off_ground(y_w, h, k_t, load):
     return k_t * (y_w - h) > load
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def mr_damper(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, inv_c12, beta, gamma, a_bw, n):
-    """Modified Bouc-Wen damper between a body point (yb, vb) and a wheel (yw, vw).
-
-    Eqs. (8)-(13): the internal node y1 is tied to the wheel by C1, K1 and the Bouc-Wen
-    element and to the body by C2; K2 spans the damper; inv_c12 = 1 / (C1 + C2).  Returns
-    the force on the body [N] (positive upward) and the rates dy1/dt, dz/dt.
-    """
-    dy1 = (k1 * (yw - y1) + c1 * vw + c2 * vb - alpha * z) * inv_c12     # Eqs. (10)-(11)
-    v = dy1 - vw
-    if n == 1.0:
-        az = abs(z)
-        dz = -gamma * abs(v) * z - beta * v * az + a_bw * v               # Eqs. (12)-(13)
-    else:
-        azn = abs(z) ** n
-        dz = -gamma * abs(v) * math.copysign(azn, z) - beta * v * azn + a_bw * v
-    force = k2 * (yw - yb) + c2 * (dy1 - vb)                               # Eqs. (8)-(9)
-    return force, dy1, dz
-
-
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _rhs(x, hf, hr, p, kind, cof, dx):
+def _rhs(x, hf, hr, p, kind, cof, dx, eps_v, eps_z):
     """dx/dt of the half car; returns the control forces (front, rear) on the body [N].
 
     ``cof`` holds the current-dependent damper coefficients (semi-active: alpha, C1, C2 for
     front then rear, then 1/(C1 + C2) front and rear) or the actuator forces (active: cof[0],
-    cof[3]).
+    cof[3]).  ``eps_v``, ``eps_z``: the dampers' smoothing (:func:`~halfcar_gym.physics.damper.mr_damper`;
+    0 for the model, positive for the adjoint of :mod:`halfcar_gym.analysis.sensitivity`).
     """
     im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
     kf, kr, cf, cr, ktf, ktr, a, b = p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]
@@ -160,9 +142,9 @@ def _rhs(x, hf, hr, p, kind, cof, dx):
     vbr = vc - b * om
     if kind == SEMI_ACTIVE:
         uf, dy1f, dzf = mr_damper(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1],
-                                  cof[2], cof[6], p[_DF + 8], p[_DF + 9], p[_DF + 10], p[_DF + 11])
+                                  cof[2], cof[6], p[_DF + 8], p[_DF + 9], p[_DF + 10], p[_DF + 11], eps_v, eps_z)
         ur, dy1r, dzr = mr_damper(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4],
-                                  cof[5], cof[7], p[_DR + 8], p[_DR + 9], p[_DR + 10], p[_DR + 11])
+                                  cof[5], cof[7], p[_DR + 8], p[_DR + 9], p[_DR + 10], p[_DR + 11], eps_v, eps_z)
         sf = -kf * (ybf - yf) + uf
         sr = -kr * (ybr - yr) + ur
     else:
@@ -254,14 +236,8 @@ def _metrics(x, dx, hf, hr, uf, ur, p, out):
 def _coefficients(p, kind, cur_f, cur_r, cof):
     """Damper coefficients at the effective currents, or the actuator forces."""
     if kind == SEMI_ACTIVE:
-        cof[0] = p[_DF + 2] + p[_DF + 3] * cur_f
-        cof[1] = p[_DF + 4] + p[_DF + 5] * cur_f
-        cof[2] = p[_DF + 6] + p[_DF + 7] * cur_f
-        cof[3] = p[_DR + 2] + p[_DR + 3] * cur_r
-        cof[4] = p[_DR + 4] + p[_DR + 5] * cur_r
-        cof[5] = p[_DR + 6] + p[_DR + 7] * cur_r
-        cof[6] = 1.0 / (cof[1] + cof[2])
-        cof[7] = 1.0 / (cof[4] + cof[5])
+        cof[0], cof[1], cof[2], cof[6] = damper.coefficients(p, _DF, cur_f)
+        cof[3], cof[4], cof[5], cof[7] = damper.coefficients(p, _DR, cur_r)
     else:
         cof[0] = cur_f
         cof[3] = cur_r
@@ -346,13 +322,13 @@ def _rk4_step(xn, k1, h, hf0, hfm, hf1, hr0, hrm, hr1, p, kind, cof, ks, xs):
     k2, k3, k4 = ks[0], ks[1], ks[2]
     for q in range(N_STATES):
         xs[q] = xn[q] + half * k1[q]
-    _rhs(xs, hfm, hrm, p, kind, cof, k2)
+    _rhs(xs, hfm, hrm, p, kind, cof, k2, 0.0, 0.0)
     for q in range(N_STATES):
         xs[q] = xn[q] + half * k2[q]
-    _rhs(xs, hfm, hrm, p, kind, cof, k3)
+    _rhs(xs, hfm, hrm, p, kind, cof, k3, 0.0, 0.0)
     for q in range(N_STATES):
         xs[q] = xn[q] + h * k3[q]
-    _rhs(xs, hf1, hr1, p, kind, cof, k4)
+    _rhs(xs, hf1, hr1, p, kind, cof, k4, 0.0, 0.0)
     for q in range(N_STATES):
         xn[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
 
@@ -362,7 +338,7 @@ def _rhs_call(x, hf, hr, p, kind, cof, dx):
     """:func:`_rhs` as a called function (not inlined): for the places of :func:`advance` that
     run once per control step or micro-step, and for :func:`rhs`: each inlined copy of the
     right-hand side adds seconds to a compilation."""
-    return _rhs(x, hf, hr, p, kind, cof, dx)
+    return _rhs(x, hf, hr, p, kind, cof, dx, 0.0, 0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -424,7 +400,7 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
         ir = i - nl - 1
         hf0 = row[i]
         hr0 = _rear_road_at(row, i, nl, fr)
-        uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1)
+        uf, ur = _rhs(xn, hf0, hr0, p, kind, cof, k1, 0.0, 0.0)
         _metrics(xn, k1, hf0, hr0, uf, ur, p, met)
         for q in range(N_METRICS):
             sumsq[n, q] += met[q] * met[q]
@@ -559,10 +535,7 @@ def damper_response(elong, vel, dt, current, p, side):
     """
     o = _DF if side == 0 else _DR
     k1, k2, beta, gamma, a_bw, n = p[o], p[o + 1], p[o + 8], p[o + 9], p[o + 10], p[o + 11]
-    alpha = p[o + 2] + p[o + 3] * current
-    c1 = p[o + 4] + p[o + 5] * current
-    c2 = p[o + 6] + p[o + 7] * current
-    ic = 1.0 / (c1 + c2)
+    alpha, c1, c2, ic = damper.coefficients(p, o, current)
     nt = elong.shape[0]
     force = np.empty(nt)
     y1 = 0.0
@@ -572,15 +545,15 @@ def damper_response(elong, vel, dt, current, p, side):
         e1 = elong[k + 1] if k + 1 < nt else 2.0 * elong[k] - elong[k - 1]
         ve = (e1 - e0) / dt          # elongation rate, constant over the interval
         em = 0.5 * (e0 + e1)
-        f, _, _ = mr_damper(e0, vel[k], 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+        f, _, _ = mr_damper(e0, vel[k], 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n, 0.0, 0.0)
         force[k] = -f
-        _, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+        _, d1, dz1 = mr_damper(e0, ve, 0.0, 0.0, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n, 0.0, 0.0)
         _, d2, dz2 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d1, z + 0.5 * dt * dz1,
-                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n, 0.0, 0.0)
         _, d3, dz3 = mr_damper(em, ve, 0.0, 0.0, y1 + 0.5 * dt * d2, z + 0.5 * dt * dz2,
-                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n, 0.0, 0.0)
         _, d4, dz4 = mr_damper(e1, ve, 0.0, 0.0, y1 + dt * d3, z + dt * dz3,
-                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n)
+                               k1, k2, alpha, c1, c2, ic, beta, gamma, a_bw, n, 0.0, 0.0)
         y1 += dt / 6.0 * (d1 + 2.0 * (d2 + d3) + d4)
         z += dt / 6.0 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
     return force
