@@ -21,13 +21,17 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
-__all__ = ["ENTRY_POINT_GROUP", "RESOLVER_GROUP", "PolicySpec", "specs", "spec", "names", "make", "register",
-           "check_env"]
+__all__ = ["ENTRY_POINT_GROUP", "RESOLVER_GROUP", "PolicySpec", "MissingExtraError", "specs", "spec", "names",
+           "not_installed", "make", "register", "check_env"]
 
 ENTRY_POINT_GROUP = "halfcar_gym.policies"
 #: entry points naming a function ``resolve(name) -> PolicySpec | None`` for names outside the
 #: registry (the learned policies resolve a training output folder this way)
 RESOLVER_GROUP = "halfcar_gym.policy_resolvers"
+
+
+class MissingExtraError(ImportError):
+    """A policy whose modules are not installed; the message names the extra that installs them."""
 
 
 @dataclass(frozen=True)
@@ -40,7 +44,8 @@ class PolicySpec:
     reference controller that adapts to any preview, say); without it the environment must have
     exactly the observation layout and control period of :meth:`make_env`'s (:func:`check_env`).
     ``requires`` names the modules building the policy needs beyond the core (``("torch",
-    "stable_baselines3")`` for a network); :meth:`missing` says which are not installed.
+    "stable_baselines3")`` for a network), installed by the package's extra ``extra``;
+    :meth:`missing` says which are not installed.
     ``digest()``, if given, returns a hash of the policy's stored files (learned policies), so
     that stored benchmark results are recomputed when the policy changes.
     """
@@ -54,6 +59,7 @@ class PolicySpec:
     check: Callable[[Any], None] | None = None
     requires: tuple[str, ...] = ()
     digest: Callable[[], str | None] | None = None
+    extra: str = "rl"
 
     def make_env(self, **overrides):
         """The policy's own environment (``gymnasium.make(env_id, **env_kwargs, **overrides)``)."""
@@ -69,12 +75,21 @@ class PolicySpec:
 
         return tuple(m for m in self.requires if find_spec(m) is None)
 
+    def require(self) -> None:
+        """:class:`MissingExtraError` naming the extra if a module of :attr:`requires` is missing."""
+        missing = self.missing()
+        if missing:
+            raise MissingExtraError(f"{self.name!r} needs the [{self.extra}] extra ({', '.join(missing)} not "
+                                    f'installed): pip install "halfcar-gym[{self.extra}]"', name=missing[0])
+
     def check_env(self, env) -> None:
         """ValueError unless the policy can drive ``env``."""
         (self.check or (lambda e: check_env(self, e)))(env)
 
     def make(self, env=None, **kwargs):
-        """The policy for ``env`` (default: a new :meth:`make_env`), checked against it."""
+        """The policy for ``env`` (default: a new :meth:`make_env`), checked against it;
+        :class:`MissingExtraError` if its modules are not installed."""
+        self.require()
         own = env is None
         env = self.make_env() if own else env
         try:
@@ -124,8 +139,14 @@ def _order(ep) -> tuple[int, str]:
 
 
 def names() -> tuple[str, ...]:
-    """Registered policy names."""
+    """Registered policy names, those that cannot be built here among them (:func:`not_installed`)."""
     return tuple(specs())
+
+
+def not_installed() -> dict[str, str]:
+    """The registered policies whose modules are not installed: name -> the extra that installs
+    them (``pip install "halfcar-gym[<extra>]"``)."""
+    return {n: s.extra for n, s in specs().items() if s.missing()}
 
 
 def spec(name: str) -> PolicySpec:
@@ -144,7 +165,8 @@ def spec(name: str) -> PolicySpec:
 
 
 def make(name: str, env=None, **kwargs):
-    """Policy ``name`` for ``env`` (default: its own environment)."""
+    """Policy ``name`` for ``env`` (default: its own environment); :class:`MissingExtraError`
+    naming the extra if its modules are not installed."""
     return spec(name).make(env, **kwargs)
 
 

@@ -283,3 +283,17 @@ def test_train_without_the_rl_extra_is_one_line(tmp_path):
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "[rl]" in lines[0] and "Traceback" not in out.stderr
+
+
+def test_registry_make_without_the_extra_raises_one_error_naming_it(monkeypatch):
+    """As without the [rl] extra: registry.make raises MissingExtraError (an ImportError) with the
+    CLI's message, before building anything, and registry.not_installed names the policy."""
+    from halfcar_gym import registry
+
+    spec = registry.spec("sac-preview")
+    monkeypatch.setattr(type(spec), "missing", lambda self: ("torch",) if self is spec else ())
+    with pytest.raises(registry.MissingExtraError, match=r"'sac-preview' needs the \[rl\] extra \(torch not "
+                                                         r'installed\): pip install "halfcar-gym\[rl\]"'):
+        registry.make("sac-preview", env=object())          # refused before the env is looked at
+    assert registry.not_installed() == {"sac-preview": "rl"}
+    assert "sac-preview" in registry.names()

@@ -60,11 +60,10 @@ def default_policies(*, quiet: bool = True) -> list[str]:
 
     from halfcar_gym import registry
 
-    left = {n: s.missing() for n, s in registry.specs().items() if s.missing()}
+    left = registry.not_installed()
     if left and not quiet:
-        mods = sorted({m for ms in left.values() for m in ms})
-        print(f"halfcar-gym benchmark: left out {', '.join(left)} (need {', '.join(mods)}: the [rl] extra)",
-              file=sys.stderr)
+        extras = " ".join(f"[{e}]" for e in sorted(set(left.values())))
+        print(f"halfcar-gym benchmark: left out {', '.join(left)} (need the {extras} extra)", file=sys.stderr)
     return [n for n in registry.names() if n not in left]
 
 

@@ -102,9 +102,10 @@ def check_policies(names: Sequence[str], flag: str = "policies", *, env_id: str 
             s = registry.spec(name)
         except ValueError as exc:
             raise ValueError(f"{flag}: {exc}") from None
-        if s.missing():
-            raise ValueError(f"{flag}: {name!r} needs the [rl] extra ({', '.join(s.missing())} not installed): "
-                             'pip install "halfcar-gym[rl]"')
+        try:
+            s.require()
+        except registry.MissingExtraError as exc:
+            raise ValueError(f"{flag}: {exc}") from None
         if env_id is not None and s.env_id != env_id:
             raise ValueError(f"{flag}: {name!r} runs on {s.env_id}, not on {env_id}")
 
