@@ -1,10 +1,9 @@
 """The environments' structure: keyed observation layout, the core accessor, defaults defined once,
 the one validator and the one seeding scheme of the roads."""
 
+import importlib
 import inspect
 import math
-import subprocess
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -152,18 +151,10 @@ def test_eval_result_names_say_what_they_hold():
     assert np.array_equal(ev.rms_per_realization, np.sqrt(ev.mean_squares))
     pooled = np.sqrt(ev.mean_squares.mean(axis=0))
     assert pooled == pytest.approx([ev.rms[k] for k in METRIC_NAMES], rel=1e-12)
-    with pytest.warns(DeprecationWarning, match="mean_squares"):
-        assert ev.per_realization is ev.mean_squares
+    assert not hasattr(ev, "per_realization")          # the deprecated name is gone
 
 
 # ------------------------------------------------------------------ the moved module
-def test_envs_base_still_imports_with_a_deprecation_warning():
-    code = ("import warnings; warnings.simplefilter('error', DeprecationWarning)\n"
-            "try:\n    import halfcar_gym.envs.base\nexcept DeprecationWarning as e:\n    print('warned', e)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.startswith("warned") and "halfcar_gym.envs.config" in out.stdout
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        from halfcar_gym.envs import base
-    assert base.HalfCarCore is HalfCarCore and base.build_config is build_config
+def test_the_deprecated_envs_base_module_is_gone():
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("halfcar_gym.envs.base")

@@ -10,8 +10,7 @@ Modules, one per concept: :mod:`.config` (the arguments, validated into an ``Env
 single and vector envs, and :func:`.core.core_of`), :mod:`.env` (the single ``gymnasium.Env`` and
 the description of the two models), :mod:`.halfcar_mr`, :mod:`.halfcar_active`, :mod:`.vector`,
 :mod:`.render`; :mod:`.sb3` presents a vector environment as a stable-baselines3 ``VecEnv``
-(needs the ``[rl]`` extra).  ``halfcar_gym.envs.base`` re-exports the moved names for one release
-(with a ``DeprecationWarning``).  Submodules are imported on first use, so importing this package
+(needs the ``[rl]`` extra).  Submodules are imported on first use, so importing this package
 is cheap.
 """
 

@@ -15,7 +15,6 @@ spread.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -80,14 +79,6 @@ class EvalResult:
     def rms_per_realization(self) -> np.ndarray:
         """(R, 8) rms of each metric on each valid road [SI] (METRIC_NAMES order)."""
         return np.sqrt(self.mean_squares)
-
-    @property
-    def per_realization(self) -> np.ndarray:
-        """Deprecated name of :attr:`mean_squares` (mean squares, unlike ``per_realization`` of
-        :class:`~halfcar_gym.analysis.montecarlo.MonteCarloResult`, which holds rms values)."""
-        warnings.warn("EvalResult.per_realization is deprecated: it holds mean squares; use mean_squares "
-                      "(or rms_per_realization for the rms)", DeprecationWarning, stacklevel=2)
-        return self.mean_squares
 
 
 def check_events_recorded(events, speed: float, transient: float, duration: float, wheelbase: float) -> None:

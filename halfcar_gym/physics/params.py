@@ -306,14 +306,6 @@ class RoadParams(_Validated):
         """alpha_r V, the rate of the road filter's pole in time, Eq. (2) [s^-1]."""
         return self.alpha_r * speed
 
-    def time_constant(self, speed: float) -> float:
-        """Deprecated: it returns the pole's rate alpha_r V [s^-1], not a time; use :meth:`pole_rate`."""
-        import warnings
-
-        warnings.warn("RoadParams.time_constant returns a rate; use RoadParams.pole_rate", DeprecationWarning,
-                      stacklevel=2)
-        return self.pole_rate(speed)
-
     def white_noise_intensity(self, speed: float) -> float:
         """Q = 2 sigma^2 alpha_r V, intensity of w(t) in Eqs. (2)-(3) [m^2 s^-1]."""
         return 2.0 * self.variance * self.alpha_r * speed
