@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from halfcar_gym import MR_ENV
 from halfcar_gym.control import mpc
 from halfcar_gym.support.files import write_atomic
 
@@ -645,7 +646,7 @@ def imitate(teacher: str, out: str | os.PathLike, *, labels: str = "force", roun
     from .config import training_config
 
     kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
-    cfg = training_config({"name": Path(out).name, "algo": "imitation", "env_id": "halfcar_gym/HalfCarMR-v0",
+    cfg = training_config({"name": Path(out).name, "algo": "imitation", "env_id": MR_ENV,
                            "env_kwargs": kw, "seed": int(seed),
                            "eval": {"speeds": [float(v) for v in speeds], "realizations": int(eval_roads),
                                     "duration": 10.0, "transient": 2.0, "seed": 12345, "every": 1} if eval_roads

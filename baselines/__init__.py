@@ -28,6 +28,8 @@ hinf-active-preview        HalfCarActive-v0       the same with P_D = 5 m (needs
 
 from __future__ import annotations
 
+from halfcar_gym import ACTIVE_ENV, MR_ENV
+
 from .active import HinfActive, HinfActivePreview
 from .base import Policy, env_config
 from .classical import ContinuousSkyhook, Groundhook, Hybrid, Skyhook
@@ -38,8 +40,7 @@ from .passive import Hard, Soft
 
 __all__ = ["make", "available", "support_matrix", "supports", "policy_specs", "Policy", "REGISTRY"]
 
-MR = "halfcar_gym/HalfCarMR-v0"
-ACTIVE = "halfcar_gym/HalfCarActive-v0"
+MR, ACTIVE = MR_ENV, ACTIVE_ENV
 
 REGISTRY: dict[str, type[Policy]] = {
     "soft": Soft,

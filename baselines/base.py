@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from halfcar_gym import ACTIVE_ENV, MR_ENV
 from halfcar_gym.envs.config import env_config
 from halfcar_gym.envs.observation import ObservationLayout
 
@@ -18,9 +19,7 @@ __all__ = ["Policy", "ObservationLayout", "PerSpeedControllers", "env_config", "
 
 def env_id(env) -> str:
     """The registered id of the environment's family (from its model)."""
-    if env_config(env).model == "semi-active":
-        return "halfcar_gym/HalfCarMR-v0"
-    return "halfcar_gym/HalfCarActive-v0"
+    return MR_ENV if env_config(env).model == "semi-active" else ACTIVE_ENV
 
 
 class PerSpeedControllers:

@@ -21,9 +21,13 @@ __version__ = "0.1.0"
 #: stays free of project imports; the environments and the evaluation import it from here.
 MAX_EPISODE_STEPS = 2000
 
+#: the registered environments' ids, the one place they are written
+MR_ENV = "halfcar_gym/HalfCarMR-v0"
+ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
+
 _ENVS = {
-    "halfcar_gym/HalfCarMR-v0": ("halfcar_mr:HalfCarMREnv", "vector:HalfCarMRVectorEnv"),
-    "halfcar_gym/HalfCarActive-v0": ("halfcar_active:HalfCarActiveEnv", "vector:HalfCarActiveVectorEnv"),
+    MR_ENV: ("halfcar_mr:HalfCarMREnv", "vector:HalfCarMRVectorEnv"),
+    ACTIVE_ENV: ("halfcar_active:HalfCarActiveEnv", "vector:HalfCarActiveVectorEnv"),
 }
 
 for _id, (_single, _vector) in _ENVS.items():

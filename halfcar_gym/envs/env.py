@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from halfcar_gym import MAX_EPISODE_STEPS
+from halfcar_gym import MAX_EPISODE_STEPS, MR_ENV
 from halfcar_gym.physics import params
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import FORCE_MAX
@@ -135,7 +135,7 @@ class HalfCarEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("You are calling render method without specifying any render mode. "
                             "You can specify the render_mode at initialization, e.g. "
-                            f'gym.make("{self.spec.id if self.spec else "halfcar_gym/HalfCarMR-v0"}", '
+                            f'gym.make("{self.spec.id if self.spec else MR_ENV}", '
                             'render_mode="rgb_array")')
             return None
         if not self._core.ready:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from halfcar_gym import ACTIVE_ENV
+
 from .env import HalfCarEnv, ModelDescription, model_env_class
 
 __all__ = ["HalfCarActiveEnv", "ACTIVE_DESCRIPTION"]
 
 ACTIVE_DESCRIPTION = ModelDescription(
     model="active",
-    env_id="halfcar_gym/HalfCarActive-v0",
+    env_id=ACTIVE_ENV,
     description="""\
 The active half car of the paper (Eqs. 21-24), the model of the H-infinity preview design:
 the body and wheels of ``HalfCarMR-v0`` with passive suspensions (springs K_f, K_r and

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from halfcar_gym import MR_ENV
+
 from .env import HalfCarEnv, ModelDescription, model_env_class
 
 __all__ = ["HalfCarMREnv", "MR_DESCRIPTION"]
 
 MR_DESCRIPTION = ModelDescription(
     model="semi-active",
-    env_id="halfcar_gym/HalfCarMR-v0",
+    env_id=MR_ENV,
     description="""\
 The nonlinear half car of the paper (Eqs. 4-13): a body of mass M and pitch inertia I on
 two wheels, front and rear, each with a suspension spring, a tyre spring and a

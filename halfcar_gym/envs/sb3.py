@@ -27,6 +27,7 @@ except ImportError as exc:   # pragma: no cover - depends on the installation
     raise DependencyNotInstalled(
         'stable-baselines3 is not installed, run `pip install "halfcar-gym[rl]"`') from exc
 
+from halfcar_gym import MR_ENV
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
 from .vector import HalfCarVectorEnv
@@ -135,7 +136,7 @@ class HalfCarSB3VecEnv(VecEnv):
         return list(indices)
 
 
-def make_sb3_vec_env(env_id: str = "halfcar_gym/HalfCarMR-v0", num_envs: int = 8,
+def make_sb3_vec_env(env_id: str = MR_ENV, num_envs: int = 8,
                      seed: int | None = None, info_keys: Sequence[str] | None = None,
                      terminal_state: bool = False, **kwargs) -> HalfCarSB3VecEnv:
     """A stable-baselines3 VecEnv of ``num_envs`` cars of ``env_id`` (keyword arguments as for

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from halfcar_gym import registry
+from halfcar_gym import MR_ENV, registry
 from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, COMFORT_METRIC_UNITS, METRIC_NAMES, METRIC_UNITS
 from halfcar_gym.support.files import write_atomic, write_csv
@@ -41,8 +41,6 @@ __all__ = ["Cell", "check_policies", "check_scenarios", "resolve_policy", "run_c
            "load_cells", "write_table", "paired_table", "cell_rows", "flat_record", "write_cells_csv",
            "share_of_improvement", "share_table", "robustness_tables", "plot_robustness"]
 
-MR_ENV = "halfcar_gym/HalfCarMR-v0"
-ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from halfcar_gym import MR_ENV
 from halfcar_gym.analysis.montecarlo import mean_with_ci, rms_with_ci
 from halfcar_gym.envs.config import at_fixed_speed, env_config
 from halfcar_gym.envs.core import core_of
@@ -98,7 +99,7 @@ def check_events_recorded(events, speed: float, transient: float, duration: floa
                              f"record at least {leave - transient:.3g} s")
 
 
-def evaluate(policy, speed: float, *, env_id: str = "halfcar_gym/HalfCarMR-v0",
+def evaluate(policy, speed: float, *, env_id: str = MR_ENV,
              env_kwargs: dict[str, Any] | None = None, realizations: int = 10, duration: float = 20.0,
              transient: float = 2.0, seed: int = 0, speed_index: int = 0, record: bool = False) -> EvalResult:
     """Run ``policy`` on ``realizations`` roads at ``speed`` [m/s] for transient + duration [s].
