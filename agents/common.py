@@ -1,15 +1,16 @@
-"""What the trainers and the loaders share: policy folders, training results, the trainers.
+"""What the trainers and the loaders share: policy folders, training results, the trainer table.
 
 A *policy folder* holds ``config.json`` and one of :data:`POLICY_MARKERS`; the shipped ones are
-in ``agents/policies/<name>/``.  :func:`trainer_of` imports the function that trains each
-``"algo"`` of a configuration when it is called (:func:`run_trainer`), so that the composing
-trainers (schedules, averages) train their members without importing the others.  Light: numpy and the
+in ``agents/policies/<name>/``.  :data:`TRAINERS` maps each ``"algo"`` of a configuration to the
+module and function that trains it (:func:`run_trainer`), so that the composing trainers
+(schedules, averages) train their members without importing the others.  Light: numpy and the
 standard library only (listing and describing policies needs no torch).
 """
 
 from __future__ import annotations
 
 import csv
+import importlib
 import json
 import os
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from halfcar_gym.support.files import write_atomic
 
 from .config import training_config
 
-__all__ = ["POLICY_DIR", "POLICY_MARKERS", "POLICY_FILES", "METADATA_FILE", "TrainResult", "trainer_of", "run_trainer",
+__all__ = ["POLICY_DIR", "POLICY_MARKERS", "POLICY_FILES", "METADATA_FILE", "TrainResult", "TRAINERS", "run_trainer",
            "is_policy", "policy_folder", "available", "member_folders", "algo_class", "save_normalization",
            "read_curve", "held_out_of_curve", "held_out_J_of", "write_metadata", "write_atomic", "vec_env_core"]
 
@@ -35,27 +36,13 @@ POLICY_FILES = ("config.json", "law.json", "student.npz", "model.zip", "normaliz
 #: where a policy was trained and how well: env, config, seed, training time [s], held-out J
 METADATA_FILE = "metadata.json"
 
-
-def trainer_of(algo: str):
-    """The training function ``f(cfg, out, *, timesteps, resume, progress, seed)`` of a
-    configuration's ``"algo"`` (imported here, when it is needed: the composed trainers call
-    :func:`run_trainer` for their members)."""
-    if algo in ("sac", "td3", "ppo"):
-        from .train import train_sb3
-        return train_sb3
-    if algo == "cma-es":
-        from .structured import train_search
-        return train_search
-    if algo == "imitation":
-        from .imitation import train_imitation
-        return train_imitation
-    if algo == "schedule":
-        from .scheduled import train_schedule
-        return train_schedule
-    if algo == "average":
-        from .averaged import train_average
-        return train_average
-    raise ValueError(f"algo must be one of sac, td3, ppo, cma-es, imitation, schedule, average; got {algo!r}")
+#: algo -> (module of this package, function ``f(cfg, out, *, timesteps, resume, progress, seed)``)
+TRAINERS: dict[str, tuple[str, str]] = {
+    "sac": ("train", "train_sb3"), "td3": ("train", "train_sb3"), "ppo": ("train", "train_sb3"),
+    "cma-es": ("structured", "train_search"), "imitation": ("imitation", "train_imitation"),
+    "schedule": ("scheduled", "train_schedule"),
+    "average": ("averaged", "train_average"),
+}
 
 
 @dataclass(frozen=True)
@@ -71,8 +58,10 @@ class TrainResult:
 def run_trainer(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
                 progress: bool = True, seed: int | None = None) -> TrainResult:
     """Train the :class:`agents.config.TrainingConfig` ``cfg`` into ``out`` with its algorithm's
-    trainer (:func:`trainer_of`), then write the folder's :data:`METADATA_FILE`."""
-    result = trainer_of(cfg.algo)(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
+    trainer (:data:`TRAINERS`), then write the folder's :data:`METADATA_FILE`."""
+    module, function = TRAINERS[cfg.algo]
+    trainer = getattr(importlib.import_module(f"{__package__}.{module}"), function)
+    result = trainer(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
     write_metadata(result.out)
     return result
 

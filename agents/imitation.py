@@ -448,7 +448,7 @@ def _save_npz(path: Path, **arrays) -> None:
 
 def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
                     progress: bool = True, seed: int | None = None) -> TrainResult:
-    """The trainer of ``"algo": "imitation"`` (:func:`agents.common.trainer_of`): the rounds of the
+    """The trainer of ``"algo": "imitation"`` (:data:`agents.common.TRAINERS`): the rounds of the
     module docstring, ``timesteps`` (if given) replacing the number of DAgger rounds."""
     import dataclasses
 

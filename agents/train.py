@@ -2,7 +2,7 @@
 
 :func:`train` reads a :class:`agents.config.TrainingConfig` (from a shipped config's name, a JSON
 path or a dict; the keys are documented there) and hands it to the trainer of its algorithm
-(:func:`agents.common.trainer_of`): this module trains SAC, TD3 and PPO (:func:`train_sb3`);
+(:data:`agents.common.TRAINERS`): this module trains SAC, TD3 and PPO (:func:`train_sb3`);
 ``"cma-es"`` searches a structured law (:mod:`agents.structured`), ``"schedule"`` composes one
 agent per speed band (:mod:`agents.scheduled`) and ``"average"`` one configuration trained with
 several seeds (:mod:`agents.averaged`).  An SB3 training writes into ``out/``:
