@@ -7,7 +7,9 @@ import time
 
 import pytest
 
-from halfcar_gym.evaluation.benchmark import load_cells, run_grid, write_table
+from halfcar_gym.evaluation.benchmark import run_grid
+from halfcar_gym.evaluation.cells import load_cells
+from halfcar_gym.evaluation.tables import write_table
 
 SMALL = dict(realizations=3, duration=1.0, transient=0.2, seed=3, progress=False)
 
@@ -76,8 +78,8 @@ def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
     from scipy import stats
 
     from halfcar_gym import baselines
-    from halfcar_gym.evaluation.benchmark import paired_table
     from halfcar_gym.evaluation.evaluate import evaluate
+    from halfcar_gym.evaluation.tables import paired_table
 
     kw = dict(realizations=4, duration=1.0, transient=0.2, seed=3)
     recs = run_grid(["soft", "skyhook", "hard"], [8.0, 16.0], tmp_path, workers=1, progress=False, **kw)
@@ -151,7 +153,7 @@ def test_tables_mark_a_cell_with_diverged_roads_and_count_dropped_pairs(tmp_path
     import numpy as np
     from scipy import stats
 
-    from halfcar_gym.evaluation.benchmark import DIVERGED_MARK, paired_table
+    from halfcar_gym.evaluation.tables import DIVERGED_MARK, paired_table
 
     ref = [2.0, 2.4, 1.8, 2.2]
     other = [1.5, None, 1.4, 1.9]
@@ -226,7 +228,7 @@ def _share_record(policy, per_road, speed=10.0):
 def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
     """(mean J_ref - mean J) / (mean J_ref - mean J_bound) on the roads all three ran; 0 for the
     reference, 1 for the bound, by hand for a policy with a diverged road."""
-    from halfcar_gym.evaluation.benchmark import share_of_improvement
+    from halfcar_gym.evaluation.tables import share_of_improvement
 
     ref = _share_record("el-optimal", [4.0, 5.0, 6.0, 5.5])
     low = _share_record("clairvoyant", [2.0, 2.5, 3.5, 3.0])
@@ -242,8 +244,8 @@ def test_share_of_improvement_is_the_ratio_of_paired_mean_gains():
 
 
 def test_benchmark_writes_the_share_table_when_the_bound_ran_on_the_same_roads(tmp_path):
-    from halfcar_gym.evaluation.benchmark import bound_cells, share_table
     from halfcar_gym.evaluation.bound import run_bound
+    from halfcar_gym.evaluation.tables import bound_cells, share_table
 
     tiny = dict(realizations=2, duration=0.3, transient=0.05, seed=2)
     run_bound([10.0], tmp_path, progress=False, max_iter=20, probe_iter=5, workers=1, **tiny)

@@ -18,8 +18,9 @@ from scipy import stats
 
 from halfcar_gym.cli import main
 from halfcar_gym.evaluation import learning, performance
-from halfcar_gym.evaluation.benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
+from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells
 from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate, unfilled_cells
+from halfcar_gym.evaluation.tables import SHARE_REFERENCE
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP = ROOT / "docs" / "results" / "top"

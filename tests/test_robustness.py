@@ -16,7 +16,7 @@ from halfcar_gym.analysis.montecarlo import simulate_rms
 from halfcar_gym.analysis.verification import ACCEPTANCE
 from halfcar_gym.envs.config import COMFORT_REWARD_WEIGHTS
 from halfcar_gym.envs.core import core_of
-from halfcar_gym.evaluation import benchmark, scenarios
+from halfcar_gym.evaluation import benchmark, cells, scenarios, tables
 from halfcar_gym.evaluation.evaluate import evaluate
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES, PAPER_WEIGHTS
 from halfcar_gym.physics.params import CONTROL_PERIOD
@@ -148,16 +148,16 @@ def test_event_scenario_cells_pair_with_the_nominal_cells(tmp_path):
     by = {r["cell"].get("scenario", "nominal"): r for r in recs}
     assert (tmp_path / "cells" / "soft@10.json").exists() and (tmp_path / "cells" / "soft@10@speed-hump.json").exists()
     assert "scenario" not in by["nominal"]["cell"]
-    assert by["nominal"]["cell"] == asdict(benchmark.Cell("soft", 10.0, 0, 3, 3.0, 1.0, 2))
+    assert by["nominal"]["cell"] == asdict(cells.Cell("soft", 10.0, 0, 3, 3.0, 1.0, 2))
     hump, nom = by["speed-hump"], by["nominal"]
     assert all(h > n for h, n in zip(hump["J_per_road"], nom["J_per_road"]))
     assert hump["rms"]["heave_acc_wk"] > nom["rms"]["heave_acc_wk"]
     t = hump["transient_measures"]
     assert t["peak_heave_acc_wk"] > 0 and t["peak_stroke_front"] > 0
-    change, half, dropped = benchmark._paired_change(hump, nom, "J")
+    change, half, dropped = tables._paired_change(hump, nom, "J")
     assert change == pytest.approx(np.mean(hump["J_per_road"]) / np.mean(nom["J_per_road"]) - 1, rel=1e-12)
     assert math.isfinite(half) and dropped == 0
-    md, csv, tr = benchmark.robustness_tables(recs, tmp_path)
+    md, csv, tr = tables.robustness_tables(recs, tmp_path)
     assert "speed-hump" in md.read_text() and tr is not None and "peak_heave_acc_wk" in tr.read_text()
     # a second run reuses every cell
     again = benchmark.run_grid(["soft"], [10.0], tmp_path, scenarios=["nominal", "speed-hump"], **kw)

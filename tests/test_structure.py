@@ -461,7 +461,8 @@ def test_a_registered_policy_reaches_the_benchmark(fresh_registry):
     import numpy as np
 
     from halfcar_gym.cli.benchmark import default_policies
-    from halfcar_gym.evaluation.benchmark import Cell, run_cell
+    from halfcar_gym.evaluation.benchmark import run_cell
+    from halfcar_gym.evaluation.cells import Cell
 
     fresh_registry.register(_plugin_spec("plugin-full-current"))
     assert "plugin-full-current" in default_policies()

@@ -15,7 +15,7 @@ import pytest
 from scipy import stats
 
 from halfcar_gym.cli import main
-from halfcar_gym.evaluation.benchmark import CELL_COLUMNS, load_cells
+from halfcar_gym.evaluation.cells import CELL_COLUMNS, load_cells
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 from halfcar_gym.support.files import csv_text, write_csv
 

@@ -92,14 +92,10 @@ def run(args) -> int:
 
 
 def _run(args, client) -> int:
-    from halfcar_gym.evaluation.benchmark import (
-        DIVERGED_MARK,
-        check_policies,
-        check_scenarios,
-        flat_record,
-        run_grid,
-    )
+    from halfcar_gym.evaluation.benchmark import check_policies, check_scenarios, run_grid
+    from halfcar_gym.evaluation.cells import flat_record
     from halfcar_gym.evaluation.pages import write_results
+    from halfcar_gym.evaluation.tables import DIVERGED_MARK
 
     _args.check(args, speeds=_args.speed, realizations=_args.integer(2),
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),

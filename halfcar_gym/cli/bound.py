@@ -50,7 +50,8 @@ def run(args) -> int:
                 seed=_args.seed, workers=_args.integer(1), max_iter=_args.integer(1),
                 ftol=_args.real(0.0, 0.1, strict_low=True))
     _args.distinct_speeds("--speeds", args.speeds)
-    from halfcar_gym.evaluation.benchmark import MR_ENV, check_policies
+    from halfcar_gym import MR_ENV
+    from halfcar_gym.evaluation.benchmark import check_policies
 
     check_policies(args.start_from, "--start-from", env_id=MR_ENV)
     out = _args.output_folder("--out", args.out)
@@ -66,7 +67,7 @@ def run(args) -> int:
         if client is not None:
             client.close()
     if args.json:
-        from halfcar_gym.evaluation.benchmark import flat_record
+        from halfcar_gym.evaluation.cells import flat_record
 
         print(_args.dumps([flat_record(r) for r in recs]))
         return 0

@@ -34,17 +34,11 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
+from halfcar_gym import ACTIVE_ENV, MR_ENV
 from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.envs.config import at_fixed_speed
-from halfcar_gym.evaluation.benchmark import (
-    ACTIVE_ENV,
-    MR_ENV,
-    Cell,
-    check_policies,
-    resolve_policy,
-    run_tasks,
-    write_cells_csv,
-)
+from halfcar_gym.evaluation.benchmark import check_policies, resolve_policy, run_tasks
+from halfcar_gym.evaluation.cells import Cell, write_cells_csv
 from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
@@ -259,7 +253,7 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     together by the environment (the benchmark's measurement) into ``out/cells/clairvoyant@<speed>.json``,
     a benchmark cell record (plus the optimiser's J, the starts and the timings per road); the
     LQ preview limit goes to ``out/limits/lq-preview-limit@<speed>.json``.  The flat tables:
-    ``out/cells.csv`` (:func:`~halfcar_gym.evaluation.benchmark.write_cells_csv`) and
+    ``out/cells.csv`` (:func:`~halfcar_gym.evaluation.cells.write_cells_csv`) and
     ``out/bound.csv``, one row per road (:func:`road_row`).  Returns the clairvoyant records,
     then the limit records.
     """

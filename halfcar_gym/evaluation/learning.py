@@ -5,7 +5,7 @@ far, the mean over its configuration's evaluation speeds of the mean J on that s
 (:func:`agents.common.held_out_J_of`), with the run's wall time [s].  To put a curve on the
 benchmark's scale, :func:`compute_references` evaluates, on the same roads (the ``eval`` grid of
 the configuration: speeds, realizations, duration, transient, seed), the best constant currents
-(:data:`~halfcar_gym.evaluation.benchmark.SHARE_REFERENCE`, 0 %), the clairvoyant bound
+(:data:`~halfcar_gym.evaluation.tables.SHARE_REFERENCE`, 0 %), the clairvoyant bound
 (:func:`~halfcar_gym.evaluation.bound.run_bound`, 100 %) and the :data:`TEACHER`; its cells are
 stored as the benchmark stores cells (``<out>/<grid>/cells/``), so a run resumes.  The share of a
 curve point is ``(J_ref - J) / (J_ref - J_bound)`` with every J the mean over the grid's speeds,
@@ -28,7 +28,8 @@ import numpy as np
 
 from halfcar_gym.support.files import write_atomic
 
-from .benchmark import BOUND_POLICY, SHARE_REFERENCE, load_cells
+from .cells import BOUND_POLICY, load_cells
+from .tables import SHARE_REFERENCE
 
 __all__ = ["Grid", "TEACHER", "FOLDER", "POLICIES_FILE", "curve_folders", "compute_references", "learning_rows",
            "write_learning"]

@@ -34,23 +34,19 @@ from typing import Any
 import numpy as np
 
 from halfcar_gym.evaluation import learning, performance
-from halfcar_gym.evaluation.benchmark import (
-    BOUND_POLICY,
+from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells, make_cell, write_cells_csv
+from halfcar_gym.evaluation.plots import plot_grid, plot_robustness
+from halfcar_gym.evaluation.scenarios import NOMINAL
+from halfcar_gym.evaluation.tables import (
     DIVERGED_MARK,
     SHARE_REFERENCE,
     bound_cells,
-    load_cells,
-    make_cell,
     paired_table,
-    plot_grid,
-    plot_robustness,
     robustness_tables,
     share_of_improvement,
     share_table,
-    write_cells_csv,
     write_table,
 )
-from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.support.files import write_atomic
 
 __all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "bound_table", "fill_blocks",
@@ -74,9 +70,9 @@ def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, 
     """Every table (and, with ``figures``, every figure) of a benchmark folder from its cell records.
 
     ``records`` are the benchmarked cells (every scenario; clairvoyant cells are left out and found
-    by :func:`~halfcar_gym.evaluation.benchmark.bound_cells` in ``cells``, default ``out``).  Writes
+    by :func:`~halfcar_gym.evaluation.tables.bound_cells` in ``cells``, default ``out``).  Writes
     ``benchmark.md``/``.csv``; ``paired.md`` against ``paired``; ``share.md``/``.csv`` when the
-    bound's and :data:`~halfcar_gym.evaluation.benchmark.SHARE_REFERENCE`'s cells are there; the
+    bound's and :data:`~halfcar_gym.evaluation.tables.SHARE_REFERENCE`'s cells are there; the
     robustness tables when a scenario other than nominal is; ``cells.csv``, every cell flat.  Returns name
     -> path (``figures``:
     the list of the grid's PNGs)."""
