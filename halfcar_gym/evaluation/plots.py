@@ -22,7 +22,8 @@ __all__ = ["plot_grid", "plot_robustness"]
 def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
               bounds: Sequence[dict[str, Any]] = ()) -> list[Path]:
     """PNG figures of J and of every metric against speed, one line per policy, 95 % bands;
-    ``bounds`` (clairvoyant cells, :func:`~halfcar_gym.evaluation.tables.bound_cells`) shade the region of J below the bound."""
+    ``bounds`` (clairvoyant cells, :func:`~halfcar_gym.evaluation.tables.bound_cells`) shade the
+    region of J below the bound."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
