@@ -8,8 +8,8 @@ from halfcar_gym.analysis.linearization import equivalent_linearization
 from halfcar_gym.cli import build_parser, main
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
-SUBCOMMANDS = ("analyze", "benchmark", "bound", "curves", "damper", "imitate", "pages", "reproduce", "simulate",
-               "train", "verify", "weights")
+SUBCOMMANDS = ("analyze", "benchmark", "bound", "curves", "damper", "export", "imitate", "pages", "reproduce",
+               "simulate", "train", "verify", "weights")
 
 
 def test_every_subcommand_has_help(capsys):

@@ -22,7 +22,10 @@ def register(sub) -> None:
                                    "improvement (J_el-optimal - J) / (J_el-optimal - J_clairvoyant), "
                                    "and shades the region below the bound in the J figure.")
     _args.add_list(p, "--policies", of="names", default=None,
-                   help="comma-separated policy names (default: every baseline and shipped agent)")
+                   help="comma-separated policy names or training folders (default: every baseline and shipped "
+                        "agent); a folder's stable-baselines3 model.zip is unpickled when loaded and can run any "
+                        "code: give only folders you trust (`halfcar-gym export` writes a policy as ONNX, which "
+                        "runs none)")
     _args.add_list(p, "--speeds", default=list(DEFAULT_SPEEDS),
                    help="comma-separated distinct speeds [m/s] (default 5,10,15,20); the roads at a speed are "
                         "drawn from its position in this list, so runs compare road by road only with the same list")
