@@ -97,7 +97,7 @@ BAD = [
     (["train", "--preview-distance", "60", "--out", "OUT"], "--preview-distance"),
     (["train", "--out", "FILE"], "--out"),
     (["export", "no-such-policy", "--onnx", "OUT/p.onnx"], "POLICY: no trained policy 'no-such-policy'"),
-    (["export", "learned-fast", "--onnx", "OUT/p.onnx"], "cannot be exported to ONNX"),
+    (["export", "es-preview-memory", "--onnx", "OUT/p.onnx"], "cannot be exported to ONNX"),
     (["curves", "no-such-policy", "--out", "OUT"], "policies: no trained policy 'no-such-policy'"),
     (["curves", "learned-fast", "--workers", "0", "--out", "OUT"], "--workers must be an integer >= 1"),
     (["curves", "learned-fast", "--out", "FILE"], "--out"),

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("export", help="write a learned policy as one ONNX graph",
-                       description="Write a learned network policy (a shipped name or a training folder) as one "
-                                   "ONNX graph: input 'observation' (N, d) float32, the environment's observation; "
+                       description="Write a learned policy (a shipped name or a training folder) as one ONNX "
+                                   "graph: input 'observation' (N, d) float32, the environment's observation; "
                                    "output 'action' (N, 2) float32 in [-1, 1]. The observation normalisation, the "
                                    "network, the mean of averaged seeds and the speed schedule are in the graph; "
-                                   "the metadata hold the env id and options and the observation's entries. "
-                                   "Loading an ONNX file runs no Python code, unlike a stable-baselines3 "
-                                   "model.zip, which is unpickled: share and load ONNX files from others. "
-                                   "Policies with state between steps (residuals, the imitated students) are "
-                                   "refused with the reason. Needs the [rl] extra and onnx.")
+                                   "an imitated student (learned-fast) also takes and returns its state "
+                                   "('state', 'next_state'; 'initial_state' in the metadata). The metadata hold "
+                                   "the env id and options and the observation's entries. Loading an ONNX file "
+                                   "runs no Python code, unlike a stable-baselines3 model.zip, which is "
+                                   "unpickled: share and load ONNX files from others. Residual agents and the "
+                                   "searched laws are refused with the reason. Needs the [rl] and [export] "
+                                   "extras.")
     p.add_argument("policy", metavar="POLICY", help="a shipped learned policy or a training folder")
     p.add_argument("--onnx", required=True, metavar="FILE", help="the ONNX file to write")
     p.add_argument("--json", action="store_true", help="print the file and its metadata as one JSON object")
