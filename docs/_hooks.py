@@ -4,6 +4,8 @@
   module found in the package's folders, so a new module appears without editing a page.
 * The environment pages: ``<!-- env-doc: ID -->`` becomes the class docstring of the registered
   environment ``ID`` (built from its ModelDescription), so the page says what the code says.
+* Docstrings: the Sphinx roles (``:class:`~a.B```) become cross-references (mkdocs-autorefs)
+  to the objects they name, resolved in the docstring's scope (:func:`crossrefs`).
 * The package as installed (``baselines/`` and ``agents/`` as ``halfcar_gym.baselines`` and
   ``halfcar_gym.agents``) is laid out as a tree of links in ``build/api-src`` for mkdocstrings
   to read statically: nothing is imported.
@@ -27,28 +29,33 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 COPIES = "repository"          # where files outside docs/ appear in the site
 
-#: the API pages, lowest layer first: page name -> (title, package, its folder in the repository)
+#: the API pages, lowest layer first (architecture.md): page name -> (title, package, its folder)
 API = {
-    "support": ("Layer 0: support", "halfcar_gym.support", "halfcar_gym/support"),
-    "physics": ("Layer 1: physics", "halfcar_gym.physics", "halfcar_gym/physics"),
-    "analysis": ("Layer 2: analysis", "halfcar_gym.analysis", "halfcar_gym/analysis"),
-    "control": ("Layer 3: control", "halfcar_gym.control", "halfcar_gym/control"),
-    "envs": ("Layer 4: environments", "halfcar_gym.envs", "halfcar_gym/envs"),
-    "registry": ("Layer 5: policy registry", "halfcar_gym.registry", None),
-    "baselines": ("Layer 6: baselines", "halfcar_gym.baselines", "baselines"),
-    "agents": ("Layer 7: agents", "halfcar_gym.agents", "agents"),
-    "evaluation": ("Layers 5 and 8: evaluation", "halfcar_gym.evaluation", "halfcar_gym/evaluation"),
-    "paper": ("Layer 9: paper", "halfcar_gym.paper", "halfcar_gym/paper"),
-    "cli": ("Layer 10: command line", "halfcar_gym.cli", "halfcar_gym/cli"),
+    "support": ("Support: files, seeds, interrupts", "halfcar_gym.support", "halfcar_gym/support"),
+    "physics": ("Physics: parameters, road, damper, kernels, simulator", "halfcar_gym.physics", "halfcar_gym/physics"),
+    "analysis": ("Analysis: linear models, covariance, linearization, Monte-Carlo", "halfcar_gym.analysis",
+                 "halfcar_gym/analysis"),
+    "control": ("Control: H-infinity, equivalent currents, weights, MPC", "halfcar_gym.control",
+                "halfcar_gym/control"),
+    "envs": ("Environments", "halfcar_gym.envs", "halfcar_gym/envs"),
+    "registry": ("Policy registry", "halfcar_gym.registry", None),
+    "baselines": ("Reference controllers", "halfcar_gym.baselines", "baselines"),
+    "agents": ("Learned agents", "halfcar_gym.agents", "agents"),
+    "evaluation": ("Evaluation: rollouts, benchmark, bound, learning curves, pages", "halfcar_gym.evaluation",
+                   "halfcar_gym/evaluation"),
+    "paper": ("The paper's reproduction", "halfcar_gym.paper", "halfcar_gym/paper"),
+    "cli": ("Command line", "halfcar_gym.cli", "halfcar_gym/cli"),
 }
-#: modules left out of the reference: a deprecated re-export and ``python -m`` shims
-SKIP = ("halfcar_gym.envs.base", "halfcar_gym.cli.__main__")
+#: modules left out of the reference: the ``python -m`` shim
+SKIP = ("halfcar_gym.cli.__main__",)
 #: the folders pyproject.toml's package-dir maps into halfcar_gym: subpackage name -> folder
 MAPPED = {"baselines": "baselines", "agents": "agents"}
 SOURCE = ROOT / "build" / "api-src"     # mkdocs.yml: the python handler's ``paths``
 
 ENV_DOC = re.compile(r"<!-- env-doc: (\S+) -->")
 ROLE = re.compile(r":(?:class|func|mod|meth|attr|data|obj):`~?([^`]+)`")
+#: a Sphinx cross-reference role in a docstring: its target, with ``~`` for the last name only
+XREF = re.compile(r":(?:class|func|mod|meth|attr|data|obj|exc):`(?P<short>~?)(?P<target>[^`]+)`")
 #: a code span (kept) or a bracketed text that is no link (a unit, ``[m/s]``, or an interval)
 BRACKETS = re.compile(r"(``.+?``|`[^`\n]+`)|(?<!\])\[([^\]\n]+)\](?![(\[:])")
 LINK = re.compile(r"(\]\()([^)#\s]+)(#[^)\s]*)?(\))")
@@ -60,12 +67,75 @@ def escape_brackets(text: str) -> str:
     return BRACKETS.sub(lambda m: m.group(1) or f"\\[{m.group(2)}\\]", text)
 
 
+def resolve_target(obj, target: str, collection) -> str | None:
+    """The full path of the object a docstring of ``obj`` names as ``target`` (absolute, relative
+    to the package ``halfcar_gym``, or a name in ``obj``'s scope followed by attributes), None if
+    there is none."""
+    target = target.strip().rstrip("()")
+    module = obj if obj.is_module else obj.module
+    candidates = []
+    if target.startswith("."):
+        base = module.path.split(".")
+        up = len(target) - len(target.lstrip("."))
+        candidates.append(".".join(base[:len(base) - up + (1 if module.is_package else 0)] + [target.lstrip(".")]))
+    else:
+        head, _, rest = target.partition(".")
+        for scope in (obj, module):
+            try:
+                found = scope.resolve(head)
+            except Exception:            # griffe's NameResolutionError, or an alias it cannot follow
+                continue
+            candidates.append(f"{found}.{rest}" if rest else found)
+            break
+        candidates += [target, f"halfcar_gym.{target}"]
+    for path in candidates:
+        try:
+            found = collection.get_member(path)
+        except Exception:
+            continue
+        try:
+            return found.final_target.path if found.is_alias else found.path
+        except Exception:
+            return found.path
+    return None
+
+
+def crossrefs(text: str, obj, collection) -> str:
+    """``text`` with its Sphinx roles (``:class:`~a.B```) as cross-references the site resolves
+    (mkdocs-autorefs, optional: an object the reference does not show stays code, unlinked)."""
+    def link(m):
+        target = m.group("target")
+        shown = target.rsplit(".", 1)[-1] if m.group("short") else target.lstrip(".")
+        path = resolve_target(obj, target, collection)
+        code = f"<code>{shown}</code>"
+        return code if path is None else f'<autoref identifier="{path}" optional>{code}</autoref>'
+
+    return XREF.sub(link, text)
+
+
 class UnitBrackets(griffe.Extension):
-    """Griffe extension (mkdocs.yml): :func:`escape_brackets` on every docstring."""
+    """Griffe extension (mkdocs.yml): :func:`escape_brackets` on every docstring, then, once the
+    package is loaded, its Sphinx roles as cross-references (:func:`crossrefs`)."""
 
     def on_instance(self, *, obj, **kwargs) -> None:
         if obj.docstring is not None:
             obj.docstring.value = escape_brackets(obj.docstring.value)
+
+    def on_package(self, *, pkg, loader, **kwargs) -> None:
+        collection = loader.modules_collection
+        seen = set()
+
+        def visit(obj):
+            if obj.path in seen:
+                return
+            seen.add(obj.path)
+            if obj.docstring is not None:
+                obj.docstring.value = crossrefs(obj.docstring.value, obj, collection)
+            for member in obj.members.values():
+                if not member.is_alias:
+                    visit(member)
+
+        visit(pkg)
 
 
 def modules(package: str, folder: str | None) -> list[str]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("mkdocs")
-pytest.importorskip("griffe")
+griffe = pytest.importorskip("griffe")
 yaml = pytest.importorskip("yaml")
 
 from conftest import MAPPED  # noqa: E402
@@ -81,3 +81,25 @@ def test_unit_brackets_are_escaped_outside_code():
     assert esc("speed [m/s]") == r"speed \[m/s\]"
     assert esc("``x = [0, 1]`` and `[a]`") == "``x = [0, 1]`` and `[a]`"
     assert esc("[link](page.md) and [name][]") == "[link](page.md) and [name][]"
+
+
+def test_sphinx_roles_become_cross_references_to_the_objects_they_name():
+    """Absolute, package-relative and in-scope names (an imported one included) resolve to the
+    object's own path; a name that is nothing stays code, with no role text left."""
+    hooks = _hooks()
+    hooks.on_config({})                       # the installed layout under build/api-src
+    loader = griffe.GriffeLoader(search_paths=[str(hooks.SOURCE)])
+    pkg = loader.load("halfcar_gym")
+    coll = loader.modules_collection
+    tables = pkg["evaluation.tables"]
+    cases = {
+        ":class:`~halfcar_gym.envs.config.EnvConfig`": ("halfcar_gym.envs.config.EnvConfig", "EnvConfig"),
+        ":func:`read_cell`": ("halfcar_gym.evaluation.cells.read_cell", "read_cell"),          # an imported name
+        ":func:`share_table`": ("halfcar_gym.evaluation.tables.share_table", "share_table"),
+        ":mod:`physics.damper`": ("halfcar_gym.physics.damper", "physics.damper"),
+    }
+    for role, (path, shown) in cases.items():
+        out = hooks.crossrefs(role, tables, coll)
+        assert f'identifier="{path}"' in out and f"<code>{shown}</code>" in out, (role, out)
+    out = hooks.crossrefs(":func:`no_such_function`", tables, coll)
+    assert out == "<code>no_such_function</code>"
