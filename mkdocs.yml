@@ -18,6 +18,11 @@ markdown_extensions:
       permalink: true
   - admonition
   - pymdownx.superfences
+  - pymdownx.arithmatex:        # $...$ and $$...$$ typeset by MathJax
+      generic: true
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-chtml.js
 plugins:
   - search
   - mkdocstrings:
