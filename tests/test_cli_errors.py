@@ -98,6 +98,8 @@ BAD = [
     (["train", "--out", "FILE"], "--out"),
     (["export", "no-such-policy", "--onnx", "OUT/p.onnx"], "POLICY: no trained policy 'no-such-policy'"),
     (["export", "es-preview-memory", "--onnx", "OUT/p.onnx"], "cannot be exported to ONNX"),
+    (["damper", "--dpi", "5", "--out", "OUT"], "--dpi must be an integer in [20, 1200], got 5"),
+    (["benchmark", "--dpi", "5000", "--out", "OUT"], "--dpi must be an integer in [20, 1200]"),
     (["curves", "no-such-policy", "--out", "OUT"], "policies: no trained policy 'no-such-policy'"),
     (["curves", "learned-fast", "--workers", "0", "--out", "OUT"], "--workers must be an integer >= 1"),
     (["curves", "learned-fast", "--out", "FILE"], "--out"),

@@ -155,7 +155,7 @@ def hysteresis_loops(amplitude: float = PAPER_AMPLITUDE, frequency: float = PAPE
                            steps_per_cycle=steps_per_cycle, settle_cycles=settle_cycles)
 
 
-def plot_loops(result: HysteresisLoops, path) -> None:
+def plot_loops(result: HysteresisLoops, path, *, dpi: int = 110) -> None:
     """Write one PNG with Fig. 3's panels: force-time, force-displacement, force-velocity."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -179,7 +179,7 @@ def plot_loops(result: HysteresisLoops, path) -> None:
     axes[1].legend(title="current", loc="center left", bbox_to_anchor=(0.12, 0.5), fontsize=9)
     fig.suptitle(f"MR damper (modified Bouc-Wen, Eqs. 8-13): \u00b1{1e3 * result.amplitude:g} mm at "
                  f"{result.frequency:g} Hz, {(result.time.size - 1) // result.steps_per_cycle} cycles")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
 
 
 def write_csv(result: HysteresisLoops, path) -> None:

@@ -174,7 +174,7 @@ def format_table(result: Verification) -> str:
     return "\n".join(lines)
 
 
-def plot_comparison(result: Verification, path, n_curve: int = 60) -> Path:
+def plot_comparison(result: Verification, path, n_curve: int = 60, *, dpi: int = 110) -> Path:
     """PNG: rms of each metric vs speed, linearization curves and Monte-Carlo points with CI."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -209,5 +209,5 @@ def plot_comparison(result: Verification, path, n_curve: int = 60) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Equivalent linearization (lines) vs nonlinear Monte-Carlo (points, 95% CI; "
                  f"{result.realizations} roads x {result.duration:g} s)")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     return path

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from halfcar_gym.physics.params import MRDamperParams
+from halfcar_gym.support.figures import DEFAULT_DPI, FORMATS, FigureStyle
 
 CURRENT_MAX = MRDamperParams().current_max   # largest coil current of the paper's damper [A]
 
@@ -180,6 +181,21 @@ def _finite(obj):
     if isinstance(obj, (list, tuple)):
         return [_finite(v) for v in obj]
     return obj
+
+
+def add_figure_options(parser) -> None:
+    """``--format`` and ``--dpi`` of a command that writes figures (:class:`FigureStyle`)."""
+    parser.add_argument("--format", choices=FORMATS, default="png", help="file format of the figures (default png)")
+    parser.add_argument("--dpi", type=whole, default=DEFAULT_DPI,
+                        help=f"resolution of raster figures [dots per inch], 20-1200 (default {DEFAULT_DPI})")
+
+
+def figure_style(args) -> FigureStyle:
+    """The :class:`FigureStyle` of ``--format`` and ``--dpi``; ValueError naming the flag."""
+    try:
+        return FigureStyle(args.format, args.dpi)
+    except ValueError as exc:
+        raise ValueError(f"--{exc}") from None
 
 
 def dumps(obj) -> str:

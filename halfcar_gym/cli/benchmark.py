@@ -49,6 +49,7 @@ def register(sub) -> None:
                         "robustness.csv and robustness.png (J and rms heave_acc_wk per policy and scenario, each "
                         "one's paired change against nominal on the same roads) and, for road events, "
                         "robustness_transient.md")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true",
                    help="print the cells as JSON records, one flat object per cell (J and every metric with "
                         "<name>_ci95; the per-road values are in --out/cells/*.json, all cells one row per "
@@ -119,13 +120,14 @@ def _run(args, client) -> int:
             raise ValueError(f"--scenario: {exc}") from None
     check_scenarios(scenarios, policies, args.speeds, transient=args.transient, duration=args.duration)
     _args.roads_in_memory(args.realizations, args.speeds)
+    style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     recs = run_grid(policies, args.speeds, out, realizations=args.realizations, duration=args.duration,
                     transient=args.transient, seed=args.seed, workers=args.workers, scheduler=client,
                     progress=not args.json, scenarios=scenarios)
     every = recs
     recs = [r for r in every if r["cell"].get("scenario", NOMINAL) == NOMINAL]
-    files = write_results(every, out, paired=args.paired)
+    files = write_results(every, out, paired=args.paired, figure=style)
     csv_path, md_path, figs = files["benchmark.csv"], files["benchmark.md"], files["figures"]
     paired, share = files.get("paired.md"), files.get("share.md")
     robust = None

@@ -20,6 +20,7 @@ def register(sub) -> None:
     p.add_argument("--out", default="out/learning", help="output folder (default out/learning)")
     p.add_argument("--workers", type=_args.whole, default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print the curve points as JSON records")
     p.set_defaults(func=run)
 
@@ -30,6 +31,7 @@ def run(args) -> int:
 
     for name in args.policies:
         curve_folders(name)                 # ValueError naming a policy without a held-out curve, before any run
+    style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     client = connect(args.scheduler) if args.scheduler else None
     try:
@@ -37,7 +39,7 @@ def run(args) -> int:
     finally:
         if client is not None:
             client.close()
-    written = write_learning(out, args.policies)
+    written = write_learning(out, args.policies, figure=style)
     if args.json:
         print(_args.dumps(learning_rows(args.policies, out)))
         return 0

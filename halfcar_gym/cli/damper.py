@@ -40,6 +40,7 @@ def register(sub) -> None:
                    help=f"recorded cycles, at most {MAX_CYCLES} (default 6)")
     _args.add_list(p, "--currents", default=[0.0, 0.5, 1.0, 1.5],
                    help=f"coil currents in [0, {_args.CURRENT_MAX:g}] A (default 0,0.5,1.0,1.5)")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 
@@ -49,18 +50,19 @@ def run(args) -> int:
 
     _args.check(args, amplitude=_amplitude, frequency=_args.real(0.0, unit="Hz", strict_low=True),
                 cycles=_args.integer(1, MAX_CYCLES), currents=_args.current)
+    style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     res = hysteresis_loops(amplitude=args.amplitude, frequency=args.frequency, currents=args.currents,
                            cycles=args.cycles)
-    png = out / "fig3_damper.png"
+    png = style.path(out, "fig3_damper")
     csv_path = out / "fig3_damper.csv"
-    plot_loops(res, png)
+    plot_loops(res, png, dpi=style.dpi)
     write_csv(res, csv_path)
     peak = res.peak_force
     energy = res.energy_per_cycle()
     if args.json:
         print(_args.dumps({
-            "png": str(png), "csv": str(csv_path), "amplitude": res.amplitude, "frequency": res.frequency,
+            "figure": str(png), "csv": str(csv_path), "amplitude": res.amplitude, "frequency": res.frequency,
             "cycles": args.cycles, "dt": res.dt, "currents": res.currents.tolist(),
             "peak_force": peak.tolist(), "energy_per_cycle": energy.tolist(),
         }))

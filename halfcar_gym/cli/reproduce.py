@@ -23,6 +23,7 @@ def register(sub) -> None:
                    help="short Monte-Carlo (fewer, shorter roads at two speeds); same analysis speeds and "
                         "sensitivity table as the default")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the Monte-Carlo roads (default 0)")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     p.set_defaults(func=run)
 
@@ -37,6 +38,7 @@ def run(args) -> int:
     from halfcar_gym.support.files import write_csv
 
     _args.check(args, seed=_args.seed)
+    style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     t0 = time.perf_counter()
     # both modes judge the same analysis speeds; quick shortens the Monte-Carlo only
@@ -47,7 +49,7 @@ def run(args) -> int:
         rep = reproduce(np.arange(2.0, 24.01, 2.0), mc_speeds=np.array([4.0, 8.0, 12.0, 16.0, 20.0, 24.0]),
                         mode="default", realizations=12, duration=60.0, transient=20.0, seed=args.seed,
                         progress=not args.json)
-    figs = write_figures(rep, out)
+    figs = write_figures(rep, out, figure=style)
     md, html, js = write_report(rep, out, figs)
     verdicts = claims(rep)
     rows = [{"where": c.where, "claim": c.text, "verdict": c.verdict, "reason": c.reason} for c in verdicts]

@@ -24,7 +24,8 @@ def register(sub) -> None:
     p.add_argument("--realizations", type=_args.whole, default=20,
                    help="independent roads per case, >= 2 for the intervals (default 20)")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed (default 0)")
-    p.add_argument("--out", type=Path, default=Path("."), help="directory of the PNG (default: current)")
+    p.add_argument("--out", type=Path, default=Path("."), help="directory of the figure (default: current)")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)
 
@@ -38,13 +39,14 @@ def run(args) -> int:
     _args.distinct_speeds("--speeds", args.speeds)
     _args.distinct("--currents", args.currents)
     _args.roads_in_memory(args.realizations, args.speeds)
+    style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     res = compare(args.speeds, args.currents, duration=args.duration, transient=args.transient,
                   realizations=args.realizations, seed=args.seed, progress=not args.json)
-    png = plot_comparison(res, out / "verify_linearization.png")
+    png = plot_comparison(res, style.path(out, "verify_linearization"), dpi=style.dpi)
     if args.json:
         print(_args.dumps({
-            "png": str(png), "duration": res.duration, "transient": res.transient,
+            "figure": str(png), "duration": res.duration, "transient": res.transient,
             "realizations": res.realizations, "seed": res.seed, "passed": res.passed(),
             "diverged": res.diverged(), "max_abs_rel_error": res.max_abs_error(),
             "rows": [{"speed": r.speed, "current_front": r.current_front, "current_rear": r.current_rear,

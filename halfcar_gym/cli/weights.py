@@ -34,6 +34,7 @@ def register(sub) -> None:
                    help="bits per weight of the binary coding, 2..52 (default 16; only with --coding binary)")
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the search (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/weights"), help="output folder (default out/weights)")
+    _args.add_figure_options(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -48,6 +49,7 @@ def run(args) -> int:
     if args.bits is not None and args.coding != "binary":
         raise ValueError("--bits is only allowed with --coding binary")
     _args.distinct_speeds("--speeds", args.speeds)
+    style = _args.figure_style(args)
     _args.output_folder("--out", args.out)
     search = select_weights(speeds=args.speeds, preview_distance=args.preview_distance,
                             population=args.population, generations=args.generations, seed=args.seed,
@@ -57,7 +59,7 @@ def run(args) -> int:
                "seed": args.seed}
     write_atomic(args.out / "weights.json", json.dumps(summary, indent=1))
     write_csv(args.out / "weights.csv", front_rows(summary))
-    png = plot_front(summary, args.out / "fig05_pareto.png")
+    png = plot_front(summary, style.path(args.out, "fig05_pareto"), dpi=style.dpi)
     if args.json:
         print(json.dumps(summary))
         return 0

@@ -348,7 +348,7 @@ def front_rows(summary: dict) -> list[dict]:
              **{f"rho_{n}": weights[n] for n in names}} for kind, i, feasible, objectives, weights in points]
 
 
-def plot_front(pareto: dict, path: str | os.PathLike) -> Path:
+def plot_front(pareto: dict, path: str | os.PathLike, *, dpi: int = 110) -> Path:
     """PNG of a front (the paper's Fig. 5): objectives over their maxima, compromise, paper's rho.
 
     ``pareto`` holds ``objectives`` (K, 3), ``feasible`` (K,), ``compromise`` and ``paper`` (3,),
@@ -379,6 +379,6 @@ def plot_front(pareto: dict, path: str | os.PathLike) -> Path:
     ax.legend(fontsize=7)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

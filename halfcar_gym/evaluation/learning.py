@@ -153,7 +153,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot(rows: list[dict[str, Any]], path: Path) -> Path:
+def _plot(rows: list[dict[str, Any]], folder: Path, figure) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,13 +180,13 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> Path:
     for row in axes:
         row[0].set_ylabel(f"share of attainable improvement [%]\n(dashed: {TEACHER} on the same roads)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    path = figure.save(fig, folder, "learning")
     plt.close(fig)
     return path
 
 
 def write_learning(out: str | os.PathLike, names: Sequence[str] | None = None, *, figures: bool = True,
-                   target: str | os.PathLike | None = None) -> list[Path]:
+                   target: str | os.PathLike | None = None, figure=None) -> list[Path]:
     """``learning.csv``, ``learning.md`` (and ``learning.png``) of the policies ``names`` (default
     those of ``out/policies.json``) from their curves and the reference cells in ``out``, written
     to ``target`` (default ``out``); returns the paths."""
@@ -209,5 +209,7 @@ def write_learning(out: str | os.PathLike, names: Sequence[str] | None = None, *
     write_atomic(written[0], buf.getvalue())
     write_atomic(written[1], _table(rows))
     if figures:
-        written.append(_plot(rows, target / "learning.png"))
+        from halfcar_gym.support.figures import FigureStyle
+
+        written.append(_plot(rows, target, figure or FigureStyle()))
     return written

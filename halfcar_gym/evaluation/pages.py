@@ -47,6 +47,7 @@ from halfcar_gym.evaluation.tables import (
     share_table,
     write_table,
 )
+from halfcar_gym.support.figures import PNG, FigureStyle
 from halfcar_gym.support.files import write_atomic
 
 __all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", "bound_table", "fill_blocks",
@@ -66,7 +67,8 @@ BLOCK = re.compile(r"(<!-- results:start (?P<name>[^ ]+) -->\n)(?P<body>.*?)(<!-
 
 
 def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, paired: str | None = None,
-                  cells: str | os.PathLike | None = None, figures: bool = True) -> dict[str, Path | list[Path]]:
+                  cells: str | os.PathLike | None = None, figures: bool = True,
+                  figure: FigureStyle = PNG) -> dict[str, Path | list[Path]]:
     """Every table (and, with ``figures``, every figure) of a benchmark folder from its cell records.
 
     ``records`` are the benchmarked cells (every scenario; clairvoyant cells are left out and found
@@ -85,12 +87,12 @@ def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, 
             if p is not None:
                 written[p.name] = p
         if figures:
-            written["robustness.png"] = plot_robustness(every, out)
+            written["robustness.png"] = plot_robustness(every, out, figure=figure)
     for p in write_table(recs, out):
         written[p.name] = p
     bounds = bound_cells(out if cells is None else cells, recs)
     if figures:
-        figs += plot_grid(recs, out, bounds=bounds)
+        figs += plot_grid(recs, out, bounds=bounds, figure=figure)
     if paired is not None:
         written["paired.md"] = paired_table(recs, paired, out)
     if bounds and any(r["cell"]["policy"] == SHARE_REFERENCE for r in recs):

@@ -12,6 +12,7 @@ import numpy as np
 
 from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.physics.metrics import COMFORT_METRIC_UNITS, METRIC_UNITS
+from halfcar_gym.support.figures import PNG, FigureStyle
 
 from .cells import BOUND_POLICY, record_scenario
 from .tables import ROBUSTNESS_METRICS
@@ -20,7 +21,7 @@ __all__ = ["plot_grid", "plot_robustness"]
 
 
 def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
-              bounds: Sequence[dict[str, Any]] = ()) -> list[Path]:
+              bounds: Sequence[dict[str, Any]] = (), figure: FigureStyle = PNG) -> list[Path]:
     """PNG figures of J and of every metric against speed, one line per policy, 95 % bands;
     ``bounds`` (clairvoyant cells, :func:`~halfcar_gym.evaluation.tables.bound_cells`) shade the
     region of J below the bound."""
@@ -51,24 +52,26 @@ def plot_grid(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
             b = sorted(bounds, key=lambda r: r["cell"]["speed"])
             v = np.array([r["cell"]["speed"] for r in b])
             y, h = np.array([r["J"] for r in b]), np.array([r["J_ci95"] for r in b])
-            ax.fill_between(v, 0.0, y, color="0.85", lw=0, label="below the clairvoyant bound")
-            ax.fill_between(v, y - h, y + h, color="0.55", alpha=0.5, lw=0)
+            ax.fill_between(v, 0.0, y - h, facecolor="none", edgecolor="0.75", hatch="///", lw=0,
+                            label="below the clairvoyant bound")
+            ax.fill_between(v, y - h, y + h, color="0.35", alpha=0.45, lw=0, label="the bound's 95 % interval")
             ax.plot(v, y, color="k", lw=1.2, label=f"{BOUND_POLICY} (upper estimate of the optimum)")
             ax.set_ylim(bottom=0.0)
         ax.set_xlabel("speed V [m/s]")
         ax.set_ylabel("J (Eq. 26) [-]" if key == "J" else f"rms {key} [{unit}]")
-        ax.set_title("Performance index J" if key == "J" else f"rms {key}")
+        ax.set_title("Performance index J (Eq. 26) against speed" if key == "J" else f"rms {key} against speed",
+                     fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
-        path = out / f"benchmark_{key}.png"
-        fig.savefig(path, dpi=110)
+        path = figure.save(fig, out, f"benchmark_{key}")
         plt.close(fig)
         paths.append(path)
     return paths
 
 
-def plot_robustness(records: Sequence[dict[str, Any]], out: str | os.PathLike) -> Path:
+def plot_robustness(records: Sequence[dict[str, Any]], out: str | os.PathLike, *,
+                    figure: FigureStyle = PNG) -> Path:
     """``robustness.png``: bars of J and of the rms heave_acc_wk per policy (groups) and scenario
     (colours), one row of panels per speed, 95 % intervals as error bars."""
     import matplotlib
@@ -102,7 +105,6 @@ def plot_robustness(records: Sequence[dict[str, Any]], out: str | os.PathLike) -
             if i == 0 and j == 0:
                 ax.legend(fontsize=7)
     fig.tight_layout()
-    path = Path(out) / "robustness.png"
-    fig.savefig(path, dpi=110)
+    path = figure.save(fig, out, "robustness")
     plt.close(fig)
     return path

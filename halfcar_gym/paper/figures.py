@@ -1,4 +1,4 @@
-"""PNG equivalents of the paper's Figs. 5-19 from a :class:`~halfcar_gym.paper.claims.Reproduction`.
+"""Equivalents of the paper's Figs. 5-19 (PNG, SVG or PDF) from a :class:`~halfcar_gym.paper.claims.Reproduction`.
 
 Analytic curves over speed for the five schemes (equivalent linearization for a, d, e; the
 closed-loop frequency-domain rms for b, c), Monte-Carlo markers of the nonlinear car with their
@@ -16,11 +16,14 @@ import numpy as np
 
 from halfcar_gym.control.weights import plot_front
 from halfcar_gym.paper.claims import SCHEMES, Reproduction
+from halfcar_gym.support.figures import PNG, FigureStyle
 
 __all__ = ["write_figures"]
 
 _STYLE = {"a": dict(color="k", ls="-"), "b": dict(color="tab:blue", ls="--"), "c": dict(color="tab:blue", ls="-."),
-          "d": dict(color="tab:red", ls="-", marker="x", ms=4), "e": dict(color="tab:orange", ls="-", marker="*", ms=5)}
+          "d": dict(color="tab:red", ls="-", marker="x", ms=4),
+          # dashed over (d): the two schemes' curves lie close together (Figs. 7-17)
+          "e": dict(color="tab:orange", ls=(0, (5, 3)), marker="*", ms=6, zorder=3)}
 _MC_MARK = {"a": "o", "d": "s", "e": "^"}
 
 _FIGURES = [  # (file stem, paper figure, metric or special, y label)
@@ -45,8 +48,9 @@ def _force_curve(rep: Reproduction, s: str, key: str) -> np.ndarray:
     return rep.rms[s][key]
 
 
-def write_figures(rep: Reproduction, out: str | os.PathLike) -> list[Path]:
-    """PNG equivalents of the paper's Figs. 6-19 in ``out`` (labelled axes with units, legends)."""
+def write_figures(rep: Reproduction, out: str | os.PathLike, *, figure: FigureStyle = PNG) -> list[Path]:
+    """Equivalents of the paper's Figs. 5-19 in ``out`` (labelled axes with units, legends, titles
+    that say what is plotted), in ``figure``'s format and resolution."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -57,19 +61,19 @@ def write_figures(rep: Reproduction, out: str | os.PathLike) -> list[Path]:
 
     def save(fig, stem):
         fig.tight_layout()
-        p = out / f"{stem}.png"
-        fig.savefig(p, dpi=110)
+        p = figure.save(fig, out, stem)
         plt.close(fig)
         paths.append(p)
 
     if rep.pareto:
-        paths.append(plot_front(rep.pareto, out / "fig05_pareto.png"))
+        paths.append(plot_front(rep.pareto, figure.path(out, "fig05_pareto"), dpi=figure.dpi))
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
     ax.loglog(rep.road_psd["omega"], rep.road_psd["welch"], color="0.6", label="simulated profile (Welch)")
     ax.loglog(rep.road_psd["omega"], rep.road_psd["eq1"], "k--", label="target, Eq. (1), one-sided")
     ax.set_xlabel("circular frequency [rad/s]")
     ax.set_ylabel("road PSD [m^2 s/rad]")
-    ax.set_title(f"Fig. 6: road PSD at {rep.settings['road_psd_speed']:g} m/s")
+    ax.set_title(f"Road elevation PSD, simulated and Eq. (1), at {rep.settings['road_psd_speed']:g} m/s "
+                 "(the paper's Fig. 6)", fontsize=9)
     ax.legend()
     ax.grid(alpha=0.3, which="both")
     save(fig, "fig06_road_psd")
@@ -95,18 +99,21 @@ def write_figures(rep: Reproduction, out: str | os.PathLike) -> list[Path]:
                             ms=6, capsize=2, label=f"Monte-Carlo {s}")
         ax.set_xlabel("vehicle speed V [m/s]")
         ax.set_ylabel(ylabel)
-        ax.set_title(f"Fig. {num}")
+        what = ylabel.split(" [")[0]
+        ax.set_title(f"{what[0].upper()}{what[1:]} against speed (the paper's Fig. {num})", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         save(fig, stem)
-    for num, key, unit in ((18, "heave_acc", "(m/s^2)^2 s/rad"), (19, "pitch_acc", "(rad/s^2)^2 s/rad")):
+    for num, key, unit, what in ((18, "heave_acc", "(m/s^2)^2/Hz", "heave acceleration"),
+                                 (19, "pitch_acc", "(rad/s^2)^2/Hz", "pitch acceleration")):
         fig, ax = plt.subplots(figsize=(6.0, 4.0))
         for s, label in SCHEMES.items():
             st = {k: v for k, v in _STYLE[s].items() if k not in ("marker", "ms")}
-            ax.semilogy(rep.omega / (2 * math.pi), rep.psd[s][key], label=label, **st)
+            # per rad/s -> per Hz (S_f = 2 pi S_omega), so that the PSD and its axis share the unit
+            ax.semilogy(rep.omega / (2 * math.pi), 2 * math.pi * rep.psd[s][key], label=label, **st)
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel(f"one-sided PSD of {key} [{unit}]")
-        ax.set_title(f"Fig. {num}: {key} PSD at {rep.psd_speed:g} m/s")
+        ax.set_title(f"One-sided PSD of the {what} at {rep.psd_speed:g} m/s (the paper's Fig. {num})", fontsize=9)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
         save(fig, f"fig{num}_{key}_psd")

@@ -203,9 +203,14 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
             "<th>verdict</th><th>reason</th></tr>",
             *[f"<tr><td>{html.escape(c.where)}</td><td>{html.escape(c.text)}</td><td><b>{c.verdict}</b></td>"
               f"<td>{html.escape(c.reason)}.</td></tr>" for c in cl], "</table>", _md_to_html(choice_md)]
+    mime = {".png": "image/png", ".svg": "image/svg+xml"}
     for p in figures:
-        data = base64.b64encode(p.read_bytes()).decode()
-        body.append(f'<figure><img src="data:image/png;base64,{data}"><figcaption>{p.stem}</figcaption></figure>')
+        if p.suffix in mime:
+            data = base64.b64encode(p.read_bytes()).decode()
+            body.append(f'<figure><img src="data:{mime[p.suffix]};base64,{data}"><figcaption>{p.stem}</figcaption>'
+                        "</figure>")
+        else:                               # a PDF: linked beside the report
+            body.append(f'<p><a href="{html.escape(p.name)}">{html.escape(p.stem)}</a></p>')
     html_path = out / "report.html"
     _write_text(html_path, "<!doctype html><html><head><meta charset='utf-8'><title>halfcar-gym reproduction"
                 "</title></head><body>" + "\n".join(body) + "</body></html>")
