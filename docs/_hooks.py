@@ -2,6 +2,8 @@
 
 * The API reference: one page per layer (``api/<name>.md``) with a mkdocstrings block per
   module found in the package's folders, so a new module appears without editing a page.
+* ``<!-- readme: HEADING -->`` becomes that section of README.md (the home page's set-up, quick
+  example and headline result are the README's, kept once).
 * The environment pages: ``<!-- env-doc: ID -->`` becomes the class docstring of the registered
   environment ``ID`` (built from its ModelDescription), so the page says what the code says.
 * Docstrings: the Sphinx roles (``:class:`~a.B```) become cross-references (mkdocs-autorefs)
@@ -53,6 +55,8 @@ MAPPED = {"baselines": "baselines", "agents": "agents"}
 SOURCE = ROOT / "build" / "api-src"     # mkdocs.yml: the python handler's ``paths``
 
 ENV_DOC = re.compile(r"<!-- env-doc: (\S+) -->")
+#: a section of README.md shown on a page (the home page's set-up, example and result): one text
+README_SECTION = re.compile(r"<!-- readme: (.+?) -->")
 ROLE = re.compile(r":(?:class|func|mod|meth|attr|data|obj):`~?([^`]+)`")
 #: a Sphinx cross-reference role in a docstring: its target, with ``~`` for the last name only
 XREF = re.compile(r":(?:class|func|mod|meth|attr|data|obj|exc):`(?P<short>~?)(?P<target>[^`]+)`")
@@ -230,8 +234,19 @@ def _env_doc(env_id: str) -> str:
     return escape_brackets(ROLE.sub(r"`\1`", inspect.cleandoc(cls.__doc__ or "")))
 
 
+def readme_section(heading: str) -> str:
+    """The body of README.md's ``## heading`` section, its links into ``docs/`` made relative to
+    the documentation's root."""
+    text = (ROOT / "README.md").read_text()
+    m = re.search(rf"^## {re.escape(heading)}\n(.*?)(?=^## |\Z)", text, re.M | re.S)
+    if m is None:
+        raise ValueError(f"README.md has no section '## {heading}' (<!-- readme: {heading} -->)")
+    return re.sub(r"(\]\()docs/", r"\1", m.group(1)).strip() + "\n"
+
+
 def on_page_markdown(markdown, page, config, files):
     markdown = ENV_DOC.sub(lambda m: _env_doc(m.group(1)), markdown)
+    markdown = README_SECTION.sub(lambda m: readme_section(m.group(1)), markdown)
     src = Path(page.file.abs_src_path) if page.file.abs_src_path else None
     if src is None:
         return markdown

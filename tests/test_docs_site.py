@@ -103,3 +103,21 @@ def test_sphinx_roles_become_cross_references_to_the_objects_they_name():
         assert f'identifier="{path}"' in out and f"<code>{shown}</code>" in out, (role, out)
     out = hooks.crossrefs(":func:`no_such_function`", tables, coll)
     assert out == "<code>no_such_function</code>"
+
+
+def test_citation_file_names_this_version():
+    import halfcar_gym
+
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["type"] == "software"
+    assert str(cff["version"]) == halfcar_gym.__version__ and cff["license"] == "MIT"
+
+
+def test_the_home_page_shows_the_readme_sections_it_names():
+    hooks = _hooks()
+    text = (ROOT / "docs" / "index.md").read_text()
+    for heading in re.findall(r"<!-- readme: (.+?) -->", text):
+        body = hooks.readme_section(heading)
+        assert body.strip() and "](docs/" not in body
+    with pytest.raises(ValueError, match="no section"):
+        hooks.readme_section("No such heading")
