@@ -1,6 +1,7 @@
 """Run the benchmark scripts the performance page shows and keep their outputs.
 
-Each script of :data:`halfcar_gym.evaluation.performance.SCRIPTS` runs in its own process with
+Each script of :data:`halfcar_gym.evaluation.performance.SCRIPTS` (and of ``OPTIONAL_SCRIPTS``
+where the package it needs is installed; skipped with one line otherwise) runs in its own process with
 ``--json`` (pinned to one core if asked); its output is written, with the machine it ran on, to
 ``<out>/<script>.json`` as soon as it ends (atomically: an interrupted run keeps the finished
 ones, and ``--only`` re-runs some).  Then ``halfcar-gym pages`` writes the page's table from
@@ -19,7 +20,7 @@ import sys
 from pathlib import Path
 
 from halfcar_gym.evaluation.pages import RESULTS_DIR
-from halfcar_gym.evaluation.performance import FOLDER, SCRIPTS
+from halfcar_gym.evaluation.performance import FOLDER, OPTIONAL_SCRIPTS, SCRIPTS
 from halfcar_gym.support.files import write_atomic
 
 HERE = Path(__file__).resolve().parent
@@ -40,12 +41,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(HERE.parent / RESULTS_DIR / FOLDER),
                         help="folder of the stored outputs (default docs/results/performance)")
-    parser.add_argument("--only", nargs="+", choices=SCRIPTS, help="run these scripts only")
+    parser.add_argument("--only", nargs="+", choices=(*SCRIPTS, *OPTIONAL_SCRIPTS), help="run these scripts only")
     parser.add_argument("--pin-core", type=int, default=None, help="run each script on this CPU only")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for name in args.only or SCRIPTS:
+    from importlib.util import find_spec
+
+    for name in args.only or (*SCRIPTS, *OPTIONAL_SCRIPTS):
+        needs = OPTIONAL_SCRIPTS.get(name)
+        if needs and find_spec(needs) is None:
+            print(f"{name} skipped: needs {needs} (pip install {needs})")
+            continue
         cmd = [sys.executable, str(HERE / f"{name}.py"), "--json"]
         if args.pin_core is not None:
             cmd = ["taskset", "-c", str(args.pin_core)] + cmd

@@ -19,13 +19,17 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FOLDER", "SCRIPTS", "TARGET_PENDULUM_US", "performance_table", "performance_summary"]
+__all__ = ["FOLDER", "SCRIPTS", "OPTIONAL_SCRIPTS", "TARGET_PENDULUM_US", "performance_table",
+           "performance_summary"]
 
 #: the folder under ``docs/results`` that holds the stored benchmark outputs
 FOLDER = "performance"
 #: the scripts of ``benchmarks/`` whose ``--json`` outputs the page shows, in the order they run
 SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start",
            "bench_inference")
+#: scripts whose outputs the page shows when stored: they need a package the project does not
+#: depend on (``bench_zoo``: rl_zoo3)
+OPTIONAL_SCRIPTS = {"bench_zoo": "rl_zoo3"}
 #: Pendulum-v1's step [us] on the machine where the absolute targets were set
 TARGET_PENDULUM_US = 10.0
 
@@ -37,6 +41,10 @@ def _load(folder: Path) -> dict[str, dict[str, Any]]:
         if not path.is_file():
             raise ValueError(f"{path} is missing: run python benchmarks/store.py")
         found[name] = json.loads(path.read_text())
+    for name in OPTIONAL_SCRIPTS:
+        path = folder / f"{name}.json"
+        if path.is_file():
+            found[name] = json.loads(path.read_text())
     return found
 
 
@@ -47,6 +55,7 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
     k, e, w, a, b, c, d = (r[n]["result"] for n in SCRIPTS)
+    z = r.get("bench_zoo", {}).get("result")
     by = {row["policy"]: row for row in d["policies"]}
     fast, mpc = by["learned-fast"], by["mpc-preview"]
     pk = k["pendulum_step_us"]
@@ -99,6 +108,11 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         (f"`learned-fast`: one decision per car, {fast['batch']} cars per call",
          f"{fast['batch_median_us_cpu']:.1f} us",
          f"{fast['batch_over_pendulum_cpu']:.2f} x", f"<= {10.0 / tp:.1f} x (10 us)"),
+        *([("PPO training (`ppo-preview`, 8 cars) by the package's trainer, env-steps",
+            f"{z['package_env_steps_per_s']:.0f} /s",
+            f"{z['package_over_zoo_dummy']:.1f} x rl_zoo3's {z['zoo_dummy_env_steps_per_s']:.0f} /s (DummyVecEnv), "
+            f"{z['package_over_zoo_subproc']:.1f} x its {z['zoo_subproc_env_steps_per_s']:.0f} /s (SubprocVecEnv)",
+            "")] if z else []),
         ("first `gym.make` + reset + step in a fresh process, numba's cache empty (wall clock)",
          f"{c['cold']['total_s']:.1f} s", f"{c['cold']['total_s'] / c['warm']['total_s']:.0f} x a filled cache's "
          f"{c['warm']['total_s']:.1f} s", "<= 5 s"),
