@@ -1,25 +1,25 @@
 """Env-steps per second of PPO trained by rl_zoo3 and by the package's trainer, in one run.
 
 The same configuration (``agents/configs/ppo-preview.json``: 8 cars, the same hyper-parameters,
-observations normalised by VecNormalize) is trained for ``--timesteps`` environment steps:
+observations normalised by VecNormalize; held-out evaluations and checkpoints off) is trained
+from the command line, each way twice, for ``--short`` and ``--timesteps`` environment steps:
 
 * by the RL Baselines3 Zoo from its hyper-parameter file ``agents/zoo/ppo.yml``
   (``agents.zoo``), which builds the 8 cars as single environments in a DummyVecEnv (its
-  default) and in a SubprocVecEnv (``--vec-env subproc``); the rate is stable-baselines3's own
-  ``time/fps`` (environment steps over the time since learning started);
-* by ``agents.train.train`` on the native vector environment (every car in one compiled call),
-  the rate being its environment steps over its wall time (held-out evaluations off).
+  default) or a SubprocVecEnv (``--vec-env subproc``);
+* by ``halfcar-gym train --config``, stable-baselines3 on the native vector environment (every
+  car in one compiled call).
 
-Both include the learning updates, which are the same.  Needs ``rl_zoo3`` (``pip install
-rl_zoo3``; not a dependency of the package).  Usage: ``python benchmarks/bench_zoo.py
-[--timesteps N] [--json]``.
+The rate is the steps between the two runs over the time between them, so that start-up
+(imports, environment and model creation, saving) cancels.  Both include PPO's updates, the same
+in both.  Needs ``rl_zoo3`` (``pip install rl_zoo3``; not a dependency of the package).  Usage:
+``python benchmarks/bench_zoo.py [--timesteps N] [--short M] [--json]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
 import subprocess
 import sys
 import tempfile
@@ -30,44 +30,50 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = "ppo-preview"
 
 
-def zoo_fps(timesteps: int, vec_env: str, folder: Path) -> float:
-    """SB3's last ``time/fps`` of an rl_zoo3 run of :data:`CONFIG`."""
-    from halfcar_gym.agents.config import CONFIG_DIR, training_config
-    from halfcar_gym.agents.zoo import zoo_command
-
-    cfg = training_config(json.loads((CONFIG_DIR / f"{CONFIG}.json").read_text()))
-    cmd = [sys.executable, *zoo_command(cfg, timesteps)[1:], "--vec-env", vec_env, "-f", str(folder),
-           "--eval-freq", "-1"]
-    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    rates = re.findall(r"\|\s*fps\s*\|\s*(\d+)", out)
-    if not rates:
-        raise RuntimeError(f"no fps in rl_zoo3's output:\n{out[-2000:]}")
-    return float(rates[-1])
-
-
-def package_fps(timesteps: int, folder: Path) -> float:
-    """Environment steps per second of ``agents.train.train`` on :data:`CONFIG`."""
+def _config(folder: Path) -> tuple[dict, Path]:
     from halfcar_gym.agents.config import CONFIG_DIR
-    from halfcar_gym.agents.train import train
 
     cfg = json.loads((CONFIG_DIR / f"{CONFIG}.json").read_text())
     cfg["eval"]["every"] = 0
     cfg["checkpoint_every"] = 0
+    path = folder / f"{CONFIG}.json"
+    path.write_text(json.dumps(cfg))
+    return cfg, path
+
+
+def _timed(cmd: list[str]) -> float:
     t0 = time.perf_counter()
-    res = train(cfg, folder, timesteps=timesteps, progress=False)
-    return res.timesteps / (time.perf_counter() - t0)
+    subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True)
+    return time.perf_counter() - t0
+
+
+def commands(folder: Path, steps: int) -> dict[str, list[str]]:
+    """The three ways to train :data:`CONFIG` for ``steps`` environment steps."""
+    from halfcar_gym.agents.config import training_config
+    from halfcar_gym.agents.zoo import zoo_command
+
+    cfg, path = _config(folder)
+    zoo = [sys.executable, *zoo_command(training_config(cfg), steps)[1:], "--eval-freq", "-1"]
+    return {"package": [sys.executable, "-m", "halfcar_gym", "train", "--config", str(path), "--timesteps",
+                        str(steps), "--out", str(folder / f"package-{steps}")],
+            "zoo_dummy": [*zoo, "--vec-env", "dummy", "-f", str(folder / f"dummy-{steps}")],
+            "zoo_subproc": [*zoo, "--vec-env", "subproc", "-f", str(folder / f"subproc-{steps}")]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--timesteps", type=int, default=40960, help="environment steps per run (default 40960)")
+    ap.add_argument("--timesteps", type=int, default=40960, help="environment steps of the long run (default 40960)")
+    ap.add_argument("--short", type=int, default=4096, help="environment steps of the short run (default 4096)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
+    if not 0 < args.short < args.timesteps:
+        ap.error("--short must lie in (0, --timesteps)")
+    res = {"config": CONFIG, "timesteps": args.timesteps, "short": args.short}
     with tempfile.TemporaryDirectory() as tmp:
-        res = {"config": CONFIG, "timesteps": args.timesteps,
-               "package_env_steps_per_s": package_fps(args.timesteps, Path(tmp) / "package"),
-               "zoo_dummy_env_steps_per_s": zoo_fps(args.timesteps, "dummy", Path(tmp) / "zoo-dummy"),
-               "zoo_subproc_env_steps_per_s": zoo_fps(args.timesteps, "subproc", Path(tmp) / "zoo-subproc")}
+        short, long = commands(Path(tmp), args.short), commands(Path(tmp), args.timesteps)
+        for way in short:
+            dt = _timed(long[way]) - _timed(short[way])
+            res[f"{way}_env_steps_per_s"] = (args.timesteps - args.short) / dt
     res["package_over_zoo_dummy"] = res["package_env_steps_per_s"] / res["zoo_dummy_env_steps_per_s"]
     res["package_over_zoo_subproc"] = res["package_env_steps_per_s"] / res["zoo_subproc_env_steps_per_s"]
     if args.json:

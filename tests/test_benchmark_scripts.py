@@ -37,9 +37,11 @@ SMALLEST = {
     "bench_render.py": ["--repeats", "1", "--frames", "1"],
     "bench_scheduled.py": ["--repeats", "1", "--num-envs", "1"],
     "bench_world.py": ["--repeats", "1", "--num-envs", "1", "--inner", "1"],
+    "bench_zoo.py": ["--timesteps", "4096", "--short", "2048"],            # two PPO rollouts of 8 cars
 }
-#: scripts that need the [rl] extra (the SAC networks of sac-scheduled-average)
-NEEDS = {"bench_scheduled.py": "stable_baselines3"}
+#: scripts that need a package beyond the core: the [rl] extra (the SAC networks of
+#: sac-scheduled-average), rl_zoo3 (not a dependency)
+NEEDS = {"bench_scheduled.py": "stable_baselines3", "bench_zoo.py": "rl_zoo3"}
 
 
 def _run(args: list[str]) -> subprocess.CompletedProcess:

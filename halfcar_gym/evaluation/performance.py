@@ -108,11 +108,10 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         (f"`learned-fast`: one decision per car, {fast['batch']} cars per call",
          f"{fast['batch_median_us_cpu']:.1f} us",
          f"{fast['batch_over_pendulum_cpu']:.2f} x", f"<= {10.0 / tp:.1f} x (10 us)"),
-        *([("PPO training (`ppo-preview`, 8 cars) by the package's trainer, env-steps",
-            f"{z['package_env_steps_per_s']:.0f} /s",
-            f"{z['package_over_zoo_dummy']:.1f} x rl_zoo3's {z['zoo_dummy_env_steps_per_s']:.0f} /s (DummyVecEnv), "
-            f"{z['package_over_zoo_subproc']:.1f} x its {z['zoo_subproc_env_steps_per_s']:.0f} /s (SubprocVecEnv)",
-            "")] if z else []),
+        *([("PPO training (`ppo-preview`, 8 cars), env-steps: the package's trainer / rl_zoo3 with DummyVecEnv "
+             "/ with SubprocVecEnv (`bench_zoo.py`, updates included)",
+             f"{z['package_env_steps_per_s']:.0f} / {z['zoo_dummy_env_steps_per_s']:.0f} / "
+             f"{z['zoo_subproc_env_steps_per_s']:.0f} /s", "", "")] if z else []),
         ("first `gym.make` + reset + step in a fresh process, numba's cache empty (wall clock)",
          f"{c['cold']['total_s']:.1f} s", f"{c['cold']['total_s'] / c['warm']['total_s']:.0f} x a filled cache's "
          f"{c['warm']['total_s']:.1f} s", "<= 5 s"),
