@@ -90,3 +90,14 @@ def test_closed_loop_rms_matches_monte_carlo_with_noise(speed):
     for pd in (0.0, 5.0):
         rms, half, ana = _simulate(speed, pd, 0.001, 100.0, 12, 5, noise=True)
         _check_agreement(rms, half, ana)
+
+
+def test_an_unsolvable_filter_names_its_cause():
+    """At R = 1e-4 and 20 m/s the delayed cross terms leave Eq. (35) without a solution at any
+    bound: the error says so (the Hamiltonian on the imaginary axis) and names the way out, which
+    works."""
+    from halfcar_gym.control.hinf import synthesis
+
+    with pytest.raises(ValueError, match=r"R = 0\.0001.*20 m/s.*not even Gamma = inf.*imaginary axis.*independent"):
+        synthesis.design(20.0, noise=1e-4)
+    assert synthesis.design(20.0, noise=1e-4, filter_noise="independent").filter is not None

@@ -442,6 +442,27 @@ class HinfController:
                                   rear_preview=bool(rear_preview))
 
 
+def _filter_failure(model: LinearModel, ix: IndexMatrices, cm: np.ndarray, r: np.ndarray, gamma: float,
+                    q: np.ndarray | None, filter_noise: str, noise: float) -> str:
+    """Why Eq. (35) has no stabilising solution: the bound below the filter's own Gamma_min, or
+    no solution at any bound (then the Hamiltonian's eigenvalues on the imaginary axis say so)."""
+    where = (f"gamma = {gamma:.6g}: the filter Riccati equation (35) has no stabilising solution at R = {noise:g} "
+             f"(noise) and {model.speed:g} m/s with filter_noise={filter_noise!r}")
+    if _filter_riccati(model, ix, cm, r, math.inf, q) is not None:
+        return f"{where}: the bound is below the filter's own Gamma_min; raise gamma (margin)"
+    qq = model.noise_intensity * (np.outer(model.D1, model.D1) + np.outer(model.D2, model.D2)) if q is None else q
+    m = cm.T @ np.linalg.solve(r, cm)
+    ev = np.linalg.eigvals(np.block([[model.F.T, -0.5 * (m + m.T)], [-0.5 * (qq + qq.T), -model.F]]))
+    axis = float(np.min(np.abs(ev.real)) / max(np.abs(ev).max(), 1e-300))
+    cause = (f"its Hamiltonian has eigenvalues on the imaginary axis (smallest |Re| {axis:.1e} of the largest "
+             "|eigenvalue|)" if axis < 1e-10 else "its stabilising solution does not exist")
+    other = ""
+    if q is not None and _filter_riccati(model, ix, cm, r, gamma, None) is not None:
+        other = "; filter_noise='independent' (without the delay's cross terms) has one here"
+    return (f"{where}: not at any bound, not even Gamma = inf, as {cause}, so no gamma helps; "
+            f"try a larger noise R{other}")
+
+
 def design_filter(ctrl: HinfController, *, noise: float = 1e-3, filter_noise: str = "delayed",
                   filter_preview: tuple[float, bool] = (0.0, True), rtol: float = 1e-4) -> HinfController:
     """``ctrl`` with the H-infinity filter of Eqs. (33)-(35) (re)designed at its bound.
@@ -466,8 +487,7 @@ def design_filter(ctrl: HinfController, *, noise: float = 1e-3, filter_noise: st
         q = delayed_noise_term(model, ctrl.K, ctrl.S, ctrl.Ac, ix.B, pd, bool(rear))
     p = _filter_riccati(model, ix, cm, r, ctrl.gamma, q)
     if p is None:
-        raise ValueError(f"gamma = {ctrl.gamma}: the filter Riccati equation (35) has no solution "
-                         f"(filter_noise={filter_noise!r})")
+        raise ValueError(_filter_failure(model, ix, cm, r, ctrl.gamma, q, filter_noise, noise))
     fmin = _bisect(lambda g: _filter_riccati(model, ix, cm, r, g, q) is not None, rtol)
     filt = HinfFilter(P=p, L=p @ cm.T @ np.linalg.inv(r), Cm=cm, R=r, gamma=ctrl.gamma,
                       gamma_min=fmin, noise_model=filter_noise, preview=(pd, bool(rear)))  # Eq. (34)
