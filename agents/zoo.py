@@ -10,6 +10,11 @@ file).  The Zoo builds its environments one car at a time (``make_vec_env``: a D
 SubprocVecEnv of single envs), so it cannot use the native vector environment; the package's own
 trainer (``halfcar-gym train --config NAME``) does (``benchmarks/bench_zoo.py`` times both).
 Written without PyYAML: every value is a number, a bool or a string.
+
+:func:`zoo_folder` lays a trained network policy out as a Zoo log folder
+(``<folder>/<algo>/<env>_1/``: the model, and beside it ``config.yml``, ``args.yml`` and
+``vecnormalize.pkl`` with the policy's observation statistics), so that ``rl_zoo3.enjoy`` and
+stable-baselines3's ``VecNormalize.load`` take it as they take their own.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from typing import Any
 
 from .config import CONFIG_DIR, training_config
 
-__all__ = ["ZOO_DIR", "ZOO_CONFIGS", "zoo_entry", "zoo_text", "zoo_files", "zoo_command"]
+__all__ = ["ZOO_DIR", "ZOO_CONFIGS", "zoo_entry", "zoo_text", "zoo_files", "zoo_command", "zoo_folder"]
 
 #: where the generated Zoo files are kept
 ZOO_DIR = Path(__file__).resolve().parent / "zoo"
@@ -88,3 +93,52 @@ def zoo_command(cfg, timesteps: int | None = None) -> list[str]:
     if timesteps is not None:
         cmd += ["-n", str(int(timesteps))]
     return cmd
+
+
+def zoo_folder(name: str, folder: str | Path) -> Path:
+    """Write policy ``name`` (a shipped name or training folder of a SAC, TD3 or PPO agent on the
+    observation) as an rl_zoo3 log folder under ``folder``; returns the run folder.  ValueError for
+    a policy the Zoo cannot run as it is (residuals, features, privileged critics, composed ones)."""
+    import shutil
+
+    import numpy as np
+
+    from halfcar_gym.envs.sb3 import make_sb3_vec_env
+
+    from . import load, policy_folder
+    from .policy import LearnedPolicy
+
+    src = policy_folder(name)
+    if src is None:
+        raise ValueError(f"policy: no trained policy {name!r}")
+    policy = load(name)
+    if not isinstance(policy, LearnedPolicy) or policy.residual is not None or policy.features is not None:
+        what = "a residual or feature agent" if isinstance(policy, LearnedPolicy) else f"a {type(policy).__name__}"
+        raise ValueError(f"policy {name!r}: the Zoo runs a network on the observation; this one is {what}")
+    cfg = training_config(json.loads((src / "config.json").read_text()))
+    env = policy.make_env()
+    size = env.observation_space.shape[0]
+    env.close()
+    if len(policy._mean) != size:
+        raise ValueError(f"policy {name!r}: its statistics cover privileged entries beyond the observation")
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env_name = cfg.env_id.replace("/", "-")          # huggingface_sb3.EnvironmentName
+    run = Path(folder) / cfg.algo / f"{env_name}_1"
+    stats = run / env_name
+    stats.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src / "model.zip", run / f"{env_name}.zip")
+    norm = json.loads((src / "normalization.json").read_text())      # the statistics the policy reads
+    venv = VecNormalize(make_sb3_vec_env(cfg.env_id, num_envs=1, **cfg.env_kwargs), norm_obs=True,
+                        norm_reward=False, clip_obs=float(norm["clip_obs"]), epsilon=float(norm["epsilon"]))
+    venv.obs_rms.mean = np.asarray(norm["mean"], dtype=np.float64)
+    venv.obs_rms.var = np.asarray(norm["var"], dtype=np.float64)
+    venv.training = False
+    venv.save(str(stats / "vecnormalize.pkl"))
+    venv.close()
+    entry = zoo_entry(cfg)
+    (stats / "config.yml").write_text("".join(f"{k}: {_scalar(v)}\n" for k, v in entry.items()))
+    kwargs = "".join(f"  {k}: {json.dumps(v)}\n" for k, v in cfg.env_kwargs.items())
+    (stats / "args.yml").write_text(f"algo: {cfg.algo}\nenv: {cfg.env_id}\nenv_kwargs:\n{kwargs}")
+    return run
+
