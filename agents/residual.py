@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from halfcar_gym import baselines
+from halfcar_gym import baselines, registry
 from halfcar_gym.envs.config import at_fixed_speed
 
 from .common import policy_folder
@@ -68,8 +68,8 @@ class ResidualSpec:
     def __init__(self, spec: dict[str, Any], env_id: str, env_kwargs: dict[str, Any]):
         self.name = str(spec.get("base", ""))
         self.law = spec.get("law") or base_law(self.name)      # a structured law's gains, or None
-        if self.name not in baselines.available() and self.law is None:
-            raise ValueError(f"residual 'base' must be one of {baselines.available()} or a structured law "
+        if self.name not in tuple(baselines.support_matrix()) and self.law is None:
+            raise ValueError(f"residual 'base' must be one of {tuple(baselines.support_matrix())} or a structured law "
                              f"(agents/policies/<name>/law.json), got {self.name!r}")
         self.authority = float(spec.get("authority", 2.0))
         if not 0.0 < self.authority <= 2.0:
@@ -90,7 +90,7 @@ class ResidualSpec:
             elif self.space == "force":          # continuous skyhook as the structured law it is
                 self.base = StructuredLaw(env.unwrapped, start_gains(1, 0), 0, 0.0, 1.0, name=self.name)
             else:
-                self.base = baselines.make(self.name, env.unwrapped)
+                self.base = registry.make(self.name, env.unwrapped)
         finally:
             env.close()
 

@@ -444,18 +444,18 @@ def relative_curve(folder: str | os.PathLike, reference: str = "skyhook-continuo
     """Wall time [min], held-out J / the reference policy's J, and the last time step of a run.
 
     Runs evaluate on different road sets (``eval`` in their config.json), so their J are put on
-    one scale by the J of a baseline policy (``baselines.available()``) in each run's environment
+    one scale by the J of a baseline policy (``tuple(baselines.support_matrix())``) in each run's environment
     on its held-out roads."""
     import gymnasium as gym
 
-    from halfcar_gym import baselines
+    from halfcar_gym import registry
 
     folder = Path(folder)
     cfg = training_config(json.loads((folder / "config.json").read_text()))
     rows = read_curve(folder / "learning_curve.csv")
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
     try:
-        ref = held_out_J_of(baselines.make(reference, env), cfg)      # in the run's env, on its roads
+        ref = held_out_J_of(registry.make(reference, env), cfg)      # in the run's env, on its roads
     finally:
         env.close()
     return [r["wall_time"] / 60.0 for r in rows], [r["J"] / ref for r in rows], rows[-1]["timesteps"]

@@ -1,7 +1,9 @@
 """Reference policies for the half-car environments, one interface for all.
 
-``make(name, env, **kw)`` builds a policy for ``env`` (a single, wrapped or vector
-``HalfCarMR-v0`` / ``HalfCarActive-v0``); every policy has ``reset()``,
+They reach users through the policy registry: ``halfcar_gym.registry.make(name, env, **kw)``
+builds one for ``env`` (a single, wrapped or vector ``HalfCarMR-v0`` / ``HalfCarActive-v0``),
+checked against it (:func:`supports`); this package registers them (:func:`policy_specs`), and
+:func:`support_matrix` says where each runs.  Every policy has ``reset()``,
 ``act(observation) -> action`` (normalised to [-1, 1]) and the stable-baselines3-like
 ``predict(observation, state=None, episode_start=None, deterministic=True)`` for batches.
 Policies read everything (speed, road samples) from the observation.
@@ -38,11 +40,12 @@ from .equivalent import ELOptimal, HinfEquivalent, HinfEquivalentPreview
 from .mpc import MPC, MPCPreview
 from .passive import Hard, Soft
 
-__all__ = ["make", "available", "support_matrix", "supports", "policy_specs", "Policy", "REGISTRY"]
+__all__ = ["support_matrix", "supports", "models_of", "policy_specs", "Policy"]
 
 MR, ACTIVE = MR_ENV, ACTIVE_ENV
 
-REGISTRY: dict[str, type[Policy]] = {
+#: name -> class of every reference controller (built through halfcar_gym.registry.make)
+_CLASSES: dict[str, type[Policy]] = {
     "soft": Soft,
     "hard": Hard,
     "hinf-equivalent": HinfEquivalent,
@@ -60,18 +63,13 @@ REGISTRY: dict[str, type[Policy]] = {
 }
 
 
-def available() -> tuple[str, ...]:
-    """Names accepted by :func:`make`."""
-    return tuple(REGISTRY)
-
-
 def support_matrix() -> dict[str, dict[str, str]]:
     """name -> {env id: requirement} for the environments each policy runs on.
 
     The requirement is "any" or the observation / preview the policy needs.
     """
     out: dict[str, dict[str, str]] = {}
-    for name, cls in REGISTRY.items():
+    for name, cls in _CLASSES.items():
         env = MR if "semi-active" in cls.models else ACTIVE
         req = []
         if cls.observations != ("measured", "full"):
@@ -92,15 +90,14 @@ def supports(name: str, env) -> bool:
 
 def _cls(name: str) -> type[Policy]:
     try:
-        return REGISTRY[name]
+        return _CLASSES[name]
     except KeyError:
-        raise ValueError(f"name must be one of {available()}, got {name!r}") from None
+        raise ValueError(f"name must be one of {tuple(_CLASSES)}, got {name!r}") from None
 
 
-def make(name: str, env, **kwargs) -> Policy:
-    """Policy ``name`` for ``env``; keyword arguments go to the policy's constructor."""
-    return _cls(name)(env, **kwargs)
-
+def models_of(name: str) -> tuple[str, ...]:
+    """The car models (``"semi-active"``, ``"active"``) reference controller ``name`` drives."""
+    return tuple(_cls(name).models)
 
 
 def _checker(name: str):
@@ -119,7 +116,7 @@ def policy_specs():
     group ``halfcar_gym.policies``): each made for its environment with the default options."""
     from halfcar_gym.registry import PolicySpec
 
-    for name, cls in REGISTRY.items():
+    for name, cls in _CLASSES.items():
         (env_id, _), = support_matrix()[name].items()
         summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
         yield PolicySpec(name=name, factory=cls, env_id=env_id, summary=summary,

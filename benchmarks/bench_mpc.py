@@ -31,7 +31,7 @@ import numpy as np
 from timing import pendulum_stepper
 
 import halfcar_gym
-from halfcar_gym import baselines
+from halfcar_gym import registry
 
 MR = "halfcar_gym/HalfCarMR-v0"
 
@@ -63,7 +63,7 @@ def counting_osqp_solves():
 def time_policy(name: str, speed: float, decisions: int, warmup: int = 200) -> dict:
     """Per-decision wall and CPU times [s] of ``name`` and of Pendulum-v1 steps between them."""
     env = gym.make(MR, speed=speed)
-    pol = baselines.make(name, env)
+    pol = registry.make(name, env)
     pend = pendulum_stepper()
     obs, _ = env.reset(seed=0)
     for _ in range(warmup):

@@ -158,7 +158,7 @@ def test_shipped_learned_policies_beat_their_reference_on_fresh_roads(policy, re
     from halfcar_gym.evaluation.benchmark import resolve_policy
     from halfcar_gym.evaluation.evaluate import evaluate
 
-    if not {policy, reference} - set(baselines.available()) <= set(agents.available()):
+    if not {policy, reference} - set(tuple(baselines.support_matrix())) <= set(agents.available()):
         pytest.skip("these learned policies are not shipped")
     J = {}
     for name in (policy, reference):

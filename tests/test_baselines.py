@@ -7,33 +7,33 @@ import numpy as np
 import pytest
 
 import halfcar_gym  # noqa: F401  (registers the environments)
-from halfcar_gym import baselines
+from halfcar_gym import baselines, registry
 from halfcar_gym.envs.vector import HalfCarActiveVectorEnv, HalfCarMRVectorEnv
 
 CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() for env_id in envs]
 
 
 def test_registry_and_matrix():
-    assert set(baselines.available()) == {
+    assert set(baselines.support_matrix()) == {
         "soft", "hard", "hinf-equivalent", "hinf-equivalent-preview", "el-optimal", "skyhook", "skyhook-continuous",
         "groundhook", "hybrid", "clipped-optimal", "hinf-active", "hinf-active-preview", "mpc", "mpc-preview"}
-    with pytest.raises(ValueError, match="name"):
-        baselines.make("nope", gym.make("halfcar_gym/HalfCarMR-v0"))
+    with pytest.raises(ValueError, match="policy must be one of"):
+        registry.make("nope", gym.make("halfcar_gym/HalfCarMR-v0"))
     mr = gym.make("halfcar_gym/HalfCarActive-v0")
     with pytest.raises(ValueError, match="env"):
-        baselines.make("soft", mr)
+        registry.make("soft", mr)
     assert not baselines.supports("soft", mr)
     no_preview = gym.make("halfcar_gym/HalfCarActive-v0", preview_distance=0.0)
     assert not baselines.supports("hinf-active-preview", no_preview)
     with pytest.raises(ValueError, match="env"):
-        baselines.make("hinf-active-preview", no_preview)
+        registry.make("hinf-active-preview", no_preview)
 
 
 @pytest.mark.parametrize("name,env_id", CLAIMS)
 def test_full_episode_on_claimed_env(name, env_id):
     """The policy is built on one env instance and drives another: it reads only observations."""
     speed = 12.0
-    policy = baselines.make(name, gym.make(env_id, speed=speed))
+    policy = registry.make(name, gym.make(env_id, speed=speed))
     env = gym.make(env_id, speed=speed)
     assert baselines.supports(name, env)
     obs, _ = env.reset(seed=5)
@@ -53,9 +53,9 @@ def test_full_episode_on_claimed_env(name, env_id):
 @pytest.mark.parametrize("name", ["skyhook", "clipped-optimal", "hinf-equivalent", "hinf-active-preview"])
 def test_predict_on_vector_env_with_resets(name):
     """SB3-shaped predict: batched observations, episode_start resets, different speeds."""
-    cls = HalfCarMRVectorEnv if "semi-active" in baselines.REGISTRY[name].models else HalfCarActiveVectorEnv
+    cls = HalfCarMRVectorEnv if "semi-active" in baselines.models_of(name) else HalfCarActiveVectorEnv
     env = cls(num_envs=3, max_episode_steps=150, speed_range=(8.0, 16.0))
-    policy = baselines.make(name, env)
+    policy = registry.make(name, env)
     obs, _ = env.reset(seed=2)
     start = np.ones(3, dtype=bool)
     state = None
@@ -71,7 +71,7 @@ def test_semi_active_actions_map_to_currents():
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.0)
     obs, _ = env.reset(seed=0)
     for name, expect in (("soft", 0.0), ("hard", 1.5)):
-        p = baselines.make(name, env)
+        p = registry.make(name, env)
         _, _, _, _, info = env.step(p.act(obs))
         np.testing.assert_allclose(info["currents"], [expect, expect])
 
@@ -80,7 +80,7 @@ def test_equivalent_policy_interpolates_node_currents():
     from halfcar_gym.control.equivalence import equivalent_currents
 
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=10.5)
-    p = baselines.make("hinf-equivalent-preview", env, grid=(10.0, 11.0))
+    p = registry.make("hinf-equivalent-preview", env, grid=(10.0, 11.0))
     lo = equivalent_currents(10.0, 5.0).currents
     hi = equivalent_currents(11.0, 5.0).currents
     np.testing.assert_allclose(p.currents(10.5), 0.5 * (np.array(lo) + np.array(hi)), rtol=1e-9)
@@ -93,9 +93,9 @@ def test_continuous_skyhook_law_from_simulator_state():
     """Currents from the simulator's true velocities: I_max min(1, |v_b|/v_sat) while v_b v_rel > 0."""
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=15.0)
     v = env.unwrapped.core.config.vehicle
-    cont = baselines.make("skyhook-continuous", env, saturation_speed=0.1)
-    onoff = baselines.make("skyhook", env)
-    sharp = baselines.make("skyhook-continuous", env, saturation_speed=1e-9)
+    cont = registry.make("skyhook-continuous", env, saturation_speed=0.1)
+    onoff = registry.make("skyhook", env)
+    sharp = registry.make("skyhook-continuous", env, saturation_speed=1e-9)
     obs, _ = env.reset(seed=3)
     partial = 0
     for _ in range(400):
@@ -110,7 +110,7 @@ def test_continuous_skyhook_law_from_simulator_state():
         obs, *_ = env.step(a)
     assert partial > 50
     with pytest.raises(ValueError, match="saturation_speed"):
-        baselines.make("skyhook-continuous", env, saturation_speed=0.0)
+        registry.make("skyhook-continuous", env, saturation_speed=0.0)
 
 
 def test_per_speed_controllers_reset_a_row_that_changes_speed():

@@ -77,7 +77,7 @@ def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
     import gymnasium as gym
     from scipy import stats
 
-    from halfcar_gym import baselines
+    from halfcar_gym import registry
     from halfcar_gym.evaluation.evaluate import evaluate
     from halfcar_gym.evaluation.tables import paired_table
 
@@ -86,7 +86,7 @@ def test_paired_table_is_the_ratio_of_the_direct_J(tmp_path):
     text = paired_table(recs, "skyhook", tmp_path).read_text()
     env = gym.make("halfcar_gym/HalfCarMR-v0")
     for i, v in enumerate((8.0, 16.0)):
-        res = {n: evaluate(baselines.make(n, env), v, speed_index=i, **kw) for n in ("soft", "skyhook")}
+        res = {n: evaluate(registry.make(n, env), v, speed_index=i, **kw) for n in ("soft", "skyhook")}
         ratio = res["soft"].J / res["skyhook"].J
         resid = res["soft"].J_per_road - ratio * res["skyhook"].J_per_road
         h = stats.t.ppf(0.975, 3) * resid.std(ddof=1) / 2.0 / res["skyhook"].J

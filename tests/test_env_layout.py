@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import halfcar_gym
-from halfcar_gym import baselines
+from halfcar_gym import baselines, registry
 from halfcar_gym.analysis.montecarlo import simulate_rms
 from halfcar_gym.envs.config import EnvArgumentError, build_config
 from halfcar_gym.envs.core import HalfCarCore, core_of
@@ -136,7 +136,7 @@ def test_monte_carlo_and_evaluation_drive_the_same_roads():
     of another speed index they scatter by the road-to-road spread."""
     n, speed, trans, dur = 3, 15.0, 0.2, 1.0
     env = gym.make(MR, speed=speed)
-    soft = baselines.make("soft", env)
+    soft = registry.make("soft", env)
     ev = evaluation.evaluate(soft, speed, realizations=n, duration=dur, transient=trans, seed=11, speed_index=0)
     mc = simulate_rms(speed, 0.0, 0.0, duration=dur, transient=trans, realizations=n, seed=11, speed_index=0)
     ms_mc = mc.per_realization ** 2
@@ -147,7 +147,7 @@ def test_monte_carlo_and_evaluation_drive_the_same_roads():
 
 def test_eval_result_names_say_what_they_hold():
     env = gym.make(MR, speed=10.0)
-    ev = evaluation.evaluate(baselines.make("soft", env), 10.0, realizations=2, duration=0.2, transient=0.05)
+    ev = evaluation.evaluate(registry.make("soft", env), 10.0, realizations=2, duration=0.2, transient=0.05)
     assert np.array_equal(ev.rms_per_realization, np.sqrt(ev.mean_squares))
     pooled = np.sqrt(ev.mean_squares.mean(axis=0))
     assert pooled == pytest.approx([ev.rms[k] for k in METRIC_NAMES], rel=1e-12)

@@ -20,7 +20,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import halfcar_gym  # noqa: F401  (registers the environments)
-from halfcar_gym import baselines
+from halfcar_gym import baselines, registry
 from halfcar_gym.analysis.linear import active_model
 from halfcar_gym.control import hinf, mpc
 from halfcar_gym.evaluation.evaluate import evaluate, road_seeds
@@ -105,7 +105,7 @@ def test_damper_observer_follows_the_simulated_damper_forces():
     dv = np.stack([mpc.damper_vector(MRDamperParams())] * 2)
     state = np.zeros((1, 2, 2))
     lay = baselines.base.ObservationLayout(env.unwrapped.config)
-    clipped = baselines.make("clipped-optimal", env)
+    clipped = registry.make("clipped-optimal", env)
     rng = np.random.default_rng(1)
     errs, forces = [], []
     old = lay.strokes(obs[None, :])
@@ -131,7 +131,7 @@ def test_kalman_filter_tracks_the_simulated_states_from_the_measured_observation
     observation); without the road preview the absolute heights are not observed, so there
     the check is on the velocities and on the strokes derived from the estimate."""
     env = gym.make(MR, speed=10.0)
-    pol = baselines.make(name, env)
+    pol = registry.make(name, env)
     obs, _ = env.reset(seed=3)
     true, est = [], []
     for k in range(800):
@@ -189,7 +189,7 @@ def _lq_preview_check(realizations: int, duration: float):
     speed = 10.0
     kw = dict(force_max=1e5, observation="full")
     env = gym.make(ACTIVE, **kw)
-    pol = baselines.make("mpc-preview", env, horizon=5)
+    pol = registry.make("mpc-preview", env, horizon=5)
     assert pol.tail_damping is None                                  # the LQ tail on the active car
     res = evaluate(pol, speed, env_id=ACTIVE, env_kwargs=kw, realizations=realizations, duration=duration)
     lq = hinf.closed_loop_rms(hinf.design(speed, gamma=math.inf, with_filter=False), 5.0, rear_preview=True,
@@ -211,7 +211,7 @@ def test_unconstrained_mpc_on_the_active_car_reaches_the_lq_preview_index_precis
 @pytest.mark.parametrize("name", ["mpc-preview", "mpc"])
 def test_currents_stay_in_the_damper_range_on_a_rough_road(name):
     env = gym.make(MR, speed=15.0, road_class="E")
-    pol = baselines.make(name, env)
+    pol = registry.make(name, env)
     obs, _ = env.reset(seed=7)
     imax = MRDamperParams().current_max
     physical = pol._physical
@@ -230,7 +230,7 @@ def test_a_car_gets_the_same_actions_alone_and_in_a_batch(name):
     speed, n, steps = 12.0, 3, 60
     seeds = road_seeds(9, 0, n)
     venv = gym.make_vec(MR, num_envs=n, vectorization_mode="vector_entry_point", speed=speed)
-    pol = baselines.make(name, venv)
+    pol = registry.make(name, venv)
     obs, _ = venv.reset(seed=seeds)
     batch = []
     for _ in range(steps):
@@ -240,7 +240,7 @@ def test_a_car_gets_the_same_actions_alone_and_in_a_batch(name):
     batch = np.array(batch)
     for k in (0, 2):
         env = gym.make(MR, speed=speed)
-        alone = baselines.make(name, env)
+        alone = registry.make(name, env)
         o, _ = env.reset(seed=seeds[k])
         for t in range(steps):
             a = alone.act(o)
@@ -252,7 +252,7 @@ def test_vector_env_with_speed_draws_and_resets_and_an_env_without_preview():
     from halfcar_gym.envs.vector import HalfCarMRVectorEnv
 
     env = HalfCarMRVectorEnv(num_envs=3, max_episode_steps=120, speed_range=(8.0, 16.0))
-    pol = baselines.make("mpc-preview", env)
+    pol = registry.make("mpc-preview", env)
     obs, _ = env.reset(seed=2)
     start = np.ones(3, dtype=bool)
     for _ in range(300):
@@ -262,7 +262,7 @@ def test_vector_env_with_speed_draws_and_resets_and_an_env_without_preview():
         start = term | trunc
         assert np.all(np.isfinite(r)) and not info["diverged"].any()
     single = gym.make(MR, preview_distance=0.0)
-    pol = baselines.make("mpc", single)
+    pol = registry.make("mpc", single)
     o, _ = single.reset(seed=1)
     for _ in range(100):
         o, r, *_ = single.step(pol.act(o))
@@ -272,13 +272,13 @@ def test_vector_env_with_speed_draws_and_resets_and_an_env_without_preview():
 def test_bad_arguments_name_the_field():
     env = gym.make(MR)
     with pytest.raises(ValueError, match="horizon"):
-        baselines.make("mpc-preview", env, horizon=0)
+        registry.make("mpc-preview", env, horizon=0)
     with pytest.raises(ValueError, match="feedback"):
-        baselines.make("mpc", env, feedback="state")
+        registry.make("mpc", env, feedback="state")
     with pytest.raises(ValueError, match="preview_distance"):
-        baselines.make("mpc-preview", env, preview_distance=8.0)
+        registry.make("mpc-preview", env, preview_distance=8.0)
     with pytest.raises(ValueError, match="env"):
-        baselines.make("mpc-preview", gym.make(MR, preview_distance=0.0))
+        registry.make("mpc-preview", gym.make(MR, preview_distance=0.0))
     assert baselines.supports("mpc", gym.make(MR, preview_distance=0.0))
     with pytest.raises(ValueError, match="mode"):
         mpc.mpc_design(mpc.prediction_model(10.0, 0.005), 5, mode="oracle")

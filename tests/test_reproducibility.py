@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, SOURCE_LAYOUT_PRELUDE
 
-from halfcar_gym import baselines
+from halfcar_gym import registry
 from halfcar_gym.evaluation.benchmark import policy_env
 from halfcar_gym.evaluation.evaluate import evaluate
 from halfcar_gym.support.reproducible import matmul_rows, weighted_sum
@@ -96,7 +96,7 @@ def test_the_same_road_gives_the_same_bits_in_batches_of_1_3_4_and_7(name):
     runs = []
     for n in SIZES:
         env = gym.make(env_id, **kw)
-        policy = baselines.make(name, env)
+        policy = registry.make(name, env)
         env.close()
         runs.append(evaluate(policy, 12.0, env_id=env_id, env_kwargs=kw, realizations=n, duration=0.5,
                              transient=0.1, seed=5))

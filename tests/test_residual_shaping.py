@@ -11,7 +11,9 @@ from halfcar_gym.agents.residual import HeldLaw, ResidualSpec, ResidualVecEnv, c
 from halfcar_gym.agents.shaping import LQPotentialShaping, lq_value_matrix  # noqa: E402
 from halfcar_gym.agents.train import load_config, train  # noqa: E402
 
-from halfcar_gym import baselines  # noqa: E402
+from halfcar_gym import (
+    registry,
+)
 from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402
 
 pytestmark = pytest.mark.rl
@@ -43,7 +45,7 @@ def test_bad_residual_spec_is_a_clear_error():
 def rollout(n_steps, speed=12.0, seed=1, **env_kwargs):
     """Observations of continuous skyhook driving the paper's road."""
     env = gym.make(ENV, speed=speed, **(env_kwargs or {"preview_distance": 5.0, "preview_points": 10}))
-    sky = baselines.make("skyhook-continuous", env.unwrapped)
+    sky = registry.make("skyhook-continuous", env.unwrapped)
     obs, _ = env.reset(seed=seed)
     out = []
     for _ in range(n_steps):
@@ -99,7 +101,7 @@ def test_residual_env_with_repeat_equals_stepping_the_reference_by_hand():
     spec = ResidualSpec({"base": "skyhook", "authority": 2.0, "repeat": k}, ENV, KW)
     wrapped = ResidualVecEnv(make_sb3_vec_env(ENV, num_envs=n, seed=5, info_keys=(), **KW), spec)
     plain = make_sb3_vec_env(ENV, num_envs=n, seed=5, info_keys=(), **KW)
-    sky = baselines.make("skyhook", gym.make(ENV, preview_distance=5.0, preview_points=10).unwrapped)
+    sky = registry.make("skyhook", gym.make(ENV, preview_distance=5.0, preview_points=10).unwrapped)
     obs_w, obs_p = wrapped.reset(), plain.reset()
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -130,7 +132,7 @@ def test_untrained_residual_policy_is_its_reference_exactly(tmp_path):
     pol = load(str(tmp_path))
     env = gym.make_vec(ENV, num_envs=3, vectorization_mode="vector_entry_point", speed=12.0,
                        preview_distance=5.0, preview_points=10, control_period=0.005)
-    sky = baselines.make("skyhook", env)
+    sky = registry.make("skyhook", env)
     obs, _ = env.reset(seed=1)
     pol.reset()
     for _ in range(20):

@@ -18,7 +18,9 @@ from halfcar_gym.agents.structured import (  # noqa: E402
 from halfcar_gym.agents.train import load_config, train  # noqa: E402
 
 import halfcar_gym  # noqa: E402, F401
-from halfcar_gym import baselines  # noqa: E402
+from halfcar_gym import (
+    registry,
+)
 
 pytestmark = pytest.mark.rl
 
@@ -27,7 +29,7 @@ KW = dict(preview_distance=5.0, preview_points=10)
 
 def rollout_observations(env, steps=300, seed=4):
     """Observations of a car driven by on-off skyhook (all damper regimes occur)."""
-    pol = baselines.make("skyhook", env)
+    pol = registry.make("skyhook", env)
     obs, _ = env.reset(seed=seed)
     out = []
     for _ in range(steps):
@@ -40,7 +42,7 @@ def test_start_gains_are_continuous_skyhook():
     """The search's starting point gives the same actions as baselines.ContinuousSkyhook."""
     env = gym.make("halfcar_gym/HalfCarMR-v0", speed=9.0, **KW)
     obs = rollout_observations(env)
-    sky = baselines.make("skyhook-continuous", env, saturation_speed=0.1)
+    sky = registry.make("skyhook-continuous", env, saturation_speed=0.1)
     for order in (1, 3):
         law = StructuredLaw(env, start_gains(order, 9), 9, 14.5, 9.5)
         np.testing.assert_allclose(law.predict(obs)[0], sky.predict(obs)[0], atol=1e-6)
@@ -224,7 +226,7 @@ def test_shipped_laws_beat_continuous_skyhook_and_the_law_with_less_road_informa
     env = gym.make("halfcar_gym/HalfCarMR-v0", **KW)
     runs = {name: (agents.load(name), json.loads((agents.POLICY_DIR / name / "config.json").read_text())
                    ["env_kwargs"]) for name in laws}
-    runs["skyhook-continuous"] = (baselines.make("skyhook-continuous", env), KW)
+    runs["skyhook-continuous"] = (registry.make("skyhook-continuous", env), KW)
     J = {name: evaluate(pol, speed, env_kwargs={k: v for k, v in kw.items() if k != "speed_range"},
                         realizations=12, duration=6.0, seed=99).J_per_road
          for name, (pol, kw) in runs.items()}

@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import halfcar_gym  # noqa: F401
-from halfcar_gym import baselines
+from halfcar_gym import registry
 from halfcar_gym.envs.config import EnvArgumentError, build_config
 from halfcar_gym.envs.vector import HalfCarMRVectorEnv
 from halfcar_gym.physics.params import MRDamperParams, VehicleParams
@@ -237,8 +237,8 @@ def test_model_based_policy_keeps_the_nominal_model():
     nominal = gym.make(MR)
     mismatched = gym.make(MR, randomize={"payload": (300.0, 300.0), "tire_scale": (0.7, 0.7),
                                          "damper_scale": (0.5, 0.5)})
-    p0 = baselines.make("hinf-equivalent", nominal)
-    p1 = baselines.make("hinf-equivalent", mismatched)
+    p0 = registry.make("hinf-equivalent", nominal)
+    p1 = registry.make("hinf-equivalent", mismatched)
     obs, _ = mismatched.reset(seed=3)
     for a in _actions(100, 9):
         np.testing.assert_array_equal(p1.act(obs), p0.act(obs))

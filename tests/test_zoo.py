@@ -50,10 +50,10 @@ def test_a_zoo_folder_acts_as_the_policy_under_sb3s_own_loaders(tmp_path):
     reads them), give the package's actions on a real episode."""
     pytest.importorskip("stable_baselines3")
     import numpy as np
+    from halfcar_gym.agents import load
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from halfcar_gym.agents import load
     from halfcar_gym.envs.sb3 import make_sb3_vec_env
 
     run = zoo.zoo_folder("sac-preview", tmp_path)
