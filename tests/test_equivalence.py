@@ -68,3 +68,16 @@ def test_force_constraints_39_40_report():
 def test_bad_speed():
     with pytest.raises(ValueError, match="speed"):
         equivalence.equivalent_currents(-1.0)
+
+
+def test_the_road_driven_share_is_the_loop_without_measurement_noise():
+    """matched_share="road" matches the mean square the road alone drives: the combined force of
+    the same loop computed with the measurement noise switched off."""
+    design = hinf.design(20.0)
+    full = hinf.closed_loop_rms(design, 0.0)
+    road = equivalence.equivalent_currents(20.0, closed_loop=full, matched_share="road")
+    quiet = hinf.closed_loop_rms(design, 0.0, measurement_noise=False)
+    assert road.target_rms == pytest.approx((quiet.rms["combined_front"], quiet.rms["combined_rear"]), rel=1e-9)
+    assert all(r < f for r, f in zip(road.target_rms, (full.rms["combined_front"], full.rms["combined_rear"])))
+    with pytest.raises(ValueError, match="matched_share"):
+        equivalence.equivalent_currents(20.0, closed_loop=full, matched_share="noise")

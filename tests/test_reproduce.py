@@ -93,7 +93,7 @@ def test_sensitivity_csv_parses_and_the_report_names_choices_and_mode(rep, tmp_p
     assert head.startswith("Mode: **custom**") and "m/s" in head
     assert "What this means when you use the package" in text and "Sensitivity of the verdicts" in text
     for fld in ("preview_distance", "margin", "adjoint", "noise", "feedback", "filter_noise",
-                "rear_preview_at_zero", "combined_sign", "matched_force", "road_source"):
+                "rear_preview_at_zero", "combined_sign", "matched_force", "matched_share", "road_source"):
         assert f"(`{fld}`)" in text
     assert "Stand under every choice" in text and "Fall under every choice" in text
     assert (tmp_path / "paper_choices.md").read_text().count("| # | where | claim |") == 1

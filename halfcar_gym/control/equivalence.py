@@ -28,10 +28,13 @@ from halfcar_gym.control import hinf
 from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams, check_real
 
 __all__ = ["EquivalentCurrents", "ForceConstraint", "equivalent_currents", "equivalent_current_sweep",
-           "force_constraints", "MATCHED_FORCES"]
+           "force_constraints", "MATCHED_FORCES", "MATCHED_SHARES"]
 
 #: Which H-infinity force the currents match: the combined force CF of Eqs. (39)-(40) or u alone.
 MATCHED_FORCES = ("combined", "actuator")
+#: the part of the H-infinity force's mean square the MR force matches: all of it, or the road-driven
+#: share only (without the filter's measurement-noise share; :class:`hinf.ClosedLoopRMS`)
+MATCHED_SHARES = ("all", "road")
 
 
 @dataclass(frozen=True)
@@ -123,26 +126,34 @@ def equivalent_currents(speed: float, preview_distance: float = 0.0, *, rear_pre
                         damper_rear: MRDamperParams | None = None, road: RoadParams | None = None,
                         weights=None, xtol: float = 1e-6, max_sweeps: int = 30,
                         closed_loop: hinf.ClosedLoopRMS | None = None,
-                        matched_force: str = "combined") -> EquivalentCurrents:
+                        matched_force: str = "combined", matched_share: str = "all") -> EquivalentCurrents:
     """Front and rear currents [A] with ``E[U_MR^2] = E[CF_Hinf^2]`` at speed V [m s^-1].
 
     preview_distance: P_D [m] of the H-infinity design (0: "without preview"); feedback,
     measurement_noise: as in :func:`halfcar_gym.control.hinf.closed_loop_rms`; controller: a ready
     :class:`halfcar_gym.control.hinf.HinfController` (default: the paper's design at ``speed``);
     closed_loop: its ready closed-loop rms (then the preceding loop settings are not used);
-    matched_force: "combined" (the paper's CF) or "actuator" (the H-infinity force u alone).
+    matched_force: "combined" (the paper's CF) or "actuator" (the H-infinity force u alone);
+    matched_share: "all" of its mean square, or the "road"-driven share only (the measurement
+    noise of the H-infinity filter drives the rest).
     """
     speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
     xtol = check_real("xtol", xtol, 0.0, strict_low=True)
     if matched_force not in MATCHED_FORCES:
         raise ValueError(f"matched_force must be one of {MATCHED_FORCES}, got {matched_force!r}")
+    if matched_share not in MATCHED_SHARES:
+        raise ValueError(f"matched_share must be one of {MATCHED_SHARES}, got {matched_share!r}")
     cl = closed_loop
     if cl is None:
         ctrl = controller or hinf.design(speed, weights=weights, vehicle=vehicle, road=road)
         cl = hinf.closed_loop_rms(ctrl, preview_distance, rear_preview=rear_preview, feedback=feedback,
                                   measurement_noise=measurement_noise)
     prefix = "combined_" if matched_force == "combined" else "force_"
-    target = (cl.rms[prefix + "front"], cl.rms[prefix + "rear"])
+    if matched_share == "all":
+        target = (cl.rms[prefix + "front"], cl.rms[prefix + "rear"])
+    else:
+        target = tuple(math.sqrt(max(float(cl.mean_square_road[hinf.OUTPUT_NAMES.index(prefix + k)]), 0.0))
+                       for k in ("front", "rear"))
     df = damper_front or MRDamperParams()
     dr = damper_rear or MRDamperParams()
     imax = (df.current_max, dr.current_max)

@@ -47,6 +47,8 @@ class Choices:
     rear's wheelbase preview; combined_sign: "physical" (CF = u - C x stroke rate, the
     damper's force on the body) or "printed" (the paper's CF = u + C x stroke rate);
     matched_force: the H-infinity force the MR currents match, "combined" or "actuator";
+    matched_share: of its mean square, "all" or the "road"-driven share only (without the
+    filter's measurement-noise share);
     road_source: the Monte-Carlo road generator ("ou": exact Ornstein-Uhlenbeck, "cosine":
     the paper's Eq. 43).
     """
@@ -60,6 +62,7 @@ class Choices:
     rear_preview_at_zero: bool = True
     combined_sign: str = "physical"
     matched_force: str = "combined"
+    matched_share: str = "all"
     road_source: str = "ou"
 
 
@@ -82,6 +85,8 @@ CHOICES = (
      (("printed sign CF = U + C x stroke rate", "printed"),)),
     ("matched_force", "force matched by the MR currents (d), (e)", "combined force CF",
      (("actuator force matched", "actuator"),)),
+    ("matched_share", "share of that force's mean square matched", "all of it, the filter's measurement-noise share "
+     "included (R read in SI units)", (("road-driven share only", "road"),)),
     ("road_source", "Monte-Carlo road generator", "exact Ornstein-Uhlenbeck (AR(1)) samples",
      (("Eq. (43) cosine-sum road", "cosine"),)),
 )

@@ -108,9 +108,10 @@ def analyse(speeds, choices: Choices | None = None, psd_speed: float = 20.0, *, 
             psd_loops = {"ctrl": ctrl, "loops": loops}
         row = []
         for s, b in (("d", "b"), ("e", "c")):
-            eq_key = ("currents", id(cl[b]), ch.matched_force)
+            eq_key = ("currents", id(cl[b]), ch.matched_force, ch.matched_share)
             if eq_key not in bounds:
-                bounds[eq_key] = equivalence.equivalent_currents(v, closed_loop=cl[b], matched_force=ch.matched_force)
+                bounds[eq_key] = equivalence.equivalent_currents(v, closed_loop=cl[b], matched_force=ch.matched_force,
+                                                                 matched_share=ch.matched_share)
             eq = bounds[eq_key]
             if abs(v - psd_speed) < 1e-9:
                 lin_models[s] = eq.linearization.model
