@@ -115,3 +115,21 @@ def test_reproduce_still_offers_the_names_of_claims_figures_and_report():
     """The CLI's and users' former imports from halfcar_gym.paper.reproduce keep working."""
     assert (reproduce.claims, reproduce.write_figures, reproduce.write_report, reproduce.SCHEMES) == \
         (claims, write_figures, write_report, SCHEMES)
+
+
+def test_the_choices_page_says_where_appendix_c_leaves_the_filter_unsolvable(rep, tmp_path):
+    """The speeds named are those at which the filter with Appendix C's terms fails to exist,
+    checked here by designing it again; the page says so."""
+    from halfcar_gym.control import hinf
+
+    bad = rep.settings["appendix_c_unsolvable"]
+    ch = rep.settings["choices"]
+    for v in rep.speeds:
+        try:
+            hinf.design(float(v), noise=ch["noise"], filter_noise="appendix-c",
+                        filter_preview=(ch["preview_distance"], True))
+            assert float(v) not in bad
+        except ValueError:
+            assert float(v) in bad
+    write_report(rep, tmp_path, [])
+    assert "Appendix C's P1, P2 terms" in (tmp_path / "paper_choices.md").read_text()

@@ -86,6 +86,14 @@ def choices_markdown(rep: Reproduction) -> list[str]:
              "| choice | value used (default) | alternatives judged |", "|---|---|---|"]
     for fld, what, default, alts in CHOICES:
         lines.append(f"| {what} (`{fld}`) | {default} (`{ch[fld]}`) | {'; '.join(a for a, _ in alts)} |")
+    bad = rep.settings.get("appendix_c_unsolvable")
+    if bad is not None:
+        where = (f"at {', '.join(f'{v:g}' for v in bad)} m/s ({len(bad)} of the {len(rep.speeds)} analysis speeds)"
+                 if bad else "at none of the analysis speeds")
+        lines += ["", "Appendix C's P1, P2 terms (the preview's share of the filter noise, "
+                  f"`filter_noise=\"appendix-c\"`) are left out of Eq. (35): with them, and P_D = "
+                  f"{ch['preview_distance']:g} m, R = {ch['noise']:g}, the filter Riccati equation has no "
+                  f"stabilising solution {where}, so they are no alternative that can be judged here."]
     fav = rep.settings.get("favourable_choices")
     if fav:
         diff = ", ".join(f"{k} = {v}" for k, v in fav.items() if v != ch[k]) or "the defaults"

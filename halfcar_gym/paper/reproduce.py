@@ -179,6 +179,20 @@ def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transie
 
 
 @on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
+def appendix_c_unsolvable(speeds, ch: Choices) -> list[float]:
+    """The speeds [m/s] at which Eq. (35) with Appendix C's P1, P2 preview terms
+    (``filter_noise="appendix-c"``, the preview ``ch.preview_distance``) has no stabilising solution
+    at the filter noise ``ch.noise``: why they are not among the alternatives judged."""
+    out = []
+    for v in speeds:
+        try:
+            hinf.design(float(v), margin=ch.margin, adjoint=ch.adjoint, noise=ch.noise, filter_noise="appendix-c",
+                        filter_preview=(ch.preview_distance, True))
+        except ValueError:
+            out.append(float(v))
+    return out
+
+
 def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float = 60.0,
         transient: float = 20.0, psd_speed: float = 20.0, seed: int = 0, progress: bool = True,
         preview_distance: float = PREVIEW_DISTANCE, nsga=(24, 8), sensitivity: bool = True,
@@ -222,7 +236,7 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
         **ana, **mc,
         settings={"preview_distance": base.preview_distance, "realizations": realizations, "duration": duration,
                   "transient": transient, "seed": seed, "road_psd_speed": v6, "mode": mode,
-                  "choices": asdict(base)})
+                  "choices": asdict(base), "appendix_c_unsolvable": appendix_c_unsolvable(speeds, base)})
     if sensitivity:
         results = {"default": rep}
         todo = variants()[1:]
