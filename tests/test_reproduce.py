@@ -133,3 +133,18 @@ def test_the_choices_page_says_where_appendix_c_leaves_the_filter_unsolvable(rep
             assert float(v) in bad
     write_report(rep, tmp_path, [])
     assert "Appendix C's P1, P2 terms" in (tmp_path / "paper_choices.md").read_text()
+
+
+def test_a_claim_on_currents_says_where_the_smaller_one_is_clipped_at_zero(rep):
+    """Fig. 7's I(e) > I(d) is empty where (d)'s current is clipped at 0 A: the reason says so
+    (here with (d)'s front current set to 0 A and clipped at every speed)."""
+    from dataclasses import replace
+
+    cur = {**rep.currents, "d": rep.currents["d"].copy()}
+    clip = {**rep.clipped, "d": rep.clipped["d"].copy()}
+    cur["d"][:, 0], clip["d"][:, 0] = 0.0, True
+    fig7 = claims(replace(rep, currents=cur, clipped=clip))[0]
+    n = len(rep.speeds)
+    assert fig7.where == "Fig. 7" and f"clipped at 0 A at {n} of {n} speeds" in fig7.reason
+    if not np.any(rep.clipped["d"][:, 0] & (rep.currents["d"][:, 0] <= 1e-12)):
+        assert "clipped at 0 A" not in claims(rep)[0].reason

@@ -169,10 +169,15 @@ def claims(rep: Reproduction) -> list[Claim]:
     for k, side in ((0, "front"), (1, "rear")):
         ce, cd = rep.currents["e"][:, k], rep.currents["d"][:, k]
         ratio = rep.target_force["e"][:, k] / rep.target_force["d"][:, k] - 1
+        extra = (f"I(e) - I(d) lies between {np.min(ce - cd):+.2f} and {np.max(ce - cd):+.2f} A, because the rms "
+                 f"matched H-inf force with preview differs from the one without by {percent_range(ratio)}")
+        low = rep.clipped["d"][:, k] & (cd <= 1e-12)      # (d)'s force below what 0 A gives
+        if low.any():
+            extra += (f"; (d)'s {side} current is clipped at 0 A at {int(low.sum())} of {len(v)} speeds "
+                      f"({', '.join(f'{x:g}' for x in v[low])} m/s), where I(e) > I(d) holds for any I(e) > 0 "
+                      "and says nothing of the matching")
         add(f"Fig. {7 + k}", f"{side} current matching H-inf with preview exceeds that without preview",
-            ce > cd + 1e-6, "I(e) > I(d)",
-            f"I(e) - I(d) lies between {np.min(ce - cd):+.2f} and {np.max(ce - cd):+.2f} A, because the rms "
-            f"matched H-inf force with preview differs from the one without by {percent_range(ratio)}")
+            ce > cd + 1e-6, "I(e) > I(d)", extra)
     for force, reading in (("combined", "combined force U + damper force"), ("force", "actuator force U alone")):
         up = [r["c"][f"{force}_{k}"] > r["b"][f"{force}_{k}"] for k in ("front", "rear")]
         add("Sec. 8", f"the H-inf control force with preview exceeds the force without preview (read as the "
