@@ -10,6 +10,8 @@ theme:
 exclude_docs: |
   _hooks.py
   results/nsga/compare.py
+  results/reproduction/summary.md
+  results/reproduction/paper_choices.md
 hooks:
   - docs/_hooks.py
 markdown_extensions:
@@ -76,6 +78,7 @@ nav:
   - The paper:
       - Reproduction: paper.md
       - Unstated choices and verdicts: paper_choices.md
+      - "Stored: reproduction report": results/reproduction/report.md
       - Model notes and corrections: model_notes.md
   - Performance: performance.md
   - API reference:

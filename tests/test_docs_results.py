@@ -19,7 +19,7 @@ from scipy import stats
 from halfcar_gym.cli import main
 from halfcar_gym.evaluation import learning, performance
 from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells
-from halfcar_gym.evaluation.pages import BLOCK, STORED, regenerate, unfilled_cells
+from halfcar_gym.evaluation.pages import BLOCK, REPRODUCTION, STORED, regenerate, unfilled_cells
 from halfcar_gym.evaluation.tables import SHARE_REFERENCE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +29,7 @@ HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuou
             SHARE_REFERENCE)
 
 
-def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER, learning.FOLDER)) -> Path:
+def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER, learning.FOLDER, REPRODUCTION)) -> Path:
     """README.md, docs/*.md and the stored ``folders`` of the repository, copied under ``dest``."""
     (dest / "docs" / "results").mkdir(parents=True)
     shutil.copy(ROOT / "README.md", dest / "README.md")
@@ -94,6 +94,24 @@ def test_a_changed_benchmark_output_changes_the_performance_pages(tmp_path):
     path.unlink()
     with pytest.raises(ValueError, match="benchmarks/store.py"):
         regenerate(root, check=True)
+
+
+def test_the_paper_pages_are_the_stored_reproduction(tmp_path):
+    """docs/paper.md quotes the stored run's summary.md, whose counts are those of the verdicts in
+    its reproduction.csv; a changed summary makes the check fail."""
+    import csv
+
+    folder = ROOT / "docs" / "results" / REPRODUCTION
+    with open(folder / "reproduction.csv", newline="") as fh:
+        verdicts = [r["verdict"] for r in csv.DictReader(fh)]
+    counts = (f"{verdicts.count('reproduced')} reproduced, {verdicts.count('partly')} partly, "
+              f"{verdicts.count('not reproduced')} not reproduced of {len(verdicts)} claims")
+    assert counts in (ROOT / "docs" / "paper.md").read_text()
+    root = _copy_repository(tmp_path)
+    summary = root / "docs" / "results" / REPRODUCTION / "summary.md"
+    summary.write_text(summary.read_text().replace("reproduced of", "reproduced (changed) of"))
+    stale = {p.relative_to(root).as_posix() for p in regenerate(root, check=True)}
+    assert stale == {"docs/paper.md"}
 
 
 def test_headline_table_is_the_cells_mean_over_roads():

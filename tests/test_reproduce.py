@@ -148,3 +148,42 @@ def test_a_claim_on_currents_says_where_the_smaller_one_is_clipped_at_zero(rep):
     assert fig7.where == "Fig. 7" and f"clipped at 0 A at {n} of {n} speeds" in fig7.reason
     if not np.any(rep.clipped["d"][:, 0] & (rep.currents["d"][:, 0] <= 1e-12)):
         assert "clipped at 0 A" not in claims(rep)[0].reason
+
+
+def test_the_noise_share_is_what_a_loop_without_measurement_noise_leaves_out(rep):
+    """Second method: the combined force's mean square of the loop driven by the road alone
+    (measurement_noise=False) is the share of the full loop's that the noise does not drive."""
+    from halfcar_gym.control import hinf
+
+    ch = rep.settings["choices"]
+    i = len(rep.speeds) - 1
+    ctrl = hinf.design(float(rep.speeds[i]), margin=ch["margin"], noise=ch["noise"])
+    for s, pd in (("b", 0.0), ("c", ch["preview_distance"])):
+        full = hinf.closed_loop_rms(ctrl, pd)
+        road = hinf.closed_loop_rms(ctrl, pd, measurement_noise=False)
+        for k, side in enumerate(("front", "rear")):
+            left = (road.rms[f"combined_{side}"] / full.rms[f"combined_{side}"]) ** 2
+            assert abs((1 - rep.noise_share[s][i, k]) - left) < 1e-9
+
+
+def test_the_report_says_why_and_where_the_filter_exists(rep, tmp_path):
+    """The solvability table names the speeds at which designing the filter again fails, per R;
+    the report holds the reasons and the counts that the claims give."""
+    from halfcar_gym.control import hinf
+    from halfcar_gym.paper.report import counts_line, verdict_counts
+
+    ch = rep.settings["choices"]
+    for r, bad in rep.settings["filter_unsolvable"].items():
+        for v in rep.speeds:
+            try:
+                hinf.design(float(v), margin=ch["margin"], noise=float(r))
+                assert float(v) not in bad
+            except ValueError:
+                assert float(v) in bad
+    write_report(rep, tmp_path, [])
+    text = (tmp_path / "report.md").read_text()
+    assert "## Why the verdicts differ from the paper" in text and "noise share (b) front" in text
+    counts = counts_line(verdict_counts(claims(rep)))
+    assert counts in text and counts in (tmp_path / "summary.md").read_text()
+    page = (tmp_path / "paper_choices.md").read_text()
+    assert "| R [SI] | speeds without a filter |" in page and "Appendix C's P1, P2 terms" in page

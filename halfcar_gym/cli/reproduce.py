@@ -14,10 +14,10 @@ def register(sub) -> None:
                                    "MR with the mean-square-equivalent currents without / with preview) "
                                    "over speed: linearization and frequency-domain curves, Monte-Carlo "
                                    "markers, PNG equivalents of Figs. 6-19, and report.md / report.html "
-                                   "listing each claim of the paper with a verdict (also reproduction.csv, "
-                                   "one row per claim), the paper's unstated "
-                                   "choices and how each verdict depends on them (sensitivity.csv, "
-                                   "paper_choices.md).")
+                                   "listing each claim of the paper with a verdict and why it differs from "
+                                   "the paper (also reproduction.csv, one row per claim; summary.md in "
+                                   "short), the paper's unstated choices and how each verdict depends on "
+                                   "them (sensitivity.csv, paper_choices.md).")
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     p.add_argument("--quick", action="store_true",
                    help="short Monte-Carlo (fewer, shorter roads at two speeds); same analysis speeds and "
@@ -33,7 +33,7 @@ def run(args) -> int:
 
     from halfcar_gym.paper.claims import claims
     from halfcar_gym.paper.figures import write_figures
-    from halfcar_gym.paper.report import write_report
+    from halfcar_gym.paper.report import counts_line, verdict_counts, write_report
     from halfcar_gym.paper.reproduce import run as reproduce
     from halfcar_gym.support.files import write_csv
 
@@ -60,5 +60,6 @@ def run(args) -> int:
     width = max(len(c.text) for c in verdicts)
     for c in verdicts:
         print(f"{c.where:<12} {c.text:<{width}}  {c.verdict}")
-    print(f"\nwrote {md}, {html}, {js}, {table} and {len(figs)} figures in {time.perf_counter() - t0:.0f} s")
+    print(f"\n{counts_line(verdict_counts(verdicts))}")
+    print(f"wrote {md}, {html}, {js}, {table}, summary.md and {len(figs)} figures in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -15,7 +15,9 @@ whose name is ``<folder>/<what>``: ``headline`` (:func:`headline_table`), ``boun
 the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in whole; or
 ``performance/table`` and ``performance/summary``, written from the stored outputs of the
 benchmark scripts (:mod:`halfcar_gym.evaluation.performance`); or ``learning/learning.md``, the
-learning curves' table (:mod:`halfcar_gym.evaluation.learning`).
+learning curves' table (:mod:`halfcar_gym.evaluation.learning`); or ``reproduction/summary.md`` and
+``reproduction/paper_choices.md``, files that ``halfcar-gym reproduce --out docs/results/reproduction``
+wrote, copied without their title.
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
 :func:`unfilled_cells` names the stored cells that lack a column of the benchmark table.
@@ -60,6 +62,10 @@ STORED: dict[str, dict[str, Any]] = {
     "robustness": {},
 }
 RESULTS_DIR = Path("docs") / "results"          # relative to the repository root
+#: the stored output of ``halfcar-gym reproduce`` under :data:`RESULTS_DIR`, and its files that
+#: pages may show (copied without their title)
+REPRODUCTION = "reproduction"
+REPRODUCTION_FILES = ("summary.md", "paper_choices.md")
 #: the pages that may hold generated blocks (globs relative to the repository root)
 PAGES = ("README.md", "docs/*.md")
 
@@ -192,6 +198,13 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         folder, _, what = name.partition("/")
         if folder == performance.FOLDER and what in performance.BLOCKS:
             return performance.BLOCKS[what](results / folder)
+        if folder == REPRODUCTION and what in REPRODUCTION_FILES:
+            path = results / folder / what
+            if not path.is_file():
+                raise ValueError(f"generated block {name!r}: {path} is missing (run `halfcar-gym reproduce "
+                                 f"--out {results / folder}`)")
+            text = path.read_text()
+            return text.split("\n", 1)[1].lstrip("\n") if text.startswith("# ") else text
         if folder == learning.FOLDER and what == "learning.md":
             if not (tables / folder / what).is_file():
                 raise ValueError(f"generated block {name!r}: {results / folder} holds no learning curves "
@@ -200,7 +213,8 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         if folder not in STORED or not what:
             raise ValueError(f"generated block {name!r}: the name must be <folder>/<what> with folder one of "
                              f"{sorted(STORED)}, {performance.FOLDER}/<what> with what one of "
-                             f"{sorted(performance.BLOCKS)}, or {learning.FOLDER}/learning.md")
+                             f"{sorted(performance.BLOCKS)}, {learning.FOLDER}/learning.md, or {REPRODUCTION}/<what> "
+                             f"with what one of {list(REPRODUCTION_FILES)}")
         if what == "headline":
             if folder not in loaded:
                 loaded[folder] = load_cells(results / folder)

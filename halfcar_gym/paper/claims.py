@@ -24,7 +24,7 @@ from halfcar_gym.physics.params import PREVIEW_DISTANCE  # [m]; not printed in t
 
 __all__ = ["SCHEMES", "PREVIEW_DISTANCE", "Choices", "CHOICES", "MC_ONLY_CHOICES", "FAVOURABLE", "Reproduction",
            "Claim", "variants", "claims", "percent_range", "favourable_choices", "sensitivity_table",
-           "sensitivity_summary"]
+           "sensitivity_summary", "LINEARIZATION_GROUPS", "linearization_errors"]
 
 SCHEMES = {
     "a": "(a) passive, MR 0 A",
@@ -123,6 +123,10 @@ class Reproduction:
     pareto: dict[str, Any] = field(default_factory=dict)    # NSGA-II front of Fig. 5
     gamma: np.ndarray | None = None                # (S, 2): Gamma_min, Gamma used
     constraints: np.ndarray | None = None          # (S, 2, 2) bool: (39)-(40) hold for (b), (c)
+    noise_share: dict[str, np.ndarray] = field(default_factory=dict)  # "b"/"c" -> (S, 2): measurement
+    #                                                the noise's share of the combined force's mean square
+    alternatives: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)   # variant -> "currents_d",
+    #                                                "currents_e", "clipped_d", "clipped_e" under that choice
     settings: dict[str, Any] = field(default_factory=dict)
     sensitivity: list[dict[str, Any]] = field(default_factory=list)   # rows of sensitivity_table
 
@@ -155,6 +159,22 @@ _B_READINGS = (("b", "(b) as computed"), ("b0", "read as no preview at either wh
 def percent_range(x: np.ndarray) -> str:
     """The range of the relative changes ``x`` as signed percentages, "-12% to +3%"."""
     return f"{np.min(x):+.0%} to {np.max(x):+.0%}"
+
+
+#: the linearization claims' groups of metrics and their tolerances against Monte-Carlo
+LINEARIZATION_GROUPS = (("forces", ("force_front", "force_rear"), 0.12),
+                        ("strokes, tyres, accelerations", tuple(m for m in METRIC_NAMES if "force" not in m), 0.08))
+
+
+def linearization_errors(rep: Reproduction) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
+    """Per group of :data:`LINEARIZATION_GROUPS`: the relative errors |lin / MC - 1| and the relative
+    95 % half-widths of Monte-Carlo, each (scheme, metric, MC speed), and the group's tolerance."""
+    out = {}
+    for group, keys, tol in LINEARIZATION_GROUPS:
+        errs = np.array([[np.abs(rep.lin_at_mc[s][k] / rep.mc_rms[s][k] - 1) for k in keys] for s in rep.mc_rms])
+        ci = np.array([[rep.mc_ci[s][k] / rep.mc_rms[s][k] for k in keys] for s in rep.mc_rms])
+        out[group] = (errs, ci, tol)
+    return out
 
 
 def claims(rep: Reproduction) -> list[Claim]:
@@ -255,11 +275,7 @@ def claims(rep: Reproduction) -> list[Claim]:
     out.append(Claim("Fig. 19", "pitch acceleration PSD of (b)-(e) below passive at all frequencies",
                      "reproduced" if share == 1 else ("partly" if share > 0.5 else "not reproduced"),
                      f"below at {share:.0%} of the frequencies 0.1-30 Hz, {rep.psd_speed:g} m/s"))
-    motion = tuple(m for m in METRIC_NAMES if "force" not in m)
-    for group, keys, tol in (("forces", ("force_front", "force_rear"), 0.12),
-                             ("strokes, tyres, accelerations", motion, 0.08)):
-        errs = np.array([[np.abs(rep.lin_at_mc[s][k] / rep.mc_rms[s][k] - 1) for k in keys] for s in rep.mc_rms])
-        ci = np.array([[rep.mc_ci[s][k] / rep.mc_rms[s][k] for k in keys] for s in rep.mc_rms])
+    for group, (errs, ci, tol) in linearization_errors(rep).items():
         ok = np.all(errs < tol + ci, axis=(0, 1))
         verdict, reason = _verdict(ok, rep.mc_speeds,
                                    f"linearization within {tol:.0%} (plus the 95 % interval) of Monte-Carlo")
@@ -270,7 +286,7 @@ def claims(rep: Reproduction) -> list[Claim]:
                 for k in ("stroke_rear", "tire_rear")], axis=0), "rms(d) <= 1.1 rms(b) and rms(e) <= 1.1 rms(c)")
     hold = np.all(rep.constraints, axis=(1, 2))
     add("Sec. 5.3", "with the paper's weights the H-inf combined forces satisfy (39)-(40)", hold,
-        "0 A <= E[CF^2] <= 1.5 A mean-square bounds, front and rear, (b) and (c)")
+        "E[CF^2] between the mean-square MR forces at 0 A and at 1.5 A, front and rear, (b) and (c)")
     return out
 
 

@@ -8,6 +8,7 @@ import csv
 import html
 import io
 import json
+import math
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -19,15 +20,19 @@ from halfcar_gym.paper.claims import (
     CHOICES,
     SCHEMES,
     Choices,
+    Claim,
     Reproduction,
     claims,
+    linearization_errors,
     percent_range,
     sensitivity_summary,
 )
 from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
+from halfcar_gym.physics.params import MRDamperParams
 from halfcar_gym.support.files import write_atomic
 
-__all__ = ["write_report", "write_sensitivity_csv", "usage_notes", "choices_markdown"]
+__all__ = ["write_report", "write_sensitivity_csv", "usage_notes", "findings", "noise_share_table",
+           "solvability_lines", "choices_markdown", "summary_markdown", "counts_line", "verdict_counts"]
 
 
 def write_sensitivity_csv(rows: list[dict[str, Any]], path: str | os.PathLike) -> Path:
@@ -79,21 +84,161 @@ def usage_notes(rep: Reproduction) -> list[str]:
     ]
 
 
+def _speed_list(speeds) -> str:
+    return ", ".join(f"{v:g}" for v in speeds) + " m/s" if len(speeds) else "no speed"
+
+
+def _span(x, unit: str, digits: int = 2) -> str:
+    """``x``'s range as "lo-hi unit" (one value if they agree at that precision)."""
+    lo, hi = f"{np.min(x):.{digits}f}", f"{np.max(x):.{digits}f}"
+    return f"{lo} {unit}" if lo == hi else f"{lo}-{hi} {unit}"
+
+
+def _bands(mask, f) -> str:
+    """The frequency bands [Hz] where ``mask`` holds, as text ("4.1-8.7 Hz, above 15 Hz")."""
+    out, i, n = [], 0, len(mask)
+    while i < n:
+        if not mask[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and mask[j + 1]:
+            j += 1
+        out.append(f"above {f[i]:.3g} Hz" if j == n - 1 else f"{f[i]:.3g}-{f[j]:.3g} Hz")
+        i = j + 1
+    return ", ".join(out) or "no band"
+
+
+def _alternative(rep: Reproduction, fld: str, value) -> dict[str, np.ndarray] | None:
+    """The currents and clips of (d), (e) under the alternative ``fld = value`` (None if not judged)."""
+    for f, _, _, alts in CHOICES:
+        if f == fld:
+            for label, v in alts:
+                if v == value:
+                    return rep.alternatives.get(label)
+    return None
+
+
+def findings(rep: Reproduction) -> list[str]:
+    """Why the verdicts differ from the paper: the main differences and their causes, with this
+    run's numbers (the texts of Markdown bullets)."""
+    v, r, J = rep.speeds, rep.rms, rep.J
+    cl = {c.text: c for c in claims(rep)}
+    ch = rep.settings.get("choices", asdict(Choices()))
+    span = f"{v.min():g}-{v.max():g} m/s"
+    out = []
+    d, e = rep.currents["d"], rep.currents["e"]
+    cf = r["c"]["combined_front"] / r["b"]["combined_front"] - 1
+    lower = e[:, 0] < d[:, 0]
+    way = ("lower, not higher" if lower.all() else "higher, as in the paper" if not lower.any()
+           else f"lower at {int(lower.sum())} of {len(v)} speeds")
+    better = v[J["e"] < J["d"]]
+    out.append(f"**Currents with preview are {way}** (Figs. 7-8). The preview changes the rms H-infinity combined "
+               f"front force by {percent_range(cf)}, and the mean-square-equivalent front current follows it: "
+               f"{_span(e[:, 0], 'A')} with preview against {_span(d[:, 0], 'A')} without ({span}). So the MR "
+               f"scheme with preview gains little over the one without: J(e)/J(d) - 1 is "
+               f"{percent_range(J['e'] / J['d'] - 1)}, below 0 at {_speed_list(better)}, and its front road "
+               f"holding changes by {percent_range(r['e']['tire_front'] / r['d']['tire_front'] - 1)}.")
+    imax = MRDamperParams().current_max
+    high = {s: v[rep.clipped[s][:, 1] & (rep.currents[s][:, 1] >= imax - 1e-12)] for s in ("d", "e")}
+    text = (f"**The rear force is out of the damper's reach at {len(high['d'])} (d) and {len(high['e'])} (e) of "
+            f"{len(v)} speeds**: there the rear current is clipped at {imax:g} A, so Figs. 9-10's agreement holds at "
+            f"the front only. ")
+    if rep.noise_share:
+        text += (f"The filter's measurement noise (R = {ch['noise']:g}, read in SI units) makes "
+                 f"{_span(100 * rep.noise_share['b'][:, 1], '%', 0)} of the rear combined force's mean square in "
+                 f"(b) and {_span(100 * rep.noise_share['c'][:, 1], '%', 0)} in (c)")
+        road = _alternative(rep, "matched_share", "road")
+        if road is not None:
+            text += (f"; matching only the road-driven share gives (d) a rear current of "
+                     f"{_span(road['currents_d'][:, 1], 'A')} instead of {_span(d[:, 1], 'A')}")
+        text += " (table below)."
+    out.append(text)
+    printed = _alternative(rep, "combined_sign", "printed")
+    if printed is not None:
+        zero = printed["clipped_d"][:, 0] & (printed["currents_d"][:, 0] <= 1e-12)
+        out.append(f"**Under the printed sign of the combined force** (CF = U + C x stroke rate) design (d)'s front "
+                   f"current is clipped at 0 A at {int(zero.sum())} of {len(v)} speeds; there Fig. 7's I(e) > I(d) "
+                   "holds for any I(e) > 0 and says nothing of the force matching.")
+    lin = ", ".join(f"{100 * errs.max():.1f} % for {g} (tolerance {tol:.0%} plus the interval)"
+                    for g, (errs, _, tol) in linearization_errors(rep).items())
+    def rel(x, y):
+        return f"J({x})/J({y}) - 1: {percent_range(J[x] / J[y] - 1)}"
+
+    key = [("H-inf with preview much better than without (c vs b)", rel("c", "b")),
+           ("MR with ms-equivalent currents performs much better than passive (d, e vs a)",
+            f"{rel('d', 'a')}, {rel('e', 'a')}"),
+           ("MR does not measure up to H-inf (d worse than b, e worse than c)", "")]
+    out.append("**The main comparisons**: " + "; ".join(
+        f"{t} is {cl[t].verdict}" + (f" ({x})" if x else "") for t, x in key if t in cl) +
+        f"; the linearization's largest error against Monte-Carlo is {lin}.")
+    f = rep.omega / (2 * math.pi)
+    pa = rep.psd["a"]["heave_acc"]
+    above = np.all([rep.psd[s]["heave_acc"] >= pa for s in "bcde"], axis=0)
+    psd = [c for c in cl.values() if c.where in ("Fig. 18", "Fig. 19")]
+    out.append(f"**The PSD claims** (Figs. 18-19, {rep.psd_speed:g} m/s): " +
+               "; ".join(f"{c.where} {c.verdict}" for c in psd) +
+               f". Every controlled car's heave acceleration PSD lies at or above the passive one at "
+               f"{_bands(above, f)} (0.1-30 Hz); {psd[0].reason}.")
+    return out
+
+
+def noise_share_table(rep: Reproduction) -> list[str]:
+    """Per speed: the measurement noise's share of the combined force's mean square in (b), (c),
+    and (d)'s currents matched to all of it and to its road-driven share only (Markdown lines)."""
+    if not rep.noise_share:
+        return []
+    road = _alternative(rep, "matched_share", "road")
+    head = "| V [m/s] | noise share (b) front | (b) rear | (c) front | (c) rear |"
+    rule = "|---|---|---|---|---|"
+    if road is not None:
+        head += " I(d) front, all / road-driven [A] | I(d) rear, all / road-driven [A] |"
+        rule += "---|---|"
+    lines = [head, rule]
+    for i, sp in enumerate(rep.speeds):
+        nb, nc = rep.noise_share["b"][i], rep.noise_share["c"][i]
+        row = f"| {sp:g} | {nb[0]:.0%} | {nb[1]:.0%} | {nc[0]:.0%} | {nc[1]:.0%} |"
+        if road is not None:
+            row += "".join(f" {rep.currents['d'][i, k]:.2f} / {road['currents_d'][i, k]:.2f} |" for k in (0, 1))
+        lines.append(row)
+    return lines
+
+
+def solvability_lines(rep: Reproduction) -> list[str]:
+    """Where the filter Riccati equation (35) has no stabilising solution, per noise R (Markdown lines)."""
+    bad = rep.settings.get("filter_unsolvable")
+    if bad is None:
+        return []
+    ch = rep.settings.get("choices", asdict(Choices()))
+    return [f"The H-infinity filter (Eq. 35, noise term `{ch['filter_noise']}`) exists only where its Riccati "
+            "equation has a stabilising solution; where it has none, its Hamiltonian has eigenvalues on the "
+            "imaginary axis at every bound Gamma (even Gamma = inf), so no design exists and smaller readings of "
+            "R cannot be judged there:", "", "| R [SI] | speeds without a filter |", "|---|---|",
+            *[f"| {r} | {_speed_list(sp) if sp else 'none'} |" for r, sp in bad.items()]]
+
+
 def choices_markdown(rep: Reproduction) -> list[str]:
     """The unstated choices, the sensitivity table of the verdicts and its summary (Markdown lines)."""
     ch = rep.settings.get("choices", asdict(Choices()))
     lines = ["## The paper's unstated choices", "",
              "| choice | value used (default) | alternatives judged |", "|---|---|---|"]
+    printed = _alternative(rep, "combined_sign", "printed")
     for fld, what, default, alts in CHOICES:
-        lines.append(f"| {what} (`{fld}`) | {default} (`{ch[fld]}`) | {'; '.join(a for a, _ in alts)} |")
+        judged = "; ".join(a for a, _ in alts)
+        if fld == "combined_sign" and printed is not None:
+            zero = printed["clipped_d"][:, 0] & (printed["currents_d"][:, 0] <= 1e-12)
+            judged += (f" (under it (d)'s front current is clipped at 0 A at {int(zero.sum())} of {len(rep.speeds)} "
+                       "speeds, where Fig. 7's I(e) > I(d) holds trivially)")
+        lines.append(f"| {what} (`{fld}`) | {default} (`{ch[fld]}`) | {judged} |")
     bad = rep.settings.get("appendix_c_unsolvable")
     if bad is not None:
-        where = (f"at {', '.join(f'{v:g}' for v in bad)} m/s ({len(bad)} of the {len(rep.speeds)} analysis speeds)"
+        where = (f"at {_speed_list(bad)} ({len(bad)} of the {len(rep.speeds)} analysis speeds)"
                  if bad else "at none of the analysis speeds")
-        lines += ["", "Appendix C's P1, P2 terms (the preview's share of the filter noise, "
-                  f"`filter_noise=\"appendix-c\"`) are left out of Eq. (35): with them, and P_D = "
-                  f"{ch['preview_distance']:g} m, R = {ch['noise']:g}, the filter Riccati equation has no "
-                  f"stabilising solution {where}, so they are no alternative that can be judged here."]
+        lines.append(f"| Appendix C's P1, P2 terms in Eq. (35), the preview's share of the filter noise "
+                     f"(`filter_noise=\"appendix-c\"`) | left out | not judged: with them (P_D = "
+                     f"{ch['preview_distance']:g} m, R = {ch['noise']:g}) the filter Riccati equation has no "
+                     f"stabilising solution {where} |")
+    lines += ["", *solvability_lines(rep)]
     fav = rep.settings.get("favourable_choices")
     if fav:
         diff = ", ".join(f"{k} = {v}" for k, v in fav.items() if v != ch[k]) or "the defaults"
@@ -119,6 +264,37 @@ def choices_markdown(rep: Reproduction) -> list[str]:
     return lines
 
 
+def _why(rep: Reproduction) -> list[str]:
+    lines = [f"- {t}" for t in findings(rep)]
+    table = noise_share_table(rep)
+    if table:
+        lines += ["", "The measurement noise's share of the mean-square combined force, and design (d)'s currents "
+                  "matched to all of it or to its road-driven share only:", "", *table]
+    return lines
+
+
+def counts_line(counts: dict[str, int]) -> str:
+    """"13 reproduced, 16 partly, 9 not reproduced of 38 claims"."""
+    return (f"{counts['reproduced']} reproduced, {counts['partly']} partly, {counts['not reproduced']} not "
+            f"reproduced of {sum(counts.values())} claims")
+
+
+def verdict_counts(cl: list[Claim]) -> dict[str, int]:
+    """How many claims have each verdict."""
+    return {v: sum(c.verdict == v for c in cl) for v in ("reproduced", "partly", "not reproduced")}
+
+
+def summary_markdown(rep: Reproduction) -> list[str]:
+    """The reproduction in short (the docs' page on the paper): the verdicts counted, which claims
+    stand, depend on the choices or fall, and why they differ from the paper (Markdown lines)."""
+    st = rep.settings
+    lines = [f"Verdicts ({st.get('mode', 'custom')} mode, analysis at {_speed_list(rep.speeds)}, Monte-Carlo at "
+             f"{_speed_list(rep.mc_speeds)}): {counts_line(verdict_counts(claims(rep)))}.", ""]
+    if rep.sensitivity:
+        lines += [f"- {t}" for t in sensitivity_summary(rep.sensitivity)] + [""]
+    return lines + ["### Why the verdicts differ from the paper", "", *_why(rep)]
+
+
 def _header(rep: Reproduction, counts: dict[str, int]) -> list[str]:
     st = rep.settings
     mode = st.get("mode", "custom")
@@ -129,11 +305,10 @@ def _header(rep: Reproduction, counts: dict[str, int]) -> list[str]:
         f"{st['duration']:g} s (after {st['transient']:g} s start-up), ISO 8608 class D road "
         f"(alpha_r = 0.45 rad/m, sigma^2 = 3e-4 m^2), seed {st['seed']}.",
         "",
-        f"Verdicts: {counts['reproduced']} reproduced, {counts['partly']} partly, {counts['not reproduced']} not "
-        "reproduced. A claim is *reproduced* when it holds at every speed judged, *partly* when at some speeds "
-        "only (the reason names them), *not reproduced* when at none. The quick mode judges the same analysis "
-        "speeds as the default; only the Monte-Carlo claims (linearization against simulation) can change "
-        "with its fewer, shorter roads.",
+        f"Verdicts: {counts_line(counts)}. A claim is *reproduced* when it holds at every speed judged, *partly* "
+        "when at some speeds only (the reason names them), *not reproduced* when at none. The quick mode judges "
+        "the same analysis speeds as the default; only the Monte-Carlo claims (linearization against "
+        "simulation) can change with its fewer, shorter roads.",
     ]
 
 
@@ -169,7 +344,7 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
     out = Path(out)
     cl = claims(rep)
     units = ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items())
-    counts = {v: sum(c.verdict == v for c in cl) for v in ("reproduced", "partly", "not reproduced")}
+    counts = verdict_counts(cl)
     g = rep.gamma
     ch = rep.settings.get("choices", asdict(Choices()))
     head = _header(rep, counts)
@@ -183,6 +358,7 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
         f"{ch['margin']:g} Gamma_min (Gamma_min {g[:, 0].min():.3g}-{g[:, 0].max():.3g} over the speeds). "
         "Every other choice the paper leaves open is listed below with the alternatives judged.", "",
         "## What this means when you use the package", "", *[f"- {t}" for t in usage_notes(rep)], "",
+        "## Why the verdicts differ from the paper", "", *_why(rep), "",
         "## Verdicts", "",
         "| where | paper's claim | verdict | reason |", "|---|---|---|---|",
         *[f"| {c.where} | {c.text} | **{c.verdict}** | {c.reason}. |" for c in cl], "",
@@ -201,13 +377,17 @@ def write_report(rep: Reproduction, out: str | os.PathLike, figures: list[Path])
         ["# The paper's unstated choices and the verdicts that hinge on them", "",
          "Generated by `halfcar-gym reproduce` (out/reproduce/paper_choices.md; per-variant reasons in "
          "sensitivity.csv).", "", *head, "", *choice_md, ""]))
+    _write_text(out / "summary.md", "\n".join(summary_markdown(rep)) + "\n")
     md_path = out / "report.md"
     _write_text(md_path, "\n".join(md))
     body = ["<h1>Reproduction of the paper's results (section 8)</h1>",
             *[f"<p>{html.escape(t)}</p>" for t in (*head, md[2 + len(head) + 1]) if t],
             "<h2>What this means when you use the package</h2><ul>",
             *[f"<li>{html.escape(t)}</li>" for t in usage_notes(rep)],
-            "</ul><h2>Verdicts</h2><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
+            "</ul><h2>Why the verdicts differ from the paper</h2><ul>",
+            *[f"<li>{html.escape(t.replace('**', ''))}</li>" for t in findings(rep)],
+            "</ul>", _md_to_html(noise_share_table(rep)),
+            "<h2>Verdicts</h2><table border=1 cellpadding=3><tr><th>where</th><th>paper's claim</th>"
             "<th>verdict</th><th>reason</th></tr>",
             *[f"<tr><td>{html.escape(c.where)}</td><td>{html.escape(c.text)}</td><td><b>{c.verdict}</b></td>"
               f"<td>{html.escape(c.reason)}.</td></tr>" for c in cl], "</table>", _md_to_html(choice_md)]

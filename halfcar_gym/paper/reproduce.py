@@ -78,6 +78,7 @@ def analyse(speeds, choices: Choices | None = None, psd_speed: float = 20.0, *, 
     rows = {s: [] for s in (*SCHEMES, "b0")}
     cur, clip, target = ({"d": [], "e": []} for _ in range(3))
     gam, cons, lin_models = [], [], {}
+    share: dict[str, list] = {"b": [], "c": []}
     psd_loops: dict[str, Any] = {}
     imax = MRDamperParams().current_max
     it = grid
@@ -128,6 +129,9 @@ def analyse(speeds, choices: Choices | None = None, psd_speed: float = 20.0, *, 
         rows["a"].append(lin_a.rms)
         for s in ("b", "c", "b0"):
             rows[s].append(cl[s].rms)
+        for s in share:
+            share[s].append([1.0 - cl[s].mean_square_road[hinf.OUTPUT_NAMES.index(k)] / cl[s].rms[k] ** 2
+                             for k in COMBINED_FORCE_NAMES])
         gam.append((ctrl.gamma_min, ctrl.gamma))
         cons.append(row)
     omega = 2 * math.pi * np.logspace(-1, np.log10(30.0), 400)
@@ -141,7 +145,8 @@ def analyse(speeds, choices: Choices | None = None, psd_speed: float = 20.0, *, 
     return {"rms": rms, "J": {s: np.array([performance_index(r) for r in rows[s]]) for s in SCHEMES},
             "currents": {s: np.array(cur[s]) for s in cur}, "clipped": {s: np.array(clip[s]) for s in clip},
             "target_force": {s: np.array(target[s]) for s in target}, "gamma": np.array(gam),
-            "constraints": np.array(cons), "omega": omega, "psd": psd}
+            "constraints": np.array(cons), "noise_share": {s: np.array(share[s]) for s in share},
+            "omega": omega, "psd": psd}
 
 
 def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transient, seed, road_source="ou",
@@ -178,21 +183,38 @@ def _monte_carlo(speeds, mc_speeds, currents, *, realizations, duration, transie
             "lin_at_mc": {s: _stack(lin_rows[s], keys) for s in res}}
 
 
-@on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
-def appendix_c_unsolvable(speeds, ch: Choices) -> list[float]:
-    """The speeds [m/s] at which Eq. (35) with Appendix C's P1, P2 preview terms
-    (``filter_noise="appendix-c"``, the preview ``ch.preview_distance``) has no stabilising solution
-    at the filter noise ``ch.noise``: why they are not among the alternatives judged."""
+#: the filter noise intensities R [SI] at which the report states Eq. (35)'s solvability
+FILTER_NOISES = (1e-3, 2e-4, 1e-4, 1e-5)
+
+
+def unsolvable_speeds(speeds, ch: Choices, **design) -> list[float]:
+    """The speeds [m/s] at which the H-infinity design of the choices ``ch`` (``design`` overriding
+    :func:`halfcar_gym.control.hinf.design`'s arguments) fails: the filter Riccati equation (35)
+    has no stabilising solution."""
+    kw = dict(margin=ch.margin, adjoint=ch.adjoint, noise=ch.noise, filter_noise=ch.filter_noise) | design
     out = []
     for v in speeds:
         try:
-            hinf.design(float(v), margin=ch.margin, adjoint=ch.adjoint, noise=ch.noise, filter_noise="appendix-c",
-                        filter_preview=(ch.preview_distance, True))
+            hinf.design(float(v), **kw)
         except ValueError:
             out.append(float(v))
     return out
 
 
+def appendix_c_unsolvable(speeds, ch: Choices) -> list[float]:
+    """The speeds [m/s] at which Eq. (35) with Appendix C's P1, P2 preview terms
+    (``filter_noise="appendix-c"``, the preview ``ch.preview_distance``) has no stabilising solution
+    at the filter noise ``ch.noise``: why they are not among the alternatives judged."""
+    return unsolvable_speeds(speeds, ch, filter_noise="appendix-c", filter_preview=(ch.preview_distance, True))
+
+
+def filter_unsolvable(speeds, ch: Choices, noises=FILTER_NOISES) -> dict[str, list[float]]:
+    """Per filter noise R (as text, the key of a JSON object): the speeds [m/s] at which Eq. (35)
+    with the choices' noise term has no stabilising solution, which bounds the R readings that can be judged."""
+    return {f"{r:g}": unsolvable_speeds(speeds, ch, noise=r) for r in noises}
+
+
+@on_interrupt("reproduce keeps no partial results, nothing is saved; run the same command again to start over")
 def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float = 60.0,
         transient: float = 20.0, psd_speed: float = 20.0, seed: int = 0, progress: bool = True,
         preview_distance: float = PREVIEW_DISTANCE, nsga=(24, 8), sensitivity: bool = True,
@@ -236,7 +258,8 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
         **ana, **mc,
         settings={"preview_distance": base.preview_distance, "realizations": realizations, "duration": duration,
                   "transient": transient, "seed": seed, "road_psd_speed": v6, "mode": mode,
-                  "choices": asdict(base), "appendix_c_unsolvable": appendix_c_unsolvable(speeds, base)})
+                  "choices": asdict(base), "appendix_c_unsolvable": appendix_c_unsolvable(speeds, base),
+                  "filter_unsolvable": filter_unsolvable(speeds, base)})
     if sensitivity:
         results = {"default": rep}
         todo = variants()[1:]
@@ -258,5 +281,7 @@ def run(speeds=None, *, mc_speeds=None, realizations: int = 12, duration: float 
             fav_mc = {k: getattr(results[other], k) for k in mc}
         results[FAVOURABLE] = replace(rep, **analyse(speeds, fav, psd_speed, _bounds=bounds), **fav_mc)
         rep.settings["favourable_choices"] = asdict(fav)
+        rep.alternatives = {name: {f"{what}_{s}": getattr(res, what)[s] for what in ("currents", "clipped")
+                                   for s in ("d", "e")} for name, res in results.items()}
         rep.sensitivity = sensitivity_table(results)
     return rep
