@@ -162,12 +162,26 @@ class CosineRoad:
 
     def take(self, n: int) -> np.ndarray:
         """The next ``n`` grid samples of the profile [m] (compiled, O(n N) operations)."""
+        out = self.cosine_sum(self.amplitudes, self.phases, n)
+        self._pos += out.size
+        return out
+
+    @property
+    def phases(self) -> np.ndarray:
+        """The realisation's phases phi_k [rad] (drawn by :meth:`start`)."""
+        if self._phi is None:
+            raise RuntimeError("call start(rng) before take()")
+        return self._phi
+
+    def cosine_sum(self, amplitudes, phases, n: int) -> np.ndarray:
+        """``sum_k amplitudes_k cos(kappa'_k x + phases_k)`` [m] at the next ``n`` grid points
+        (those :meth:`take` returns next), at the realisation's jittered wavenumbers kappa'_k:
+        a second profile with the same wavenumbers (a correlated track)."""
         if self._k is None:
             raise RuntimeError("call start(rng) before take()")
-        n = int(n)
-        out = np.empty(max(n, 0))
-        _cosine_sum(self.amplitudes, self._k * self.dx, self._phi, self._pos, out, self.block)
-        self._pos += out.size
+        out = np.empty(max(int(n), 0))
+        _cosine_sum(np.asarray(amplitudes, dtype=float), self._k * self.dx, np.asarray(phases, dtype=float),
+                    self._pos, out, self.block)
         return out
 
 
