@@ -4,9 +4,12 @@ Importing the package registers the environments (string entry points: nothing h
 imported until ``gymnasium.make``):
 
 * ``halfcar_gym/HalfCarMR-v0``: semi-active car, two MR damper currents as actions;
-* ``halfcar_gym/HalfCarActive-v0``: active car, two actuator forces as actions.
+* ``halfcar_gym/HalfCarActive-v0``: active car, two actuator forces as actions;
+* ``halfcar_gym/QuarterCarMR-v0`` / ``QuarterCarActive-v0``: the quarter car (one corner, heave);
+* ``halfcar_gym/FullCarMR-v0`` / ``FullCarActive-v0``: the full car (four corners, heave, pitch,
+  roll, two wheel tracks).
 
-Both have a native vector environment for ``gymnasium.make_vec(...,
+Each has a native vector environment for ``gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")``.
 """
 
@@ -24,10 +27,18 @@ MAX_EPISODE_STEPS = 2000
 #: the registered environments' ids, the one place they are written
 MR_ENV = "halfcar_gym/HalfCarMR-v0"
 ACTIVE_ENV = "halfcar_gym/HalfCarActive-v0"
+QUARTER_MR_ENV = "halfcar_gym/QuarterCarMR-v0"
+QUARTER_ACTIVE_ENV = "halfcar_gym/QuarterCarActive-v0"
+FULL_MR_ENV = "halfcar_gym/FullCarMR-v0"
+FULL_ACTIVE_ENV = "halfcar_gym/FullCarActive-v0"
 
 _ENVS = {
     MR_ENV: ("halfcar_mr:HalfCarMREnv", "vector:HalfCarMRVectorEnv"),
     ACTIVE_ENV: ("halfcar_active:HalfCarActiveEnv", "vector:HalfCarActiveVectorEnv"),
+    QUARTER_MR_ENV: ("family:QuarterCarMREnv", "family:QuarterCarMRVectorEnv"),
+    QUARTER_ACTIVE_ENV: ("family:QuarterCarActiveEnv", "family:QuarterCarActiveVectorEnv"),
+    FULL_MR_ENV: ("family:FullCarMREnv", "family:FullCarMRVectorEnv"),
+    FULL_ACTIVE_ENV: ("family:FullCarActiveEnv", "family:FullCarActiveVectorEnv"),
 }
 
 for _id, (_single, _vector) in _ENVS.items():
@@ -41,3 +52,7 @@ for _id, (_single, _vector) in _ENVS.items():
         )
 
 ENV_IDS: tuple[str, ...] = tuple(_ENVS)
+#: the paper's half car, the environments with every world option
+HALF_CAR_ENV_IDS: tuple[str, ...] = (MR_ENV, ACTIVE_ENV)
+#: the quarter and the full car (:mod:`halfcar_gym.envs.family`)
+FAMILY_ENV_IDS: tuple[str, ...] = (QUARTER_MR_ENV, QUARTER_ACTIVE_ENV, FULL_MR_ENV, FULL_ACTIVE_ENV)

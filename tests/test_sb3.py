@@ -19,7 +19,7 @@ MR = "halfcar_gym/HalfCarMR-v0"
 VARIANTS = ({}, {"observation": "full", "speed_range": (5.0, 20.0), "preview_distance": 0.0})
 
 
-@pytest.mark.parametrize("env_id", halfcar_gym.ENV_IDS)
+@pytest.mark.parametrize("env_id", halfcar_gym.HALF_CAR_ENV_IDS)
 @pytest.mark.parametrize("kwargs", VARIANTS, ids=["default", "full-range-nopreview"])
 def test_sb3_check_env_without_warnings(env_id, kwargs):
     with warnings.catch_warnings():
@@ -27,7 +27,7 @@ def test_sb3_check_env_without_warnings(env_id, kwargs):
         check_env(gym.make(env_id, **kwargs), warn=True)
 
 
-@pytest.mark.parametrize("env_id", halfcar_gym.ENV_IDS)
+@pytest.mark.parametrize("env_id", halfcar_gym.HALF_CAR_ENV_IDS)
 def test_adapter_equals_dummy_vec_env(env_id):
     """Step for step, bitwise, across episode ends (terminal_observation, TimeLimit.truncated)."""
     n = 4

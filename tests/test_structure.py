@@ -23,6 +23,8 @@ from pathlib import Path
 import pytest
 from conftest import MAPPED, ROOT, SOURCE_LAYOUT_PRELUDE
 
+from halfcar_gym import ENV_IDS
+
 PACKAGE = "halfcar_gym"
 #: repository folder -> import name (pyproject.toml's [tool.setuptools.package-dir])
 SOURCE_DIRS = {PACKAGE: PACKAGE, **{folder: name for name, folder in MAPPED.items()}}
@@ -345,7 +347,7 @@ def test_import_and_step_stay_light():
         "print(json.dumps(seen))\n")
     assert res.returncode == 0, res.stderr[-3000:]
     seen = json.loads(res.stdout.strip().splitlines()[-1])
-    assert len(seen) == 3
+    assert len(seen) == 1 + len(ENV_IDS)
     assert all(not v for v in seen.values()), f"heavy modules imported: {seen}"
 
 

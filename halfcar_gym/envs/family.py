@@ -1,0 +1,417 @@
+"""The vehicle family as Gymnasium environments: the quarter car and the full car, MR or active.
+
+* ``halfcar_gym/QuarterCarMR-v0`` / ``QuarterCarActive-v0``: the half car's front (or rear) corner
+  with its share of the body, heave only; one MR damper current (one actuator force) as action.
+* ``halfcar_gym/FullCarMR-v0`` / ``FullCarActive-v0``: two half cars side by side (heave, pitch,
+  roll; four corners, optional anti-roll bars) on two wheel tracks; four currents (forces).
+
+Both follow HalfCarMR-v0 (:mod:`halfcar_gym.envs.env`): actions in [-1, 1] mapped affinely onto
+[0, I_max] [A] (or [-F_max, F_max] [N]), a control period of 5 ms with ten RK4 sub-steps, the
+reward ``-J`` of the step (Eq. 26 over the vehicle's metrics, :func:`metric_weights`), episodes of
+2000 steps (10 s), termination with ``info["diverged"]`` and the divergence penalty where the
+numerical solution blows up, a native vector environment (``gymnasium.make_vec(...,
+vectorization_mode="vector_entry_point")``) whose sub-environment i behaves as the single one
+seeded with s + i.  The vehicles are :mod:`halfcar_gym.physics.vehicles`, integrated by
+:mod:`halfcar_gym.physics.vehicle_kernel`.
+
+Observation (float32; :func:`observation_keys` names the entries): each corner's stroke [m] and
+stroke rate [m/s], the body rates (heave [m/s], pitch and roll [rad/s] where the body has them),
+each corner's applied current [A] (or force [N]), the speed [m/s], then the preview: the road
+elevation [m] at ``preview_points`` distances up to ``preview_distance`` ahead of the front axle,
+for each track (left first).
+
+Arguments (``gym.make(id, ...)``, all optional; SI units): ``speed`` (default 10 m/s) or
+``speed_range`` (drawn per episode); ``road`` (RoadParams or mapping) or ``road_class`` (ISO 8608
+"A"-"F"); ``preview_distance`` (5 m) and ``preview_points`` (10); ``vehicle`` (the half car's
+VehicleParams the corners are taken from) and ``damper`` (MRDamperParams of every damper, MR
+only) or ``force_max`` (active only, 2000 N); ``divergence_penalty`` (1000).  The quarter car
+also takes ``side`` ("front" or "rear"); the full car ``tracks`` ("isotropic", default,
+"identical" or "independent", :mod:`halfcar_gym.physics.tracks`), ``track_width`` [m],
+``roll_inertia`` [kg m^2] and ``anti_roll_front`` / ``anti_roll_rear`` [N/m].  The world options
+of HalfCarMR-v0 (sensor noise, preview error, randomisation, events, limits) are not offered.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from halfcar_gym import MAX_EPISODE_STEPS
+from halfcar_gym.physics import vehicles
+from halfcar_gym.physics.metrics import PAPER_WEIGHTS
+from halfcar_gym.physics.params import (
+    CONTROL_PERIOD,
+    FORCE_MAX,
+    PREVIEW_DISTANCE,
+    PREVIEW_POINTS,
+    SPEED_LIMITS,
+    SUB_STEP,
+    MRDamperParams,
+    RoadParams,
+    VehicleParams,
+)
+from halfcar_gym.physics.road import episode_road_rng
+from halfcar_gym.physics.tracks import TRACKS
+from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names
+
+from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
+from .observation import ELEVATION_BOUND
+
+__all__ = ["FamilyConfig", "family_config", "metric_weights", "observation_keys", "VehicleEnv",
+           "VehicleVectorEnv", "QuarterCarMREnv", "QuarterCarActiveEnv", "FullCarMREnv", "FullCarActiveEnv",
+           "QuarterCarMRVectorEnv", "QuarterCarActiveVectorEnv", "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
+
+VEHICLES = ("quarter", "full")
+
+
+@dataclass(frozen=True)
+class FamilyConfig:
+    """Validated configuration of a family environment (SI units); see :func:`family_config`."""
+
+    vehicle: vehicles.Vehicle
+    model: str
+    speed_low: float
+    speed_high: float
+    road: RoadParams
+    tracks: str
+    preview: tuple[float, ...]
+    weights: tuple[float, ...]
+    force_max: float
+    divergence_penalty: float
+    control_period: float = CONTROL_PERIOD
+    sub_step: float = SUB_STEP
+
+    @property
+    def applied_key(self) -> str:
+        """The info key of the applied actions: "currents" [A] or "forces" [N]."""
+        return "currents" if self.model == "semi-active" else "forces"
+
+
+def metric_weights(veh: vehicles.Vehicle) -> tuple[float, ...]:
+    """Eq. (26)'s weights over :func:`~halfcar_gym.physics.vehicle_simulator.metric_names`: the
+    paper's rho_1 for heave, rho_2 for pitch and roll, and each corner the weights of its axle,
+    shared by the axle's wheels (so that the full car on identical tracks scores as the half car)."""
+    out = [PAPER_WEIGHTS["heave_acc"], PAPER_WEIGHTS["pitch_acc"], PAPER_WEIGHTS["pitch_acc"]][: veh.body_dofs]
+    axles = ["front" if c.x > 0 or (c.x == 0 and len(veh.corners) == 1) else "rear" for c in veh.corners]
+    for q in ("stroke", "tire", "force"):
+        for axle in axles:
+            out.append(PAPER_WEIGHTS[f"{q}_{axle}"] / axles.count(axle))
+    return tuple(out)
+
+
+def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=None, road_class=None,
+                  preview_distance: float = PREVIEW_DISTANCE, preview_points: int = PREVIEW_POINTS,
+                  vehicle=None, damper=None, force_max=None, divergence_penalty: float = 1000.0,
+                  side: str | None = None, tracks: str | None = None, track_width: float | None = None,
+                  roll_inertia: float | None = None, anti_roll_front: float | None = None,
+                  anti_roll_rear: float | None = None) -> FamilyConfig:
+    """Validate a family environment's arguments (see the module docstring); every invalid one
+    raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
+    if kind not in VEHICLES:
+        raise EnvArgumentError(f"kind must be one of {VEHICLES}, got {kind!r}")
+    low, high, _ = _speed_bounds(speed, speed_range)
+    road_p = _road(road, road_class)
+    half = parameter_object("vehicle", vehicle, VehicleParams) or VehicleParams()
+    if model == "active":
+        if damper is not None:
+            raise EnvArgumentError("damper applies to the MR models only (the active car has passive dampers)")
+        fmax = _real("force_max", FORCE_MAX if force_max is None else force_max, 0.0, 1e5, "N", strict_low=True)
+    else:
+        if force_max is not None:
+            raise EnvArgumentError("force_max applies to the active models only")
+        fmax = math.nan
+    d = parameter_object("damper", damper, MRDamperParams) or MRDamperParams()
+    full_only = {"tracks": tracks, "track_width": track_width, "roll_inertia": roll_inertia,
+                 "anti_roll_front": anti_roll_front, "anti_roll_rear": anti_roll_rear}
+    if kind == "quarter":
+        given = [k for k, v in full_only.items() if v is not None]
+        if given:
+            raise EnvArgumentError(f"{', '.join(given)} apply to the full car only")
+        if side not in (None, "front", "rear"):
+            raise EnvArgumentError(f"side must be 'front' or 'rear', got {side!r}")
+        veh = vehicles.quarter_car(half, side or "front", d)
+        tr = "identical"
+    else:
+        if side is not None:
+            raise EnvArgumentError("side applies to the quarter car only")
+        tr = "isotropic" if tracks is None else tracks
+        if tr not in TRACKS:
+            raise EnvArgumentError(f"tracks must be one of {TRACKS}, got {tracks!r}")
+        width = vehicles.TRACK_WIDTH if track_width is None else _real("track_width", track_width, 0.0, 5.0, "m",
+                                                                       strict_low=True)
+        inertia = vehicles.ROLL_INERTIA if roll_inertia is None else _real("roll_inertia", roll_inertia, 0.0, 1e6,
+                                                                           "kg m^2", strict_low=True)
+        arb = [0.0 if v is None else _real(k, v, 0.0, 1e7, "N/m")
+               for k, v in (("anti_roll_front", anti_roll_front), ("anti_roll_rear", anti_roll_rear))]
+        veh = vehicles.full_car(half, d, d, track_width=width, roll_inertia=inertia, anti_roll_front=arb[0],
+                                anti_roll_rear=arb[1])
+    dist = _real("preview_distance", preview_distance, 0.0, 50.0, "m")
+    if isinstance(preview_points, bool) or not isinstance(preview_points, (int, np.integer)) \
+            or not 0 <= preview_points <= 500:
+        raise EnvArgumentError(f"preview_points must be an integer in [0, 500], got {preview_points!r}")
+    n_prev = int(preview_points) if dist > 0 else 0
+    preview = tuple(dist * (k + 1) / n_prev for k in range(n_prev))
+    penalty = _real("divergence_penalty", divergence_penalty, 0.0, 1e12, "")
+    return FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
+                        preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty)
+
+
+def observation_keys(config: FamilyConfig) -> list[str]:
+    """The observation's entries by key, in order (see the module docstring)."""
+    veh = config.vehicle
+    names = [c or "corner" for c in corner_names(veh)]
+    keys = [f"stroke_{c}" for c in names] + [f"stroke_rate_{c}" for c in names]
+    keys += ["heave_rate", "pitch_rate", "roll_rate"][: veh.body_dofs]
+    keys += [f"applied_{c}" for c in names] + ["speed"]
+    tracks = ("left", "right") if veh.tracks == 2 else ("",)
+    keys += [f"preview_{t}_{d:g}m" if t else f"preview_{d:g}m" for t in tracks for d in config.preview]
+    return keys
+
+
+def _bounds(config: FamilyConfig) -> tuple[np.ndarray, np.ndarray]:
+    veh, nc = config.vehicle, len(config.vehicle.corners)
+    r = max(1.0, math.sqrt(config.road.variance) / math.sqrt(RoadParams.iso8608("D").variance))
+    if config.model == "semi-active":
+        a_lo, a_hi = [0.0] * nc, [c.damper.current_max for c in veh.corners]
+    else:
+        a_lo, a_hi = [-config.force_max] * nc, [config.force_max] * nc
+    n_prev = len(config.preview) * veh.tracks
+    low = [-r] * nc + [-50.0 * r] * nc + [-10.0 * r] * veh.body_dofs + a_lo + [SPEED_LIMITS[0]] + \
+        [-ELEVATION_BOUND * r] * n_prev
+    high = [r] * nc + [50.0 * r] * nc + [10.0 * r] * veh.body_dofs + a_hi + [SPEED_LIMITS[1]] + \
+        [ELEVATION_BOUND * r] * n_prev
+    return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+
+
+class _FamilyCore:
+    """N cars of one family configuration: episode draws, actions, observations, rewards."""
+
+    def __init__(self, config: FamilyConfig, n: int):
+        self.config = config
+        veh = config.vehicle
+        self.n = n
+        self.batch = VehicleBatch(veh, n, model=config.model, road=config.road, tracks=config.tracks,
+                                  dt=config.sub_step, substeps=int(round(config.control_period / config.sub_step)),
+                                  min_speed=config.speed_low, max_lookahead=max(config.preview, default=0.0),
+                                  force_max=config.force_max if config.model == "active" else FORCE_MAX)
+        nb = veh.body_dofs
+        # each stroke y_c + x theta + y phi - y_w as (body column, coefficient) terms and the wheel's
+        # column, summed elementwise (no BLAS: a car's bits do not depend on the batch)
+        self._corners = [([(2 * k, g) for k, g in enumerate((1.0, c.x, c.y)[:nb]) if g != 0.0], 2 * nb + 2 * j)
+                         for j, c in enumerate(veh.corners)]
+        self._body_rates = np.arange(1, 2 * nb, 2)
+        self.names = metric_names(veh)
+        self.weights = np.array(config.weights)
+        if config.model == "semi-active":
+            imax = np.array([c.damper.current_max for c in veh.corners])
+            self._offset, self._scale = 0.5 * imax, 0.5 * imax
+        else:
+            nc = len(veh.corners)
+            self._offset, self._scale = np.zeros(nc), np.full(nc, config.force_max)
+        self.low, self.high = _bounds(config)
+        self.obs = np.zeros((n, len(self.low)), dtype=np.float32)
+        self.reward = np.zeros(n)
+        self.terms = np.zeros((n, len(self.names)))
+        self.terminated = np.zeros(n, dtype=bool)
+        self.clipped = np.zeros(n, dtype=bool)
+
+    def draw(self, rng: np.random.Generator) -> tuple[float, np.random.Generator]:
+        """An episode's speed [m/s] and road generator from the car's generator (speed first)."""
+        c = self.config
+        v = c.speed_low if c.speed_high == c.speed_low else float(rng.uniform(c.speed_low, c.speed_high))
+        return v, episode_road_rng(rng)
+
+    def reset(self, rngs, mask: np.ndarray | None = None) -> None:
+        rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        speeds = self.batch.speeds.copy()
+        roads = [None] * self.n
+        for i in rows:
+            speeds[i], roads[i] = self.draw(rngs[i])
+        self.batch.reset(speeds, roads, mask)
+        self.terminated[rows] = False
+        self._observe(rows)
+
+    def step(self, actions: np.ndarray, skip: np.ndarray | None = None) -> None:
+        a = np.asarray(actions, dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite; got NaN or infinite values")
+        clipped = np.clip(a, -1.0, 1.0)
+        self.clipped[:] = np.any(clipped != a, axis=1)
+        physical = self._offset + self._scale * clipped
+        if skip is not None:
+            physical[skip] = self.batch.applied[skip]
+        ms = self.batch.step(physical)
+        self.terms[:] = ms * self.weights
+        self.reward[:] = -self.terms.sum(axis=1)
+        div = self.batch.diverged
+        if div.any():
+            self.reward[div] = -self.config.divergence_penalty
+            self.terms[div] = 0.0
+        self.terminated[:] = div
+        self._observe(np.flatnonzero(~div))
+
+    def _observe(self, rows: np.ndarray) -> None:
+        b = self.batch
+        x = b.state[rows]
+        cols = [[x[:, wheel + d] * -1.0 + sum(g * x[:, k + d] for k, g in body) for body, wheel in self._corners]
+                for d in (0, 1)]
+        parts = [np.stack(cols[0], axis=1), np.stack(cols[1], axis=1), x[:, self._body_rates], b.applied[rows],
+                 b.speeds[rows, None]]
+        if self.config.preview:
+            parts.append(b.road_ahead(self.config.preview)[rows].reshape(len(rows), -1))
+        self.obs[rows] = np.concatenate(parts, axis=1)
+
+    def info(self, rows) -> dict[str, Any]:
+        """One car's (``rows`` an int) or every car's step info."""
+        return {self.config.applied_key: self.batch.applied[rows].copy(), "action_clipped": self.clipped[rows],
+                "diverged": self.batch.diverged[rows], **{k: self.terms[rows, q] for q, k in enumerate(self.names)}}
+
+
+class VehicleEnv(gym.Env):
+    """One vehicle of the family (see the module docstring); ``kind`` "quarter" or "full"."""
+
+    metadata = {"render_modes": [], "render_fps": int(round(1.0 / CONTROL_PERIOD))}
+    kind = "quarter"
+    model = "semi-active"
+
+    def __init__(self, render_mode: str | None = None, **env_kwargs):
+        if render_mode is not None:
+            raise EnvArgumentError(f"render_mode must be None (the family environments do not render), "
+                                   f"got {render_mode!r}")
+        self.render_mode = None
+        self.config = family_config(self.kind, self.model, **env_kwargs)
+        self._core = _FamilyCore(self.config, 1)
+        nc = len(self.config.vehicle.corners)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(nc,), dtype=np.float32)
+        self.observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
+        self.reward_weights = dict(zip(self._core.names, self.config.weights))
+        self._done = True
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset takes no options, got {sorted(options)}")
+        self._core.reset([self.np_random])
+        self._done = False
+        return self._core.obs[0].copy(), {self.config.applied_key: self._core.batch.applied[0].copy()}
+
+    def step(self, action):
+        if self._done:
+            raise gym.error.ResetNeeded("call reset() before step() (the episode is over or not started)")
+        a = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if a.shape[1] != self.action_space.shape[0]:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
+        core = self._core
+        core.step(a)
+        terminated = bool(core.terminated[0])
+        self._done = terminated
+        return core.obs[0].copy(), float(core.reward[0]), terminated, False, core.info(0)
+
+    @property
+    def batch(self) -> VehicleBatch:
+        """The simulator behind the environment (one car)."""
+        return self._core.batch
+
+
+class VehicleVectorEnv(VectorEnv):
+    """N vehicles of the family advanced by one kernel call per step (autoreset NEXT_STEP, as
+    ``gymnasium.vector.SyncVectorEnv``'s default: the step after a car's episode ended resets it,
+    ignores its action and returns its first observation with reward 0)."""
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    kind = "quarter"
+    model = "semi-active"
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = MAX_EPISODE_STEPS,
+                 render_mode: str | None = None, **env_kwargs):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise EnvArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise EnvArgumentError(f"render_mode must be None, got {render_mode!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise EnvArgumentError(f"max_episode_steps must be None or a positive integer, got {max_episode_steps!r}")
+        self.config = family_config(self.kind, self.model, **env_kwargs)
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = None
+        self._core = _FamilyCore(self.config, self.num_envs)
+        nc = len(self.config.vehicle.corners)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(nc,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every car; ``seed`` None, an int s (car i gets s + i) or one seed per car."""
+        if options:
+            raise ValueError(f"reset takes no options, got {sorted(options)}")
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got length {len(seeds)}")
+        for i in range(n):
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+        self._core.reset(self._rngs)
+        self._steps[:] = 0
+        self._autoreset[:] = False
+        return self._core.obs.copy(), {self.config.applied_key: self._core.batch.applied.copy()}
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        core = self._core
+        done = self._autoreset
+        if done.any():
+            a = a.copy()
+            a[done] = 0.0
+        core.step(a, skip=done if done.any() else None)
+        self._steps += 1
+        reward = core.reward.copy()
+        terminated = core.terminated.copy()
+        truncated = self._steps >= self.max_episode_steps if self.max_episode_steps is not None \
+            else np.zeros(self.num_envs, dtype=bool)
+        if done.any():
+            core.reset(self._rngs, done)
+            self._steps[done] = 0
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+        info = core.info(slice(None))
+        info["action_clipped"] = info["action_clipped"] & ~done
+        self._autoreset = terminated | truncated
+        return core.obs.copy(), reward, terminated, truncated, info
+
+
+def _model_classes(kind: str, model: str, name: str):
+    single = type(f"{name}Env", (VehicleEnv,), {"kind": kind, "model": model, "__doc__": (
+        f"``halfcar_gym/{name}-v0``: the {kind} car, {'MR dampers' if model == 'semi-active' else 'actuators'}; "
+        "see :mod:`halfcar_gym.envs.family`."), "__module__": __name__})
+    vector = type(f"{name}VectorEnv", (VehicleVectorEnv,), {"kind": kind, "model": model, "__doc__": (
+        f"Native vector environment of ``halfcar_gym/{name}-v0``."), "__module__": __name__})
+    return single, vector
+
+
+QuarterCarMREnv, QuarterCarMRVectorEnv = _model_classes("quarter", "semi-active", "QuarterCarMR")
+QuarterCarActiveEnv, QuarterCarActiveVectorEnv = _model_classes("quarter", "active", "QuarterCarActive")
+FullCarMREnv, FullCarMRVectorEnv = _model_classes("full", "semi-active", "FullCarMR")
+FullCarActiveEnv, FullCarActiveVectorEnv = _model_classes("full", "active", "FullCarActive")

@@ -1,0 +1,203 @@
+"""N vehicles of the family (:mod:`halfcar_gym.physics.vehicles`) on their own roads, advanced by the
+compiled :mod:`halfcar_gym.physics.vehicle_kernel`.
+
+:class:`VehicleBatch` is the front end of :func:`halfcar_gym.physics.vehicle_kernel.advance` as
+:class:`halfcar_gym.physics.simulator.HalfCarBatch` is the half car's: it owns the road grids
+(one per track, spacing V dt, so that the foremost wheels meet one grid point per sub-step),
+the states, the applied currents (or forces) and the divergence flags.  The metrics of a step
+are :func:`metric_names`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from halfcar_gym.physics import kernels, vehicle_kernel, vehicles
+from halfcar_gym.physics.params import FORCE_MAX, SUB_STEP, ParameterError, RoadParams, check_real
+from halfcar_gym.physics.road import ROAD_SOURCES
+from halfcar_gym.physics.tracks import TRACKS, TwoTrackRoad
+from halfcar_gym.support import compiling
+
+__all__ = ["VehicleBatch", "corner_names", "metric_names"]
+
+MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
+
+
+def corner_names(veh: vehicles.Vehicle) -> tuple[str, ...]:
+    """The corners' names: "" (quarter car), front / rear (half car), front_left ... rear_right."""
+    nc = len(veh.corners)
+    if nc == 1:
+        return ("",)
+    names = []
+    for c in veh.corners:
+        axle = "front" if c.x > 0 else "rear"
+        names.append(axle if veh.body_dofs < 3 else f"{axle}_{'left' if c.y > 0 else 'right'}")
+    return tuple(names)
+
+
+def metric_names(veh: vehicles.Vehicle) -> tuple[str, ...]:
+    """The kernel's metrics by name: body accelerations, then per corner stroke, tyre, force."""
+    body = ("heave_acc", "pitch_acc", "roll_acc")[: veh.body_dofs]
+    corners = corner_names(veh)
+    return body + tuple(f"{q}_{c}" if c else q for q in ("stroke", "tire", "force") for c in corners)
+
+
+class VehicleBatch:
+    """N cars of one vehicle and model on independent roads (every argument SI).
+
+    ``tracks`` (:data:`~halfcar_gym.physics.tracks.TRACKS`): how the right track follows the left
+    on a vehicle with two (the full car); a one-track vehicle rolls on the ``road_source`` road.
+    ``max_lookahead`` [m]: the farthest preview ahead of the foremost wheels that will be read.
+    """
+
+    def __init__(self, vehicle: vehicles.Vehicle, n: int = 1, *, model: str = "semi-active",
+                 road: RoadParams | None = None, tracks: str = "isotropic", road_source: str = "ou",
+                 dt: float = SUB_STEP, substeps: int = 10, min_speed: float = 0.5, max_lookahead: float = 0.0,
+                 force_max: float = FORCE_MAX, state_bound: float = 100.0):
+        if model not in MODELS:
+            raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
+        if tracks not in TRACKS:
+            raise ParameterError(f"tracks must be one of {TRACKS}, got {tracks!r}")
+        if road_source not in ROAD_SOURCES:
+            raise ParameterError(f"road_source must be one of {sorted(ROAD_SOURCES)}, got {road_source!r}")
+        if isinstance(n, bool) or int(n) < 1:
+            raise ParameterError(f"n must be a positive integer, got {n!r}")
+        self.vehicle = vehicle
+        self.n = int(n)
+        self.model = model
+        self.kind = MODELS[model]
+        self.road = road or RoadParams()
+        self.tracks = tracks
+        self.road_source = road_source
+        self.dt = check_real("dt", dt, 0.0, 0.01, strict_low=True, unit="s")
+        self.substeps = int(substeps)
+        self.min_speed = check_real("min_speed", min_speed, 0.0, strict_low=True, unit="m/s")
+        self.max_lookahead = check_real("max_lookahead", max_lookahead, 0.0, unit="m")
+        self.state_bound = float(state_bound)
+        nc, nt = len(vehicle.corners), vehicle.tracks
+        self.corners = nc
+        self.names = metric_names(vehicle)
+        self.params = vehicle_kernel.pack(vehicle)
+        self.car_params = np.tile(self.params, (self.n, 1))
+        if self.kind == kernels.SEMI_ACTIVE:
+            self.action_low = np.zeros(nc)
+            self.action_high = np.array([c.damper.current_max for c in vehicle.corners])
+            self._lag_coef = np.array([1.0 if c.damper.current_time_constant == 0 else
+                                       -math.expm1(-self.dt / c.damper.current_time_constant)
+                                       for c in vehicle.corners])
+        else:
+            f = check_real("force_max", force_max, 0.0, strict_low=True, unit="N")
+            self.action_low, self.action_high, self._lag_coef = np.full(nc, -f), np.full(nc, f), np.ones(nc)
+        dx_min = self.min_speed * self.dt
+        self._hist = int(math.ceil(float(vehicle.delays.max()) / dx_min)) + 2
+        self._ahead = int(math.ceil(self.max_lookahead / dx_min)) + 2
+        self._chunk = max(4096, 4 * self.substeps)
+        self._size = self._hist + self._ahead + self._chunk + self.substeps
+        self.state = np.zeros((self.n, vehicle.n_states))
+        self.applied = np.zeros((self.n, nc))
+        self.speeds = np.full(self.n, np.nan)
+        self._road = np.zeros((self.n, nt, self._size))
+        self._lag = np.zeros((self.n, nc))
+        self._i0 = self._hist
+        self._filled = 0
+        self._sources: list = [None] * self.n
+        self._act = np.zeros((self.n, nc))
+        nm = len(self.names)
+        self.mean_square = np.zeros((self.n, nm))
+        self.last = np.full((self.n, nm), np.nan)
+        self._acc = np.zeros((self.n, nm))
+        self.clipped = np.zeros(self.n, dtype=bool)
+        self.diverged = np.zeros(self.n, dtype=bool)
+        self._no_lift_off = np.zeros((0, nc))
+
+    def _source(self, speed: float):
+        dx = speed * self.dt
+        if self.vehicle.tracks == 1:
+            return ROAD_SOURCES[self.road_source](self.road, dx)
+        ys = [c.y for c in self.vehicle.corners]
+        return TwoTrackRoad(self.road, dx, self.tracks, max(ys) - min(ys), self.road_source)
+
+    def _take(self, src, n: int) -> np.ndarray:
+        h = src.take(n)
+        return h[None] if h.ndim == 1 else h
+
+    def reset(self, speeds, rngs: Sequence[np.random.Generator], mask: np.ndarray | None = None) -> None:
+        """Start the cars (all, or those where ``mask``) at ``speeds`` [m/s] on roads drawn from the
+        road generators ``rngs[i]``, at rest on the road under their wheels."""
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        sp = np.broadcast_to(np.asarray(speeds, dtype=float), (self.n,))
+        if len(rngs) != self.n:
+            raise ParameterError(f"rngs must hold one Generator per car ({self.n}), got {len(rngs)}")
+        if mask is None or self._filled == 0:
+            self._filled = self._size
+            self._i0 = self._hist
+        for i in idx:
+            v = check_real("speed", sp[i], self.min_speed, 1000.0, unit="m/s")
+            src = self._source(v)
+            src.start(rngs[i])
+            self._sources[i] = src
+            start = self._i0 - self._hist
+            self._road[i, :, start: self._filled] = self._take(src, self._filled - start)
+            self._lag[i] = vehicles.lags(self.vehicle, v, self.dt)
+            self.speeds[i] = v
+            self.state[i] = vehicles.static_state(self.vehicle, self.wheel_road(i),
+                                                  semi_active=self.kind == kernels.SEMI_ACTIVE)
+            self.applied[i] = 0.0
+            self.diverged[i] = False
+            self.last[i] = np.nan
+
+    def wheel_road(self, i: int) -> np.ndarray:
+        """Road heights under car ``i``'s wheels now [m], as the kernel reads them."""
+        out = np.empty(self.corners)
+        for j, c in enumerate(self.vehicle.corners):
+            row = self._road[i, c.track]
+            g = float(self._lag[i, j])
+            out[j] = row[self._i0] if g == 0.0 else kernels.rear_road(row, self._i0, g)
+        return out
+
+    def _ensure(self, n_ahead: int) -> None:
+        if self._i0 + n_ahead < self._filled:
+            return
+        keep_from = self._i0 - self._hist
+        kept = self._filled - keep_from
+        self._road[:, :, :kept] = self._road[:, :, keep_from: self._filled]
+        for i, src in enumerate(self._sources):
+            if src is not None:
+                self._road[i, :, kept:] = self._take(src, self._size - kept)
+        self._i0 -= keep_from
+        self._filled = self._size
+
+    def step(self, actions) -> np.ndarray:
+        """One control step (``substeps`` sub-steps) at ``actions`` (N, C) [A] or [N], clipped to the
+        action range (:attr:`clipped`); returns the mean squares of the metrics over the step (N, M).
+        Non-finite actions raise ValueError; a blown-up car is flagged in :attr:`diverged`."""
+        if self._filled == 0:
+            raise RuntimeError("call reset() before stepping")
+        a = np.array(np.broadcast_to(np.asarray(actions, dtype=float), (self.n, self.corners)), order="C")
+        m = self.substeps
+        if self._i0 + m + 1 + self._ahead >= self._filled:
+            self._ensure(m + 1 + self._ahead)
+        args = (self.state, self.applied, a, self.action_low, self.action_high, self._act, self.clipped,
+                self.car_params, self.kind, self._road, self._i0, self._lag, m, self.dt, self._lag_coef,
+                self.mean_square, self.last, self.diverged, self.state_bound, kernels.STIFF_STEP, self._no_lift_off)
+        kernel = vehicle_kernel.advance
+        ok = kernel(*args) if compiling.ready(kernel) else compiling.first_call(kernel, *args)
+        if not ok:
+            raise ValueError("actions must be finite; got NaN or infinite values")
+        self._i0 += m
+        return self.mean_square
+
+    def road_ahead(self, distances) -> np.ndarray:
+        """Road heights at ``distances`` [m] (P,) ahead of the foremost wheels, per track: (N, T, P) [m]."""
+        d = np.asarray(distances, dtype=float)
+        if d.size and (d.min() < 0 or d.max() > self.max_lookahead + 1e-12):
+            raise ValueError(f"distances must lie in [0, max_lookahead={self.max_lookahead}] m")
+        pos = self._i0 + d[None, :] / (self.speeds[:, None] * self.dt)
+        k = np.floor(pos).astype(np.intp)
+        rows = np.arange(self.n)[:, None, None]
+        tr = np.arange(self._road.shape[1])[None, :, None]
+        lo = self._road[rows, tr, k[:, None, :]]
+        return lo + (pos - k)[:, None, :] * (self._road[rows, tr, k[:, None, :] + 1] - lo)

@@ -1,0 +1,118 @@
+"""QuarterCarMR-v0, FullCarMR-v0 and their Active variants: peers' checkers, the spec's JSON round
+trip, the vector env against single envs, and the full car on identical tracks against HalfCarMR-v0."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.utils.env_checker import check_env
+
+import halfcar_gym
+from halfcar_gym import FAMILY_ENV_IDS, FULL_ACTIVE_ENV, FULL_MR_ENV, MR_ENV, QUARTER_MR_ENV
+
+RTOL = 1e-9
+
+
+@pytest.mark.parametrize("env_id", FAMILY_ENV_IDS)
+def test_gymnasium_check_env_without_warnings(env_id):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make(env_id).unwrapped)
+
+
+@pytest.mark.rl
+@pytest.mark.parametrize("env_id", FAMILY_ENV_IDS)
+def test_sb3_check_env_without_warnings(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(gym.make(env_id), warn=True)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    (QUARTER_MR_ENV, {"side": "rear", "road_class": "C", "speed_range": [5.0, 15.0]}),
+    (FULL_MR_ENV, {"tracks": "independent", "anti_roll_front": 2e4, "damper": {"current_max": 2.0}}),
+    (FULL_ACTIVE_ENV, {"force_max": 1500.0, "preview_points": 4, "track_width": 1.6}),
+])
+def test_the_spec_round_trips_through_json(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    again = gym.make(EnvSpec.from_json(env.spec.to_json()))
+    o1, _ = env.reset(seed=3)
+    o2, _ = again.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    a = env.action_space.sample()
+    np.testing.assert_array_equal(env.step(a)[0], again.step(a)[0])
+
+
+@pytest.mark.parametrize("env_id", FAMILY_ENV_IDS)
+def test_each_car_of_the_vector_env_is_the_single_env_seeded_alike(env_id):
+    n, steps = 3, 40
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=25,
+                        speed_range=(5.0, 20.0))
+    singles = [gym.make(env_id, max_episode_steps=25, speed_range=(5.0, 20.0)) for _ in range(n)]
+    obs, _ = venv.reset(seed=7)
+    for i, e in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], e.reset(seed=7 + i)[0])
+    rng = np.random.default_rng(0)
+    pending = np.zeros(n, dtype=bool)
+    for _ in range(steps):
+        act = rng.uniform(-1.1, 1.1, size=venv.action_space.shape).astype(np.float32)
+        obs, rew, term, trunc, _ = venv.step(act)
+        for i, e in enumerate(singles):
+            if pending[i]:                     # NEXT_STEP autoreset: the env resets without a seed
+                o, _ = e.reset()
+                assert rew[i] == 0.0
+            else:
+                o, r, te, tr, _ = e.step(act[i])
+                assert (r, te, tr) == (rew[i], term[i], trunc[i])
+            np.testing.assert_array_equal(obs[i], o)
+        pending = term | trunc
+
+
+def test_the_full_car_on_identical_tracks_scores_as_the_half_car():
+    """Same seed, same road, the same current at both wheels of an axle: every reward and stroke
+    of FullCarMR-v0 with tracks="identical" is HalfCarMR-v0's (to rounding), the roll rate stays 0."""
+    half = gym.make(MR_ENV, speed=15.0)
+    full = gym.make(FULL_MR_ENV, speed=15.0, tracks="identical")
+    oh, _ = half.reset(seed=11)
+    of, _ = full.reset(seed=11)
+    keys = halfcar_gym.envs.family.observation_keys(full.unwrapped.config)
+    col = {k: i for i, k in enumerate(keys)}
+    lay = half.unwrapped.layout
+    hcol = {side: lay.column(f"stroke_{side}") for side in ("front", "rear")}
+    rng = np.random.default_rng(1)
+    rewards = []
+    for _ in range(300):
+        a = rng.uniform(-1, 1, 2)
+        oh, rh, *_ = half.step(a.astype(np.float32))
+        of, rf, *_ = full.step(np.repeat(a, 2).astype(np.float32))
+        rewards.append((rh, rf))
+        for side in ("front", "rear"):
+            assert of[col[f"stroke_{side}_left"]] == pytest.approx(float(oh[hcol[side]]), rel=1e-5,
+                                                                   abs=1e-9)
+        assert abs(of[col["roll_rate"]]) < 1e-9
+    r = np.array(rewards)
+    assert np.all(np.abs(r[:, 1] - r[:, 0]) <= RTOL * np.abs(r[:, 0]))
+
+
+@pytest.mark.parametrize("env_id, kwargs, match", [
+    (QUARTER_MR_ENV, {"tracks": "isotropic"}, "full car only"),
+    (FULL_MR_ENV, {"side": "rear"}, "quarter car only"),
+    (FULL_MR_ENV, {"tracks": "mirrored"}, "tracks"),
+    (FULL_MR_ENV, {"anti_roll_rear": -5.0}, "anti_roll_rear"),
+    (FULL_ACTIVE_ENV, {"damper": {}}, "damper"),
+    (QUARTER_MR_ENV, {"speed": 80.0}, "speed"),
+])
+def test_bad_arguments_are_refused_by_name(env_id, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **kwargs)
+
+
+def test_a_nan_action_is_refused():
+    env = gym.make(FULL_MR_ENV)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
