@@ -29,6 +29,7 @@ SMALLEST = {
     "bench_bound.py": ["--repeats", "1", "--duration", "0.5"],
     "bench_cold_start.py": ["--warm-only"],                               # the cold run compiles for a minute
     "bench_env.py": ["--repeats", "1", "--num-envs", "1"],
+    "bench_family.py": ["--repeats", "1", "--inner", "10", "--num-envs", "2"],
     "bench_inference.py": ["--decisions", "100", "--batch", "1"],          # at least 100 decisions
     "bench_integrator.py": ["--quick", "--time-scale", "0.05", "--ref-refine", "2"],
     "bench_kernels.py": ["--repeats", "1", "--num-envs", "1"],

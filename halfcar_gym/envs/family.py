@@ -43,6 +43,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from halfcar_gym import MAX_EPISODE_STEPS
 from halfcar_gym.physics import vehicles
@@ -60,6 +61,7 @@ from halfcar_gym.physics.params import (
 )
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.tracks import TRACKS
+from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names
 
 from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
@@ -191,6 +193,76 @@ def _bounds(config: FamilyConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
 
+@njit(cache=True)
+def _observe(rows, state, applied, speeds, params, road, i0, dt, preview, obs):  # pragma: no cover - compiled
+    """The observations of the cars ``rows`` (see the module docstring) into ``obs``."""
+    for n in rows:
+        p = params[n]
+        x = state[n]
+        nb = int(p[0])
+        nc = int(p[1])
+        th = x[2] if nb > 1 else 0.0
+        om = x[3] if nb > 1 else 0.0
+        ph = x[4] if nb > 2 else 0.0
+        dph = x[5] if nb > 2 else 0.0
+        for j in range(nc):
+            o = HEAD + j * CORNER_SIZE
+            w = 2 * nb + 2 * j
+            obs[n, j] = x[0] + p[o] * th + p[o + 1] * ph - x[w]
+            obs[n, nc + j] = x[1] + p[o] * om + p[o + 1] * dph - x[w + 1]
+        c = 2 * nc
+        for k in range(nb):
+            obs[n, c + k] = x[2 * k + 1]
+        c += nb
+        for j in range(nc):
+            obs[n, c + j] = applied[n, j]
+        c += nc
+        obs[n, c] = speeds[n]
+        c += 1
+        step = 1.0 / (speeds[n] * dt)
+        for t in range(road.shape[1]):
+            for q in range(preview.shape[0]):
+                pos = preview[q] * step
+                k = int(math.floor(pos))
+                lo = road[n, t, i0 + k]
+                obs[n, c] = lo + (pos - k) * (road[n, t, i0 + k + 1] - lo)
+                c += 1
+
+
+@njit(cache=True)
+def _score(mean_sq, weights, diverged, penalty, terms, reward, terminated):  # pragma: no cover - compiled
+    """Each car's reward terms ``weights * mean_sq`` and reward ``-sum`` (``-penalty`` if diverged);
+    returns whether a car diverged."""
+    lost = False
+    for n in range(mean_sq.shape[0]):
+        terminated[n] = diverged[n]
+        lost |= diverged[n]
+        s = 0.0
+        for q in range(mean_sq.shape[1]):
+            terms[n, q] = 0.0 if diverged[n] else weights[q] * mean_sq[n, q]
+            s += terms[n, q]
+        reward[n] = -penalty if diverged[n] else -s
+    return lost
+
+
+@njit(cache=True)
+def _map_actions(a, offset, scale, skip, applied, out, clipped):  # pragma: no cover - compiled
+    """Normalised actions (N, C) -> ``offset + scale * clip(a, -1, 1)`` (cars ``skip``: kept as applied);
+    False, writing nothing, if an entry is not finite."""
+    n, nc = a.shape
+    for i in range(n):
+        for k in range(nc):
+            if not math.isfinite(a[i, k]):
+                return False
+    for i in range(n):
+        clipped[i] = False
+        for k in range(nc):
+            v = min(max(a[i, k], -1.0), 1.0)
+            clipped[i] |= v != a[i, k]
+            out[i, k] = applied[i, k] if skip[i] else offset[k] + scale[k] * v
+    return True
+
+
 class _FamilyCore:
     """N cars of one family configuration: episode draws, actions, observations, rewards."""
 
@@ -202,12 +274,6 @@ class _FamilyCore:
                                   dt=config.sub_step, substeps=int(round(config.control_period / config.sub_step)),
                                   min_speed=config.speed_low, max_lookahead=max(config.preview, default=0.0),
                                   force_max=config.force_max if config.model == "active" else FORCE_MAX)
-        nb = veh.body_dofs
-        # each stroke y_c + x theta + y phi - y_w as (body column, coefficient) terms and the wheel's
-        # column, summed elementwise (no BLAS: a car's bits do not depend on the batch)
-        self._corners = [([(2 * k, g) for k, g in enumerate((1.0, c.x, c.y)[:nb]) if g != 0.0], 2 * nb + 2 * j)
-                         for j, c in enumerate(veh.corners)]
-        self._body_rates = np.arange(1, 2 * nb, 2)
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -216,6 +282,10 @@ class _FamilyCore:
         else:
             nc = len(veh.corners)
             self._offset, self._scale = np.zeros(nc), np.full(nc, config.force_max)
+        self._preview = np.asarray(config.preview, dtype=np.float64)
+        self._physical = np.zeros((n, len(veh.corners)))
+        self._no_skip = np.zeros(n, dtype=bool)
+        self._all = np.arange(n)
         self.low, self.high = _bounds(config)
         self.obs = np.zeros((n, len(self.low)), dtype=np.float32)
         self.reward = np.zeros(n)
@@ -240,39 +310,32 @@ class _FamilyCore:
         self._observe(rows)
 
     def step(self, actions: np.ndarray, skip: np.ndarray | None = None) -> None:
+        """One control step of every car at the normalised ``actions`` (N, C); the cars ``skip``
+        (about to be reset) keep their applied actions."""
         a = np.asarray(actions, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
+        b = self.batch
+        if not _map_actions(a, self._offset, self._scale, self._no_skip if skip is None else skip, b.applied,
+                            self._physical, self.clipped):
             raise ValueError("actions must be finite; got NaN or infinite values")
-        clipped = np.clip(a, -1.0, 1.0)
-        self.clipped[:] = np.any(clipped != a, axis=1)
-        physical = self._offset + self._scale * clipped
-        if skip is not None:
-            physical[skip] = self.batch.applied[skip]
-        ms = self.batch.step(physical)
-        self.terms[:] = ms * self.weights
-        self.reward[:] = -self.terms.sum(axis=1)
-        div = self.batch.diverged
-        if div.any():
-            self.reward[div] = -self.config.divergence_penalty
-            self.terms[div] = 0.0
-        self.terminated[:] = div
-        self._observe(np.flatnonzero(~div))
+        lost = _score(b.step(self._physical), self.weights, b.diverged, self.config.divergence_penalty, self.terms,
+                      self.reward, self.terminated)
+        # a diverged car keeps its last observation
+        self._observe(np.flatnonzero(~b.diverged) if lost else self._all)
 
     def _observe(self, rows: np.ndarray) -> None:
         b = self.batch
-        x = b.state[rows]
-        cols = [[x[:, wheel + d] * -1.0 + sum(g * x[:, k + d] for k, g in body) for body, wheel in self._corners]
-                for d in (0, 1)]
-        parts = [np.stack(cols[0], axis=1), np.stack(cols[1], axis=1), x[:, self._body_rates], b.applied[rows],
-                 b.speeds[rows, None]]
-        if self.config.preview:
-            parts.append(b.road_ahead(self.config.preview)[rows].reshape(len(rows), -1))
-        self.obs[rows] = np.concatenate(parts, axis=1)
+        road, i0 = b.road_buffer()
+        _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self.obs)
 
-    def info(self, rows) -> dict[str, Any]:
-        """One car's (``rows`` an int) or every car's step info."""
-        return {self.config.applied_key: self.batch.applied[rows].copy(), "action_clipped": self.clipped[rows],
-                "diverged": self.batch.diverged[rows], **{k: self.terms[rows, q] for q, k in enumerate(self.names)}}
+    def info(self, i: int | None = None) -> dict[str, Any]:
+        """Car ``i``'s step info, or (None) every car's as arrays: the applied actions, the flags
+        ``action_clipped`` and ``diverged``, each metric's weighted mean-square term of the reward."""
+        b = self.batch
+        if i is None:
+            return {self.config.applied_key: b.applied.copy(), "action_clipped": self.clipped.copy(),
+                    "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy()))}
+        return {self.config.applied_key: b.applied[i].copy(), "action_clipped": bool(self.clipped[i]),
+                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist()))}
 
 
 class VehicleEnv(gym.Env):
@@ -396,7 +459,7 @@ class VehicleVectorEnv(VectorEnv):
             reward[done] = 0.0
             terminated[done] = False
             truncated[done] = False
-        info = core.info(slice(None))
+        info = core.info()
         info["action_clipped"] = info["action_clipped"] & ~done
         self._autoreset = terminated | truncated
         return core.obs.copy(), reward, terminated, truncated, info

@@ -26,7 +26,7 @@ __all__ = ["FOLDER", "SCRIPTS", "OPTIONAL_SCRIPTS", "TARGET_PENDULUM_US", "perfo
 FOLDER = "performance"
 #: the scripts of ``benchmarks/`` whose ``--json`` outputs the page shows, in the order they run
 SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start",
-           "bench_inference")
+           "bench_inference", "bench_family")
 #: scripts whose outputs the page shows when stored: they need a package the project does not
 #: depend on (``bench_zoo``: rl_zoo3)
 OPTIONAL_SCRIPTS = {"bench_zoo": "rl_zoo3"}
@@ -54,7 +54,7 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
-    k, e, w, a, b, c, d = (r[n]["result"] for n in SCRIPTS)
+    k, e, w, a, b, c, d, f = (r[n]["result"] for n in SCRIPTS)
     z = r.get("bench_zoo", {}).get("result")
     by = {row["policy"]: row for row in d["policies"]}
     fast, mpc = by["learned-fast"], by["mpc-preview"]
@@ -87,6 +87,12 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         *([(f"native vector env HalfCarMR-v0, N = {n}, on {e['threads']} threads over one (wall clock)",
              f"{e['mr_vector_threads_speedup_wall']:.2f} x", "", f">= {0.9 * e['threads']:.2g} x")]
           if "mr_vector_threads_speedup_wall" in e else []),
+        ("`QuarterCarMR-v0` step over `HalfCarMR-v0`'s (`bench_family.py`, in turns)",
+         f"{f['quarter_over_half_cpu']:.2f} x", f"{f['quarter_over_pendulum_cpu']:.2f} x", "<= 1 x"),
+        ("`FullCarMR-v0` step over `HalfCarMR-v0`'s: isotropic (default) / independent / identical tracks",
+         f"{f['full isotropic_over_half_cpu']:.2f} / {f['full independent_over_half_cpu']:.2f} / "
+         f"{f['full identical_over_half_cpu']:.2f} x", f"{f['full isotropic_over_pendulum_cpu']:.2f} x (isotropic)",
+         "<= 1.5 x"),
         ("single env step with every world option on, over nominal (MR / Active)",
          f"{w['HalfCarMR-v0 all on over nominal_cpu']:.2f} / {w['HalfCarActive-v0 all on over nominal_cpu']:.2f} x",
          "", "<= 1.2 x"),

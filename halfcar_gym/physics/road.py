@@ -162,27 +162,27 @@ class CosineRoad:
 
     def take(self, n: int) -> np.ndarray:
         """The next ``n`` grid samples of the profile [m] (compiled, O(n N) operations)."""
-        out = self.cosine_sum(self.amplitudes, self.phases, n)
+        if self._k is None:
+            raise RuntimeError("call start(rng) before take()")
+        n = int(n)
+        out = np.empty(max(n, 0))
+        _cosine_sum(self.amplitudes, self._k * self.dx, self._phi, self._pos, out, self.block)
         self._pos += out.size
         return out
 
-    @property
-    def phases(self) -> np.ndarray:
-        """The realisation's phases phi_k [rad] (drawn by :meth:`start`)."""
-        if self._phi is None:
-            raise RuntimeError("call start(rng) before take()")
-        return self._phi
-
-    def cosine_sum(self, amplitudes, phases, n: int) -> np.ndarray:
-        """``sum_k amplitudes_k cos(kappa'_k x + phases_k)`` [m] at the next ``n`` grid points
-        (those :meth:`take` returns next), at the realisation's jittered wavenumbers kappa'_k:
-        a second profile with the same wavenumbers (a correlated track)."""
+    def take_correlated(self, gain, own, phases, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` samples of the profile and of a second one with the same wavenumbers,
+        ``sum_k (gain_k A_k cos(kappa'_k x + phi_k) + own_k cos(kappa'_k x + phases_k))`` [m]
+        (a correlated track), in one pass."""
         if self._k is None:
             raise RuntimeError("call start(rng) before take()")
-        out = np.empty(max(int(n), 0))
-        _cosine_sum(np.asarray(amplitudes, dtype=float), self._k * self.dx, np.asarray(phases, dtype=float),
-                    self._pos, out, self.block)
-        return out
+        n = max(int(n), 0)
+        left, right = np.empty(n), np.empty(n)
+        _correlated_sums(self.amplitudes, np.asarray(gain, dtype=float), np.asarray(own, dtype=float),
+                         self._k * self.dx, self._phi, np.asarray(phases, dtype=float), self._pos, left, right,
+                         self.block)
+        self._pos += n
+        return left, right
 
 
 @njit(cache=True, fastmath=True)
@@ -211,6 +211,39 @@ def _cosine_sum(amp, kdx, phi, pos0, out, block):
                 s[k] = s[k] * cr[k] + c[k] * sr[k]
                 c[k] = cn
             out[m] = acc
+
+
+@njit(cache=True, fastmath=True)
+def _correlated_sums(amp, gain, own, kdx, phi, psi, pos0, left, right, block):
+    """``left[m] = sum_k amp_k cos(th_k)``, ``right[m] = sum_k (gain_k amp_k cos(th_k) + own_k cos(ps_k))``
+    with ``th_k = kdx_k (pos0 + m) + phi_k``, ``ps_k = kdx_k (pos0 + m) + psi_k``: two correlated
+    profiles in one pass (the phasors rotated as in :func:`_cosine_sum`)."""
+    nk = amp.shape[0]
+    n = left.shape[0]
+    c, s, c2, s2 = np.empty(nk), np.empty(nk), np.empty(nk), np.empty(nk)
+    cr = np.cos(kdx)
+    sr = np.sin(kdx)
+    for j0 in range(0, n, block):
+        for k in range(nk):
+            x = kdx[k] * float(pos0 + j0)
+            c[k] = math.cos(x + phi[k])
+            s[k] = math.sin(x + phi[k])
+            c2[k] = math.cos(x + psi[k])
+            s2[k] = math.sin(x + psi[k])
+        for m in range(j0, min(j0 + block, n)):
+            a = 0.0
+            b = 0.0
+            for k in range(nk):
+                a += amp[k] * c[k]
+                b += gain[k] * amp[k] * c[k] + own[k] * c2[k]
+                cn = c[k] * cr[k] - s[k] * sr[k]
+                s[k] = s[k] * cr[k] + c[k] * sr[k]
+                c[k] = cn
+                cn = c2[k] * cr[k] - s2[k] * sr[k]
+                s2[k] = s2[k] * cr[k] + c2[k] * sr[k]
+                c2[k] = cn
+            left[m] = a
+            right[m] = b
 
 
 def profile_at(profile, dx: float, positions) -> np.ndarray:

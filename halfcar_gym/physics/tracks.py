@@ -80,7 +80,7 @@ class TwoTrackRoad:
         if tracks == "isotropic":
             self._left = CosineRoad(road, dx, **cosine)
             g = isotropic_coherence(self._left.wavenumbers, self.track_width, road)
-            self._same = self._left.amplitudes * g
+            self._gain = g
             self._own = self._left.amplitudes * np.sqrt(np.maximum(1.0 - g * g, 0.0))
             self._psi: np.ndarray | None = None
         else:
@@ -100,9 +100,7 @@ class TwoTrackRoad:
         if self.tracks == "isotropic":
             if self._psi is None:
                 raise RuntimeError("call start(rng) before take()")
-            right = self._left.cosine_sum(self._same, self._left.phases, n) + \
-                self._left.cosine_sum(self._own, self._psi, n)
-            return np.stack([self._left.take(n), right])
+            return np.stack(self._left.take_correlated(self._gain, self._own, self._psi, n))
         left = self._left.take(n)
         if self.tracks == "identical":
             return np.stack([left, left])

@@ -111,7 +111,12 @@ class VehicleBatch:
         self._acc = np.zeros((self.n, nm))
         self.clipped = np.zeros(self.n, dtype=bool)
         self.diverged = np.zeros(self.n, dtype=bool)
-        self._no_lift_off = np.zeros((0, nc))
+        # the kernel's arguments besides (actions, i0, lag, n_sub), bound once
+        self._kernel_args = ((self.state, self.applied),
+                             (self.action_low, self.action_high, self._act, self.clipped, self.car_params, self.kind,
+                              self._road),
+                             (self.dt, self._lag_coef, self.mean_square, self.last, self.diverged, self.state_bound,
+                              kernels.STIFF_STEP, np.zeros((0, nc))))
 
     def _source(self, speed: float):
         dx = speed * self.dt
@@ -176,19 +181,27 @@ class VehicleBatch:
         Non-finite actions raise ValueError; a blown-up car is flagged in :attr:`diverged`."""
         if self._filled == 0:
             raise RuntimeError("call reset() before stepping")
-        a = np.array(np.broadcast_to(np.asarray(actions, dtype=float), (self.n, self.corners)), order="C")
+        a = actions if type(actions) is np.ndarray and actions.shape == self._act.shape and \
+            actions.dtype == np.float64 and actions.flags.c_contiguous else \
+            np.array(np.broadcast_to(np.asarray(actions, dtype=float), (self.n, self.corners)), order="C")
         m = self.substeps
         if self._i0 + m + 1 + self._ahead >= self._filled:
             self._ensure(m + 1 + self._ahead)
-        args = (self.state, self.applied, a, self.action_low, self.action_high, self._act, self.clipped,
-                self.car_params, self.kind, self._road, self._i0, self._lag, m, self.dt, self._lag_coef,
-                self.mean_square, self.last, self.diverged, self.state_bound, kernels.STIFF_STEP, self._no_lift_off)
+        head, mid, tail = self._kernel_args
         kernel = vehicle_kernel.advance
-        ok = kernel(*args) if compiling.ready(kernel) else compiling.first_call(kernel, *args)
+        if compiling.ready(kernel):
+            ok = kernel(*head, a, *mid, self._i0, self._lag, m, *tail)
+        else:
+            ok = compiling.first_call(kernel, *head, a, *mid, self._i0, self._lag, m, *tail)
         if not ok:
             raise ValueError("actions must be finite; got NaN or infinite values")
         self._i0 += m
         return self.mean_square
+
+    def road_buffer(self) -> tuple[np.ndarray, int]:
+        """``(grid, i0)``: the live road buffers (N, T, M) [m], spaced ``speeds * dt`` apart, with the
+        foremost wheels at grid point ``i0`` (read them, never write; valid until the next step)."""
+        return self._road, self._i0
 
     def road_ahead(self, distances) -> np.ndarray:
         """Road heights at ``distances`` [m] (P,) ahead of the foremost wheels, per track: (N, T, P) [m]."""
