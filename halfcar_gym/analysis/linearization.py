@@ -130,6 +130,54 @@ def _relative_residual(theta: np.ndarray, g: np.ndarray) -> float:
     return float(np.max(np.abs(g - theta) / scale))
 
 
+def anderson(gmap, x: np.ndarray, mix: np.ndarray, tol: float, max_iterations: int, memory: int, spent: int = 0):
+    """Solve ``theta = G(theta)`` by Anderson acceleration (``memory`` differences, mixing ``mix``).
+
+    ``gmap(theta)`` returns ``(G(theta), aux)`` and may raise UnstableSystemError or
+    FloatingPointError, upon which the iterate steps halfway back toward the last good one.
+    ``spent``: evaluations already made (they count against ``max_iterations``).  Returns
+    ``(theta, G(theta), aux, evaluations, converged, residual)`` of the last successful
+    evaluation, ``evaluations`` including the spent ones; converged means a relative residual
+    ``max_i |G_i - theta_i| / |G_i|`` below tol.
+    """
+    xs: list[np.ndarray] = []
+    fs: list[np.ndarray] = []
+    last = None            # (x, g, aux) of the last successful evaluation
+    residual = math.inf
+    converged = False
+    evaluations = spent
+    while evaluations < max_iterations:
+        evaluations += 1
+        try:
+            g, aux = gmap(x)
+        except (UnstableSystemError, FloatingPointError):
+            if not xs:
+                raise
+            x = 0.5 * (x + xs[-1])               # step back toward the last good iterate
+            continue
+        last = (x, g, aux)
+        residual = _relative_residual(x, g)
+        if residual < tol:
+            converged = True
+            break
+        f = g - x
+        xs.append(x.copy())
+        fs.append(f)
+        if len(xs) > memory + 1:
+            xs.pop(0)
+            fs.pop(0)
+        if len(xs) == 1:
+            x = x + mix * f
+        else:
+            df = np.diff(np.array(fs), axis=0).T          # (p, k)
+            dx = np.diff(np.array(xs), axis=0).T
+            gam = np.linalg.lstsq(df, f, rcond=None)[0]
+            x = x + mix * f - (dx + mix[:, None] * df) @ gam
+    if last is None:
+        raise UnstableSystemError("no stable equivalent linear model was found")
+    return (*last, evaluations, converged, residual)
+
+
 def equivalent_linearization(speed: float, current_front: float, current_rear: float, *,
                              vehicle: VehicleParams | None = None,
                              damper_front: MRDamperParams | None = None,
@@ -176,52 +224,20 @@ def equivalent_linearization(speed: float, current_front: float, current_rear: f
         x = initial.as_array() if isinstance(initial, BoucWenCoefficients) \
             else np.asarray(initial, dtype=float).copy()
 
-    xs: list[np.ndarray] = []
-    fs: list[np.ndarray] = []
-    last = None            # (x, g, moments) of the last successful evaluation
-    residual = math.inf
-    converged = False
-    while gmap.evaluations < max_iterations:
-        try:
-            g, mom = gmap(x)
-        except (UnstableSystemError, FloatingPointError):
-            if not xs:
-                raise
-            x = 0.5 * (x + xs[-1])               # step back toward the last good iterate
-            continue
-        last = (x, g, mom)
-        residual = _relative_residual(x, g)
-        if residual < tol:
-            converged = True
-            break
-        f = g - x
-        xs.append(x.copy())
-        fs.append(f)
-        if len(xs) > memory + 1:
-            xs.pop(0)
-            fs.pop(0)
-        if len(xs) == 1:
-            x = x + _MIX * f
-        else:
-            df = np.diff(np.array(fs), axis=0).T          # (4, k)
-            dx = np.diff(np.array(xs), axis=0).T
-            gam = np.linalg.lstsq(df, f, rcond=None)[0]
-            x = x + _MIX * f - (dx + _MIX[:, None] * df) @ gam
-    if last is None:
-        raise UnstableSystemError("no stable equivalent linear model was found")
-    x, g, mom = last
+    x, g, mom, evaluations, converged, residual = anderson(gmap, x, _MIX, tol, max_iterations, memory,
+                                                               gmap.evaluations)
     if not converged:
         warnings.warn(LinearizationWarning(
             f"equivalent linearization did not converge at V = {fam.template.speed:g} m/s, "
             f"currents {fam.current_front:g}/{fam.current_rear:g} A: relative residual "
-            f"{residual:.3g} > tol {tol:g} after {gmap.evaluations} iterations"), stacklevel=2)
+            f"{residual:.3g} > tol {tol:g} after {evaluations} iterations"), stacklevel=2)
     coef = BoucWenCoefficients.from_array(x)
     model = fam.model(coef)
     resp = stationary_response(model, weights)
     rho = tuple(m[2] / (m[0] * m[1]) for m in mom)
     return LinearizationResult(
         speed=fam.template.speed, current_front=fam.current_front, current_rear=fam.current_rear,
-        coefficients=coef, iterations=gmap.evaluations, converged=converged, residual=residual,
+        coefficients=coef, iterations=evaluations, converged=converged, residual=residual,
         rms={**{k: resp.rms[k] for k in model.output_names}, **stationary_comfort_rms(model)}, J=resp.J,
         sigma_v=(mom[0][0], mom[1][0]), sigma_z=(mom[0][1], mom[1][1]), corr_vz=rho,
         model=model, state_covariance=resp.state_covariance)
