@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from halfcar_gym.physics.params import RoadParams
-from halfcar_gym.physics.road import OURoad
+from halfcar_gym.physics.road import LOG_WAVENUMBER_LOWER, OURoad
 from halfcar_gym.physics.tracks import TwoTrackRoad, isotropic_coherence, isotropic_cross_covariance
 
 ROAD = RoadParams()
@@ -68,7 +68,7 @@ def test_the_drawn_isotropic_tracks_have_the_isotropic_cross_covariance():
     e = np.array(estimates)
     mean, se = e.mean(axis=0), e.std(axis=0, ddof=1) / math.sqrt(len(e))
     ku = TwoTrackRoad(ROAD, dx, "isotropic", width)._left.wavenumber_upper
-    tail = 2 * ROAD.variance / math.pi * math.atan(ROAD.alpha_r / ku)
+    tail = 2 * ROAD.variance / math.pi * (math.atan(LOG_WAVENUMBER_LOWER / ROAD.alpha_r) + math.atan(ROAD.alpha_r / ku))
     expected = isotropic_cross_covariance(lags, width, ROAD)
     assert np.all(np.abs(mean - expected) <= 4 * se + tail), (mean, expected, se)
 

@@ -34,13 +34,16 @@ from halfcar_gym.physics.params import RoadParams, check_real
 
 __all__ = ["OURoad", "CosineRoad", "ou_profile", "spatial_psd", "profile_at", "wheel_inputs",
            "ROAD_SOURCES", "PAPER_N_TERMS", "PAPER_OMEGA_UPPER", "PAPER_JITTER",
-           "DEFAULT_WAVENUMBER_UPPER", "road_seeds", "episode_road_rng", "road_generators"]
+           "DEFAULT_WAVENUMBER_UPPER", "LOG_WAVENUMBER_LOWER", "road_seeds", "episode_road_rng", "road_generators"]
 
 #: Eq. (43) settings of section 7: N intervals, upper cut-off omega_u [rad s^-1], jitter
 #: width Delta omega' as a fraction of Delta omega (the lower cut-off omega_l is 0).
 PAPER_N_TERMS = 1000
 PAPER_OMEGA_UPPER = 2.0 * math.pi * 100.0
 PAPER_JITTER = 0.05
+#: Lowest wavenumber of :class:`CosineRoad` with ``spacing="log"`` [rad m^-1]: wavelengths up to
+#: 6 km; the variance below it, (2 sigma^2 / pi) arctan(kappa_l / alpha_r), is 0.1 % at 0.45 rad/m.
+LOG_WAVENUMBER_LOWER = 1e-3
 #: Default upper wavenumber of :class:`CosineRoad` [rad m^-1]: the paper's omega_u at 10 m/s
 #: (shortest wavelength 0.1 m; 99.5 % of sigma^2 lies below it at alpha_r = 0.45 rad/m).
 DEFAULT_WAVENUMBER_UPPER = PAPER_OMEGA_UPPER / 10.0
@@ -120,12 +123,17 @@ class CosineRoad:
 
     Parameters: ``road``; ``dx`` grid spacing [m]; ``n_terms`` N; ``wavenumber_upper``
     kappa_u [rad m^-1]; ``jitter`` Delta omega' / Delta omega [-] (paper: 0.05).
+    ``spacing``: "uniform" (the paper's Eq. 43) or "log": N bins of equal ratio between
+    :data:`LOG_WAVENUMBER_LOWER` and kappa_u, each term at its bin's geometric middle with the
+    bin's width as dkappa (and jitter): as many terms per decade at long waves as at short ones,
+    so that a resonance of a fast car meets many of them, and a profile that does not repeat.
     """
 
     block = 256   # samples between exact re-evaluations of the phases
 
     def __init__(self, road: RoadParams, dx: float, n_terms: int = PAPER_N_TERMS,
-                 wavenumber_upper: float = DEFAULT_WAVENUMBER_UPPER, jitter: float = PAPER_JITTER):
+                 wavenumber_upper: float = DEFAULT_WAVENUMBER_UPPER, jitter: float = PAPER_JITTER,
+                 spacing: str = "uniform"):
         self.road = road
         self.dx = check_real("dx", dx, 0.0, strict_low=True)
         if not isinstance(n_terms, (int, np.integer)) or isinstance(n_terms, bool) or n_terms < 1:
@@ -133,8 +141,18 @@ class CosineRoad:
         self.n_terms = int(n_terms)
         self.wavenumber_upper = check_real("wavenumber_upper", wavenumber_upper, 0.0, strict_low=True)
         self.jitter = check_real("jitter", jitter, 0.0, 1.0)
-        self.dk = self.wavenumber_upper / self.n_terms
-        self.wavenumbers = (np.arange(self.n_terms) + 0.5) * self.dk
+        if spacing == "uniform":
+            self.dk = np.full(self.n_terms, self.wavenumber_upper / self.n_terms)
+            self.wavenumbers = (np.arange(self.n_terms) + 0.5) * self.dk
+        elif spacing == "log":
+            if not LOG_WAVENUMBER_LOWER < self.wavenumber_upper:
+                raise ValueError(f"wavenumber_upper must exceed {LOG_WAVENUMBER_LOWER} rad/m with spacing='log', "
+                                 f"got {self.wavenumber_upper}")
+            edges = np.geomspace(LOG_WAVENUMBER_LOWER, self.wavenumber_upper, self.n_terms + 1)
+            self.dk = np.diff(edges)
+            self.wavenumbers = np.sqrt(edges[:-1] * edges[1:])
+        else:
+            raise ValueError(f"spacing must be 'uniform' or 'log', got {spacing!r}")
         self.amplitudes = np.sqrt(2.0 * (2.0 * spatial_psd(road, self.wavenumbers)) * self.dk)
         self._k: np.ndarray | None = None
         self._phi: np.ndarray | None = None

@@ -21,7 +21,8 @@ The isotropic tracks are drawn by the spectral representation of a two-variate p
 (Shinozuka's cosine sums, the paper's Eq. 43 in space): ``L = sum_k A_k cos(kappa_k x + phi_k)``,
 ``R = sum_k A_k (gamma_k cos(kappa_k x + phi_k) + sqrt(1 - gamma_k^2) cos(kappa_k x + psi_k))``
 with independent phases, whose auto- and cross-spectra are ``S`` and ``gamma S`` at the
-wavenumbers of :class:`halfcar_gym.physics.road.CosineRoad`.  SI units.
+wavenumbers of :class:`halfcar_gym.physics.road.CosineRoad` with ``spacing="log"`` (equal ratios:
+the long waves that move the body are resolved finely at any speed).  SI units.
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ class TwoTrackRoad:
 
     ``tracks``: one of :data:`TRACKS`; ``track_width`` B [m]; ``source``: the one-track generator
     (``"ou"`` or ``"cosine"``, :data:`~halfcar_gym.physics.road.ROAD_SOURCES`) of the identical
-    and independent tracks; the isotropic tracks are cosine sums (``n_terms``, ``wavenumber_upper``
-    as for :class:`~halfcar_gym.physics.road.CosineRoad`).
+    and independent tracks; the isotropic tracks are cosine sums (``n_terms``, ``wavenumber_upper``,
+    ``spacing`` as for :class:`~halfcar_gym.physics.road.CosineRoad`, log-spaced by default).
     """
 
     def __init__(self, road: RoadParams, dx: float, tracks: str = "isotropic", track_width: float = 1.5,
@@ -78,7 +79,7 @@ class TwoTrackRoad:
         self.tracks = tracks
         self.track_width = check_real("track_width", track_width, 0.0, 10.0, unit="m")
         if tracks == "isotropic":
-            self._left = CosineRoad(road, dx, **cosine)
+            self._left = CosineRoad(road, dx, **{"spacing": "log", **cosine})
             g = isotropic_coherence(self._left.wavenumbers, self.track_width, road)
             self._gain = g
             self._own = self._left.amplitudes * np.sqrt(np.maximum(1.0 - g * g, 0.0))

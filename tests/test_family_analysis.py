@@ -1,0 +1,105 @@
+"""Stationary analysis of the vehicle family against independent calculations: the half car's own
+analysis, the isotropic road's analytic correlation, the independent tracks' analytic limit, and
+Monte-Carlo simulation of the nonlinear vehicles."""
+
+import math
+
+import pytest
+
+from halfcar_gym.analysis import family as fa
+from halfcar_gym.analysis.covariance import stationary_response
+from halfcar_gym.analysis.linear import active_model
+from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.physics import vehicles
+from halfcar_gym.physics.params import RoadParams, VehicleParams
+from halfcar_gym.physics.tracks import isotropic_cross_covariance
+
+RTOL = 1e-9
+MOTION = 0.08         # the half car's verification bands (Figs. 9-17 claims): 8 % for motions ...
+FORCES = 0.12         # ... 12 % for forces, plus the 95 % interval of Monte-Carlo
+
+
+@pytest.mark.parametrize("speed, currents", [(10.0, (0.5, 1.0)), (20.0, (1.5, 0.0))])
+def test_the_family_half_car_is_the_half_car_analysis(speed, currents):
+    """Second implementation: the half car of corners, linearized by the family's code, against
+    halfcar_gym.analysis.linearization on the half car's own model."""
+    ours = fa.equivalent_linearization(vehicles.half_car(), speed, currents)
+    ref = equivalent_linearization(speed, *currents)
+    for k, v in ours.rms.items():
+        assert v == pytest.approx(ref.rms[k], rel=RTOL), k
+    assert ours.J == pytest.approx(ref.J, rel=RTOL)
+
+
+def test_the_family_active_half_car_is_the_half_car_active_model():
+    ours = fa.equivalent_linearization(vehicles.half_car(), 15.0, model="active")
+    ref = stationary_response(active_model(15.0))
+    for k, v in ours.rms.items():
+        if not k.startswith("force"):              # zero actuator force: both 0
+            assert v == pytest.approx(ref.rms[k], rel=RTOL), k
+
+
+def test_the_full_car_on_identical_tracks_is_the_half_car():
+    full = fa.equivalent_linearization(vehicles.full_car(), 12.0, (0.3, 0.3, 1.2, 1.2), tracks="identical")
+    half = equivalent_linearization(12.0, 0.3, 1.2)
+    assert full.J == pytest.approx(half.J, rel=RTOL)
+    for k in ("heave_acc", "pitch_acc"):
+        assert full.rms[k] == pytest.approx(half.rms[k], rel=RTOL)
+    for side in ("left", "right"):
+        assert full.rms[f"stroke_rear_{side}"] == pytest.approx(half.rms["stroke_rear"], rel=RTOL)
+    assert full.rms["roll_acc"] < 1e-9 * full.rms["pitch_acc"]
+
+
+def test_the_road_states_on_isotropic_tracks_have_the_isotropic_correlation():
+    """The covariance's road block (with the cross term by quadrature) against the analytic
+    sigma^2 exp(-alpha sqrt(d^2 + B^2)) of Dodds and Robson's road, for every pair of wheels."""
+    veh = vehicles.full_car()
+    res = fa.equivalent_linearization(veh, 15.0, (0.7,) * 4)
+    n = res.state_covariance.shape[0]
+    road0 = n - 4
+    xs = [c.x for c in veh.corners]
+    ys = [c.y for c in veh.corners]
+    for i in range(4):
+        for j in range(4):
+            d = abs(xs[i] - xs[j])
+            b = abs(ys[i] - ys[j])
+            expected = isotropic_cross_covariance(d, b, RoadParams()) if b > 0 else \
+                RoadParams().variance * math.exp(-RoadParams().alpha_r * d)
+            assert res.state_covariance[road0 + i, road0 + j] == pytest.approx(float(expected), rel=1e-6)
+
+
+def test_on_independent_tracks_the_linear_full_car_heaves_as_the_half_car_on_half_the_variance():
+    """Analytic limit: the symmetric part (h_L + h_R) / 2 of independent tracks is the paper's road
+    with variance sigma^2 / 2 and drives heave and pitch alone (the anti-symmetric part rolls)."""
+    road = RoadParams()
+    full = fa.equivalent_linearization(vehicles.full_car(), 10.0, model="active", tracks="independent")
+    half = stationary_response(active_model(10.0, road=road.replace(variance=road.variance / 2)))
+    for k in ("heave_acc", "pitch_acc"):
+        assert full.rms[k] == pytest.approx(half.rms[k], rel=RTOL)
+    assert full.rms["roll_acc"] > 0.1 * full.rms["pitch_acc"]
+
+
+@pytest.mark.parametrize("kind", ["quarter", "full"])
+@pytest.mark.parametrize("speed", [10.0, 20.0])
+@pytest.mark.parametrize("current", [0.0, 1.5])
+def test_linearization_against_monte_carlo(kind, speed, current):
+    """EL against the nonlinear vehicle on 8 roads of 30 s (fixed seeds), within the half car's
+    bands plus the 95 % interval; the full car on isotropic tracks (both tracks' correlation)."""
+    veh = vehicles.quarter_car() if kind == "quarter" else vehicles.full_car()
+    cur = (current,) * len(veh.corners)
+    lin = fa.equivalent_linearization(veh, speed, cur)
+    assert lin.converged
+    mc = fa.monte_carlo(veh, speed, cur, realizations=8, duration=30.0, transient=5.0, seed=1)
+    for k, v in lin.rms.items():
+        tol = FORCES if k.startswith("force") else MOTION
+        assert abs(v / mc.rms[k] - 1) < tol + mc.ci95[k] / mc.rms[k], (k, v, mc.rms[k])
+
+
+def test_bad_family_arguments_are_refused_by_name():
+    with pytest.raises(ValueError, match="currents"):
+        fa.family_model(vehicles.full_car(), 10.0, (0.5, 0.5))
+    with pytest.raises(ValueError, match="tracks"):
+        fa.family_model(vehicles.full_car(), 10.0, tracks="mirrored")
+    with pytest.raises(ValueError, match="speed"):
+        fa.family_model(vehicles.quarter_car(VehicleParams()), -1.0)
+    with pytest.raises(ValueError, match=r"currents\[0\]"):
+        fa.family_model(vehicles.quarter_car(), 10.0, (2.0,))
