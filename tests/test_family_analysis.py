@@ -10,13 +10,12 @@ from halfcar_gym.analysis import family as fa
 from halfcar_gym.analysis.covariance import stationary_response
 from halfcar_gym.analysis.linear import active_model
 from halfcar_gym.analysis.linearization import equivalent_linearization
+from halfcar_gym.analysis.verification import acceptance
 from halfcar_gym.physics import vehicles
 from halfcar_gym.physics.params import RoadParams, VehicleParams
 from halfcar_gym.physics.tracks import isotropic_cross_covariance
 
 RTOL = 1e-9
-MOTION = 0.08         # the half car's verification bands (Figs. 9-17 claims): 8 % for motions ...
-FORCES = 0.12         # ... 12 % for forces, plus the 95 % interval of Monte-Carlo
 
 
 @pytest.mark.parametrize("speed, currents", [(10.0, (0.5, 1.0)), (20.0, (1.5, 0.0))])
@@ -83,15 +82,15 @@ def test_on_independent_tracks_the_linear_full_car_heaves_as_the_half_car_on_hal
 @pytest.mark.parametrize("current", [0.0, 1.5])
 def test_linearization_against_monte_carlo(kind, speed, current):
     """EL against the nonlinear vehicle on 8 roads of 30 s (fixed seeds), within the half car's
-    bands plus the 95 % interval; the full car on isotropic tracks (both tracks' correlation)."""
+    bands (:func:`~halfcar_gym.analysis.verification.acceptance`) plus the 95 % interval; the full
+    car on isotropic tracks (both tracks' correlation)."""
     veh = vehicles.quarter_car() if kind == "quarter" else vehicles.full_car()
     cur = (current,) * len(veh.corners)
     lin = fa.equivalent_linearization(veh, speed, cur)
     assert lin.converged
     mc = fa.monte_carlo(veh, speed, cur, realizations=8, duration=30.0, transient=5.0, seed=1)
     for k, v in lin.rms.items():
-        tol = FORCES if k.startswith("force") else MOTION
-        assert abs(v / mc.rms[k] - 1) < tol + mc.ci95[k] / mc.rms[k], (k, v, mc.rms[k])
+        assert abs(v / mc.rms[k] - 1) < acceptance(k) + mc.ci95[k] / mc.rms[k], (k, v, mc.rms[k])
 
 
 def test_bad_family_arguments_are_refused_by_name():

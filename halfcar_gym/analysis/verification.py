@@ -25,11 +25,16 @@ from halfcar_gym.physics.metrics import METRIC_NAMES, METRIC_UNITS
 from halfcar_gym.physics.params import MRDamperParams, RoadParams, VehicleParams
 
 __all__ = ["ComparisonRow", "Verification", "compare", "format_table", "plot_comparison",
-           "ACCEPTANCE"]
+           "ACCEPTANCE", "acceptance"]
 
 #: Acceptance bands for the linearization's relative error (the Gaussian closure's own error
 #: reaches about 7 % for strokes, tyres and accelerations and about 9 % for the forces).
-ACCEPTANCE: dict[str, float] = {k: (0.12 if k.startswith("force") else 0.08) for k in METRIC_NAMES}
+def acceptance(name: str) -> float:
+    """The acceptance band of a metric of any vehicle: 12 % for forces, 8 % otherwise."""
+    return 0.12 if name.startswith("force") else 0.08
+
+
+ACCEPTANCE: dict[str, float] = {k: acceptance(k) for k in METRIC_NAMES}
 
 
 @dataclass(frozen=True)

@@ -183,6 +183,37 @@ def _finite(obj):
     return obj
 
 
+#: the vehicles ``--env`` offers to the analysis commands (the MR models; ids without the namespace)
+VEHICLE_ENVS = ("HalfCarMR-v0", "QuarterCarMR-v0", "FullCarMR-v0")
+
+
+def add_vehicle_options(parser) -> None:
+    """``--env`` (the vehicle) and ``--tracks`` (the full car's two-track road) of an analysis command."""
+    parser.add_argument("--env", default=VEHICLE_ENVS[0], type=lambda t: t.removeprefix("halfcar_gym/"),
+                        choices=VEHICLE_ENVS, help="the vehicle, as its MR environment's id (default HalfCarMR-v0)")
+    parser.add_argument("--tracks", choices=("isotropic", "independent", "identical"), default=None,
+                        help="FullCarMR-v0 only: how the right wheel track follows the left (default isotropic)")
+
+
+def family_vehicle(args):
+    """``(vehicle, tracks)`` of ``--env`` / ``--tracks`` for the quarter or full car, None for the half car
+    (its own analysis); ValueError naming the flag for ``--tracks`` with a one-track vehicle."""
+    from halfcar_gym.physics import vehicles
+
+    if args.tracks is not None and args.env != "FullCarMR-v0":
+        raise ValueError(f"--tracks applies to --env FullCarMR-v0 only, got --env {args.env}")
+    if args.env == "HalfCarMR-v0":
+        return None
+    if args.env == "QuarterCarMR-v0":
+        return vehicles.quarter_car(), "identical"
+    return vehicles.full_car(), args.tracks or "isotropic"
+
+
+def corner_currents(vehicle, front: float, rear: float) -> tuple[float, ...]:
+    """Each corner's current [A]: ``front`` on the front axle (and the quarter car), ``rear`` on the rear."""
+    return tuple(rear if c.x < 0 else front for c in vehicle.corners)
+
+
 def add_figure_options(parser) -> None:
     """``--format`` and ``--dpi`` of a command that writes figures (:class:`FigureStyle`)."""
     parser.add_argument("--format", choices=FORMATS, default="png", help="file format of the figures (default png)")

@@ -14,11 +14,13 @@ def register(sub) -> None:
                                    "(paper section 4, Eqs. 14-20) with the exact covariance of the "
                                    "delayed rear input; J is Eq. (26) with the paper's weights; "
                                    "heave_acc_wk and pitch_acc_we are the ISO 2631-1 Wk / We weighted "
-                                   "accelerations, not part of J (SI units).")
+                                   "accelerations, not part of J (SI units).  With --env, the quarter "
+                                   "or the full car (both tracks' correlation included; no ISO 2631 rows).")
     _args.add_list(p, "--speeds", "--speed", dest="speeds", default=[10.0], metavar="V",
                    help="distinct vehicle speeds [m/s], comma-separated or the flag repeated (default 10)")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
     p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
+    _args.add_vehicle_options(p)
     p.add_argument("--json", action="store_true",
                    help="print a JSON list, one object per speed: speed, rms, J, iterations")
     p.set_defaults(func=run)
@@ -29,6 +31,9 @@ def run(args) -> int:
 
     _args.check(args, speeds=_args.speed, current_front=_args.current, current_rear=_args.current)
     _args.distinct_speeds("--speeds", args.speeds)
+    family = _args.family_vehicle(args)
+    if family is not None:
+        return _family(args, *family)
     results = linearization_sweep(args.speeds, args.current_front, args.current_rear)
     if args.json:
         print(_args.dumps([{"speed": r.speed, "rms": r.rms, "J": r.J, "iterations": r.iterations}
@@ -44,4 +49,25 @@ def run(args) -> int:
     print(f"{'iterations':<14}{'':<9}" + "".join(f"{r.iterations:>14d}" for r in results))
     if not all(r.converged for r in results):
         print("warning: the linearization did not converge at some speed (see above)")
+    return 0
+
+
+def _family(args, vehicle, tracks) -> int:
+    """``analyze --env`` for the quarter or the full car (:mod:`halfcar_gym.analysis.family`)."""
+    from halfcar_gym.analysis.family import equivalent_linearization
+
+    currents = _args.corner_currents(vehicle, args.current_front, args.current_rear)
+    results = [equivalent_linearization(vehicle, v, currents, tracks=tracks) for v in args.speeds]
+    if args.json:
+        print(_args.dumps([{"env": args.env, "tracks": tracks, "speed": v, "currents": currents, "rms": r.rms,
+                            "J": r.J, "iterations": r.iterations} for v, r in zip(args.speeds, results)]))
+        return 0
+    where = "one track" if vehicle.tracks == 1 else f"{tracks} tracks"
+    print(f"Equivalent-linear {vehicle.name}, {where}, currents {', '.join(f'{c:g}' for c in currents)} A")
+    print(f"{'metric':<20}" + "".join(f"{f'V={v:g} m/s':>14}" for v in args.speeds))
+    for k in results[0].rms:
+        print(f"{k:<20}" + "".join(f"{r.rms[k]:>14.5g}" for r in results))
+    print(f"{'J (Eq. 26)':<20}" + "".join(f"{r.J:>14.5g}" for r in results))
+    if not all(r.converged for r in results):
+        print("warning: the linearization did not converge at some speed")
     return 0

@@ -15,7 +15,8 @@ def register(sub) -> None:
                                    "and print the stationary rms of each response with a 95 % "
                                    "confidence interval (SI units), with the ISO 2631-1 Wk / We weighted "
                                    "heave and pitch accelerations (not part of J).  Roads whose solution blows up "
-                                   "are counted and left out of the statistics.")
+                                   "are counted and left out of the statistics.  With --env, the quarter "
+                                   "or the full car (a road that blows up is an error there).")
     p.add_argument("--speed", type=float, default=10.0, help="vehicle speed [m/s] (default 10)")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
     p.add_argument("--current-rear", type=float, default=0.0, help="rear damper current [A] (default 0)")
@@ -28,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=_args.whole, default=0, help="seed of the road realisations (default 0)")
     p.add_argument("--road-source", choices=("ou", "cosine"), default="ou",
                    help="road generator: exact AR(1) of Eq. (1) or the sum of cosines of Eq. (43) (default ou)")
+    _args.add_vehicle_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 
@@ -39,6 +41,9 @@ def run(args) -> int:
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
                 realizations=_args.integer(2), seed=_args.seed)
     _args.roads_in_memory(args.realizations, [args.speed])
+    family = _args.family_vehicle(args)
+    if family is not None:
+        return _family(args, *family)
     res = simulate_rms(args.speed, args.current_front, args.current_rear, duration=args.duration,
                        transient=args.transient, realizations=args.realizations, seed=args.seed,
                        road_source=args.road_source, progress=not args.json, comfort=True)
@@ -63,4 +68,27 @@ def run(args) -> int:
     if res.diverged:
         print(f"* {res.diverged} of {res.realizations + res.diverged} roads diverged and are left out: "
               f"the statistics are over the {res.realizations} that ran to the end (biased towards the milder roads)")
+    return 0
+
+
+def _family(args, vehicle, tracks) -> int:
+    """``simulate --env`` for the quarter or the full car (:func:`halfcar_gym.analysis.family.monte_carlo`)."""
+    from halfcar_gym.analysis.family import monte_carlo
+
+    if args.road_source != "ou":
+        raise ValueError("--road-source applies to --env HalfCarMR-v0 only")
+    currents = _args.corner_currents(vehicle, args.current_front, args.current_rear)
+    res = monte_carlo(vehicle, args.speed, currents, tracks=tracks, realizations=args.realizations,
+                      duration=args.duration, transient=args.transient, seed=args.seed)
+    if args.json:
+        print(_args.dumps({"env": args.env, "tracks": tracks, "speed": args.speed, "currents": currents,
+                           "duration": args.duration, "transient": args.transient, "realizations": res.realizations,
+                           "seed": args.seed, "rms": res.rms, "ci95": res.ci95}))
+        return 0
+    where = "one track" if vehicle.tracks == 1 else f"{tracks} tracks"
+    print(f"Nonlinear {vehicle.name}, {where}, V = {args.speed:g} m/s, currents "
+          f"{', '.join(f'{c:g}' for c in currents)} A, {res.realizations} roads x {args.duration:g} s")
+    print(f"{'metric':<20}{'rms':>12}{'95% CI':>12}")
+    for k, v in res.rms.items():
+        print(f"{k:<20}{v:>12.5g}{res.ci95[k]:>12.2g}")
     return 0

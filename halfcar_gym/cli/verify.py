@@ -13,7 +13,8 @@ def register(sub) -> None:
                                    "Monte-Carlo simulation of the nonlinear MR half car (paper "
                                    "section 7): relative error of each metric with the 95 % "
                                    "confidence interval, and a PNG of rms vs speed (SI units).  Roads "
-                                   "whose solution blows up are counted per row and fail the check.")
+                                   "whose solution blows up are counted per row and fail the check.  With "
+                                   "--env, the quarter or the full car (table and JSON, no figure).")
     _args.add_list(p, "--speeds", default=[5.0, 10.0, 20.0], help="distinct speeds [m/s] (default 5,10,20)")
     _args.add_list(p, "--currents", default=[0.0, 1.5],
                    help="currents [A], each applied to both dampers (default 0,1.5)")
@@ -26,6 +27,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=_args.whole, default=0, help="seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("."), help="directory of the figure (default: current)")
     _args.add_figure_options(p)
+    _args.add_vehicle_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)
 
@@ -39,6 +41,9 @@ def run(args) -> int:
     _args.distinct_speeds("--speeds", args.speeds)
     _args.distinct("--currents", args.currents)
     _args.roads_in_memory(args.realizations, args.speeds)
+    family = _args.family_vehicle(args)
+    if family is not None:
+        return _family(args, *family)
     style = _args.figure_style(args)
     out = _args.output_folder("--out", args.out)
     res = compare(args.speeds, args.currents, duration=args.duration, transient=args.transient,
@@ -58,3 +63,34 @@ def run(args) -> int:
     print(format_table(res))
     print(f"wrote {png}")
     return 0
+
+
+def _family(args, vehicle, tracks) -> int:
+    """``verify --env`` for the quarter or the full car: each metric's relative error against the band
+    of :func:`halfcar_gym.analysis.verification.acceptance` plus the 95 % interval; exit 1 if one fails."""
+    from halfcar_gym.analysis.family import equivalent_linearization, monte_carlo
+    from halfcar_gym.analysis.verification import acceptance
+
+    rows = []
+    for v in args.speeds:
+        for i in args.currents:
+            cur = (i,) * len(vehicle.corners)
+            lin = equivalent_linearization(vehicle, v, cur, tracks=tracks)
+            mc = monte_carlo(vehicle, v, cur, tracks=tracks, realizations=args.realizations,
+                             duration=args.duration, transient=args.transient, seed=args.seed)
+            err = {k: lin.rms[k] / mc.rms[k] - 1 if mc.rms[k] > 0 else 0.0 for k in lin.rms}
+            ok = {k: abs(lin.rms[k] - mc.rms[k]) <= acceptance(k) * mc.rms[k] + mc.ci95[k] for k in lin.rms}
+            rows.append({"speed": v, "current": i, "linear": lin.rms, "monte_carlo": mc.rms, "ci95": mc.ci95,
+                         "rel_error": err, "within": ok, "iterations": lin.iterations})
+    passed = all(all(r["within"].values()) for r in rows)
+    if args.json:
+        print(_args.dumps({"env": args.env, "tracks": tracks, "duration": args.duration, "transient": args.transient,
+                           "realizations": args.realizations, "seed": args.seed, "passed": passed, "rows": rows}))
+        return 0 if passed else 1
+    print(f"{vehicle.name}, {tracks} tracks: linearization against Monte-Carlo ({args.realizations} roads x "
+          f"{args.duration:g} s), relative error, * outside the band plus the interval")
+    for r in rows:
+        cells = ", ".join(f"{k} {100 * e:+.1f} %{'' if r['within'][k] else '*'}" for k, e in r["rel_error"].items())
+        print(f"V = {r['speed']:g} m/s, {r['current']:g} A: {cells}")
+    print("passed" if passed else "FAILED")
+    return 0 if passed else 1
