@@ -1,7 +1,8 @@
 """Reference policies for the half-car environments, one interface for all.
 
 They reach users through the policy registry: ``halfcar_gym.registry.make(name, env, **kw)``
-builds one for ``env`` (a single, wrapped or vector ``HalfCarMR-v0`` / ``HalfCarActive-v0``),
+builds one for ``env`` (a single, wrapped or vector ``HalfCarMR-v0`` / ``HalfCarActive-v0``, and for
+the policies that drive every vehicle ``QuarterCarMR-v0`` / ``FullCarMR-v0`` too),
 checked against it (:func:`supports`); this package registers them (:func:`policy_specs`), and
 :func:`support_matrix` says where each runs.  Every policy has ``reset()``,
 ``act(observation) -> action`` (normalised to [-1, 1]) and the stable-baselines3-like
@@ -30,7 +31,8 @@ hinf-active-preview        HalfCarActive-v0       the same with P_D = 5 m (needs
 
 from __future__ import annotations
 
-from halfcar_gym import ACTIVE_ENV, MR_ENV
+from halfcar_gym import ACTIVE_ENV, FULL_MR_ENV, MR_ENV, QUARTER_MR_ENV
+from halfcar_gym.envs.family import family_env_config
 
 from .active import HinfActive, HinfActivePreview
 from .base import Policy, env_config
@@ -77,12 +79,19 @@ def support_matrix() -> dict[str, dict[str, str]]:
         if cls.needs_preview:
             req.append("preview_distance > 0")
         out[name] = {env: ", ".join(req) or "any"}
+        for kind, family_env in (("quarter", QUARTER_MR_ENV), ("full", FULL_MR_ENV)):
+            if kind in cls.vehicles and "semi-active" in cls.models:
+                out[name][family_env] = "preview_distance > 0" if cls.needs_preview else "any"
     return out
 
 
 def supports(name: str, env) -> bool:
     """Whether policy ``name`` runs on ``env`` (model, observation kind and preview)."""
     cls = _cls(name)
+    fam = family_env_config(env)
+    if fam is not None:
+        kind = "quarter" if fam.vehicle.body_dofs == 1 else "full"
+        return kind in cls.vehicles and fam.model in cls.models and (bool(fam.preview) or not cls.needs_preview)
     cfg = env_config(env)
     return (cfg.model in cls.models and cfg.observation in cls.observations
             and (bool(cfg.preview) or not cls.needs_preview))
@@ -103,11 +112,14 @@ def models_of(name: str) -> tuple[str, ...]:
 def _checker(name: str):
     def check(env) -> None:
         if not supports(name, env):
-            cfg = env_config(env)
+            fam = family_env_config(env)
+            cfg = fam or env_config(env)
             where = "; ".join(f"{env_id} ({req} observation)" if req == "any" else f"{env_id} with {req}"
                               for env_id, req in support_matrix()[name].items())
-            raise ValueError(f"policy {name!r} runs on {where}; the env has the {cfg.model} car, "
-                             f"{cfg.observation} observation and {len(cfg.preview)} preview points")
+            what = (f"the {fam.model} {fam.vehicle.name}" if fam is not None else
+                    f"the {cfg.model} car, {cfg.observation} observation")
+            raise ValueError(f"policy {name!r} runs on {where}; the env has {what} and {len(cfg.preview)} "
+                             "preview points")
     return check
 
 
@@ -117,7 +129,7 @@ def policy_specs():
     from halfcar_gym.registry import PolicySpec
 
     for name, cls in _CLASSES.items():
-        (env_id, _), = support_matrix()[name].items()
+        env_id = next(iter(support_matrix()[name]))     # the environment it was made for: the first
         summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
         yield PolicySpec(name=name, factory=cls, env_id=env_id, summary=summary,
                          source="halfcar_gym.baselines", check=_checker(name))

@@ -12,6 +12,7 @@ import numpy as np
 
 from halfcar_gym import ACTIVE_ENV, MR_ENV
 from halfcar_gym.envs.config import env_config
+from halfcar_gym.envs.family import FamilyLayout, family_env_config
 from halfcar_gym.envs.observation import ObservationLayout
 
 __all__ = ["Policy", "ObservationLayout", "PerSpeedControllers", "env_config", "env_id"]
@@ -66,8 +67,8 @@ class PerSpeedControllers:
 class Policy:
     """Base class: ``reset()``, ``act(obs) -> action`` and SB3-style ``predict``.
 
-    Subclasses implement :meth:`_physical` (N observations -> (N, 2) currents [A] or forces
-    [N]) and may override :meth:`_reset_rows`.  Actions are mapped to the environment's
+    Subclasses implement :meth:`_physical` (N observations -> (N, C) currents [A] or forces
+    [N], one per corner) and may override :meth:`_reset_rows`.  Actions are mapped to the environment's
     normalised space ``a = (value - offset) / scale`` and clipped to [-1, 1].
     """
 
@@ -78,7 +79,15 @@ class Policy:
     #: needs road samples in the observation
     needs_preview: bool = False
 
+    #: vehicles the policy drives: "half" (HalfCarMR-v0 / HalfCarActive-v0) and the family's
+    #: "quarter" and "full" (QuarterCarMR-v0, FullCarMR-v0, :mod:`halfcar_gym.envs.family`)
+    vehicles: tuple[str, ...] = ("half",)
+
     def __init__(self, env):
+        fam = family_env_config(env)
+        if fam is not None:
+            self._init_family(env, fam)
+            return
         cfg = env_config(env)
         if cfg.model not in self.models:
             raise ValueError(f"env: {type(self).__name__} runs on {self.models} models, "
@@ -94,6 +103,32 @@ class Policy:
         self.num_envs = int(getattr(env, "num_envs", 1))
         self._offset = np.asarray(cfg.action_offset, dtype=float)
         self._scale = np.asarray(cfg.action_scale, dtype=float)
+        #: each corner's largest current [A] (front, rear)
+        self.current_max = np.array([cfg.damper_front.current_max, cfg.damper_rear.current_max])
+        self.vehicle = None
+        self._n = None
+
+    def _init_family(self, env, cfg) -> None:
+        """The set-up on a quarter- or full-car environment (its layout, corners and action map)."""
+        kind = "quarter" if cfg.vehicle.body_dofs == 1 else "full"
+        if kind not in self.vehicles:
+            raise ValueError(f"env: {type(self).__name__} drives the {', '.join(self.vehicles)} car, not the "
+                             f"{kind} car")
+        if cfg.model not in self.models:
+            raise ValueError(f"env: {type(self).__name__} runs on {self.models} models, not on the {cfg.model!r} one")
+        if self.needs_preview and not cfg.preview:
+            raise ValueError(f"env: {type(self).__name__} needs preview samples in the observation "
+                             "(preview_distance > 0)")
+        self.config = cfg
+        self.vehicle = cfg.vehicle
+        self.layout = FamilyLayout(cfg)
+        self.num_envs = int(getattr(env, "num_envs", 1))
+        self.current_max = np.array([c.damper.current_max for c in cfg.vehicle.corners])
+        if cfg.model == "semi-active":
+            self._offset, self._scale = 0.5 * self.current_max, 0.5 * self.current_max
+        else:
+            self._offset = np.zeros(len(cfg.vehicle.corners))
+            self._scale = np.full(len(cfg.vehicle.corners), cfg.force_max)
         self._n = None
 
     # -------------------------------------------------------------- interface
@@ -102,12 +137,12 @@ class Policy:
         self._n = None
 
     def act(self, observation) -> np.ndarray:
-        """The normalised action (2,) float32 for one observation."""
+        """The normalised action (C,) float32 for one observation (one entry per corner)."""
         actions, _ = self.predict(np.asarray(observation)[None, :])
         return actions[0]
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """Actions (N, 2) float32 for observations (N, d) (or (d,)), and the state (None).
+        """Actions (N, C) float32 for observations (N, d) (or (d,)), and the state (None).
 
         ``episode_start`` (N,) bool marks observations that begin a new episode.
         """

@@ -1,9 +1,9 @@
 """Classical on-off semi-active laws for the MR dampers: skyhook, groundhook and hybrid.
 
-Per corner, with the body's absolute vertical velocity there v_b, the wheel's v_w and the
-stroke rate v_rel = v_b - v_w (all read from the observation), the damper's force on the
-body opposes v_rel.  The laws switch the current to I_max when that force has the sign the
-ideal reference damper wants, and to 0 A otherwise:
+Per corner (of any vehicle: half, quarter or full car), with the body's absolute vertical
+velocity there v_b, the wheel's v_w and the stroke rate v_rel = v_b - v_w (all read from the
+observation), the damper's force on the body opposes v_rel.  The laws switch the current to
+I_max when that force has the sign the ideal reference damper wants, and to 0 A otherwise:
 
 * skyhook (Karnopp): the body is tied to the sky, on if ``v_b v_rel > 0``;
 * groundhook: the wheel is tied to the ground, on if ``-v_w v_rel > 0``;
@@ -26,18 +26,18 @@ __all__ = ["Skyhook", "Groundhook", "Hybrid", "ContinuousSkyhook"]
 
 
 class Hybrid(Policy):
-    """Hybrid skyhook-groundhook on-off control of the two MR dampers."""
+    """Hybrid skyhook-groundhook on-off control of every MR damper."""
 
     models = ("semi-active",)
+    vehicles = ("half", "quarter", "full")
 
     def __init__(self, env, alpha: float = 0.5):
         super().__init__(env)
         self.alpha = check_real("alpha", alpha, 0.0, 1.0)
-        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+        self._imax = self.current_max
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
-        vb = self.layout.body_rates(obs)
-        vrel = self.layout.strokes(obs)[:, 2:]
+        vb, vrel = self.layout.corner_rates(obs)
         vw = vb - vrel
         sky = (vb * vrel > 0).astype(float)
         ground = (-vw * vrel > 0).astype(float)
@@ -70,7 +70,6 @@ class ContinuousSkyhook(Hybrid):
         self.saturation_speed = check_real("saturation_speed", saturation_speed, 0.0, strict_low=True)
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
-        vb = self.layout.body_rates(obs)
-        vrel = self.layout.strokes(obs)[:, 2:]
+        vb, vrel = self.layout.corner_rates(obs)
         level = np.minimum(1.0, np.abs(vb) / self.saturation_speed)
         return self._imax * np.where(vb * vrel > 0, level, 0.0)

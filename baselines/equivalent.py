@@ -24,7 +24,8 @@ from halfcar_gym.physics.params import PREVIEW_DISTANCE, MRDamperParams, RoadPar
 
 from .base import Policy
 
-__all__ = ["SpeedTable", "HinfEquivalent", "HinfEquivalentPreview", "ELOptimal", "el_optimal_currents"]
+__all__ = ["SpeedTable", "HinfEquivalent", "HinfEquivalentPreview", "ELOptimal", "el_optimal_currents",
+           "el_optimal_axle_currents"]
 
 DEFAULT_GRID = tuple(float(v) for v in range(1, 51))
 
@@ -78,8 +79,8 @@ class SpeedTable(Policy):
         self.grid = g
         self._nodes: dict[float, tuple[float, float]] = {}
 
-    def node(self, speed: float) -> tuple[float, float]:
-        """Currents (front, rear) [A] at a grid speed."""
+    def node(self, speed: float) -> tuple[float, ...]:
+        """Currents [A] at a grid speed, one per corner (front, rear on the half car)."""
         raise NotImplementedError
 
     def _node(self, v: float) -> np.ndarray:
@@ -101,7 +102,7 @@ class SpeedTable(Policy):
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
         v = self.layout.get(obs, "speed")
-        out = np.empty((obs.shape[0], 2))
+        out = np.empty((obs.shape[0], self.current_max.size))
         for s in np.unique(v):
             out[v == s] = self.currents(float(s))
         return out
@@ -132,9 +133,40 @@ class HinfEquivalentPreview(HinfEquivalent):
 
 
 class ELOptimal(SpeedTable):
-    """Constant currents minimising the linearized J at each speed."""
+    """Constant currents minimising the linearized J at each speed (one per axle on every vehicle)."""
 
-    def node(self, speed: float) -> tuple[float, float]:
+    vehicles = ("half", "quarter", "full")
+
+    def node(self, speed: float) -> tuple[float, ...]:
         c = self.config
+        if self.vehicle is not None:
+            currents, _ = el_optimal_axle_currents(self.vehicle, speed, c.road, c.tracks)
+            return currents
         i_f, i_r, _ = el_optimal_currents(speed, c.vehicle, c.damper_front, c.damper_rear, c.road)
         return i_f, i_r
+
+
+@functools.lru_cache(maxsize=128)
+def el_optimal_axle_currents(vehicle, speed: float, road: RoadParams | None = None,
+                             tracks: str = "isotropic") -> tuple[tuple[float, ...], float]:
+    """Each corner's current [A] (one per axle) minimising the linearized J of a family vehicle
+    (:func:`halfcar_gym.analysis.family.equivalent_linearization`) at ``speed`` [m/s], and that J:
+    the half car's search (a grid locates the basin, L-BFGS-B refines it within [0, I_max])."""
+    from halfcar_gym.analysis.family import equivalent_linearization as family_linearization
+
+    speed = check_real("speed", speed, 0.0, 1000.0, strict_low=True)
+    axle = [1 if c.x < 0 else 0 for c in vehicle.corners]
+    n = max(axle) + 1
+    imax = [min(c.damper.current_max for c, k in zip(vehicle.corners, axle) if k == a) for a in range(n)]
+
+    def corners(x):
+        return tuple(float(np.clip(x[k], 0.0, imax[k])) for k in axle)
+
+    def j(x):
+        return family_linearization(vehicle, speed, corners(x), road=road, tracks=tracks, tol=1e-9).J
+
+    grid = [np.array(p) for p in np.stack(np.meshgrid(*[np.linspace(0, m, 5) for m in imax]), -1).reshape(-1, n)]
+    best = min(grid, key=j)
+    res = minimize(j, best, method="L-BFGS-B", bounds=[(0.0, m) for m in imax], options=dict(eps=1e-5))
+    x = np.clip(res.x, 0.0, imax)
+    return corners(x), float(j(x))

@@ -12,19 +12,21 @@ __all__ = ["ConstantCurrents", "Soft", "Hard"]
 
 
 class ConstantCurrents(Policy):
-    """Fixed front and rear currents [A] on HalfCarMR-v0."""
+    """Fixed front and rear currents [A] (every front corner the front one, every rear the rear)."""
 
     models = ("semi-active",)
+    vehicles = ("half", "quarter", "full")
 
     def __init__(self, env, current_front: float = 0.0, current_rear: float | None = None):
         super().__init__(env)
         rear = current_front if current_rear is None else current_rear
+        axle = [1 if c.x < 0 else 0 for c in self.vehicle.corners] if self.vehicle is not None else [0, 1]
         self.currents = np.array([
-            check_real("current_front", current_front, 0.0, self.config.damper_front.current_max),
-            check_real("current_rear", rear, 0.0, self.config.damper_rear.current_max)])
+            check_real(f"current_{('front', 'rear')[k]}", (current_front, rear)[k], 0.0, self.current_max[j])
+            for j, k in enumerate(axle)])
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.currents, (obs.shape[0], 2))
+        return np.broadcast_to(self.currents, (obs.shape[0], self.currents.size))
 
 
 class Soft(ConstantCurrents):
@@ -39,4 +41,4 @@ class Hard(ConstantCurrents):
 
     def __init__(self, env):
         super().__init__(env, 0.0, 0.0)
-        self.currents = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
+        self.currents = self.current_max.copy()

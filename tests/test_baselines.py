@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 
 import halfcar_gym  # noqa: F401  (registers the environments)
-from halfcar_gym import baselines, registry
+from halfcar_gym import FULL_MR_ENV, baselines, registry
 from halfcar_gym.envs.vector import HalfCarActiveVectorEnv, HalfCarMRVectorEnv
 
-CLAIMS = [(name, env_id) for name, envs in baselines.support_matrix().items() for env_id in envs]
+#: every (policy, environment) the support matrix claims; the EL-optimal search on the full car
+#: (a few dozen linearizations on isotropic tracks) runs with the slow tests
+CLAIMS = [pytest.param(name, env_id, marks=[pytest.mark.slow] if (name, env_id) == ("el-optimal", FULL_MR_ENV) else [])
+          for name, envs in baselines.support_matrix().items() for env_id in envs]
 
 
 def test_registry_and_matrix():
@@ -41,7 +44,7 @@ def test_full_episode_on_claimed_env(name, env_id):
     steps, total, done = 0, 0.0, False
     while not done:
         a = policy.act(obs)
-        assert a.shape == (2,) and a.dtype == np.float32 and env.action_space.contains(a)
+        assert a.shape == env.action_space.shape and a.dtype == np.float32 and env.action_space.contains(a)
         obs, r, term, trunc, info = env.step(a)
         assert not info["diverged"]
         total += r

@@ -30,14 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import integrate
+from scipy.special import k1e
 
 from halfcar_gym.analysis.covariance import check_stable, delayed_lyapunov
 from halfcar_gym.analysis.linearization import _MIX, _S2P, anderson
 from halfcar_gym.physics import vehicles
 from halfcar_gym.physics.params import SUB_STEP, RoadParams, check_real
 from halfcar_gym.physics.road import road_generators
-from halfcar_gym.physics.tracks import TRACKS, isotropic_coherence
-from halfcar_gym.physics.vehicle_simulator import VehicleBatch, metric_names
+from halfcar_gym.physics.tracks import TRACKS
+from halfcar_gym.physics.vehicle_simulator import VehicleBatch, metric_names, metric_weights
 
 __all__ = ["FamilyModel", "family_model", "covariance", "FamilyResult", "equivalent_linearization", "monte_carlo",
            "MonteCarloResult"]
@@ -218,12 +219,11 @@ def covariance(model: FamilyModel, F: np.ndarray | None = None, rows: np.ndarray
 
 def _isotropic_cross(model: FamilyModel, F: np.ndarray, parts, rows) -> np.ndarray:
     """The cross term of the two isotropic tracks (module docstring), by adaptive quadrature."""
-    lam = check_stable(F)
+    check_stable(F)
     veh, v = model.vehicle, model.speed
     ys = [c.y for c in veh.corners]
     width = max(ys) - min(ys)
-    n = F.shape[0]
-    r = np.eye(n) if rows is None else rows
+    r = np.eye(F.shape[0]) if rows is None else rows
     (l0, l1), (r0, r1) = parts[0], parts[1]
     tw = model.delay
     sww = model.noise_intensity / (2.0 * math.pi)
@@ -231,12 +231,20 @@ def _isotropic_cross(model: FamilyModel, F: np.ndarray, parts, rows) -> np.ndarr
     kappa_max = math.sqrt(max((_X_MAX / width) ** 2 - a * a, 0.0))
     wmax = kappa_max * v
 
+    # modal form: (j w - F)^-1 d = V diag(1 / (j w - lam)) V^-1 d, O(n k) per frequency
+    lam, vec = np.linalg.eig(F)
+    vinv = np.linalg.inv(vec)
+    bl0, bl1, br0, br1 = (vinv @ d for d in (l0, l1, r0, r1))
+    rv = r @ vec
+
     def integrand(w: float) -> np.ndarray:
         ex = np.exp(-1j * w * tw)
-        x = np.linalg.solve(1j * w * np.eye(n) - F, np.column_stack([l0 + l1 * ex, r0 + r1 * ex]))
-        rx = r @ x
-        s = np.outer(rx[:, 0], rx[:, 1].conj())
-        g = float(isotropic_coherence(w / v, width, model.road))
+        res = 1.0 / (1j * w - lam)
+        xl = rv @ ((bl0 + bl1 * ex) * res)
+        xr = rv @ ((br0 + br1 * ex) * res)
+        s = np.outer(xl, xr.conj())
+        x = width * math.sqrt(a * a + (w / v) ** 2)
+        g = x * float(k1e(x)) * math.exp(-x)                      # isotropic_coherence(w / V)
         return (2.0 * sww * g) * (s + s.conj().T).real          # omega and -omega together
 
     pts = sorted({float(x) for x in np.abs(lam.imag)} | {float(x) for x in np.abs(lam)})
@@ -244,7 +252,7 @@ def _isotropic_cross(model: FamilyModel, F: np.ndarray, parts, rows) -> np.ndarr
     total = np.zeros((r.shape[0], r.shape[0]))
     for lo, hi in zip(edges[:-1], edges[1:]):
         if hi > lo:
-            total += integrate.quad_vec(integrand, lo, hi, epsrel=1e-10, epsabs=0.0, limit=2000)[0]
+            total += integrate.quad_vec(integrand, lo, hi, epsrel=1e-8, epsabs=0.0, limit=2000)[0]
     return 0.5 * (total + total.T)
 
 
@@ -252,7 +260,7 @@ def _isotropic_cross(model: FamilyModel, F: np.ndarray, parts, rows) -> np.ndarr
 @dataclass(frozen=True, eq=False)
 class FamilyResult:
     """Stationary statistics of a vehicle (SI units): ``rms`` per metric (its ``output_names``), J
-    (Eq. 26 with :func:`halfcar_gym.envs.family.metric_weights`), the Bouc-Wen coefficients
+    (Eq. 26 with :func:`halfcar_gym.physics.vehicle_simulator.metric_weights`), the Bouc-Wen coefficients
     [C_h, K_h] per corner, the fixed point's evaluations, convergence and residual."""
 
     rms: dict[str, float]
@@ -265,17 +273,11 @@ class FamilyResult:
     state_covariance: np.ndarray = field(repr=False)
 
 
-def _weights(veh: vehicles.Vehicle) -> np.ndarray:
-    from halfcar_gym.envs.family import metric_weights
-
-    return np.array(metric_weights(veh))
-
-
 def _result(model: FamilyModel, F, theta, iterations, converged, residual) -> FamilyResult:
     p = covariance(model, F)
     cov = model.C @ p @ model.C.T
     rms = {k: math.sqrt(max(float(cov[i, i]), 0.0)) for i, k in enumerate(model.output_names)}
-    j = float(np.dot(_weights(model.vehicle), [rms[k] ** 2 for k in model.output_names]))
+    j = float(np.dot(metric_weights(model.vehicle), [rms[k] ** 2 for k in model.output_names]))
     return FamilyResult(rms, j, np.asarray(theta, dtype=float), iterations, converged, residual, model, p)
 
 

@@ -47,7 +47,6 @@ from numba import njit
 
 from halfcar_gym import MAX_EPISODE_STEPS
 from halfcar_gym.physics import vehicles
-from halfcar_gym.physics.metrics import PAPER_WEIGHTS
 from halfcar_gym.physics.params import (
     CONTROL_PERIOD,
     FORCE_MAX,
@@ -62,14 +61,15 @@ from halfcar_gym.physics.params import (
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.tracks import TRACKS
 from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
-from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names
+from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names, metric_weights
 
 from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
 from .observation import ELEVATION_BOUND
 
-__all__ = ["FamilyConfig", "family_config", "metric_weights", "observation_keys", "VehicleEnv",
-           "VehicleVectorEnv", "QuarterCarMREnv", "QuarterCarActiveEnv", "FullCarMREnv", "FullCarActiveEnv",
-           "QuarterCarMRVectorEnv", "QuarterCarActiveVectorEnv", "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
+__all__ = ["FamilyConfig", "family_config", "family_env_config", "FamilyLayout", "metric_weights",
+           "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv", "QuarterCarActiveEnv",
+           "FullCarMREnv", "FullCarActiveEnv", "QuarterCarMRVectorEnv", "QuarterCarActiveVectorEnv",
+           "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
 
 VEHICLES = ("quarter", "full")
 
@@ -95,18 +95,6 @@ class FamilyConfig:
     def applied_key(self) -> str:
         """The info key of the applied actions: "currents" [A] or "forces" [N]."""
         return "currents" if self.model == "semi-active" else "forces"
-
-
-def metric_weights(veh: vehicles.Vehicle) -> tuple[float, ...]:
-    """Eq. (26)'s weights over :func:`~halfcar_gym.physics.vehicle_simulator.metric_names`: the
-    paper's rho_1 for heave, rho_2 for pitch and roll, and each corner the weights of its axle,
-    shared by the axle's wheels (so that the full car on identical tracks scores as the half car)."""
-    out = [PAPER_WEIGHTS["heave_acc"], PAPER_WEIGHTS["pitch_acc"], PAPER_WEIGHTS["pitch_acc"]][: veh.body_dofs]
-    axles = ["front" if c.x > 0 or (c.x == 0 and len(veh.corners) == 1) else "rear" for c in veh.corners]
-    for q in ("stroke", "tire", "force"):
-        for axle in axles:
-            out.append(PAPER_WEIGHTS[f"{q}_{axle}"] / axles.count(axle))
-    return tuple(out)
 
 
 def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=None, road_class=None,
@@ -176,6 +164,47 @@ def observation_keys(config: FamilyConfig) -> list[str]:
     tracks = ("left", "right") if veh.tracks == 2 else ("",)
     keys += [f"preview_{t}_{d:g}m" if t else f"preview_{d:g}m" for t in tracks for d in config.preview]
     return keys
+
+
+def family_env_config(env) -> FamilyConfig | None:
+    """The FamilyConfig of a family environment (single, wrapped or vector), None for another one."""
+    for obj in (env, getattr(env, "unwrapped", None)):
+        cfg = getattr(obj, "config", None)
+        if isinstance(cfg, FamilyConfig):
+            return cfg
+    return None
+
+
+class FamilyLayout:
+    """Columns of a family environment's observation by key (:func:`observation_keys`), and the
+    corners' velocities the semi-active laws read."""
+
+    def __init__(self, config: FamilyConfig):
+        self.config = config
+        keys = observation_keys(config)
+        self.index = {k: i for i, k in enumerate(keys)}
+        self.size = len(keys)
+        veh = config.vehicle
+        names = [c or "corner" for c in corner_names(veh)]
+        self._rates = [self.index[f"stroke_rate_{c}"] for c in names]
+        self._body = [self.index[k] for k in ("heave_rate", "pitch_rate", "roll_rate")[: veh.body_dofs]]
+        self._geometry = np.array([(1.0, c.x, c.y)[: veh.body_dofs] for c in veh.corners])
+
+    def column(self, key: str) -> int:
+        """The column of ``key``; KeyError naming the keys of this layout otherwise."""
+        try:
+            return self.index[key]
+        except KeyError:
+            raise KeyError(f"{key!r} is not in this observation; its keys are {sorted(self.index)}") from None
+
+    def get(self, obs: np.ndarray, key: str) -> np.ndarray:
+        """Column ``key`` of a batch of observations (N, size) as float64."""
+        return obs[:, self.column(key)].astype(np.float64)
+
+    def corner_rates(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, C) the body's absolute vertical velocity above each corner and (N, C) the stroke rates [m/s]."""
+        body = obs[:, self._body].astype(np.float64)
+        return body @ self._geometry.T, obs[:, self._rates].astype(np.float64)
 
 
 def _bounds(config: FamilyConfig) -> tuple[np.ndarray, np.ndarray]:

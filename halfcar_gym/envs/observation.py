@@ -173,6 +173,12 @@ class ObservationLayout:
             return np.column_stack(kernels.strokes(x, v.a, v.b) + kernels.stroke_rates(x, v.a, v.b))
         return self.columns(obs, "stroke_front", "stroke_rear", "stroke_rate_front", "stroke_rate_rear")
 
+    def corner_rates(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) the body's absolute vertical velocity above the front and rear corners and (N, 2)
+        the stroke rates [m/s]: what the semi-active laws read, as for every vehicle
+        (:class:`halfcar_gym.envs.family.FamilyLayout`)."""
+        return self.body_rates(obs), self.strokes(obs)[:, 2:]
+
     def body_rates(self, obs: np.ndarray) -> np.ndarray:
         """(N, 2) absolute vertical velocities of the body at the front and rear corners [m/s]."""
         a, b = self.config.vehicle.a, self.config.vehicle.b

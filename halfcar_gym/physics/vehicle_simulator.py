@@ -16,12 +16,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from halfcar_gym.physics import kernels, vehicle_kernel, vehicles
+from halfcar_gym.physics.metrics import PAPER_WEIGHTS
 from halfcar_gym.physics.params import FORCE_MAX, SUB_STEP, ParameterError, RoadParams, check_real
 from halfcar_gym.physics.road import ROAD_SOURCES
 from halfcar_gym.physics.tracks import TRACKS, TwoTrackRoad
 from halfcar_gym.support import compiling
 
-__all__ = ["VehicleBatch", "corner_names", "metric_names"]
+__all__ = ["VehicleBatch", "corner_names", "metric_names", "metric_weights"]
 
 MODELS = {"semi-active": kernels.SEMI_ACTIVE, "active": kernels.ACTIVE}
 
@@ -43,6 +44,18 @@ def metric_names(veh: vehicles.Vehicle) -> tuple[str, ...]:
     body = ("heave_acc", "pitch_acc", "roll_acc")[: veh.body_dofs]
     corners = corner_names(veh)
     return body + tuple(f"{q}_{c}" if c else q for q in ("stroke", "tire", "force") for c in corners)
+
+
+def metric_weights(veh: vehicles.Vehicle) -> tuple[float, ...]:
+    """Eq. (26)'s weights over :func:`~halfcar_gym.physics.vehicle_simulator.metric_names`: the
+    paper's rho_1 for heave, rho_2 for pitch and roll, and each corner the weights of its axle,
+    shared by the axle's wheels (so that the full car on identical tracks scores as the half car)."""
+    out = [PAPER_WEIGHTS["heave_acc"], PAPER_WEIGHTS["pitch_acc"], PAPER_WEIGHTS["pitch_acc"]][: veh.body_dofs]
+    axles = ["front" if c.x > 0 or (c.x == 0 and len(veh.corners) == 1) else "rear" for c in veh.corners]
+    for q in ("stroke", "tire", "force"):
+        for axle in axles:
+            out.append(PAPER_WEIGHTS[f"{q}_{axle}"] / axles.count(axle))
+    return tuple(out)
 
 
 class VehicleBatch:
