@@ -49,6 +49,10 @@ def register(sub) -> None:
                         "robustness.csv and robustness.png (J and rms heave_acc_wk per policy and scenario, each "
                         "one's paired change against nominal on the same roads) and, for road events, "
                         "robustness_transient.md")
+    p.add_argument("--env", default="HalfCarMR-v0", type=lambda t: t.removeprefix("halfcar_gym/"),
+                   choices=_args.VEHICLE_ENVS,
+                   help="the vehicle (default HalfCarMR-v0): QuarterCarMR-v0 or FullCarMR-v0 benchmark the policies "
+                        "that drive them (cells and benchmark.md in --out; no scenarios, pairs, figures or workers)")
     _args.add_figure_options(p)
     p.add_argument("--json", action="store_true",
                    help="print the cells as JSON records, one flat object per cell (J and every metric with "
@@ -95,6 +99,35 @@ def run(args) -> int:
             client.close()
 
 
+def _family(args) -> int:
+    """``benchmark --env`` for the quarter or the full car (:mod:`halfcar_gym.evaluation.family`)."""
+    from halfcar_gym.baselines import support_matrix
+    from halfcar_gym.evaluation.family import family_grid, family_table
+    from halfcar_gym.support.files import write_atomic
+
+    for flag, given in (("--scenario", args.scenarios), ("--paired", args.paired), ("--scheduler", args.scheduler)):
+        if given:
+            raise ValueError(f"{flag} applies to --env HalfCarMR-v0 only")
+    env_id = f"halfcar_gym/{args.env}"
+    drives = [n for n, envs in support_matrix().items() if env_id in envs]
+    policies = args.policies or drives
+    _args.distinct("--policies", policies)
+    for name in policies:
+        if name not in drives:
+            raise ValueError(f"--policies: {name!r} does not drive {args.env}; those that do: {', '.join(drives)}")
+    out = _args.output_folder("--out", args.out)
+    recs = family_grid(policies, args.speeds, env_id, out, realizations=args.realizations, duration=args.duration,
+                       transient=args.transient, seed=args.seed, progress=not args.json)
+    table = family_table(recs)
+    write_atomic(out / "benchmark.md", table)
+    if args.json:
+        print(_args.dumps(recs))
+    else:
+        print(table)
+        print(f"wrote {out / 'benchmark.md'} and {len(recs)} cells in {out / 'cells'}")
+    return 0
+
+
 def _run(args, client) -> int:
     from halfcar_gym.evaluation.benchmark import check_policies, check_scenarios, run_grid
     from halfcar_gym.evaluation.cells import flat_record
@@ -105,6 +138,8 @@ def _run(args, client) -> int:
                 duration=_args.real(0.0, unit="s", strict_low=True), transient=_args.real(0.0, unit="s"),
                 seed=_args.seed, workers=_args.integer(1))
     _args.distinct_speeds("--speeds", args.speeds)
+    if args.env != "HalfCarMR-v0":
+        return _family(args)
     policies = args.policies or default_policies(quiet=False)
     _args.distinct("--policies", policies)
     check_policies(policies, "--policies")

@@ -384,6 +384,8 @@ class VehicleEnv(gym.Env):
         nc = len(self.config.vehicle.corners)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(nc,), dtype=np.float32)
         self.observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
+        #: the metrics of the step info and the reward (:func:`~halfcar_gym.physics.vehicle_simulator.metric_names`)
+        self.metric_names = self._core.names
         self.reward_weights = dict(zip(self._core.names, self.config.weights))
         self._done = True
 
@@ -441,6 +443,7 @@ class VehicleVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.metric_names = self._core.names
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)

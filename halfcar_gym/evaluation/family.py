@@ -1,0 +1,147 @@
+"""Benchmark of the vehicle family (QuarterCarMR-v0, FullCarMR-v0): policies on common random roads.
+
+:func:`evaluate_family` runs a policy on the native vector environment of a family vehicle on the
+benchmark's roads (:func:`halfcar_gym.physics.road.road_seeds`, common random numbers for every
+policy) and measures J (Eq. 26 over the vehicle's metrics,
+:func:`halfcar_gym.physics.vehicle_simulator.metric_weights`) on each road.  :func:`family_grid`
+runs policies x speeds, one cell per pair, each written atomically to ``<out>/cells/`` as it
+ends, and resumes: a stored cell of the same settings is read, not run again.
+:func:`family_table` is the table of a folder's cells (J with its 95 % half-width, the policies
+ordered by their mean J), which ``halfcar-gym pages`` writes into the docs from the stored cells.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from halfcar_gym.envs.family import family_env_config
+from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
+from halfcar_gym.physics.road import road_seeds
+from halfcar_gym.support.files import write_atomic
+
+__all__ = ["evaluate_family", "family_grid", "family_table", "load_family_cells"]
+
+
+def evaluate_family(policy, speed: float, env_id: str, *, realizations: int = 10, duration: float = 20.0,
+                    transient: float = 2.0, seed: int = 0, speed_index: int = 0,
+                    env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``policy`` on ``realizations`` roads of ``env_id`` at ``speed`` [m/s] for transient + duration [s]:
+    J per road (NaN where the car diverged) and the rms of every metric over the valid roads [SI]."""
+    speed = check_real("speed", speed, 0.0, strict_low=True, unit="m/s")
+    duration = check_real("duration", duration, 0.0, strict_low=True, unit="s")
+    transient = check_real("transient", transient, 0.0, unit="s")
+    n_trans, n_rec = int(round(transient / CONTROL_PERIOD)), int(round(duration / CONTROL_PERIOD))
+    env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
+                       max_episode_steps=n_trans + n_rec + 1, **{**(env_kwargs or {}), "speed": speed})
+    try:
+        cfg = family_env_config(env)
+        if cfg is None:
+            raise ValueError(f"env_id must be a family environment (QuarterCarMR-v0, FullCarMR-v0), got {env_id!r}")
+        if hasattr(policy, "check_env"):
+            policy.check_env(env)
+        names = env.unwrapped.metric_names
+        weights = np.array(cfg.weights)
+        obs, _ = env.reset(seed=road_seeds(seed, speed_index, int(realizations)))
+        if hasattr(policy, "reset"):
+            policy.reset()
+        terms = np.zeros((env.num_envs, len(names)))
+        bad = np.zeros(env.num_envs, dtype=bool)
+        state, start = None, np.ones(env.num_envs, dtype=bool)
+        for t in range(n_trans + n_rec):
+            act, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            start[:] = False
+            obs, _, term, _, info = env.step(act)
+            bad |= info["diverged"] | term
+            if t >= n_trans:
+                terms += np.column_stack([info[k] for k in names])
+    finally:
+        env.close()
+    ok = ~bad
+    if not ok.any():
+        raise RuntimeError(f"every road ended early (diverged) at {speed} m/s")
+    terms /= n_rec
+    j_road = np.where(ok, terms.sum(axis=1), np.nan)
+    valid = j_road[ok]
+    half = 1.96 * valid.std(ddof=1) / math.sqrt(valid.size) if valid.size > 1 else math.inf
+    rms = {k: float(math.sqrt(terms[ok, q].mean() / weights[q])) for q, k in enumerate(names)}
+    return {"J": float(valid.mean()), "J_ci95": float(half), "J_per_road": j_road.tolist(), "rms": rms,
+            "diverged": int(bad.sum())}
+
+
+def _cell_path(out: Path, policy: str, speed: float) -> Path:
+    return out / "cells" / f"{policy}@{speed:g}.json"
+
+
+def family_grid(policies: Sequence[str], speeds: Sequence[float], env_id: str, out: str | os.PathLike, *,
+                realizations: int = 10, duration: float = 20.0, transient: float = 2.0, seed: int = 0,
+                progress: bool = False) -> list[dict[str, Any]]:
+    """Every policy (registry names) at every speed on ``env_id``; returns the cell records.
+
+    The roads at a speed are drawn from its position in ``speeds`` (as the half car's benchmark
+    does).  Each cell is written to ``<out>/cells/<policy>@<speed>.json`` when it ends; a stored cell
+    of the same environment, roads and record is read instead of run again."""
+    from halfcar_gym import registry
+
+    out = Path(out)
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    todo = [(p, i, float(v)) for p in policies for i, v in enumerate(speeds)]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(todo), desc=f"benchmark {env_id.removeprefix('halfcar_gym/')}", unit="cell")
+    records = []
+    for name, i, v in todo:
+        settings = {"env_id": env_id, "policy": name, "speed": v, "speed_index": i, "realizations": int(realizations),
+                    "duration": float(duration), "transient": float(transient), "seed": int(seed)}
+        path = _cell_path(out, name, v)
+        rec = json.loads(path.read_text()) if path.is_file() else None
+        if rec is None or rec.get("cell") != settings:
+            probe = gym.make(env_id, speed=v)
+            policy = registry.make(name, probe)
+            probe.close()
+            res = evaluate_family(policy, v, env_id, realizations=realizations, duration=duration,
+                                  transient=transient, seed=seed, speed_index=i)
+            rec = {"cell": settings, **res}
+            write_atomic(path, json.dumps(rec))
+        records.append(rec)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return records
+
+
+def load_family_cells(folder: str | os.PathLike) -> list[dict[str, Any]]:
+    """The cell records stored in ``<folder>/cells``."""
+    return [json.loads(p.read_text()) for p in sorted(Path(folder, "cells").glob("*.json"))]
+
+
+def family_table(records: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of cell records: J (Eq. 26 over the vehicle's metrics) ± 95 % half-width per
+    policy and speed, policies from the lowest mean J."""
+    if not records:
+        raise ValueError("family table: no cells")
+    speeds = sorted({r["cell"]["speed"] for r in records})
+    cells = {(r["cell"]["policy"], r["cell"]["speed"]): r for r in records}
+    policies = sorted({p for p, _ in cells}, key=lambda p: np.mean([cells[p, v]["J"] for v in speeds
+                                                                     if (p, v) in cells]))
+    c = records[0]["cell"]
+    lines = [f"`{c['env_id'].removeprefix('halfcar_gym/')}`: J (Eq. 26 over the vehicle's metrics) on "
+             f"{c['realizations']} roads per speed ({c['duration']:g} s records after {c['transient']:g} s, seed "
+             f"{c['seed']}, the same roads for every policy; ± 95 % half-width):", "",
+             "| policy | " + " | ".join(f"J at {v:g} m/s" for v in speeds) + " |", "|---|" + "---|" * len(speeds)]
+    for p in policies:
+        row = [f"{cells[p, v]['J']:.3f} ± {cells[p, v]['J_ci95']:.3f}" + (" *" if cells[p, v]["diverged"] else "")
+               if (p, v) in cells else "" for v in speeds]
+        lines.append(f"| `{p}` | " + " | ".join(row) + " |")
+    if any(r["diverged"] for r in records):
+        lines += ["", "* the car diverged on some roads, left out of J"]
+    return "\n".join(lines) + "\n"
