@@ -54,6 +54,11 @@ nav:
       - Overview: environments.md
       - HalfCarMR-v0: envs/HalfCarMR-v0.md
       - HalfCarActive-v0: envs/HalfCarActive-v0.md
+      - "The vehicle family: quarter and full car": vehicles.md
+      - QuarterCarMR-v0: envs/QuarterCarMR-v0.md
+      - QuarterCarActive-v0: envs/QuarterCarActive-v0.md
+      - FullCarMR-v0: envs/FullCarMR-v0.md
+      - FullCarActive-v0: envs/FullCarActive-v0.md
       - The world beyond the paper: world.md
       - Physical limits: limits.md
       - Ride comfort (ISO 2631-1): comfort.md

@@ -19,7 +19,7 @@ from scipy import stats
 from halfcar_gym.cli import main
 from halfcar_gym.evaluation import learning, performance
 from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells
-from halfcar_gym.evaluation.pages import BLOCK, REPRODUCTION, STORED, regenerate, unfilled_cells
+from halfcar_gym.evaluation.pages import BLOCK, REPRODUCTION, STORED, VEHICLES, regenerate, unfilled_cells
 from halfcar_gym.evaluation.tables import SHARE_REFERENCE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +29,11 @@ HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuou
             SHARE_REFERENCE)
 
 
-def _copy_repository(dest: Path, folders=(*STORED, performance.FOLDER, learning.FOLDER, REPRODUCTION)) -> Path:
+#: every stored folder under docs/results that a generated block reads
+FOLDERS = (*STORED, performance.FOLDER, learning.FOLDER, REPRODUCTION, VEHICLES)
+
+
+def _copy_repository(dest: Path, folders=FOLDERS) -> Path:
     """README.md, docs/*.md and the stored ``folders`` of the repository, copied under ``dest``."""
     (dest / "docs" / "results").mkdir(parents=True)
     shutil.copy(ROOT / "README.md", dest / "README.md")
@@ -112,6 +116,23 @@ def test_the_paper_pages_are_the_stored_reproduction(tmp_path):
     summary.write_text(summary.read_text().replace("reproduced of", "reproduced (changed) of"))
     stale = {p.relative_to(root).as_posix() for p in regenerate(root, check=True)}
     assert stale == {"docs/paper.md"}
+
+
+def test_a_family_vehicle_table_is_its_cells_mean_over_roads(tmp_path):
+    """Each row of the stored family tables is the mean of the cell's per-road J (a second
+    computation); a changed cell makes docs/vehicles.md stale."""
+    from halfcar_gym.evaluation.family import load_family_cells
+
+    for env in ("QuarterCarMR-v0", "FullCarMR-v0"):
+        for rec in load_family_cells(ROOT / "docs" / "results" / VEHICLES / env):
+            assert rec["J"] == pytest.approx(np.nanmean(rec["J_per_road"]), rel=1e-12)
+            assert f"{rec['J']:.3f} ± {rec['J_ci95']:.3f}" in (ROOT / "docs" / "vehicles.md").read_text()
+    root = _copy_repository(tmp_path)
+    cell = root / "docs" / "results" / VEHICLES / "FullCarMR-v0" / "cells" / "soft@10.json"
+    rec = json.loads(cell.read_text())
+    rec["J"] *= 1.05
+    cell.write_text(json.dumps(rec))
+    assert {p.relative_to(root).as_posix() for p in regenerate(root, check=True)} == {"docs/vehicles.md"}
 
 
 def test_headline_table_is_the_cells_mean_over_roads():

@@ -497,10 +497,72 @@ class VehicleVectorEnv(VectorEnv):
         return core.obs.copy(), reward, terminated, truncated, info
 
 
+_UNITS = {"stroke": "m", "stroke_rate": "m/s", "heave_rate": "m/s", "pitch_rate": "rad/s", "roll_rate": "rad/s",
+          "speed": "m/s", "preview": "m"}
+
+
+def _docstring(kind: str, model: str, name: str) -> str:
+    """The environment's documentation in Gymnasium's sections, from its default configuration."""
+    cfg = family_config(kind, model)
+    veh = cfg.vehicle
+    semi = model == "semi-active"
+    nc = len(veh.corners)
+    corners = ", ".join(c or "the corner" for c in corner_names(veh))
+    actuator = "MR damper current" if semi else "actuator force"
+    rows = []
+    low, high = _bounds(cfg)
+    for i, key in enumerate(observation_keys(cfg)):
+        base = "applied" if key.startswith("applied") else "preview" if key.startswith("preview") else \
+            "stroke_rate" if key.startswith("stroke_rate") else "stroke" if key.startswith("stroke") else key
+        unit = ("A" if semi else "N") if base == "applied" else _UNITS[base]
+        rows.append(f"    | {i} | `{key}` | {low[i]:g} | {high[i]:g} | {unit} |")
+    tracks = ("The road is one track, the paper's Eq. (1)." if veh.tracks == 1 else
+              "The wheels roll on two tracks of the paper's road (Eq. 1), by default isotropic (Dodds and "
+              "Robson 1973, :mod:`halfcar_gym.physics.tracks`).")
+    body = ("heave" if veh.body_dofs == 1 else "heave and pitch" if veh.body_dofs == 2 else "heave, pitch and roll")
+    return f"""``halfcar_gym/{name}-v0``: the {veh.name} with {'MR dampers' if semi else 'active suspensions'}.
+
+    ## Description
+    The {veh.name} of :mod:`halfcar_gym.physics.vehicles` ({body}; corners {corners}), each corner
+    the paper's half car's: its spring, tyre and {'modified Bouc-Wen MR damper (Eqs. 8-13)' if semi else
+    'passive damper with an actuator in parallel (Eqs. 21-24)'}, integrated by the compiled kernel of
+    :mod:`halfcar_gym.physics.vehicle_kernel` at 10 RK4 sub-steps per 5 ms control period.  {tracks}
+
+    ## Action Space
+    ``Box(-1, 1, ({nc},), float32)``: per corner the {actuator}, mapped affinely onto
+    {'[0, I_max] A' if semi else '[-F_max, F_max] N'} (clipped; a NaN action raises ValueError).
+
+    ## Observation Space
+    ``Box`` of float32 (the road bounds grow with the roughness beyond ISO 8608 class D):
+
+    | Num | Observation | Min | Max | Unit |
+    |---|---|---|---|---|
+{chr(10).join(rows)}
+
+    ## Rewards
+    ``-J`` of the step: Eq. (26) over the step's mean squares of the vehicle's metrics
+    (:func:`~halfcar_gym.physics.vehicle_simulator.metric_weights`: the paper's weights, an axle's
+    shared by its wheels); ``info`` holds each weighted term by metric name.
+
+    ## Starting State
+    At rest on the road under the wheels (the static equilibrium), currents (forces) zero; the
+    speed (fixed, or drawn from ``speed_range``) and the road are drawn from the episode's seed.
+
+    ## Episode End
+    Truncated after 2000 steps (10 s); terminated, with ``info["diverged"]`` and the divergence
+    penalty as reward, if the numerical solution blows up.
+
+    ## Arguments
+    See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
+    ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
+    ``divergence_penalty``{', ``side``' if kind == 'quarter' else
+    ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
+    """
+
+
 def _model_classes(kind: str, model: str, name: str):
-    single = type(f"{name}Env", (VehicleEnv,), {"kind": kind, "model": model, "__doc__": (
-        f"``halfcar_gym/{name}-v0``: the {kind} car, {'MR dampers' if model == 'semi-active' else 'actuators'}; "
-        "see :mod:`halfcar_gym.envs.family`."), "__module__": __name__})
+    single = type(f"{name}Env", (VehicleEnv,), {"kind": kind, "model": model, "__doc__": _docstring(kind, model, name),
+                                                "__module__": __name__})
     vector = type(f"{name}VectorEnv", (VehicleVectorEnv,), {"kind": kind, "model": model, "__doc__": (
         f"Native vector environment of ``halfcar_gym/{name}-v0``."), "__module__": __name__})
     return single, vector

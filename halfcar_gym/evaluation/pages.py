@@ -17,7 +17,8 @@ the folder's tables are written to (``share.md``, ``paired.md``, ...), copied in
 benchmark scripts (:mod:`halfcar_gym.evaluation.performance`); or ``learning/learning.md``, the
 learning curves' table (:mod:`halfcar_gym.evaluation.learning`); or ``reproduction/summary.md`` and
 ``reproduction/paper_choices.md``, files that ``halfcar-gym reproduce --out docs/results/reproduction``
-wrote, copied without their title.
+wrote, copied without their title; or ``vehicles/<env>`` (``QuarterCarMR-v0``, ``FullCarMR-v0``), the
+table of a family vehicle's stored benchmark cells (:func:`~halfcar_gym.evaluation.family.family_table`).
 :func:`regenerate` rewrites the folders and fills the blocks; with ``check=True`` it writes
 nothing and returns the files whose stored text differs from the regenerated one.
 :func:`unfilled_cells` names the stored cells that lack a column of the benchmark table.
@@ -37,6 +38,7 @@ import numpy as np
 
 from halfcar_gym.evaluation import learning, performance
 from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells, make_cell, write_cells_csv
+from halfcar_gym.evaluation.family import family_table, load_family_cells
 from halfcar_gym.evaluation.plots import plot_grid, plot_robustness
 from halfcar_gym.evaluation.scenarios import NOMINAL
 from halfcar_gym.evaluation.tables import (
@@ -66,6 +68,8 @@ RESULTS_DIR = Path("docs") / "results"          # relative to the repository roo
 #: pages may show (copied without their title)
 REPRODUCTION = "reproduction"
 REPRODUCTION_FILES = ("summary.md", "paper_choices.md")
+#: the stored benchmarks of the vehicle family under :data:`RESULTS_DIR`, one folder per environment
+VEHICLES = "vehicles"
 #: the pages that may hold generated blocks (globs relative to the repository root)
 PAGES = ("README.md", "docs/*.md")
 
@@ -198,6 +202,12 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         folder, _, what = name.partition("/")
         if folder == performance.FOLDER and what in performance.BLOCKS:
             return performance.BLOCKS[what](results / folder)
+        if folder == VEHICLES:
+            cells = results / folder / what
+            if not (cells / "cells").is_dir():
+                raise ValueError(f"generated block {name!r}: {cells / 'cells'} is missing (run `halfcar-gym "
+                                 f"benchmark --env {what} --out {cells}`)")
+            return family_table(load_family_cells(cells))
         if folder == REPRODUCTION and what in REPRODUCTION_FILES:
             path = results / folder / what
             if not path.is_file():
@@ -213,8 +223,8 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         if folder not in STORED or not what:
             raise ValueError(f"generated block {name!r}: the name must be <folder>/<what> with folder one of "
                              f"{sorted(STORED)}, {performance.FOLDER}/<what> with what one of "
-                             f"{sorted(performance.BLOCKS)}, {learning.FOLDER}/learning.md, or {REPRODUCTION}/<what> "
-                             f"with what one of {list(REPRODUCTION_FILES)}")
+                             f"{sorted(performance.BLOCKS)}, {learning.FOLDER}/learning.md, {REPRODUCTION}/<what> "
+                             f"with what one of {list(REPRODUCTION_FILES)}, or {VEHICLES}/<env id>")
         if what == "headline":
             if folder not in loaded:
                 loaded[folder] = load_cells(results / folder)
