@@ -9,7 +9,7 @@ found by CMA-ES (``law.json``, :mod:`agents.structured`) or one agent per speed 
 deterministic)``; the observation normalisation saved beside the model is applied.  Every policy
 knows the environment it was trained on: ``env_id``, ``env_kwargs``, ``make_env(**overrides)``
 and ``check_env(env)`` (:mod:`agents.policy`).  Each shipped folder's ``metadata.json`` gives its
-env, seed, training time and held-out J.  Training: :func:`agents.train.train` or ``halfcar-gym
+env, seed, training time and held-out J.  Training: :func:`agents.trainers.train` or ``halfcar-gym
 train``, from a :class:`agents.config.TrainingConfig`.  Needs the ``[rl]`` extra.
 """
 

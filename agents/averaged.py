@@ -25,7 +25,7 @@ import numpy as np
 
 from halfcar_gym.support.files import write_atomic
 
-from .common import TrainResult, is_policy, run_trainer
+from .common import TrainResult, is_policy
 from .policy import NetworkPolicy
 
 __all__ = ["AveragedPolicy", "AVERAGE_FILE", "check_members", "train_average"]
@@ -64,10 +64,11 @@ def check_members(configs: dict[str, dict[str, Any]]) -> None:
                              f"members must share {list(SHARED_KEYS)}")
 
 
-def train_average(cfg, out: str | Path, *, timesteps: int | None = None, resume: bool = False,
+def train_average(cfg, out: str | Path, *, train_member, timesteps: int | None = None, resume: bool = False,
                   progress: bool = True, seed: int | None = None) -> TrainResult:
     """Train the member of ``cfg`` (a :class:`agents.config.TrainingConfig`) with every seed not yet
-    trained in ``out/seed-<s>/``, then write ``config.json`` and ``average.json``."""
+    trained in ``out/seed-<s>/`` by ``train_member`` (the dispatcher :func:`agents.trainers.run_trainer`),
+    then write ``config.json`` and ``average.json``."""
     if seed is not None:
         raise ValueError("an average trains with the seeds of its config 'seeds'; do not pass a seed")
     out = Path(out)
@@ -77,7 +78,7 @@ def train_average(cfg, out: str | Path, *, timesteps: int | None = None, resume:
         sub = out / name
         if is_policy(sub):
             continue
-        res = run_trainer(member, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
+        res = train_member(member, sub, timesteps=timesteps, resume=resume and (sub / "checkpoints").exists(),
                           progress=progress)
         steps, wall = steps + res.timesteps, wall + res.wall_time
         curve += [dict(c, member=name) for c in res.curve]

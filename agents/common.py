@@ -1,18 +1,14 @@
-"""What the trainers and the loaders share: policy folders, training results, the trainer table.
+"""What the trainers and the loaders share: policy folders, training results, metadata.
 
 A *policy folder* holds ``config.json`` and one of :data:`POLICY_MARKERS`; the shipped ones are
-in ``agents/policies/<name>/``.  :data:`TRAINERS` maps each ``"algo"`` of a configuration to the
-module and function that trains it (:func:`run_trainer`), so that the composing trainers
-(schedules, averages) train their members without importing the others.  Light: numpy and the
-standard library only (listing and describing policies needs no torch).
+in ``agents/policies/<name>/``.  Which function trains which algorithm is :mod:`agents.trainers`.
+Light: numpy and the standard library only (listing and describing policies needs no torch).
 """
 
 from __future__ import annotations
 
 import csv
-import importlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,9 +19,9 @@ from halfcar_gym.support.files import write_atomic
 
 from .config import training_config
 
-__all__ = ["POLICY_DIR", "POLICY_MARKERS", "POLICY_FILES", "METADATA_FILE", "TrainResult", "TRAINERS", "run_trainer",
-           "is_policy", "policy_folder", "available", "member_folders", "algo_class", "save_normalization",
-           "read_curve", "held_out_of_curve", "held_out_J_of", "write_metadata", "write_atomic", "vec_env_core"]
+__all__ = ["POLICY_DIR", "POLICY_MARKERS", "POLICY_FILES", "METADATA_FILE", "TrainResult", "is_policy", "policy_folder",
+           "available", "member_folders", "algo_class", "save_normalization", "read_curve", "held_out_of_curve",
+           "held_out_J_of", "write_metadata", "write_atomic", "vec_env_core"]
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 #: a folder with config.json and one of these is a policy
@@ -36,15 +32,6 @@ POLICY_FILES = ("config.json", "law.json", "student.npz", "model.zip", "normaliz
 #: where a policy was trained and how well: env, config, seed, training time [s], held-out J
 METADATA_FILE = "metadata.json"
 
-#: algo -> (module of this package, function ``f(cfg, out, *, timesteps, resume, progress, seed)``)
-TRAINERS: dict[str, tuple[str, str]] = {
-    "sac": ("train", "train_sb3"), "td3": ("train", "train_sb3"), "ppo": ("train", "train_sb3"),
-    "cma-es": ("structured", "train_search"), "imitation": ("imitation", "train_imitation"),
-    "schedule": ("scheduled", "train_schedule"),
-    "average": ("averaged", "train_average"),
-}
-
-
 @dataclass(frozen=True)
 class TrainResult:
     """Where the policy was written, how long training took [s], and the held-out curve."""
@@ -53,17 +40,6 @@ class TrainResult:
     timesteps: int
     wall_time: float
     curve: list[dict[str, float]]
-
-
-def run_trainer(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
-                progress: bool = True, seed: int | None = None) -> TrainResult:
-    """Train the :class:`agents.config.TrainingConfig` ``cfg`` into ``out`` with its algorithm's
-    trainer (:data:`TRAINERS`), then write the folder's :data:`METADATA_FILE`."""
-    module, function = TRAINERS[cfg.algo]
-    trainer = getattr(importlib.import_module(f"{__package__}.{module}"), function)
-    result = trainer(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
-    write_metadata(result.out)
-    return result
 
 
 def is_policy(folder: Path) -> bool:

@@ -437,7 +437,7 @@ def config_path(name: str | os.PathLike) -> Path:
 
 def load_config(config: str | os.PathLike | dict) -> dict[str, Any]:
     """The JSON object of a configuration (a dict, a JSON path, or a shipped config's name),
-    validated by :class:`TrainingConfig`; edit it and pass it to :func:`agents.train.train`."""
+    validated by :class:`TrainingConfig`; edit it and pass it to :func:`agents.trainers.train`."""
     if isinstance(config, TrainingConfig):
         return config.to_dict()
     data = dict(config) if isinstance(config, dict) else json.loads(config_path(config).read_text())

@@ -448,7 +448,7 @@ def _save_npz(path: Path, **arrays) -> None:
 
 def train_imitation(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
                     progress: bool = True, seed: int | None = None) -> TrainResult:
-    """The trainer of ``"algo": "imitation"`` (:data:`agents.common.TRAINERS`): the rounds of the
+    """The trainer of ``"algo": "imitation"`` (:data:`agents.trainers.TRAINERS`): the rounds of the
     module docstring, ``timesteps`` (if given) replacing the number of DAgger rounds."""
     import dataclasses
 
@@ -642,7 +642,7 @@ def imitate(teacher: str, out: str | os.PathLike, *, labels: str = "force", roun
     ``es-preview-memory``'s environment; ``spec`` other :class:`agents.config.ImitationSpec` keys.
     After every round the student is evaluated on ``eval_roads`` held-out roads per speed (10 s
     after 2 s, road seed 12345 as the shipped configurations'; 0: no evaluation)."""
-    from .common import run_trainer
+    from .common import write_metadata
     from .config import training_config
 
     kw = dict(DEFAULT_ENV_KWARGS if env_kwargs is None else env_kwargs)
@@ -654,7 +654,9 @@ def imitate(teacher: str, out: str | os.PathLike, *, labels: str = "force", roun
                            "imitation": {"teacher": teacher, "labels": labels, "rounds": int(rounds),
                                          "speeds": [float(v) for v in speeds], "roads": int(roads),
                                          "duration": float(duration), **spec}})
-    return run_trainer(cfg, out, resume=resume, progress=progress)
+    result = train_imitation(cfg, out, resume=resume, progress=progress)
+    write_metadata(result.out)
+    return result
 
 
 #: the environment of an imitation by default: preview 5 m (20 points) and a wheelbase of stored road

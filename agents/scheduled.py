@@ -33,7 +33,7 @@ from halfcar_gym.baselines.base import ObservationLayout, env_config
 import halfcar_gym  # noqa: F401  (registers the environments)
 from halfcar_gym.support.files import write_atomic
 
-from .common import TrainResult, is_policy, run_trainer
+from .common import TrainResult, is_policy
 from .config import training_config
 from .policy import EnvBound
 
@@ -173,9 +173,10 @@ def compose(cfg, out: str | Path) -> Path:
     return out
 
 
-def train_schedule(cfg, out: str | Path, *, timesteps: int | None = None, resume: bool = False,
+def train_schedule(cfg, out: str | Path, *, train_member, timesteps: int | None = None, resume: bool = False,
                    progress: bool = True, seed: int | None = None) -> TrainResult:
-    """Train the members not yet trained in ``out/<member name>/``, then :func:`compose`."""
+    """Train the members not yet trained in ``out/<member name>/`` with ``train_member`` (the
+    dispatcher :func:`agents.trainers.run_trainer`: a member may be an average), then :func:`compose`."""
     members = schedule_members(cfg)            # the tiling is checked before hours of training
     out = Path(out)
     steps, wall, curve = 0, 0.0, []
@@ -184,7 +185,7 @@ def train_schedule(cfg, out: str | Path, *, timesteps: int | None = None, resume
         if is_policy(sub):
             continue
         started = (sub / "checkpoints").exists() or (sub / "rounds").exists()     # SB3 / CMA-ES, imitation
-        res = run_trainer(member, sub, timesteps=timesteps, resume=resume and started,
+        res = train_member(member, sub, timesteps=timesteps, resume=resume and started,
                           progress=progress, seed=None if member.algo == "average" else seed)
         steps, wall = steps + res.timesteps, wall + res.wall_time
         curve += [dict(c, member=name) for c in res.curve]

@@ -309,7 +309,7 @@ def _law_J(arena: RoadArena, law: StructuredLaw, gains: np.ndarray) -> np.ndarra
 
 def train_search(cfg, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
                  progress: bool = True, seed: int | None = None) -> TrainResult:
-    """The trainer of ``"algo": "cma-es"`` (:data:`agents.common.TRAINERS`): :func:`search` with
+    """The trainer of ``"algo": "cma-es"`` (:data:`agents.trainers.TRAINERS`): :func:`search` with
     ``timesteps`` counting generations."""
     return search(cfg, out, generations=timesteps, resume=resume, progress=progress, seed=seed)
 

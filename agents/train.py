@@ -1,8 +1,8 @@
-"""Train stable-baselines3 agents on the half-car environments from small JSON configurations.
+"""Train stable-baselines3 agents (SAC, TD3, PPO) on the half-car environments: :func:`train_sb3`.
 
-:func:`train` reads a :class:`agents.config.TrainingConfig` (from a shipped config's name, a JSON
-path or a dict; the keys are documented there) and hands it to the trainer of its algorithm
-(:data:`agents.common.TRAINERS`): this module trains SAC, TD3 and PPO (:func:`train_sb3`);
+:func:`agents.trainers.train` reads a :class:`agents.config.TrainingConfig` (from a shipped
+config's name, a JSON path or a dict; the keys are documented there) and hands it to the trainer
+of its algorithm (:data:`agents.trainers.TRAINERS`): this module's for SAC, TD3 and PPO;
 ``"cma-es"`` searches a structured law (:mod:`agents.structured`), ``"schedule"`` composes one
 agent per speed band (:mod:`agents.scheduled`) and ``"average"`` one configuration trained with
 several seeds (:mod:`agents.averaged`).  An SB3 training writes into ``out/``:
@@ -36,29 +36,14 @@ import numpy as np
 
 from halfcar_gym.support.files import write_atomic
 
-from .common import TrainResult, algo_class, held_out_J_of, read_curve, run_trainer, save_normalization, vec_env_core
+from .common import TrainResult, algo_class, held_out_J_of, read_curve, save_normalization, vec_env_core
 from .config import ACTIVATIONS, TrainingConfig, load_config, training_config
 from .features import feature_map
 from .policy import LearnedPolicy
 from .residual import base_law, residual_spec
 
-__all__ = ["train", "train_sb3", "load_config", "TrainResult", "held_out_J", "held_out_J_of", "resume_hint",
+__all__ = ["train_sb3", "load_config", "TrainResult", "held_out_J", "held_out_J_of", "resume_hint",
            "ActorAverage", "LinearDecay", "actor_schedule", "relative_curve", "plot_learning_curves"]
-
-
-def train(config, out: str | os.PathLike, *, timesteps: int | None = None, resume: bool = False,
-          progress: bool = True, seed: int | None = None) -> TrainResult:
-    """Train per ``config`` (a name, JSON path, dict or :class:`TrainingConfig`) into ``out``;
-    ``resume`` continues from the newest checkpoint.
-
-    ``timesteps`` overrides the config's budget (generations for ``cma-es``), ``seed`` its seed.
-    Interrupted by SIGINT or SIGTERM, it raises :class:`halfcar_gym.support.interrupt.Interrupted`
-    with :func:`resume_hint`."""
-    from halfcar_gym.support.interrupt import on_interrupt
-
-    cfg = training_config(config)
-    with on_interrupt(lambda: resume_hint(out)):
-        return run_trainer(cfg, out, timesteps=timesteps, resume=resume, progress=progress, seed=seed)
 
 
 def resume_hint(out: str | os.PathLike) -> str:

@@ -9,7 +9,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from halfcar_gym.agents import LearnedPolicy, load  # noqa: E402
-from halfcar_gym.agents.train import load_config, train  # noqa: E402
+from halfcar_gym.agents.train import load_config  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
 pytestmark = pytest.mark.rl

@@ -10,7 +10,7 @@ pytest.importorskip("stable_baselines3")
 
 from halfcar_gym.agents import load  # noqa: E402
 from halfcar_gym.agents.averaged import AveragedPolicy  # noqa: E402
-from halfcar_gym.agents.train import train  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 
 pytestmark = pytest.mark.rl
 

@@ -115,7 +115,8 @@ def test_a_cell_from_other_settings_is_evaluated_again(tmp_path):
 def test_a_retrained_agent_under_the_same_name_is_evaluated_again(tmp_path):
     """Cells of a learned agent carry a digest of its files; new files, a new evaluation."""
     pytest.importorskip("stable_baselines3")
-    from halfcar_gym.agents.train import load_config, train
+    from halfcar_gym.agents.train import load_config
+    from halfcar_gym.agents.trainers import train
 
     cfg = load_config("sac-preview")
     cfg.update(n_envs=2, policy_kwargs={"net_arch": [16, 16]}, checkpoint_every=0, eval={},

@@ -9,7 +9,7 @@ pytest.importorskip("stable_baselines3")
 from halfcar_gym.agents import load  # noqa: E402
 from halfcar_gym.agents.features import FeatureMap  # noqa: E402
 from halfcar_gym.agents.structured import FEATURE_NAMES, ROAD_RATE_SCALE, load_law  # noqa: E402
-from halfcar_gym.agents.train import train  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 from halfcar_gym.baselines.base import ObservationLayout  # noqa: E402
 
 pytestmark = pytest.mark.rl

@@ -9,7 +9,8 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from halfcar_gym.agents import load  # noqa: E402
 from halfcar_gym.agents.privileged import N_PRIVILEGED, ObservationActorSACPolicy, PrivilegedObservation  # noqa: E402
-from halfcar_gym.agents.train import load_config, train  # noqa: E402
+from halfcar_gym.agents.train import load_config  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
 from halfcar_gym.envs.sb3 import make_sb3_vec_env  # noqa: E402

@@ -9,7 +9,8 @@ pytest.importorskip("stable_baselines3")
 from halfcar_gym.agents import load  # noqa: E402
 from halfcar_gym.agents.residual import HeldLaw, ResidualSpec, ResidualVecEnv, compose  # noqa: E402
 from halfcar_gym.agents.shaping import LQPotentialShaping, lq_value_matrix  # noqa: E402
-from halfcar_gym.agents.train import load_config, train  # noqa: E402
+from halfcar_gym.agents.train import load_config  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 
 from halfcar_gym import (
     registry,

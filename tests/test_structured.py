@@ -15,7 +15,8 @@ from halfcar_gym.agents.structured import (  # noqa: E402
     start_gains,
     warm_gains,
 )
-from halfcar_gym.agents.train import load_config, train  # noqa: E402
+from halfcar_gym.agents.train import load_config  # noqa: E402
+from halfcar_gym.agents.trainers import train  # noqa: E402
 
 import halfcar_gym  # noqa: E402, F401
 from halfcar_gym import (

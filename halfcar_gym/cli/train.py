@@ -41,7 +41,8 @@ def _check_env(env_id: str, kwargs: dict) -> None:
 
 def run(args) -> int:
     try:
-        from halfcar_gym.agents.train import first_update_step, load_config, train
+        from halfcar_gym.agents.train import first_update_step, load_config
+        from halfcar_gym.agents.trainers import train
     except ImportError as exc:      # pragma: no cover - depends on the installation
         raise ValueError(f"training needs the [rl] extra: pip install 'halfcar-gym[rl]' ({exc})") from exc
     _args.check(args, preview_distance=_args.real(0.0, unit="m"), timesteps=_args.integer(1), seed=_args.seed)
