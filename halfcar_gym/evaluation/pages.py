@@ -62,6 +62,7 @@ __all__ = ["STORED", "RESULTS_DIR", "PAGES", "write_results", "headline_table", 
 STORED: dict[str, dict[str, Any]] = {
     "top": {"paired": "skyhook-continuous"},
     "robustness": {},
+    "classical": {},
 }
 RESULTS_DIR = Path("docs") / "results"          # relative to the repository root
 #: the stored output of ``halfcar-gym reproduce`` under :data:`RESULTS_DIR`, and its files that
@@ -116,8 +117,8 @@ def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, 
 
 def headline_table(records: Sequence[dict[str, Any]]) -> str:
     """The README's results table: J (Eq. 26) of every policy at every speed with its 95 %
-    half-width, and its share of the attainable improvement (the range over the speeds), from
-    the cells of one folder (the clairvoyant bound's among them)."""
+    half-width, and, where the folder holds the clairvoyant bound's cells, its share of the
+    attainable improvement (the range over the speeds)."""
     recs = [r for r in records if r["cell"].get("scenario", NOMINAL) == NOMINAL]
     if not recs:
         raise ValueError("headline table: no nominal cells")
@@ -131,12 +132,13 @@ def headline_table(records: Sequence[dict[str, Any]]) -> str:
             if not math.isnan(row["share"]):
                 shares.setdefault(row["policy"], []).append(100 * row["share"])
     first = recs[0]["cell"]
+    share_text = (f" and the share of the attainable improvement between `{SHARE_REFERENCE}` (0 %) and the "
+                  f"clairvoyant bound `{BOUND_POLICY}` (100 %, an upper estimate), lowest to highest over the "
+                  "speeds" if shares else "")
     lines = [f"J (Eq. 26) on {first['realizations']} roads per speed ({first['duration']:g} s records after "
-             f"{first['transient']:g} s, seed {first['seed']}, the same roads for every policy; ± 95 % half-width) "
-             f"and the share of the attainable improvement between `{SHARE_REFERENCE}` (0 %) and the "
-             f"clairvoyant bound `{BOUND_POLICY}` (100 %, an upper estimate), lowest to highest over the speeds:",
-             "", "| policy | " + " | ".join(f"J at {v:g} m/s" for v in speeds) + " | share |",
-             "|---|" + "---|" * (len(speeds) + 1)]
+             f"{first['transient']:g} s, seed {first['seed']}, the same roads for every policy; ± 95 % half-width)"
+             f"{share_text}:", "", "| policy | " + " | ".join(f"J at {v:g} m/s" for v in speeds) +
+             (" | share |" if shares else " |"), "|---|" + "---|" * (len(speeds) + bool(shares))]
     lost = []
     for p in policies:
         row = []
@@ -153,7 +155,7 @@ def headline_table(records: Sequence[dict[str, Any]]) -> str:
         s = shares.get(p)
         share = "" if not s else (f"{min(s):.0f} %" if round(min(s)) == round(max(s))
                                   else f"{min(s):.0f} to {max(s):.0f} %")
-        lines.append(f"| `{p}` | " + " | ".join(row) + f" | {share} |")
+        lines.append(f"| `{p}` | " + " | ".join(row) + (f" | {share} |" if shares else " |"))
     if lost:
         lines += ["", f"{DIVERGED_MARK} the car diverged on some roads, left out of J: " + ", ".join(lost)]
     return "\n".join(lines) + "\n"
