@@ -63,6 +63,7 @@ STORED: dict[str, dict[str, Any]] = {
     "top": {"paired": "skyhook-continuous"},
     "robustness": {},
     "classical": {},
+    "learned": {"paired": "skyhook-continuous"},
 }
 RESULTS_DIR = Path("docs") / "results"          # relative to the repository root
 #: the stored output of ``halfcar-gym reproduce`` under :data:`RESULTS_DIR`, and its files that
