@@ -4,6 +4,7 @@ Monte-Carlo simulation of the nonlinear vehicles."""
 
 import math
 
+import numpy as np
 import pytest
 
 from halfcar_gym.analysis import family as fa
@@ -102,3 +103,36 @@ def test_bad_family_arguments_are_refused_by_name():
         fa.family_model(vehicles.quarter_car(VehicleParams()), -1.0)
     with pytest.raises(ValueError, match=r"currents\[0\]"):
         fa.family_model(vehicles.quarter_car(), 10.0, (2.0,))
+
+
+def test_the_family_comfort_of_the_half_car_is_the_half_car_comfort():
+    ours = fa.comfort_rms(fa.equivalent_linearization(vehicles.half_car(), 14.0, (0.8, 0.2)))
+    ref = equivalent_linearization(14.0, 0.8, 0.2).rms
+    assert ours["heave_acc_wk"] == pytest.approx(ref["heave_acc_wk"], rel=RTOL)
+    assert ours["pitch_acc_we"] == pytest.approx(ref["pitch_acc_we"], rel=RTOL)
+
+
+def test_the_weighted_roll_is_the_integral_of_its_weighted_spectrum():
+    """Second method for the roll channel: on independent tracks (the active car, exactly linear)
+    the We-weighted roll variance is int |W_e|^2 sum_tracks |C_roll (j w - F)^-1 (D_0 + D_tw e^(-j w t_w))|^2
+    Q / (2 pi) over all frequencies, summed on a dense grid; seat_total follows from ISO 2631-1's factors."""
+    from halfcar_gym.analysis.comfort import weighting
+
+    res = fa.equivalent_linearization(vehicles.full_car(), 15.0, model="active", tracks="independent")
+    m = res.model
+    row = m.C[m.output_names.index("roll_acc")]
+    w = np.concatenate([np.linspace(0.0, 50.0, 20001)[1:], np.geomspace(50.0, 2e5, 20000)[1:]])   # [rad/s]
+    tracks = fa._per_track(m)
+    eye = np.eye(m.F0.shape[0])
+    spectrum = np.zeros(w.size)
+    for i, wi in enumerate(w):
+        h = np.linalg.solve(1j * wi * eye - m.F0, np.column_stack([d0 + d1 * np.exp(-1j * wi * m.delay)
+                                                                  for d0, d1 in tracks.values()]))
+        spectrum[i] = np.sum(np.abs(row @ h) ** 2)
+    gain = np.abs(weighting("We", w / (2 * np.pi))) ** 2
+    var = 2 * np.trapezoid(gain * spectrum * m.noise_intensity / (2 * np.pi), w)
+    comfort = fa.comfort_rms(res)
+    assert comfort["roll_acc_we"] == pytest.approx(math.sqrt(var), rel=1e-3)
+    k = fa.SEAT_FACTORS
+    assert comfort["seat_total"] == pytest.approx(math.sqrt(comfort["heave_acc_wk"] ** 2 + (k["pitch"] * comfort[
+        "pitch_acc_we"]) ** 2 + (k["roll"] * comfort["roll_acc_we"]) ** 2), rel=1e-12)

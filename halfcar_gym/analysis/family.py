@@ -41,7 +41,7 @@ from halfcar_gym.physics.tracks import TRACKS
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, metric_names, metric_weights
 
 __all__ = ["FamilyModel", "family_model", "covariance", "FamilyResult", "equivalent_linearization", "monte_carlo",
-           "MonteCarloResult"]
+           "MonteCarloResult", "comfort_rms", "SEAT_FACTORS"]
 
 _K_STIFF = 1e4          # K_h of the starting evaluation [s^-1], as for the half car
 #: the isotropic cross term is integrated up to where x K1(x) < 1e-12 (x = B sqrt(alpha^2 + kappa^2))
@@ -317,6 +317,44 @@ def equivalent_linearization(veh: vehicles.Vehicle, speed: float, currents=None,
     mix = np.tile(_MIX[:2], nc)
     theta, _, _, evaluations, converged, residual = anderson(gmap, x0, mix, tol, max_iterations, memory, 1)
     return _result(fm, fm.system_matrix(theta), theta, evaluations, converged, residual)
+
+
+# ---------------------------------------------------------------------------- ride comfort
+#: ISO 2631-1 seat-surface factors k of the rotational axes [m/rad] (Table 1): roll r_x, pitch r_y
+SEAT_FACTORS = {"roll": 0.63, "pitch": 0.40}
+_COMFORT = (("heave_acc", "heave_acc_wk", "Wk"), ("pitch_acc", "pitch_acc_we", "We"), ("roll_acc", "roll_acc_we", "We"))
+
+
+def comfort_rms(result: FamilyResult) -> dict[str, float]:
+    """ISO 2631-1 ride comfort of a linearized vehicle (:mod:`halfcar_gym.analysis.comfort`): the
+    Wk-weighted heave acceleration at the centre of gravity [m/s^2], the We-weighted pitch and roll
+    accelerations [rad/s^2] where the body has them, each exact (the weighting's states appended to
+    the model, its covariance on the vehicle's tracks), and ``seat_total`` [m/s^2], the point
+    vibration total value ``sqrt(a_wz^2 + (k_pitch a_wpitch)^2 + (k_roll a_wroll)^2)`` with the
+    seat-surface factors :data:`SEAT_FACTORS`."""
+    from halfcar_gym.analysis.comfort import weighting_filter
+
+    m = result.model
+    F = m.system_matrix(result.coefficients)
+    n = F.shape[0]
+    out: dict[str, float] = {}
+    for metric, name, weighting in _COMFORT:
+        if metric not in m.output_names:
+            continue
+        row = m.C[m.output_names.index(metric)]
+        wf = weighting_filter(weighting)
+        k = wf.order
+        fa = np.zeros((n + k, n + k))
+        fa[:n, :n] = F
+        fa[n:, :n] = np.outer(wf.B, row)
+        fa[n:, n:] = wf.A
+        aug = FamilyModel(**{**m.__dict__, "F0": fa, "E": np.zeros((0, n + k, n + k)),
+                             "inputs": {key: np.concatenate([d, np.zeros(k)]) for key, d in m.inputs.items()}})
+        var = covariance(aug, fa, np.concatenate([wf.D * row, wf.C])[None, :])
+        out[name] = math.sqrt(max(float(var[0, 0]), 0.0))
+    out["seat_total"] = math.sqrt(out["heave_acc_wk"] ** 2 + (SEAT_FACTORS["pitch"] * out.get("pitch_acc_we", 0.0)) ** 2
+                                  + (SEAT_FACTORS["roll"] * out.get("roll_acc_we", 0.0)) ** 2)
+    return out
 
 
 # ---------------------------------------------------------------------------- Monte-Carlo

@@ -15,7 +15,8 @@ def register(sub) -> None:
                                    "delayed rear input; J is Eq. (26) with the paper's weights; "
                                    "heave_acc_wk and pitch_acc_we are the ISO 2631-1 Wk / We weighted "
                                    "accelerations, not part of J (SI units).  With --env, the quarter "
-                                   "or the full car (both tracks' correlation included; no ISO 2631 rows).")
+                                   "or the full car (both tracks' correlation included; ISO 2631-1 rows: Wk heave, We "
+                                   "pitch and roll, and the seat-surface total with k = 0.40 / 0.63 m/rad).")
     _args.add_list(p, "--speeds", "--speed", dest="speeds", default=[10.0], metavar="V",
                    help="distinct vehicle speeds [m/s], comma-separated or the flag repeated (default 10)")
     p.add_argument("--current-front", type=float, default=0.0, help="front damper current [A] (default 0)")
@@ -54,13 +55,15 @@ def run(args) -> int:
 
 def _family(args, vehicle, tracks) -> int:
     """``analyze --env`` for the quarter or the full car (:mod:`halfcar_gym.analysis.family`)."""
-    from halfcar_gym.analysis.family import equivalent_linearization
+    from halfcar_gym.analysis.family import comfort_rms, equivalent_linearization
 
     currents = _args.corner_currents(vehicle, args.current_front, args.current_rear)
     results = [equivalent_linearization(vehicle, v, currents, tracks=tracks) for v in args.speeds]
+    comfort = [comfort_rms(r) for r in results]
     if args.json:
         print(_args.dumps([{"env": args.env, "tracks": tracks, "speed": v, "currents": currents, "rms": r.rms,
-                            "J": r.J, "iterations": r.iterations} for v, r in zip(args.speeds, results)]))
+                            "comfort": c, "J": r.J, "iterations": r.iterations}
+                           for v, r, c in zip(args.speeds, results, comfort)]))
         return 0
     where = "one track" if vehicle.tracks == 1 else f"{tracks} tracks"
     print(f"Equivalent-linear {vehicle.name}, {where}, currents {', '.join(f'{c:g}' for c in currents)} A")
@@ -68,6 +71,8 @@ def _family(args, vehicle, tracks) -> int:
     for k in results[0].rms:
         print(f"{k:<20}" + "".join(f"{r.rms[k]:>14.5g}" for r in results))
     print(f"{'J (Eq. 26)':<20}" + "".join(f"{r.J:>14.5g}" for r in results))
+    for k in comfort[0]:
+        print(f"{k:<20}" + "".join(f"{c[k]:>14.5g}" for c in comfort))
     if not all(r.converged for r in results):
         print("warning: the linearization did not converge at some speed")
     return 0
