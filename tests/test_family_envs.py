@@ -116,3 +116,58 @@ def test_a_nan_action_is_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+
+
+def test_the_full_car_on_identical_tracks_with_the_physical_limits_scores_as_the_half_car():
+    """End stops and unilateral tyres on a rough road: rewards and lift-off times as HalfCarMR-v0's."""
+    kw = dict(speed=12.0, road_class="E", end_stops=True, unilateral_tyres=True)
+    half = gym.make(MR_ENV, **kw)
+    full = gym.make(FULL_MR_ENV, tracks="identical", **kw)
+    half.reset(seed=4)
+    full.reset(seed=4)
+    rng = np.random.default_rng(2)
+    lifted = 0.0
+    for _ in range(400):
+        a = rng.uniform(-1, 1, 2)
+        _, rh, _, _, ih = half.step(a.astype(np.float32))
+        _, rf, _, _, i_f = full.step(np.repeat(a, 2).astype(np.float32))
+        assert abs(rf - rh) <= RTOL * abs(rh)
+        assert i_f["lift_off_front_left"] == ih["lift_off_front"] and i_f["lift_off_rear_right"] == ih["lift_off_rear"]
+        lifted += ih["lift_off_front"] + ih["lift_off_rear"]
+    assert lifted > 0          # the road is rough enough for the limits to act
+
+
+def test_sensor_noise_adds_its_standard_deviation_to_its_column_only():
+    """Same seed with and without noise: the drives are the same, the observations differ in the
+    noisy column by samples of the given standard deviation (4 standard errors over 1000 steps)."""
+    std = 0.05
+    clean = gym.make(QUARTER_MR_ENV)
+    noisy = gym.make(QUARTER_MR_ENV, sensor_noise={"heave_rate": std})
+    col = halfcar_gym.envs.family.observation_keys(noisy.unwrapped.config).index("heave_rate")
+    o1, _ = clean.reset(seed=9)
+    o2, _ = noisy.reset(seed=9)
+    diffs = [o2[col] - o1[col]]
+    for _ in range(999):
+        a = np.float32([0.2])
+        o1 = clean.step(a)[0]
+        o2 = noisy.step(a)[0]
+        diffs.append(o2[col] - o1[col])
+        assert np.array_equal(np.delete(o1, col), np.delete(o2, col))
+    d = np.array(diffs, dtype=float)
+    assert abs(d.std() - std) < 4 * std / np.sqrt(2 * (d.size - 1)) + 1e-7
+    with pytest.raises(ValueError, match="sensor_noise"):
+        gym.make(QUARTER_MR_ENV, sensor_noise={"pitch_rate": 0.1})
+
+
+def test_the_vector_env_with_noise_and_limits_is_the_single_env_seeded_alike():
+    kw = dict(sensor_noise="default", end_stops=True, unilateral_tyres=True, road_class="D")
+    venv = gym.make_vec(FULL_MR_ENV, num_envs=2, vectorization_mode="vector_entry_point", **kw)
+    singles = [gym.make(FULL_MR_ENV, **kw) for _ in range(2)]
+    obs, _ = venv.reset(seed=3)
+    for i, e in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], e.reset(seed=3 + i)[0])
+    act = np.full((2, 4), 0.3, dtype=np.float32)
+    for _ in range(20):
+        obs, *_ = venv.step(act)
+        for i, e in enumerate(singles):
+            np.testing.assert_array_equal(obs[i], e.step(act[i])[0])

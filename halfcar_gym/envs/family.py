@@ -27,12 +27,16 @@ VehicleParams the corners are taken from) and ``damper`` (MRDamperParams of ever
 only) or ``force_max`` (active only, 2000 N); ``divergence_penalty`` (1000).  The quarter car
 also takes ``side`` ("front" or "rear"); the full car ``tracks`` ("isotropic", default,
 "identical" or "independent", :mod:`halfcar_gym.physics.tracks`), ``track_width`` [m],
-``roll_inertia`` [kg m^2] and ``anti_roll_front`` / ``anti_roll_rear`` [N/m].  The world options
-of HalfCarMR-v0 (sensor noise, preview error, randomisation, events, limits) are not offered.
+``roll_inertia`` [kg m^2] and ``anti_roll_front`` / ``anti_roll_rear`` [N/m].  Of the world options
+of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of every corner;
+``info["lift_off_<corner>"]`` [s] with unilateral tyres) and ``sensor_noise`` (None, "default":
+:func:`sensor_noise_default`, or {observation key: std}); not offered: the preview error, the
+actuator's rate limit and delay, randomisation and road events.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -54,9 +58,11 @@ from halfcar_gym.physics.params import (
     PREVIEW_POINTS,
     SPEED_LIMITS,
     SUB_STEP,
+    EndStopParams,
     MRDamperParams,
     RoadParams,
     VehicleParams,
+    end_stop_params,
 )
 from halfcar_gym.physics.road import episode_road_rng
 from halfcar_gym.physics.tracks import TRACKS
@@ -66,10 +72,10 @@ from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, me
 from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
 from .observation import ELEVATION_BOUND
 
-__all__ = ["FamilyConfig", "family_config", "family_env_config", "FamilyLayout", "metric_weights",
-           "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv", "QuarterCarActiveEnv",
-           "FullCarMREnv", "FullCarActiveEnv", "QuarterCarMRVectorEnv", "QuarterCarActiveVectorEnv",
-           "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
+__all__ = ["FamilyConfig", "family_config", "family_env_config", "sensor_noise_default", "FamilyLayout",
+           "metric_weights", "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv",
+           "QuarterCarActiveEnv", "FullCarMREnv", "FullCarActiveEnv", "QuarterCarMRVectorEnv",
+           "QuarterCarActiveVectorEnv", "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
 
 VEHICLES = ("quarter", "full")
 
@@ -90,6 +96,9 @@ class FamilyConfig:
     divergence_penalty: float
     control_period: float = CONTROL_PERIOD
     sub_step: float = SUB_STEP
+    end_stops: EndStopParams | None = None       # progressive bump / rebound stops (None: off)
+    unilateral_tyres: bool = False                # tyres without tension (lift-off in info)
+    sensor_noise: tuple = ()                      # ((observation key, std [SI]), ...)
 
     @property
     def applied_key(self) -> str:
@@ -102,7 +111,8 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   vehicle=None, damper=None, force_max=None, divergence_penalty: float = 1000.0,
                   side: str | None = None, tracks: str | None = None, track_width: float | None = None,
                   roll_inertia: float | None = None, anti_roll_front: float | None = None,
-                  anti_roll_rear: float | None = None) -> FamilyConfig:
+                  anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
+                  sensor_noise=None) -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -150,8 +160,51 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
     n_prev = int(preview_points) if dist > 0 else 0
     preview = tuple(dist * (k + 1) / n_prev for k in range(n_prev))
     penalty = _real("divergence_penalty", divergence_penalty, 0.0, 1e12, "")
-    return FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
-                        preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty)
+    stops = end_stop_params(end_stops, error=EnvArgumentError)
+    if not isinstance(unilateral_tyres, bool | np.bool_):
+        raise EnvArgumentError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
+    config = FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
+                          preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
+                          end_stops=stops, unilateral_tyres=bool(unilateral_tyres))
+    return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
+
+
+def sensor_noise_default(config: FamilyConfig) -> dict[str, float]:
+    """``sensor_noise="default"``: the half car's assumed sensor accuracies
+    (:data:`halfcar_gym.envs.world.SENSOR_NOISE_DEFAULT`) on every corner's stroke and stroke rate
+    and the body rates (roll as pitch), standard deviations [SI unit of the channel]."""
+    from halfcar_gym.envs.world import SENSOR_NOISE_DEFAULT as d
+
+    out = {}
+    for key in observation_keys(config):
+        for prefix, std in (("stroke_rate_", d["stroke_rate_front"]), ("stroke_", d["stroke_front"])):
+            if key.startswith(prefix):
+                out[key] = std
+                break
+    out["heave_rate"] = d["heave_rate"]
+    for k in ("pitch_rate", "roll_rate"):
+        if k in observation_keys(config):
+            out[k] = d["pitch_rate"]
+    return out
+
+
+def _sensor_noise(value, config: FamilyConfig) -> tuple:
+    """The validated ``sensor_noise``: None (off), "default" or a mapping {observation key: std >= 0}."""
+    if value is None:
+        return ()
+    keys = observation_keys(config)
+    if isinstance(value, str):
+        if value != "default":
+            raise EnvArgumentError(f"sensor_noise must be None, 'default' or a mapping {{key: std}}, got {value!r}")
+        value = sensor_noise_default(config)
+    if not hasattr(value, "items"):
+        raise EnvArgumentError(f"sensor_noise must be None, 'default' or a mapping {{key: std}}, got {value!r}")
+    out = []
+    for k, v in value.items():
+        if k not in keys:
+            raise EnvArgumentError(f"sensor_noise: {k!r} is not an observation key; the keys are {keys}")
+        out.append((k, _real(f"sensor_noise[{k!r}]", v, 0.0, 1e3, "")))
+    return tuple(out)
 
 
 def observation_keys(config: FamilyConfig) -> list[str]:
@@ -302,7 +355,13 @@ class _FamilyCore:
         self.batch = VehicleBatch(veh, n, model=config.model, road=config.road, tracks=config.tracks,
                                   dt=config.sub_step, substeps=int(round(config.control_period / config.sub_step)),
                                   min_speed=config.speed_low, max_lookahead=max(config.preview, default=0.0),
-                                  force_max=config.force_max if config.model == "active" else FORCE_MAX)
+                                  force_max=config.force_max if config.model == "active" else FORCE_MAX,
+                                  end_stops=config.end_stops, unilateral_tyres=config.unilateral_tyres)
+        index = {k: i for i, k in enumerate(observation_keys(config))}
+        self._noise_cols = np.array([index[k] for k, _ in config.sensor_noise], dtype=np.intp)
+        self._noise_std = np.array([v for _, v in config.sensor_noise])
+        self._rngs: list = [None] * n
+        self._corner_names = [c or "corner" for c in corner_names(veh)]
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -334,6 +393,8 @@ class _FamilyCore:
         roads = [None] * self.n
         for i in rows:
             speeds[i], roads[i] = self.draw(rngs[i])
+        for i in rows:
+            self._rngs[i] = rngs[i]
         self.batch.reset(speeds, roads, mask)
         self.terminated[rows] = False
         self._observe(rows)
@@ -355,16 +416,22 @@ class _FamilyCore:
         b = self.batch
         road, i0 = b.road_buffer()
         _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self.obs)
+        if self._noise_cols.size:            # each car's noise from its own generator, in column order
+            for i in rows:
+                self.obs[i, self._noise_cols] += (self._noise_std * self._rngs[i].standard_normal(
+                    self._noise_cols.size)).astype(np.float32)
 
     def info(self, i: int | None = None) -> dict[str, Any]:
         """Car ``i``'s step info, or (None) every car's as arrays: the applied actions, the flags
         ``action_clipped`` and ``diverged``, each metric's weighted mean-square term of the reward."""
         b = self.batch
+        lift = {} if b.lift_off is None else {f"lift_off_{c}": b.lift_off[:, j].copy() if i is None else
+                                              float(b.lift_off[i, j]) for j, c in enumerate(self._corner_names)}
         if i is None:
             return {self.config.applied_key: b.applied.copy(), "action_clipped": self.clipped.copy(),
-                    "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy()))}
+                    "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy())), **lift}
         return {self.config.applied_key: b.applied[i].copy(), "action_clipped": bool(self.clipped[i]),
-                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist()))}
+                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist())), **lift}
 
 
 class VehicleEnv(gym.Env):
@@ -555,7 +622,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     ## Arguments
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
-    ``divergence_penalty``{', ``side``' if kind == 'quarter' else
+    ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``{', ``side``' if kind == 'quarter' else
     ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
     """
 

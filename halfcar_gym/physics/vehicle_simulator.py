@@ -17,7 +17,7 @@ import numpy as np
 
 from halfcar_gym.physics import kernels, vehicle_kernel, vehicles
 from halfcar_gym.physics.metrics import PAPER_WEIGHTS
-from halfcar_gym.physics.params import FORCE_MAX, SUB_STEP, ParameterError, RoadParams, check_real
+from halfcar_gym.physics.params import FORCE_MAX, SUB_STEP, ParameterError, RoadParams, check_real, end_stop_params
 from halfcar_gym.physics.road import ROAD_SOURCES
 from halfcar_gym.physics.tracks import TRACKS, TwoTrackRoad
 from halfcar_gym.support import compiling
@@ -64,12 +64,16 @@ class VehicleBatch:
     ``tracks`` (:data:`~halfcar_gym.physics.tracks.TRACKS`): how the right track follows the left
     on a vehicle with two (the full car); a one-track vehicle rolls on the ``road_source`` road.
     ``max_lookahead`` [m]: the farthest preview ahead of the foremost wheels that will be read.
+    ``end_stops`` and ``unilateral_tyres``: the physical limits of every corner (off by default,
+    as :class:`~halfcar_gym.physics.simulator.HalfCarBatch`'s); with unilateral tyres
+    :attr:`lift_off` (N, C) holds the seconds each wheel spent off the ground in the last step.
     """
 
     def __init__(self, vehicle: vehicles.Vehicle, n: int = 1, *, model: str = "semi-active",
                  road: RoadParams | None = None, tracks: str = "isotropic", road_source: str = "ou",
                  dt: float = SUB_STEP, substeps: int = 10, min_speed: float = 0.5, max_lookahead: float = 0.0,
-                 force_max: float = FORCE_MAX, state_bound: float = 100.0):
+                 force_max: float = FORCE_MAX, state_bound: float = 100.0, end_stops=None,
+                 unilateral_tyres: bool = False):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if tracks not in TRACKS:
@@ -93,7 +97,11 @@ class VehicleBatch:
         nc, nt = len(vehicle.corners), vehicle.tracks
         self.corners = nc
         self.names = metric_names(vehicle)
-        self.params = vehicle_kernel.pack(vehicle)
+        self.end_stops = end_stop_params(end_stops)
+        if not isinstance(unilateral_tyres, bool | np.bool_):
+            raise ParameterError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
+        self.unilateral_tyres = bool(unilateral_tyres)
+        self.params = vehicle_kernel.pack(vehicle, self.end_stops, self.unilateral_tyres)
         self.car_params = np.tile(self.params, (self.n, 1))
         if self.kind == kernels.SEMI_ACTIVE:
             self.action_low = np.zeros(nc)
@@ -124,12 +132,13 @@ class VehicleBatch:
         self._acc = np.zeros((self.n, nm))
         self.clipped = np.zeros(self.n, dtype=bool)
         self.diverged = np.zeros(self.n, dtype=bool)
+        self.lift_off = np.zeros((self.n, nc)) if self.unilateral_tyres else None
         # the kernel's arguments besides (actions, i0, lag, n_sub), bound once
         self._kernel_args = ((self.state, self.applied),
                              (self.action_low, self.action_high, self._act, self.clipped, self.car_params, self.kind,
                               self._road),
                              (self.dt, self._lag_coef, self.mean_square, self.last, self.diverged, self.state_bound,
-                              kernels.STIFF_STEP, np.zeros((0, nc))))
+                              kernels.STIFF_STEP, np.zeros((0, nc)) if self.lift_off is None else self.lift_off))
 
     def _source(self, speed: float):
         dx = speed * self.dt
@@ -198,6 +207,8 @@ class VehicleBatch:
             actions.dtype == np.float64 and actions.flags.c_contiguous else \
             np.array(np.broadcast_to(np.asarray(actions, dtype=float), (self.n, self.corners)), order="C")
         m = self.substeps
+        if self.lift_off is not None:
+            self.lift_off[:] = 0.0
         if self._i0 + m + 1 + self._ahead >= self._filled:
             self._ensure(m + 1 + self._ahead)
         head, mid, tail = self._kernel_args
