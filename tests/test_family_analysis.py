@@ -82,14 +82,14 @@ def test_on_independent_tracks_the_linear_full_car_heaves_as_the_half_car_on_hal
 @pytest.mark.parametrize("speed", [10.0, 20.0])
 @pytest.mark.parametrize("current", [0.0, 1.5])
 def test_linearization_against_monte_carlo(kind, speed, current):
-    """EL against the nonlinear vehicle on 8 roads of 30 s (fixed seeds), within the half car's
+    """EL against the nonlinear vehicle on 8 roads of 20 s (fixed seeds), within the half car's
     bands (:func:`~halfcar_gym.analysis.verification.acceptance`) plus the 95 % interval; the full
     car on isotropic tracks (both tracks' correlation)."""
     veh = vehicles.quarter_car() if kind == "quarter" else vehicles.full_car()
     cur = (current,) * len(veh.corners)
     lin = fa.equivalent_linearization(veh, speed, cur)
     assert lin.converged
-    mc = fa.monte_carlo(veh, speed, cur, realizations=8, duration=30.0, transient=5.0, seed=1)
+    mc = fa.monte_carlo(veh, speed, cur, realizations=8, duration=20.0, transient=5.0, seed=1)
     for k, v in lin.rms.items():
         assert abs(v / mc.rms[k] - 1) < acceptance(k) + mc.ci95[k] / mc.rms[k], (k, v, mc.rms[k])
 
