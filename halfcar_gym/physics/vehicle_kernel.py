@@ -230,16 +230,19 @@ def _rk4_step(xn, k1, h, h0, hm, h1, p, kind, cof, ks, xs, u):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _heights(road, n, p, i, nl, fr, out):
-    """Each corner's road height with the foremost wheels at grid point i (as the half-car kernel reads them)."""
-    for j in range(int(p[1])):
-        row = road[n, int(p[HEAD + j * CORNER_SIZE + _TRACK])]
-        out[j] = row[i] if nl[j] < 0 else _rear_road_at(row, i, nl[j], fr[j])
+def _heights(rd, trk, nc, i, nl, fr, out):
+    """Each corner's road height with the foremost wheels at grid point i (as the half-car kernel
+    reads them); ``rd`` (T, M) the car's tracks, ``trk`` each corner's track."""
+    for j in range(nc):
+        if nl[j] < 0:
+            out[j] = rd[trk[j], i]
+        else:
+            out[j] = _rear_road_at(rd[trk[j]], i, nl[j], fr[j])
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coef, sumsq, last, diverged,
-                 state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met, u, h0, hm, h1, nl, fr):
+                 state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met, u, h0, hm, h1, nl, fr, trk):
     """Car ``n`` of :func:`advance` over its ``n_sub`` sub-steps (the arrays after ``lift_off`` are scratch)."""
     if diverged[n]:
         return
@@ -247,7 +250,9 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
     nc = int(p[1])
     nm = sumsq.shape[1]
     xn = x[n]
+    rd = road[n]
     for j in range(nc):
+        trk[j] = int(p[HEAD + j * CORNER_SIZE + _TRACK])
         if lag[n, j] == 0.0:
             nl[j] = -1                   # a front wheel: reads the grid point itself
             fr[j] = 0.0
@@ -260,7 +265,7 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
             cur[n, j] += lag_coef[j] * (act[n, j] - cur[n, j])
         _coefficients(p, kind, cur[n], cof)
         i = i0 + s_
-        _heights(road, n, p, i, nl, fr, h0)
+        _heights(rd, trk, nc, i, nl, fr, h0)
         _rhs(xn, h0, p, kind, cof, k1, u, 0.0, 0.0)
         _metrics(xn, k1, h0, u, p, met)
         for q in range(nm):
@@ -276,7 +281,7 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
         h = dt if whole else dt / m
         for s in range(m):
             if whole:
-                _heights(road, n, p, i + 1, nl, fr, h1)
+                _heights(rd, trk, nc, i + 1, nl, fr, h1)
                 for j in range(nc):
                     hm[j] = 0.5 * (h0[j] + h1[j])
             else:
@@ -284,7 +289,7 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
                 tm = (s + 0.5) / m
                 t1 = (s + 1.0) / m
                 for j in range(nc):
-                    row = road[n, int(p[HEAD + j * CORNER_SIZE + _TRACK])]
+                    row = rd[trk[j]]
                     if nl[j] < 0:
                         df = row[i + 1] - row[i]
                         if s > 0:
@@ -309,7 +314,7 @@ def _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coe
             for q2 in range(nm):
                 last[n, q2] = np.nan
             return
-    _heights(road, n, p, i0 + n_sub, nl, fr, h0)
+    _heights(rd, trk, nc, i0 + n_sub, nl, fr, h0)
     _rhs_call(xn, h0, p, kind, cof, k1, u)
     _metrics(xn, k1, h0, u, p, last[n])
 
@@ -344,10 +349,10 @@ def advance(x, cur, act_in, act_low, act_high, act, clipped, params, kind, road,
     k1, ks, xs, cof = np.empty(ns), np.empty((3, ns)), np.empty(ns), np.zeros(4 * MAX_CORNERS)
     met, u = np.empty(mean_sq.shape[1]), np.empty(MAX_CORNERS)
     h0, hm, h1 = np.empty(MAX_CORNERS), np.empty(MAX_CORNERS), np.empty(MAX_CORNERS)
-    nl, fr = np.empty(MAX_CORNERS, dtype=np.int64), np.empty(MAX_CORNERS)
+    nl, fr, trk = np.empty(MAX_CORNERS, dtype=np.int64), np.empty(MAX_CORNERS), np.empty(MAX_CORNERS, dtype=np.int64)
     for n in range(n_veh):
         _advance_car(n, x, cur, act, params, kind, road, i0, lag, n_sub, dt, lag_coef, mean_sq, last, diverged,
-                     state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met, u, h0, hm, h1, nl, fr)
+                     state_bound, split_per_rate, lift_off, k1, ks, xs, cof, met, u, h0, hm, h1, nl, fr, trk)
     return True
 
 
