@@ -118,9 +118,12 @@ def test_a_nan_action_is_refused():
         env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
 
 
-def test_the_full_car_on_identical_tracks_with_the_physical_limits_scores_as_the_half_car():
-    """End stops and unilateral tyres on a rough road: rewards and lift-off times as HalfCarMR-v0's."""
-    kw = dict(speed=12.0, road_class="E", end_stops=True, unilateral_tyres=True)
+@pytest.mark.parametrize("actuator", [{}, {"action_rate_limit": 30.0, "computation_delay": True}],
+                         ids=["ideal-actuator", "rate-limited-delayed"])
+def test_the_full_car_on_identical_tracks_with_the_physical_limits_scores_as_the_half_car(actuator):
+    """End stops and unilateral tyres on a rough road, with or without the actuator's rate limit
+    and delay: rewards and lift-off times as HalfCarMR-v0's."""
+    kw = dict(speed=12.0, road_class="E", end_stops=True, unilateral_tyres=True, **actuator)
     half = gym.make(MR_ENV, **kw)
     full = gym.make(FULL_MR_ENV, tracks="identical", **kw)
     half.reset(seed=4)

@@ -66,7 +66,7 @@ def _map_actions(a, offset, scale, out, clipped):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover - compiled
-    """The actuator as it is, in place on ``physical`` (N, 2) (the commands of this step).
+    """The actuator as it is, in place on ``physical`` (N, C) (the commands of this step, one per corner).
 
     With ``delay`` the command of the previous step takes effect (``pending`` holds it; the
     first step applies the reset command 0); then, if ``max_change`` > 0, the command moves at
@@ -76,7 +76,7 @@ def _actuate(physical, pending, command, delay, max_change):  # pragma: no cover
     obeys the same bound.
     """
     for i in range(physical.shape[0]):
-        for k in range(2):
+        for k in range(physical.shape[1]):
             u = physical[i, k]
             if delay:
                 u, pending[i, k] = pending[i, k], u

@@ -30,8 +30,9 @@ also takes ``side`` ("front" or "rear"); the full car ``tracks`` ("isotropic", d
 ``roll_inertia`` [kg m^2] and ``anti_roll_front`` / ``anti_roll_rear`` [N/m].  Of the world options
 of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of every corner;
 ``info["lift_off_<corner>"]`` [s] with unilateral tyres) and ``sensor_noise`` (None, "default":
-:func:`sensor_noise_default`, or {observation key: std}); not offered: the preview error, the
-actuator's rate limit and delay, randomisation and road events.
+:func:`sensor_noise_default`, or {observation key: std}), ``action_rate_limit`` [A/s or N/s] and
+``computation_delay`` (the actuator as HalfCarMR-v0's, per corner); not offered: the preview error,
+randomisation and road events.
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names, metric_weights
 
 from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
+from .core import _actuate
 from .observation import ELEVATION_BOUND
 
 __all__ = ["FamilyConfig", "family_config", "family_env_config", "sensor_noise_default", "FamilyLayout",
@@ -99,6 +101,8 @@ class FamilyConfig:
     end_stops: EndStopParams | None = None       # progressive bump / rebound stops (None: off)
     unilateral_tyres: bool = False                # tyres without tension (lift-off in info)
     sensor_noise: tuple = ()                      # ((observation key, std [SI]), ...)
+    action_rate_limit: float | None = None        # [A/s] or [N/s]
+    computation_delay: bool = False               # the command takes effect one step late
 
     @property
     def applied_key(self) -> str:
@@ -112,7 +116,8 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   side: str | None = None, tracks: str | None = None, track_width: float | None = None,
                   roll_inertia: float | None = None, anti_roll_front: float | None = None,
                   anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
-                  sensor_noise=None) -> FamilyConfig:
+                  sensor_noise=None, action_rate_limit: float | None = None,
+                  computation_delay: bool = False) -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -163,9 +168,14 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
     stops = end_stop_params(end_stops, error=EnvArgumentError)
     if not isinstance(unilateral_tyres, bool | np.bool_):
         raise EnvArgumentError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
+    if not isinstance(computation_delay, bool | np.bool_):
+        raise EnvArgumentError(f"computation_delay must be True or False, got {computation_delay!r}")
+    rate = None if action_rate_limit is None else _real(
+        "action_rate_limit", action_rate_limit, 0.0, 1e12, "A/s" if model == "semi-active" else "N/s", strict_low=True)
     config = FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
                           preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
-                          end_stops=stops, unilateral_tyres=bool(unilateral_tyres))
+                          end_stops=stops, unilateral_tyres=bool(unilateral_tyres), action_rate_limit=rate,
+                          computation_delay=bool(computation_delay))
     return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
 
 
@@ -362,6 +372,11 @@ class _FamilyCore:
         self._noise_std = np.array([v for _, v in config.sensor_noise])
         self._rngs: list = [None] * n
         self._corner_names = [c or "corner" for c in corner_names(veh)]
+        nc = len(veh.corners)
+        self._delay = config.computation_delay
+        self._max_change = 0.0 if config.action_rate_limit is None else config.action_rate_limit * config.control_period
+        self._actuated = self._delay or self._max_change > 0.0
+        self._pending, self._command = np.zeros((n, nc)), np.zeros((n, nc))
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -395,6 +410,8 @@ class _FamilyCore:
             speeds[i], roads[i] = self.draw(rngs[i])
         for i in rows:
             self._rngs[i] = rngs[i]
+        self._pending[rows] = 0.0
+        self._command[rows] = 0.0
         self.batch.reset(speeds, roads, mask)
         self.terminated[rows] = False
         self._observe(rows)
@@ -407,6 +424,8 @@ class _FamilyCore:
         if not _map_actions(a, self._offset, self._scale, self._no_skip if skip is None else skip, b.applied,
                             self._physical, self.clipped):
             raise ValueError("actions must be finite; got NaN or infinite values")
+        if self._actuated:
+            _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
         lost = _score(b.step(self._physical), self.weights, b.diverged, self.config.divergence_penalty, self.terms,
                       self.reward, self.terminated)
         # a diverged car keeps its last observation
@@ -622,7 +641,8 @@ def _docstring(kind: str, model: str, name: str) -> str:
     ## Arguments
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
-    ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``{', ``side``' if kind == 'quarter' else
+    ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``, ``action_rate_limit``,
+    ``computation_delay``{', ``side``' if kind == 'quarter' else
     ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
     """
 
