@@ -118,11 +118,13 @@ def test_a_nan_action_is_refused():
         env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
 
 
-@pytest.mark.parametrize("actuator", [{}, {"action_rate_limit": 30.0, "computation_delay": True}],
-                         ids=["ideal-actuator", "rate-limited-delayed"])
+@pytest.mark.parametrize("actuator", [{}, {"action_rate_limit": 30.0, "computation_delay": True},
+                                      {"events": [{"kind": "hump", "at": 15.0}, {"kind": "pothole", "at": 30.0}]},
+                                      {"events": [{"kind": "hump", "at": 15.0}], "random_road": False}],
+                         ids=["ideal-actuator", "rate-limited-delayed", "events", "events-on-a-flat-road"])
 def test_the_full_car_on_identical_tracks_with_the_physical_limits_scores_as_the_half_car(actuator):
-    """End stops and unilateral tyres on a rough road, with or without the actuator's rate limit
-    and delay: rewards and lift-off times as HalfCarMR-v0's."""
+    """End stops and unilateral tyres on a rough road, with the actuator's rate limit and delay or
+    road events across the road: rewards and lift-off times as HalfCarMR-v0's."""
     kw = dict(speed=12.0, road_class="E", end_stops=True, unilateral_tyres=True, **actuator)
     half = gym.make(MR_ENV, **kw)
     full = gym.make(FULL_MR_ENV, tracks="identical", **kw)
@@ -137,7 +139,7 @@ def test_the_full_car_on_identical_tracks_with_the_physical_limits_scores_as_the
         assert abs(rf - rh) <= RTOL * abs(rh)
         assert i_f["lift_off_front_left"] == ih["lift_off_front"] and i_f["lift_off_rear_right"] == ih["lift_off_rear"]
         lifted += ih["lift_off_front"] + ih["lift_off_rear"]
-    assert lifted > 0          # the road is rough enough for the limits to act
+    assert lifted > 0 or actuator.get("random_road") is False    # the limits act on the rough road
 
 
 def test_sensor_noise_adds_its_standard_deviation_to_its_column_only():

@@ -31,8 +31,9 @@ also takes ``side`` ("front" or "rear"); the full car ``tracks`` ("isotropic", d
 of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of every corner;
 ``info["lift_off_<corner>"]`` [s] with unilateral tyres) and ``sensor_noise`` (None, "default":
 :func:`sensor_noise_default`, or {observation key: std}), ``action_rate_limit`` [A/s or N/s] and
-``computation_delay`` (the actuator as HalfCarMR-v0's, per corner); not offered: the preview error,
-randomisation and road events.
+``computation_delay`` (the actuator as HalfCarMR-v0's, per corner), ``events`` (road events across
+the whole road, :mod:`halfcar_gym.physics.obstacles`) and ``random_road``; not offered: the
+preview error and randomisation.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ from halfcar_gym.physics.tracks import TRACKS
 from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names, metric_weights
 
-from .config import EnvArgumentError, _real, _road, _speed_bounds, parameter_object
+from .config import EnvArgumentError, _events, _real, _road, _speed_bounds, parameter_object
 from .core import _actuate
 from .observation import ELEVATION_BOUND
 
@@ -103,6 +104,8 @@ class FamilyConfig:
     sensor_noise: tuple = ()                      # ((observation key, std [SI]), ...)
     action_rate_limit: float | None = None        # [A/s] or [N/s]
     computation_delay: bool = False               # the command takes effect one step late
+    events: tuple = ()                            # road events across the road (obstacles)
+    random_road: bool = True                      # the random road under the events
 
     @property
     def applied_key(self) -> str:
@@ -117,7 +120,7 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   roll_inertia: float | None = None, anti_roll_front: float | None = None,
                   anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
                   sensor_noise=None, action_rate_limit: float | None = None,
-                  computation_delay: bool = False) -> FamilyConfig:
+                  computation_delay: bool = False, events=(), random_road: bool = True) -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -172,10 +175,16 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
         raise EnvArgumentError(f"computation_delay must be True or False, got {computation_delay!r}")
     rate = None if action_rate_limit is None else _real(
         "action_rate_limit", action_rate_limit, 0.0, 1e12, "A/s" if model == "semi-active" else "N/s", strict_low=True)
+    events_t = _events(events, math.inf)
+    if not isinstance(random_road, bool | np.bool_):
+        raise EnvArgumentError(f"random_road must be True or False, got {random_road!r}")
+    if not random_road and not events_t:
+        raise EnvArgumentError("random_road=False needs events (a flat road without events is no test)")
     config = FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
                           preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
                           end_stops=stops, unilateral_tyres=bool(unilateral_tyres), action_rate_limit=rate,
-                          computation_delay=bool(computation_delay))
+                          computation_delay=bool(computation_delay), events=events_t,
+                          random_road=bool(random_road))
     return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
 
 
@@ -366,7 +375,8 @@ class _FamilyCore:
                                   dt=config.sub_step, substeps=int(round(config.control_period / config.sub_step)),
                                   min_speed=config.speed_low, max_lookahead=max(config.preview, default=0.0),
                                   force_max=config.force_max if config.model == "active" else FORCE_MAX,
-                                  end_stops=config.end_stops, unilateral_tyres=config.unilateral_tyres)
+                                  end_stops=config.end_stops, unilateral_tyres=config.unilateral_tyres,
+                                  events=config.events, random_road=config.random_road)
         index = {k: i for i, k in enumerate(observation_keys(config))}
         self._noise_cols = np.array([index[k] for k, _ in config.sensor_noise], dtype=np.intp)
         self._noise_std = np.array([v for _, v in config.sensor_noise])
@@ -642,7 +652,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
     ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``, ``action_rate_limit``,
-    ``computation_delay``{', ``side``' if kind == 'quarter' else
+    ``computation_delay``, ``events``, ``random_road``{', ``side``' if kind == 'quarter' else
     ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
     """
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from halfcar_gym.physics import kernels, vehicle_kernel, vehicles
 from halfcar_gym.physics.metrics import PAPER_WEIGHTS
+from halfcar_gym.physics.obstacles import EventRoad, make_event
 from halfcar_gym.physics.params import FORCE_MAX, SUB_STEP, ParameterError, RoadParams, check_real, end_stop_params
 from halfcar_gym.physics.road import ROAD_SOURCES
 from halfcar_gym.physics.tracks import TRACKS, TwoTrackRoad
@@ -67,13 +68,16 @@ class VehicleBatch:
     ``end_stops`` and ``unilateral_tyres``: the physical limits of every corner (off by default,
     as :class:`~halfcar_gym.physics.simulator.HalfCarBatch`'s); with unilateral tyres
     :attr:`lift_off` (N, C) holds the seconds each wheel spent off the ground in the last step.
+    ``events``: road events (:mod:`halfcar_gym.physics.obstacles`) at distances from the front
+    wheels' start, across the whole road (every track), on the random road or, with
+    ``random_road=False``, on a flat one.
     """
 
     def __init__(self, vehicle: vehicles.Vehicle, n: int = 1, *, model: str = "semi-active",
                  road: RoadParams | None = None, tracks: str = "isotropic", road_source: str = "ou",
                  dt: float = SUB_STEP, substeps: int = 10, min_speed: float = 0.5, max_lookahead: float = 0.0,
                  force_max: float = FORCE_MAX, state_bound: float = 100.0, end_stops=None,
-                 unilateral_tyres: bool = False):
+                 unilateral_tyres: bool = False, events=(), random_road: bool = True):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if tracks not in TRACKS:
@@ -97,6 +101,10 @@ class VehicleBatch:
         nc, nt = len(vehicle.corners), vehicle.tracks
         self.corners = nc
         self.names = metric_names(vehicle)
+        self.events = tuple(make_event(e) for e in events)
+        if not random_road and not self.events:
+            raise ParameterError("random_road=False needs events (a flat road without events is no test)")
+        self.random_road = bool(random_road)
         self.end_stops = end_stop_params(end_stops)
         if not isinstance(unilateral_tyres, bool | np.bool_):
             raise ParameterError(f"unilateral_tyres must be True or False, got {unilateral_tyres!r}")
@@ -142,10 +150,15 @@ class VehicleBatch:
 
     def _source(self, speed: float):
         dx = speed * self.dt
-        if self.vehicle.tracks == 1:
-            return ROAD_SOURCES[self.road_source](self.road, dx)
-        ys = [c.y for c in self.vehicle.corners]
-        return TwoTrackRoad(self.road, dx, self.tracks, max(ys) - min(ys), self.road_source)
+        if not self.random_road:
+            src = None
+        elif self.vehicle.tracks == 1:
+            src = ROAD_SOURCES[self.road_source](self.road, dx)
+        else:
+            ys = [c.y for c in self.vehicle.corners]
+            src = TwoTrackRoad(self.road, dx, self.tracks, max(ys) - min(ys), self.road_source)
+        # sample k at distance (k - hist) V dt from the front wheels' start, as the half car's
+        return EventRoad(src, self.events, dx, origin=self._hist) if self.events else src
 
     def _take(self, src, n: int) -> np.ndarray:
         h = src.take(n)
