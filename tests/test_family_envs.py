@@ -176,3 +176,29 @@ def test_the_vector_env_with_noise_and_limits_is_the_single_env_seeded_alike():
         obs, *_ = venv.step(act)
         for i, e in enumerate(singles):
             np.testing.assert_array_equal(obs[i], e.step(act[i])[0])
+
+
+def test_the_full_car_on_identical_tracks_randomized_alike_scores_as_the_half_car():
+    """The mismatched car of the same draws (tyres, dampers, road class): rewards as HalfCarMR-v0's."""
+    rand = {"tire_scale": (0.9, 1.1), "damper_scale": (0.8, 1.1), "road_class": ["C", "D"]}
+    half = gym.make(MR_ENV, speed=12.0, randomize=rand)
+    full = gym.make(FULL_MR_ENV, speed=12.0, tracks="identical", randomize=rand)
+    _, ih = half.reset(seed=6)
+    _, i_f = full.reset(seed=6)
+    assert i_f["randomized"] == ih["randomized"]
+    for _ in range(200):
+        a = np.float32([0.3, -0.5])
+        rh = half.step(a)[1]
+        rf = full.step(np.repeat(a, 2))[1]
+        assert abs(rf - rh) <= RTOL * abs(rh)
+
+
+def test_a_payload_adds_to_the_body():
+    env = gym.make(QUARTER_MR_ENV, randomize={"payload": (50.0, 100.0)})
+    _, info = env.reset(seed=1)
+    m = info["randomized"]["payload"]
+    assert 50.0 <= m <= 100.0
+    p = env.unwrapped.batch.car_params[0]
+    assert 1.0 / p[2] == pytest.approx(env.unwrapped.config.vehicle.sprung_mass + m, rel=1e-12)
+    with pytest.raises(ValueError, match="randomize"):
+        gym.make(QUARTER_MR_ENV, randomize={"mass": (0, 1)})

@@ -32,8 +32,9 @@ of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of 
 ``info["lift_off_<corner>"]`` [s] with unilateral tyres) and ``sensor_noise`` (None, "default":
 :func:`sensor_noise_default`, or {observation key: std}), ``action_rate_limit`` [A/s or N/s] and
 ``computation_delay`` (the actuator as HalfCarMR-v0's, per corner), ``events`` (road events across
-the whole road, :mod:`halfcar_gym.physics.obstacles`) and ``random_road``; not offered: the
-preview error and randomisation.
+the whole road, :mod:`halfcar_gym.physics.obstacles`), ``random_road`` and ``randomize`` (the
+mismatched car per episode, :func:`draw_vehicle`; the reset's ``info["randomized"]``); not offered:
+the preview error.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ from halfcar_gym.physics.params import (
     MRDamperParams,
     RoadParams,
     VehicleParams,
+    check_real,
     end_stop_params,
 )
 from halfcar_gym.physics.road import episode_road_rng
@@ -74,9 +76,10 @@ from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, me
 from .config import EnvArgumentError, _events, _real, _road, _speed_bounds, parameter_object
 from .core import _actuate
 from .observation import ELEVATION_BOUND
+from .world import DAMPER_FORCE_FIELDS, RANDOMIZE_DEFAULT, Randomization
 
-__all__ = ["FamilyConfig", "family_config", "family_env_config", "sensor_noise_default", "FamilyLayout",
-           "metric_weights", "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv",
+__all__ = ["FamilyConfig", "family_config", "family_env_config", "sensor_noise_default", "draw_vehicle",
+           "FamilyLayout", "metric_weights", "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv",
            "QuarterCarActiveEnv", "FullCarMREnv", "FullCarActiveEnv", "QuarterCarMRVectorEnv",
            "QuarterCarActiveVectorEnv", "FullCarMRVectorEnv", "FullCarActiveVectorEnv"]
 
@@ -106,6 +109,7 @@ class FamilyConfig:
     computation_delay: bool = False               # the command takes effect one step late
     events: tuple = ()                            # road events across the road (obstacles)
     random_road: bool = True                      # the random road under the events
+    randomize: Randomization | None = None        # the mismatched car, drawn per episode
 
     @property
     def applied_key(self) -> str:
@@ -120,7 +124,8 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   roll_inertia: float | None = None, anti_roll_front: float | None = None,
                   anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
                   sensor_noise=None, action_rate_limit: float | None = None,
-                  computation_delay: bool = False, events=(), random_road: bool = True) -> FamilyConfig:
+                  computation_delay: bool = False, events=(), random_road: bool = True,
+                  randomize=None) -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -184,8 +189,76 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                           preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
                           end_stops=stops, unilateral_tyres=bool(unilateral_tyres), action_rate_limit=rate,
                           computation_delay=bool(computation_delay), events=events_t,
-                          random_road=bool(random_road))
+                          random_road=bool(random_road), randomize=_randomize(randomize, veh, model))
     return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
+
+
+def _randomize(value, veh: vehicles.Vehicle, model: str) -> Randomization | None:
+    """The validated ``randomize``: None, "default" (:data:`halfcar_gym.envs.world.RANDOMIZE_DEFAULT`)
+    or a mapping of its keys (payload [kg], tire_scale, damper_scale: (low, high); road_class)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value != "default":
+            raise EnvArgumentError(f"randomize must be None, 'default' or a mapping, got {value!r}")
+        value = RANDOMIZE_DEFAULT
+    if not hasattr(value, "items"):
+        raise EnvArgumentError(f"randomize must be None, 'default' or a mapping, got {value!r}")
+    bad = sorted(set(value) - set(RANDOMIZE_DEFAULT))
+    if bad:
+        raise EnvArgumentError(f"randomize: unknown keys {bad}; allowed {sorted(RANDOMIZE_DEFAULT)}")
+
+    def pair(key, low, high, strict):
+        try:
+            a, b = value[key]
+        except (TypeError, ValueError):
+            raise EnvArgumentError(f"randomize[{key!r}] must be a pair (low, high), got {value[key]!r}") from None
+        a = check_real(f"randomize[{key!r}] low", a, low, high, strict_low=strict, error=EnvArgumentError)
+        b = check_real(f"randomize[{key!r}] high", b, a, high, error=EnvArgumentError)
+        return a, b
+
+    payload = pair("payload", -veh.sprung_mass, 1e5, True) if "payload" in value else None
+    tire = pair("tire_scale", 0.0, 10.0, True) if "tire_scale" in value else None
+    if "damper_scale" in value and model != "semi-active":
+        raise EnvArgumentError("randomize['damper_scale'] applies to the MR models only")
+    damper = pair("damper_scale", 0.0, 10.0, True) if "damper_scale" in value else None
+    classes: tuple[str, ...] = ()
+    if "road_class" in value:
+        rc = value["road_class"]
+        if isinstance(rc, str) or not rc:
+            raise EnvArgumentError(f"randomize['road_class'] must be a non-empty list of ISO 8608 classes, got {rc!r}")
+        for c in rc:
+            try:
+                _road(None, c)
+            except EnvArgumentError as exc:
+                raise EnvArgumentError(f"randomize['road_class']: {exc}") from None
+        classes = tuple(str(c).upper() for c in rc)
+    return Randomization(payload=payload, tire_scale=tire, damper_scale=damper, road_class=classes)
+
+
+def draw_vehicle(rand: Randomization, rng: np.random.Generator, veh: vehicles.Vehicle, road: RoadParams):
+    """One episode's mismatched vehicle and road, ``(vehicle, road, drawn)``, with the half car's
+    draws in its order (:func:`halfcar_gym.envs.world.draw_car`): the payload [kg] added to the body
+    (its inertias scaled with its mass, the centre of gravity kept), every tyre and every damper's
+    force coefficients scaled, the ISO 8608 class of the road."""
+    drawn: dict = {}
+    corners = list(veh.corners)
+    if rand.payload is not None:
+        m = drawn["payload"] = float(rng.uniform(*rand.payload))
+        scale = (veh.sprung_mass + m) / veh.sprung_mass
+        veh = dataclasses.replace(veh, sprung_mass=veh.sprung_mass + m, pitch_inertia=veh.pitch_inertia * scale,
+                                  roll_inertia=veh.roll_inertia * scale)
+    if rand.tire_scale is not None:
+        k = drawn["tire_scale"] = float(rng.uniform(*rand.tire_scale))
+        corners = [dataclasses.replace(c, tire=c.tire * k) for c in corners]
+    if rand.damper_scale is not None:
+        k = drawn["damper_scale"] = float(rng.uniform(*rand.damper_scale))
+        corners = [dataclasses.replace(c, damper=dataclasses.replace(
+            c.damper, **{f: getattr(c.damper, f) * k for f in DAMPER_FORCE_FIELDS})) for c in corners]
+    if rand.road_class:
+        drawn["road_class"] = rand.road_class[int(rng.integers(len(rand.road_class)))]
+        road = RoadParams.iso8608(drawn["road_class"], road.alpha_r)
+    return dataclasses.replace(veh, corners=tuple(corners)), road, drawn
 
 
 def sensor_noise_default(config: FamilyConfig) -> dict[str, float]:
@@ -281,7 +354,9 @@ class FamilyLayout:
 
 def _bounds(config: FamilyConfig) -> tuple[np.ndarray, np.ndarray]:
     veh, nc = config.vehicle, len(config.vehicle.corners)
-    r = max(1.0, math.sqrt(config.road.variance) / math.sqrt(RoadParams.iso8608("D").variance))
+    variance = max([config.road.variance] + [RoadParams.iso8608(c).variance for c in
+                                             (config.randomize.road_class if config.randomize else ())])
+    r = max(1.0, math.sqrt(variance) / math.sqrt(RoadParams.iso8608("D").variance))
     if config.model == "semi-active":
         a_lo, a_hi = [0.0] * nc, [c.damper.current_max for c in veh.corners]
     else:
@@ -387,6 +462,8 @@ class _FamilyCore:
         self._max_change = 0.0 if config.action_rate_limit is None else config.action_rate_limit * config.control_period
         self._actuated = self._delay or self._max_change > 0.0
         self._pending, self._command = np.zeros((n, nc)), np.zeros((n, nc))
+        #: each car's drawn mismatch of its episode (``randomize``; empty otherwise)
+        self.drawn: list[dict] = [{} for _ in range(n)]
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -416,13 +493,17 @@ class _FamilyCore:
         rows = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         speeds = self.batch.speeds.copy()
         roads = [None] * self.n
+        cars, params = [None] * self.n, [None] * self.n
+        rand = self.config.randomize
         for i in rows:
             speeds[i], roads[i] = self.draw(rngs[i])
+            if rand is not None:
+                cars[i], params[i], self.drawn[i] = draw_vehicle(rand, rngs[i], self.config.vehicle, self.config.road)
         for i in rows:
             self._rngs[i] = rngs[i]
         self._pending[rows] = 0.0
         self._command[rows] = 0.0
-        self.batch.reset(speeds, roads, mask)
+        self.batch.reset(speeds, roads, mask, cars=cars, roads=params)
         self.terminated[rows] = False
         self._observe(rows)
 
@@ -491,7 +572,10 @@ class VehicleEnv(gym.Env):
             raise ValueError(f"reset takes no options, got {sorted(options)}")
         self._core.reset([self.np_random])
         self._done = False
-        return self._core.obs[0].copy(), {self.config.applied_key: self._core.batch.applied[0].copy()}
+        info = {self.config.applied_key: self._core.batch.applied[0].copy()}
+        if self.config.randomize is not None:
+            info["randomized"] = dict(self._core.drawn[0])
+        return self._core.obs[0].copy(), info
 
     def step(self, action):
         if self._done:
@@ -652,7 +736,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
     ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``, ``action_rate_limit``,
-    ``computation_delay``, ``events``, ``random_road``{', ``side``' if kind == 'quarter' else
+    ``computation_delay``, ``events``, ``random_road``, ``randomize``{', ``side``' if kind == 'quarter' else
     ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
     """
 

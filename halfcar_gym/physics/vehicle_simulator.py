@@ -148,15 +148,16 @@ class VehicleBatch:
                              (self.dt, self._lag_coef, self.mean_square, self.last, self.diverged, self.state_bound,
                               kernels.STIFF_STEP, np.zeros((0, nc)) if self.lift_off is None else self.lift_off))
 
-    def _source(self, speed: float):
+    def _source(self, speed: float, road: RoadParams | None = None):
         dx = speed * self.dt
+        road = road or self.road
         if not self.random_road:
             src = None
         elif self.vehicle.tracks == 1:
-            src = ROAD_SOURCES[self.road_source](self.road, dx)
+            src = ROAD_SOURCES[self.road_source](road, dx)
         else:
             ys = [c.y for c in self.vehicle.corners]
-            src = TwoTrackRoad(self.road, dx, self.tracks, max(ys) - min(ys), self.road_source)
+            src = TwoTrackRoad(road, dx, self.tracks, max(ys) - min(ys), self.road_source)
         # sample k at distance (k - hist) V dt from the front wheels' start, as the half car's
         return EventRoad(src, self.events, dx, origin=self._hist) if self.events else src
 
@@ -164,9 +165,13 @@ class VehicleBatch:
         h = src.take(n)
         return h[None] if h.ndim == 1 else h
 
-    def reset(self, speeds, rngs: Sequence[np.random.Generator], mask: np.ndarray | None = None) -> None:
+    def reset(self, speeds, rngs: Sequence[np.random.Generator], mask: np.ndarray | None = None, *,
+              cars: Sequence[vehicles.Vehicle | None] | None = None,
+              roads: Sequence[RoadParams | None] | None = None) -> None:
         """Start the cars (all, or those where ``mask``) at ``speeds`` [m/s] on roads drawn from the
-        road generators ``rngs[i]``, at rest on the road under their wheels."""
+        road generators ``rngs[i]``, at rest on the road under their wheels.  ``cars[i]`` /
+        ``roads[i]`` (None: the batch's own) give car i another vehicle of the same layout (a
+        mismatched car) or another road for this episode."""
         idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         sp = np.broadcast_to(np.asarray(speeds, dtype=float), (self.n,))
         if len(rngs) != self.n:
@@ -176,15 +181,22 @@ class VehicleBatch:
             self._i0 = self._hist
         for i in idx:
             v = check_real("speed", sp[i], self.min_speed, 1000.0, unit="m/s")
-            src = self._source(v)
+            car = self.vehicle if cars is None or cars[i] is None else cars[i]
+            if car is not self.vehicle:
+                if [(c.x, c.y, c.track) for c in car.corners] != [(c.x, c.y, c.track) for c in self.vehicle.corners]:
+                    raise ParameterError("cars[i] must have the batch's corner layout (positions and tracks)")
+                self.car_params[i] = vehicle_kernel.pack(car, self.end_stops, self.unilateral_tyres)
+            else:
+                self.car_params[i] = self.params
+            src = self._source(v, None if roads is None else roads[i])
             src.start(rngs[i])
             self._sources[i] = src
             start = self._i0 - self._hist
             self._road[i, :, start: self._filled] = self._take(src, self._filled - start)
             self._lag[i] = vehicles.lags(self.vehicle, v, self.dt)
             self.speeds[i] = v
-            self.state[i] = vehicles.static_state(self.vehicle, self.wheel_road(i),
-                                                  semi_active=self.kind == kernels.SEMI_ACTIVE)
+            self.state[i] = vehicles.static_state(car, self.wheel_road(i),
+                                                         semi_active=self.kind == kernels.SEMI_ACTIVE)
             self.applied[i] = 0.0
             self.diverged[i] = False
             self.last[i] = np.nan
