@@ -202,3 +202,38 @@ def test_a_payload_adds_to_the_body():
     assert 1.0 / p[2] == pytest.approx(env.unwrapped.config.vehicle.sprung_mass + m, rel=1e-12)
     with pytest.raises(ValueError, match="randomize"):
         gym.make(QUARTER_MR_ENV, randomize={"mass": (0, 1)})
+
+
+def test_the_preview_sensor_as_it_is():
+    """Latency: the samples are the road V * latency behind their points (the simulator's road
+    read there); resolution: multiples of it; range: 0 beyond; noise: its standard deviation."""
+    speed, lat, res = 10.0, 0.02, 0.001
+    env = gym.make(FULL_MR_ENV, speed=speed, preview_error={"latency": lat, "resolution": res, "range": 3.0})
+    obs, _ = env.reset(seed=2)
+    for _ in range(50):
+        obs = env.step(np.zeros(4, dtype=np.float32))[0]
+    cfg = env.unwrapped.config
+    keys = halfcar_gym.envs.family.observation_keys(cfg)
+    d = np.asarray(cfg.preview)
+    first = keys.index("preview_left_0.5m")
+    seen = obs[first: first + 2 * d.size].astype(float).reshape(2, d.size)
+    batch = env.unwrapped.batch
+    road, i0 = batch.road_buffer()
+    pos = (d - lat * speed) / (speed * batch.dt)
+    k = np.floor(pos).astype(int)
+    tracks = road[0]                                   # (2, M): left, right
+    truth = tracks[:, i0 + k] + (pos - k) * (tracks[:, i0 + k + 1] - tracks[:, i0 + k])
+    inside = d <= 3.0
+    np.testing.assert_allclose(seen[:, inside], np.round(truth[:, inside] / res) * res, atol=1e-6)
+    assert np.all(seen[:, ~inside] == 0.0)
+    std = 0.003
+    noisy = gym.make(QUARTER_MR_ENV, preview_error={"height_noise": std})
+    clean = gym.make(QUARTER_MR_ENV)
+    cols = [i for i, key in enumerate(halfcar_gym.envs.family.observation_keys(noisy.unwrapped.config))
+            if key.startswith("preview")]
+    diffs = [noisy.reset(seed=5)[0][cols] - clean.reset(seed=5)[0][cols]]
+    for _ in range(199):
+        a = np.float32([0.1])
+        diffs.append(noisy.step(a)[0][cols] - clean.step(a)[0][cols])
+    e = np.ravel(diffs).astype(float)
+    assert abs(e.std() - std) < 4 * std / np.sqrt(2 * (e.size - 1)) + 1e-6

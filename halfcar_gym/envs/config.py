@@ -402,6 +402,21 @@ def _range(name: str, value, low: float, high: float, unit: str, *, strict_low: 
     return lo, hi
 
 
+def preview_error_option(value, has_preview: bool) -> PreviewError | None:
+    """The validated ``preview_error``: None, "default" or a mapping of :class:`PreviewError`'s fields
+    (EnvArgumentError naming the key); it needs a preview sensor (``has_preview``)."""
+    perr = _option_mapping("preview_error", value, PREVIEW_ERROR_DEFAULT)
+    if perr is None:
+        return None
+    if not has_preview:
+        raise EnvArgumentError("preview_error needs a preview sensor (preview_distance > 0)")
+    return PreviewError(
+        height_noise=_real("preview_error['height_noise']", perr.get("height_noise", 0.0), 0.0, 1.0, "m"),
+        range=_real("preview_error['range']", perr["range"], 0.0, 1e3, "m") if "range" in perr else math.inf,
+        resolution=_real("preview_error['resolution']", perr.get("resolution", 0.0), 0.0, 1.0, "m"),
+        latency=_real("preview_error['latency']", perr.get("latency", 0.0), 0.0, 1.0, "s"))
+
+
 def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, action_rate_limit=None,
                   computation_delay=False, randomize=None) -> dict[str, Any]:
     """The validated world options of :mod:`halfcar_gym.envs.world` as EnvConfig fields.
@@ -420,15 +435,8 @@ def world_options(config: EnvConfig, *, sensor_noise=None, preview_error=None, a
     if noise is not None:
         out["sensor_noise"] = tuple((str(k), _real(f"sensor_noise[{k!r}]", v, 0.0, 1e6, "(SI unit of the channel)"))
                                     for k, v in noise.items())
-    perr = _option_mapping("preview_error", preview_error, PREVIEW_ERROR_DEFAULT)
-    if perr is not None:
-        if not config.preview:
-            raise EnvArgumentError("preview_error needs a preview sensor (preview_distance > 0)")
-        p = PreviewError(
-            height_noise=_real("preview_error['height_noise']", perr.get("height_noise", 0.0), 0.0, 1.0, "m"),
-            range=_real("preview_error['range']", perr["range"], 0.0, 1e3, "m") if "range" in perr else math.inf,
-            resolution=_real("preview_error['resolution']", perr.get("resolution", 0.0), 0.0, 1.0, "m"),
-            latency=_real("preview_error['latency']", perr.get("latency", 0.0), 0.0, 1.0, "s"))
+    p = preview_error_option(preview_error, bool(config.preview))
+    if p is not None:
         out["preview_error"] = p
     if action_rate_limit is not None:
         unit = "A/s" if config.model == "semi-active" else "N/s"

@@ -33,8 +33,9 @@ of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of 
 :func:`sensor_noise_default`, or {observation key: std}), ``action_rate_limit`` [A/s or N/s] and
 ``computation_delay`` (the actuator as HalfCarMR-v0's, per corner), ``events`` (road events across
 the whole road, :mod:`halfcar_gym.physics.obstacles`), ``random_road`` and ``randomize`` (the
-mismatched car per episode, :func:`draw_vehicle`; the reset's ``info["randomized"]``); not offered:
-the preview error.
+mismatched car per episode, :func:`draw_vehicle`; the reset's ``info["randomized"]``) and
+``preview_error`` (the preview sensor's noise, range, resolution and latency, as HalfCarMR-v0's,
+on each track).
 """
 
 from __future__ import annotations
@@ -73,10 +74,10 @@ from halfcar_gym.physics.tracks import TRACKS
 from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names, metric_weights
 
-from .config import EnvArgumentError, _events, _real, _road, _speed_bounds, parameter_object
+from .config import EnvArgumentError, _events, _real, _road, _speed_bounds, parameter_object, preview_error_option
 from .core import _actuate
 from .observation import ELEVATION_BOUND
-from .world import DAMPER_FORCE_FIELDS, RANDOMIZE_DEFAULT, Randomization
+from .world import DAMPER_FORCE_FIELDS, RANDOMIZE_DEFAULT, PreviewError, Randomization
 
 __all__ = ["FamilyConfig", "family_config", "family_env_config", "sensor_noise_default", "draw_vehicle",
            "FamilyLayout", "metric_weights", "observation_keys", "VehicleEnv", "VehicleVectorEnv", "QuarterCarMREnv",
@@ -110,6 +111,7 @@ class FamilyConfig:
     events: tuple = ()                            # road events across the road (obstacles)
     random_road: bool = True                      # the random road under the events
     randomize: Randomization | None = None        # the mismatched car, drawn per episode
+    preview_error: PreviewError | None = None     # the preview sensor as it is
 
     @property
     def applied_key(self) -> str:
@@ -125,7 +127,7 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
                   sensor_noise=None, action_rate_limit: float | None = None,
                   computation_delay: bool = False, events=(), random_road: bool = True,
-                  randomize=None) -> FamilyConfig:
+                  randomize=None, preview_error=None) -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -189,7 +191,8 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                           preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
                           end_stops=stops, unilateral_tyres=bool(unilateral_tyres), action_rate_limit=rate,
                           computation_delay=bool(computation_delay), events=events_t,
-                          random_road=bool(random_road), randomize=_randomize(randomize, veh, model))
+                          random_road=bool(random_road), randomize=_randomize(randomize, veh, model),
+                          preview_error=preview_error_option(preview_error, bool(preview)))
     return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
 
 
@@ -370,8 +373,9 @@ def _bounds(config: FamilyConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _observe(rows, state, applied, speeds, params, road, i0, dt, preview, obs):  # pragma: no cover - compiled
-    """The observations of the cars ``rows`` (see the module docstring) into ``obs``."""
+def _observe(rows, state, applied, speeds, params, road, i0, dt, preview, latency, obs):  # pragma: no cover
+    """The observations of the cars ``rows`` (see the module docstring) into ``obs``; the preview
+    samples are the road ``latency`` [s] ago (``V latency`` behind the sample's point)."""
     for n in rows:
         p = params[n]
         x = state[n]
@@ -396,9 +400,10 @@ def _observe(rows, state, applied, speeds, params, road, i0, dt, preview, obs): 
         obs[n, c] = speeds[n]
         c += 1
         step = 1.0 / (speeds[n] * dt)
+        back = latency * speeds[n]
         for t in range(road.shape[1]):
             for q in range(preview.shape[0]):
-                pos = preview[q] * step
+                pos = (preview[q] - back) * step
                 k = int(math.floor(pos))
                 lo = road[n, t, i0 + k]
                 obs[n, c] = lo + (pos - k) * (road[n, t, i0 + k + 1] - lo)
@@ -451,7 +456,9 @@ class _FamilyCore:
                                   min_speed=config.speed_low, max_lookahead=max(config.preview, default=0.0),
                                   force_max=config.force_max if config.model == "active" else FORCE_MAX,
                                   end_stops=config.end_stops, unilateral_tyres=config.unilateral_tyres,
-                                  events=config.events, random_road=config.random_road)
+                                  events=config.events, random_road=config.random_road,
+                                  max_lookbehind=0.0 if config.preview_error is None else
+                                  config.preview_error.latency * config.speed_high)
         index = {k: i for i, k in enumerate(observation_keys(config))}
         self._noise_cols = np.array([index[k] for k, _ in config.sensor_noise], dtype=np.intp)
         self._noise_std = np.array([v for _, v in config.sensor_noise])
@@ -473,6 +480,12 @@ class _FamilyCore:
             nc = len(veh.corners)
             self._offset, self._scale = np.zeros(nc), np.full(nc, config.force_max)
         self._preview = np.asarray(config.preview, dtype=np.float64)
+        perr = config.preview_error
+        self._latency = 0.0 if perr is None else perr.latency
+        n_prev = len(config.preview)
+        self._preview_cols = np.arange(len(observation_keys(config)) - n_prev * veh.tracks,
+                                       len(observation_keys(config)))
+        self._out_of_range = np.tile(self._preview > (math.inf if perr is None else perr.range), veh.tracks)
         self._physical = np.zeros((n, len(veh.corners)))
         self._no_skip = np.zeros(n, dtype=bool)
         self._all = np.arange(n)
@@ -525,11 +538,23 @@ class _FamilyCore:
     def _observe(self, rows: np.ndarray) -> None:
         b = self.batch
         road, i0 = b.road_buffer()
-        _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self.obs)
+        _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self._latency,
+                 self.obs)
         if self._noise_cols.size:            # each car's noise from its own generator, in column order
             for i in rows:
                 self.obs[i, self._noise_cols] += (self._noise_std * self._rngs[i].standard_normal(
                     self._noise_cols.size)).astype(np.float32)
+        perr = self.config.preview_error
+        if perr is not None:                 # the preview sensor as it is (after the sensor noise)
+            cols = self._preview_cols
+            h = self.obs[np.ix_(rows, cols)].astype(np.float64)
+            if perr.resolution > 0:
+                h = np.round(h / perr.resolution) * perr.resolution
+            if perr.height_noise > 0:
+                for r, i in enumerate(rows):
+                    h[r] += perr.height_noise * self._rngs[i].standard_normal(cols.size)
+            h[:, self._out_of_range] = 0.0
+            self.obs[np.ix_(rows, cols)] = h.astype(np.float32)
 
     def info(self, i: int | None = None) -> dict[str, Any]:
         """Car ``i``'s step info, or (None) every car's as arrays: the applied actions, the flags
@@ -699,6 +724,8 @@ def _docstring(kind: str, model: str, name: str) -> str:
     tracks = ("The road is one track, the paper's Eq. (1)." if veh.tracks == 1 else
               "The wheels roll on two tracks of the paper's road (Eq. 1), by default isotropic (Dodds and "
               "Robson 1973, :mod:`halfcar_gym.physics.tracks`).")
+    extra = (", ``side``" if kind == "quarter" else
+             ", ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``")
     body = ("heave" if veh.body_dofs == 1 else "heave and pitch" if veh.body_dofs == 2 else "heave, pitch and roll")
     return f"""``halfcar_gym/{name}-v0``: the {veh.name} with {'MR dampers' if semi else 'active suspensions'}.
 
@@ -736,8 +763,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
     ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``, ``action_rate_limit``,
-    ``computation_delay``, ``events``, ``random_road``, ``randomize``{', ``side``' if kind == 'quarter' else
-    ', ``tracks``, ``track_width``, ``roll_inertia``, ``anti_roll_front``, ``anti_roll_rear``'}.
+    ``computation_delay``, ``events``, ``random_road``, ``randomize``, ``preview_error``{extra}.
     """
 
 

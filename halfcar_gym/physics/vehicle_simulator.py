@@ -70,14 +70,15 @@ class VehicleBatch:
     :attr:`lift_off` (N, C) holds the seconds each wheel spent off the ground in the last step.
     ``events``: road events (:mod:`halfcar_gym.physics.obstacles`) at distances from the front
     wheels' start, across the whole road (every track), on the random road or, with
-    ``random_road=False``, on a flat one.
+    ``random_road=False``, on a flat one.  ``max_lookbehind`` [m]: the farthest distance behind the
+    foremost wheels that will be read (a late preview sensor); a car's road is the same for every value.
     """
 
     def __init__(self, vehicle: vehicles.Vehicle, n: int = 1, *, model: str = "semi-active",
                  road: RoadParams | None = None, tracks: str = "isotropic", road_source: str = "ou",
                  dt: float = SUB_STEP, substeps: int = 10, min_speed: float = 0.5, max_lookahead: float = 0.0,
                  force_max: float = FORCE_MAX, state_bound: float = 100.0, end_stops=None,
-                 unilateral_tyres: bool = False, events=(), random_road: bool = True):
+                 unilateral_tyres: bool = False, events=(), random_road: bool = True, max_lookbehind: float = 0.0):
         if model not in MODELS:
             raise ParameterError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if tracks not in TRACKS:
@@ -121,7 +122,11 @@ class VehicleBatch:
             f = check_real("force_max", force_max, 0.0, strict_low=True, unit="N")
             self.action_low, self.action_high, self._lag_coef = np.full(nc, -f), np.full(nc, f), np.ones(nc)
         dx_min = self.min_speed * self.dt
-        self._hist = int(math.ceil(float(vehicle.delays.max()) / dx_min)) + 2
+        # the road of a reset starts its delays' history behind the front wheels whatever max_lookbehind
+        # is (the same road for every value); the points further back repeat its first elevation
+        self.max_lookbehind = check_real("max_lookbehind", max_lookbehind, 0.0, 1e4, unit="m")
+        self._road_hist = int(math.ceil(float(vehicle.delays.max()) / dx_min)) + 2
+        self._hist = max(self._road_hist, int(math.ceil(self.max_lookbehind / dx_min)) + 2)
         self._ahead = int(math.ceil(self.max_lookahead / dx_min)) + 2
         self._chunk = max(4096, 4 * self.substeps)
         self._size = self._hist + self._ahead + self._chunk + self.substeps
@@ -159,7 +164,7 @@ class VehicleBatch:
             ys = [c.y for c in self.vehicle.corners]
             src = TwoTrackRoad(road, dx, self.tracks, max(ys) - min(ys), self.road_source)
         # sample k at distance (k - hist) V dt from the front wheels' start, as the half car's
-        return EventRoad(src, self.events, dx, origin=self._hist) if self.events else src
+        return EventRoad(src, self.events, dx, origin=self._road_hist) if self.events else src
 
     def _take(self, src, n: int) -> np.ndarray:
         h = src.take(n)
@@ -191,8 +196,9 @@ class VehicleBatch:
             src = self._source(v, None if roads is None else roads[i])
             src.start(rngs[i])
             self._sources[i] = src
-            start = self._i0 - self._hist
+            start = self._i0 - self._road_hist
             self._road[i, :, start: self._filled] = self._take(src, self._filled - start)
+            self._road[i, :, self._i0 - self._hist: start] = self._road[i, :, start: start + 1]
             self._lag[i] = vehicles.lags(self.vehicle, v, self.dt)
             self.speeds[i] = v
             self.state[i] = vehicles.static_state(car, self.wheel_road(i),
