@@ -56,6 +56,29 @@ def test_adapter_equals_dummy_vec_env(env_id):
     assert ends > n
 
 
+@pytest.mark.parametrize("env_id", halfcar_gym.FAMILY_ENV_IDS)
+def test_adapter_equals_dummy_vec_env_on_the_family(env_id):
+    """The quarter and the full car through the adapter: step for step, bitwise, across episode ends."""
+    n = 3
+    kw = {"max_episode_steps": 30, "speed_range": (5.0, 20.0)}
+    ours = make_sb3_vec_env(env_id, n, seed=5, **kw)
+    ref = DummyVecEnv([lambda: gym.make(env_id, **kw) for _ in range(n)])
+    ref.seed(5)
+    np.testing.assert_array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(0)
+    for _ in range(70):
+        act = rng.uniform(-1.2, 1.2, size=(n,) + ours.action_space.shape).astype(np.float32)
+        o1, r1, d1, i1 = ours.step(act)
+        o2, r2, d2, i2 = ref.step(act)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a.keys() == b.keys()
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
 def test_module_example():
     import doctest
 
@@ -75,7 +98,7 @@ def test_adapter_info_keys():
 
 
 def test_adapter_rejects_other_vector_envs():
-    with pytest.raises(TypeError, match="HalfCarVectorEnv"):
+    with pytest.raises(TypeError, match="HalfCarVectorEnv or VehicleVectorEnv"):
         HalfCarSB3VecEnv(gym.make_vec(MR, num_envs=2, vectorization_mode="sync"))
 
 
@@ -89,3 +112,15 @@ def test_ppo_learns_a_few_steps_on_the_adapter():
     mean, std = evaluate_policy(model, venv, n_eval_episodes=4)
     assert np.isfinite(mean) and mean < 0
     venv.close()
+
+
+def test_sb3_trains_on_the_full_car_through_the_adapter():
+    """stable-baselines3's own SAC on FullCarMR-v0's native vector env (a few updates)."""
+    from stable_baselines3 import SAC
+
+    venv = make_sb3_vec_env(halfcar_gym.FULL_MR_ENV, 4, seed=0, max_episode_steps=50)
+    model = SAC("MlpPolicy", venv, learning_starts=50, batch_size=32, train_freq=1, gradient_steps=1, seed=0,
+                policy_kwargs={"net_arch": [16, 16]})
+    model.learn(total_timesteps=300)
+    act, _ = model.predict(venv.reset(), deterministic=True)
+    assert act.shape == (4, 4) and np.all(np.abs(act) <= 1.0)

@@ -654,10 +654,20 @@ class VehicleVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        """Reset every car; ``seed`` None, an int s (car i gets s + i) or one seed per car."""
+        """Reset every car (or those in ``options["reset_mask"]``); ``seed`` None, an int s (car i
+        gets s + i) or one seed per car."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
         if options:
-            raise ValueError(f"reset takes no options, got {sorted(options)}")
+            raise ValueError(f"reset(options=...) takes only 'reset_mask', got {sorted(options)}")
         n = self.num_envs
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with at least one True, "
+                                 f"got {mask!r}")
+            if any(r is None for r in self._rngs):
+                raise gym.error.ResetNeeded("reset all cars (without reset_mask) before a partial reset")
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
@@ -667,12 +677,13 @@ class VehicleVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got length {len(seeds)}")
-        for i in range(n):
+        rows = np.ones(n, dtype=bool) if mask is None else mask
+        for i in np.flatnonzero(rows):
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
-        self._core.reset(self._rngs)
-        self._steps[:] = 0
-        self._autoreset[:] = False
+        self._core.reset(self._rngs, mask)
+        self._steps[rows] = 0
+        self._autoreset[rows] = False
         return self._core.obs.copy(), {self.config.applied_key: self._core.batch.applied.copy()}
 
     def step(self, actions):

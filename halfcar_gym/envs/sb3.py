@@ -1,4 +1,5 @@
-"""The native vector environments as a stable-baselines3 ``VecEnv`` (needs the ``[rl]`` extra).
+"""The native vector environments as a stable-baselines3 ``VecEnv`` (needs the ``[rl]`` extra): the
+half car's and the family's (QuarterCarMR-v0, FullCarMR-v0, ...).
 
 stable-baselines3 resets a finished sub-environment within the same step and returns its
 final observation in ``info["terminal_observation"]``, with ``info["TimeLimit.truncated"]``;
@@ -30,13 +31,15 @@ except ImportError as exc:   # pragma: no cover - depends on the installation
 from halfcar_gym import MR_ENV
 from halfcar_gym.physics.metrics import COMFORT_METRIC_NAMES, METRIC_NAMES
 
+from .family import VehicleVectorEnv
 from .vector import HalfCarVectorEnv
 
 __all__ = ["HalfCarSB3VecEnv", "make_sb3_vec_env"]
 
 
 class HalfCarSB3VecEnv(VecEnv):
-    """A :class:`halfcar_gym.envs.vector.HalfCarVectorEnv` behind stable-baselines3's VecEnv API.
+    """A :class:`halfcar_gym.envs.vector.HalfCarVectorEnv` (or a family vehicle's
+    :class:`halfcar_gym.envs.family.VehicleVectorEnv`) behind stable-baselines3's VecEnv API.
 
     :param venv: the native vector environment (e.g. from ``gymnasium.make_vec(...,
         vectorization_mode="vector_entry_point")``).
@@ -51,14 +54,17 @@ class HalfCarSB3VecEnv(VecEnv):
     def __init__(self, venv: HalfCarVectorEnv, info_keys: Sequence[str] | None = None,
                  terminal_state: bool = False):
         base = getattr(venv, "unwrapped", venv)
-        if not isinstance(base, HalfCarVectorEnv):
-            raise TypeError(f"venv must be a HalfCarVectorEnv (from gymnasium.make_vec(..., "
+        if not isinstance(base, HalfCarVectorEnv | VehicleVectorEnv):
+            raise TypeError(f"venv must be a HalfCarVectorEnv or VehicleVectorEnv (from gymnasium.make_vec(..., "
                             f"vectorization_mode='vector_entry_point')), got {type(venv).__name__}")
+        if terminal_state and not isinstance(base, HalfCarVectorEnv):
+            raise ValueError("terminal_state needs a half-car environment (its full_state)")
         self.venv = base
         self._actions: np.ndarray | None = None
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._key = base.config.applied_key
-        all_keys = (self._key, "action_clipped", "diverged", *METRIC_NAMES, *COMFORT_METRIC_NAMES)
+        metrics = (*METRIC_NAMES, *COMFORT_METRIC_NAMES) if isinstance(base, HalfCarVectorEnv) else base.metric_names
+        all_keys = (self._key, "action_clipped", "diverged", *metrics)
         keys = all_keys if info_keys is None else tuple(info_keys)
         unknown = set(keys) - set(all_keys)
         if unknown:
