@@ -124,13 +124,18 @@ def held_out_of_curve(folder: Path) -> tuple[float | None, float | None]:
 def held_out_J_of(policy, cfg) -> float:
     """Mean over the config's evaluation speeds of ``policy``'s J (Eq. 26) on its held-out roads
     (``cfg``: a :class:`agents.config.TrainingConfig` or its dict)."""
+    from halfcar_gym import FAMILY_ENV_IDS
     from halfcar_gym.evaluation.evaluate import evaluate
+    from halfcar_gym.evaluation.family import evaluate_family
 
     cfg = training_config(cfg)
     ev = cfg.eval
-    js = [evaluate(policy, v, env_id=cfg.env_id, env_kwargs=cfg.env_kwargs, realizations=ev.realizations,
-                   duration=ev.duration, transient=ev.transient, seed=ev.seed, speed_index=i).J
-          for i, v in enumerate(ev.speeds)]
+    kw = dict(env_kwargs=cfg.env_kwargs, realizations=ev.realizations, duration=ev.duration, transient=ev.transient,
+              seed=ev.seed)
+    if cfg.env_id in FAMILY_ENV_IDS:         # the quarter and the full car
+        js = [evaluate_family(policy, v, cfg.env_id, speed_index=i, **kw)["J"] for i, v in enumerate(ev.speeds)]
+    else:
+        js = [evaluate(policy, v, env_id=cfg.env_id, speed_index=i, **kw).J for i, v in enumerate(ev.speeds)]
     return float(np.mean(js))
 
 

@@ -174,15 +174,26 @@ def check_env(policy_or_spec, env) -> None:
     """ValueError unless ``env`` has the car model, observation layout and control period of the
     environment the policy was made for (``policy_or_spec.make_env()``)."""
     from halfcar_gym.envs.config import env_config
+    from halfcar_gym.envs.family import family_env_config, observation_keys
     from halfcar_gym.envs.observation import observation_entries
 
     ref_env = policy_or_spec.make_env()
+    name = getattr(policy_or_spec, "name", type(policy_or_spec).__name__)
     try:
-        want = env_config(ref_env)
+        fam_want = family_env_config(ref_env)
+        want = fam_want or env_config(ref_env)
     finally:
         ref_env.close()
+    fam_got = family_env_config(env)
+    if fam_want is not None or fam_got is not None:      # a quarter or full car on either side
+        what = [c.vehicle.name if c is not None else "half car" for c in (fam_want, fam_got)]
+        if what[0] != what[1] or fam_want.model != fam_got.model:
+            raise ValueError(f"policy {name!r} drives the {what[0]}, the env is the {what[1]}")
+        if observation_keys(fam_got) != observation_keys(fam_want):
+            raise ValueError(f"policy {name!r} reads the observation {observation_keys(fam_want)}, the env gives "
+                             f"{observation_keys(fam_got)}; make the env with the policy's make_env()")
+        return
     got = env_config(env)
-    name = getattr(policy_or_spec, "name", type(policy_or_spec).__name__)
     if got.model != want.model:
         raise ValueError(f"policy {name!r} drives the {want.model} car, the env is {got.model}")
     if got.control_period != want.control_period:

@@ -46,3 +46,23 @@ def test_the_grid_resumes_from_its_cells_and_the_table_orders_by_j(tmp_path, mon
     assert [row.split("`")[1] for row in rows] == sorted(mean, key=mean.get)
     cell = json.loads((tmp_path / "cells" / "soft@10.json").read_text())
     assert cell["cell"]["env_id"] == QUARTER_MR_ENV and len(cell["J_per_road"]) == 3
+
+
+@pytest.mark.rl
+def test_the_package_trainer_trains_on_the_quarter_car_and_the_benchmark_runs_its_folder(tmp_path):
+    """A SAC run on QuarterCarMR-v0 (held-out J on the family's evaluation), loaded by the registry
+    from its folder and benchmarked with `benchmark --env`."""
+    pytest.importorskip("stable_baselines3")
+    from halfcar_gym.agents.trainers import train
+    from halfcar_gym.cli import main
+
+    out = tmp_path / "sac-quarter"
+    res = train({"name": "sac-quarter", "algo": "sac", "env_id": QUARTER_MR_ENV, "timesteps": 400, "n_envs": 2,
+                 "seed": 0, "hyperparams": {"learning_starts": 100, "batch_size": 32},
+                 "eval": {"speeds": [10.0], "realizations": 2, "duration": 1.0, "transient": 0.5, "seed": 12345,
+                          "every": 200}}, out, progress=False)
+    assert len(res.curve) >= 2 and all(c["J"] > 0 for c in res.curve)
+    assert main(["benchmark", "--env", "QuarterCarMR-v0", "--policies", f"{out},soft", "--speeds", "10",
+                 "--realizations", "2", "--duration", "1", "--out", str(tmp_path / "bench"), "--json"]) == 0
+    cells = fb.load_family_cells(tmp_path / "bench")
+    assert {c["cell"]["policy"] for c in cells} == {str(out), "soft"}

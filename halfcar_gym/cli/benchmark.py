@@ -112,9 +112,12 @@ def _family(args) -> int:
     drives = [n for n, envs in support_matrix().items() if env_id in envs]
     policies = args.policies or drives
     _args.distinct("--policies", policies)
+    from halfcar_gym import registry
+
     for name in policies:
-        if name not in drives:
-            raise ValueError(f"--policies: {name!r} does not drive {args.env}; those that do: {', '.join(drives)}")
+        if name not in drives and registry.spec(name).env_id != env_id:     # a training folder of this vehicle
+            raise ValueError(f"--policies: {name!r} does not drive {args.env}; those that do: {', '.join(drives)} "
+                             "and training folders of its environment")
     out = _args.output_folder("--out", args.out)
     recs = family_grid(policies, args.speeds, env_id, out, realizations=args.realizations, duration=args.duration,
                        transient=args.transient, seed=args.seed, progress=not args.json)

@@ -22,6 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from halfcar_gym.envs.config import at_fixed_speed
 from halfcar_gym.envs.family import family_env_config
 from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
 from halfcar_gym.physics.road import road_seeds
@@ -39,8 +40,10 @@ def evaluate_family(policy, speed: float, env_id: str, *, realizations: int = 10
     duration = check_real("duration", duration, 0.0, strict_low=True, unit="s")
     transient = check_real("transient", transient, 0.0, unit="s")
     n_trans, n_rec = int(round(transient / CONTROL_PERIOD)), int(round(duration / CONTROL_PERIOD))
+    kw = at_fixed_speed(env_kwargs or {})       # the evaluation sets its own speed and episode length
+    kw.pop("max_episode_steps", None)
     env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
-                       max_episode_steps=n_trans + n_rec + 1, **{**(env_kwargs or {}), "speed": speed})
+                       max_episode_steps=n_trans + n_rec + 1, **{**kw, "speed": speed})
     try:
         cfg = family_env_config(env)
         if cfg is None:
@@ -76,8 +79,11 @@ def evaluate_family(policy, speed: float, env_id: str, *, realizations: int = 10
             "diverged": int(bad.sum())}
 
 
-def _cell_path(out: Path, policy: str, speed: float) -> Path:
-    return out / "cells" / f"{policy}@{speed:g}.json"
+def _cell_path(out: Path, settings: dict[str, Any]) -> Path:
+    """The cell's file, named as the half car's cells are (a policy given as a folder path flattened)."""
+    from halfcar_gym.evaluation.cells import Cell
+
+    return out / "cells" / Cell(**{k: v for k, v in settings.items() if k != "env_id"}).filename
 
 
 def family_grid(policies: Sequence[str], speeds: Sequence[float], env_id: str, out: str | os.PathLike, *,
@@ -101,7 +107,7 @@ def family_grid(policies: Sequence[str], speeds: Sequence[float], env_id: str, o
     for name, i, v in todo:
         settings = {"env_id": env_id, "policy": name, "speed": v, "speed_index": i, "realizations": int(realizations),
                     "duration": float(duration), "transient": float(transient), "seed": int(seed)}
-        path = _cell_path(out, name, v)
+        path = _cell_path(out, settings)
         rec = json.loads(path.read_text()) if path.is_file() else None
         if rec is None or rec.get("cell") != settings:
             probe = gym.make(env_id, speed=v)
