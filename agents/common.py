@@ -125,8 +125,7 @@ def held_out_J_of(policy, cfg) -> float:
     """Mean over the config's evaluation speeds of ``policy``'s J (Eq. 26) on its held-out roads
     (``cfg``: a :class:`agents.config.TrainingConfig` or its dict)."""
     from halfcar_gym import FAMILY_ENV_IDS
-    from halfcar_gym.evaluation.evaluate import evaluate
-    from halfcar_gym.evaluation.family import evaluate_family
+    from halfcar_gym.evaluation.evaluate import evaluate, evaluate_family
 
     cfg = training_config(cfg)
     ev = cfg.eval

@@ -54,6 +54,7 @@ def test_the_package_trainer_trains_on_the_quarter_car_and_the_benchmark_runs_it
     from its folder and benchmarked with `benchmark --env`."""
     pytest.importorskip("stable_baselines3")
     from halfcar_gym.agents.trainers import train
+
     from halfcar_gym.cli import main
 
     out = tmp_path / "sac-quarter"

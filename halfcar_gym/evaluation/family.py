@@ -1,19 +1,19 @@
 """Benchmark of the vehicle family (QuarterCarMR-v0, FullCarMR-v0): policies on common random roads.
 
-:func:`evaluate_family` runs a policy on the native vector environment of a family vehicle on the
-benchmark's roads (:func:`halfcar_gym.physics.road.road_seeds`, common random numbers for every
-policy) and measures J (Eq. 26 over the vehicle's metrics,
-:func:`halfcar_gym.physics.vehicle_simulator.metric_weights`) on each road.  :func:`family_grid`
-runs policies x speeds, one cell per pair, each written atomically to ``<out>/cells/`` as it
-ends, and resumes: a stored cell of the same settings is read, not run again.
-:func:`family_table` is the table of a folder's cells (J with its 95 % half-width, the policies
-ordered by their mean J), which ``halfcar-gym pages`` writes into the docs from the stored cells.
+:func:`~halfcar_gym.evaluation.evaluate.evaluate_family` runs a policy on the native vector
+environment of a family vehicle on the benchmark's roads
+(:func:`halfcar_gym.physics.road.road_seeds`, common random numbers for every policy) and measures
+J (Eq. 26 over the vehicle's metrics, :func:`halfcar_gym.physics.vehicle_simulator.metric_weights`)
+on each road.  :func:`family_grid` runs policies x speeds, one cell per pair, each written
+atomically to ``<out>/cells/`` as it ends, and resumes: a stored cell of the same settings is read,
+not run again.  :func:`family_table` is the table of a folder's cells (J with its 95 % half-width,
+the policies ordered by their mean J), which ``halfcar-gym pages`` writes into the docs from the
+stored cells.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,61 +22,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from halfcar_gym.envs.config import at_fixed_speed
-from halfcar_gym.envs.family import family_env_config
-from halfcar_gym.physics.params import CONTROL_PERIOD, check_real
-from halfcar_gym.physics.road import road_seeds
+from halfcar_gym.evaluation.evaluate import evaluate_family
 from halfcar_gym.support.files import write_atomic
 
-__all__ = ["evaluate_family", "family_grid", "family_table", "load_family_cells"]
-
-
-def evaluate_family(policy, speed: float, env_id: str, *, realizations: int = 10, duration: float = 20.0,
-                    transient: float = 2.0, seed: int = 0, speed_index: int = 0,
-                    env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
-    """``policy`` on ``realizations`` roads of ``env_id`` at ``speed`` [m/s] for transient + duration [s]:
-    J per road (NaN where the car diverged) and the rms of every metric over the valid roads [SI]."""
-    speed = check_real("speed", speed, 0.0, strict_low=True, unit="m/s")
-    duration = check_real("duration", duration, 0.0, strict_low=True, unit="s")
-    transient = check_real("transient", transient, 0.0, unit="s")
-    n_trans, n_rec = int(round(transient / CONTROL_PERIOD)), int(round(duration / CONTROL_PERIOD))
-    kw = at_fixed_speed(env_kwargs or {})       # the evaluation sets its own speed and episode length
-    kw.pop("max_episode_steps", None)
-    env = gym.make_vec(env_id, num_envs=int(realizations), vectorization_mode="vector_entry_point",
-                       max_episode_steps=n_trans + n_rec + 1, **{**kw, "speed": speed})
-    try:
-        cfg = family_env_config(env)
-        if cfg is None:
-            raise ValueError(f"env_id must be a family environment (QuarterCarMR-v0, FullCarMR-v0), got {env_id!r}")
-        if hasattr(policy, "check_env"):
-            policy.check_env(env)
-        names = env.unwrapped.metric_names
-        weights = np.array(cfg.weights)
-        obs, _ = env.reset(seed=road_seeds(seed, speed_index, int(realizations)))
-        if hasattr(policy, "reset"):
-            policy.reset()
-        terms = np.zeros((env.num_envs, len(names)))
-        bad = np.zeros(env.num_envs, dtype=bool)
-        state, start = None, np.ones(env.num_envs, dtype=bool)
-        for t in range(n_trans + n_rec):
-            act, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-            start[:] = False
-            obs, _, term, _, info = env.step(act)
-            bad |= info["diverged"] | term
-            if t >= n_trans:
-                terms += np.column_stack([info[k] for k in names])
-    finally:
-        env.close()
-    ok = ~bad
-    if not ok.any():
-        raise RuntimeError(f"every road ended early (diverged) at {speed} m/s")
-    terms /= n_rec
-    j_road = np.where(ok, terms.sum(axis=1), np.nan)
-    valid = j_road[ok]
-    half = 1.96 * valid.std(ddof=1) / math.sqrt(valid.size) if valid.size > 1 else math.inf
-    rms = {k: float(math.sqrt(terms[ok, q].mean() / weights[q])) for q, k in enumerate(names)}
-    return {"J": float(valid.mean()), "J_ci95": float(half), "J_per_road": j_road.tolist(), "rms": rms,
-            "diverged": int(bad.sum())}
+__all__ = ["evaluate_family", "family_grid", "family_table", "load_family_cells"]  # evaluate_family re-exported
 
 
 def _cell_path(out: Path, settings: dict[str, Any]) -> Path:
