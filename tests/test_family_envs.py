@@ -237,3 +237,32 @@ def test_the_preview_sensor_as_it_is():
         diffs.append(noisy.step(a)[0][cols] - clean.step(a)[0][cols])
     e = np.ravel(diffs).astype(float)
     assert abs(e.std() - std) < 4 * std / np.sqrt(2 * (e.size - 1)) + 1e-6
+
+
+def test_reward_weights_weigh_the_info_terms():
+    """Custom weights: the reward is minus the sum of the info terms, each the weight times the
+    paper-weighted term over the paper's weight."""
+    paper = gym.make(QUARTER_MR_ENV)
+    names = paper.unwrapped.metric_names
+    w = {k: 2.0 * (i + 1) for i, k in enumerate(names)}
+    custom = gym.make(QUARTER_MR_ENV, reward_weights=w)
+    paper.reset(seed=3)
+    custom.reset(seed=3)
+    pw = paper.unwrapped.reward_weights
+    for _ in range(20):
+        _, rp, _, _, ip = paper.step(np.float32([0.4]))
+        _, rc, _, _, ic = custom.step(np.float32([0.4]))
+        for k in names:
+            assert ic[k] == pytest.approx(w[k] * ip[k] / pw[k], rel=1e-12)
+        assert rc == pytest.approx(-sum(ic[k] for k in names), rel=1e-12)
+    with pytest.raises(ValueError, match="reward_weights"):
+        gym.make(QUARTER_MR_ENV, reward_weights={"heave_acc": 1.0})
+
+
+def test_the_vector_env_reports_the_randomized_cars():
+    venv = gym.make_vec(FULL_MR_ENV, num_envs=2, vectorization_mode="vector_entry_point",
+                        randomize={"tire_scale": (0.9, 1.1)})
+    _, info = venv.reset(seed=0)
+    single = gym.make(FULL_MR_ENV, randomize={"tire_scale": (0.9, 1.1)})
+    for i in range(2):
+        assert info["randomized"][i] == single.reset(seed=i)[1]["randomized"]

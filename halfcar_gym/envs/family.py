@@ -35,7 +35,7 @@ of HalfCarMR-v0: ``end_stops`` and ``unilateral_tyres`` (the physical limits of 
 the whole road, :mod:`halfcar_gym.physics.obstacles`), ``random_road`` and ``randomize`` (the
 mismatched car per episode, :func:`draw_vehicle`; the reset's ``info["randomized"]``) and
 ``preview_error`` (the preview sensor's noise, range, resolution and latency, as HalfCarMR-v0's,
-on each track).
+on each track); ``reward_weights`` ("paper", or a weight for each of the vehicle's metric names).
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
                   anti_roll_rear: float | None = None, end_stops=None, unilateral_tyres: bool = False,
                   sensor_noise=None, action_rate_limit: float | None = None,
                   computation_delay: bool = False, events=(), random_road: bool = True,
-                  randomize=None, preview_error=None) -> FamilyConfig:
+                  randomize=None, preview_error=None, reward_weights="paper") -> FamilyConfig:
     """Validate a family environment's arguments (see the module docstring); every invalid one
     raises :class:`~halfcar_gym.envs.config.EnvArgumentError` naming it and its allowed range."""
     if kind not in VEHICLES:
@@ -188,12 +188,31 @@ def family_config(kind: str, model: str, *, speed=None, speed_range=None, road=N
     if not random_road and not events_t:
         raise EnvArgumentError("random_road=False needs events (a flat road without events is no test)")
     config = FamilyConfig(vehicle=veh, model=model, speed_low=low, speed_high=high, road=road_p, tracks=tr,
-                          preview=preview, weights=metric_weights(veh), force_max=fmax, divergence_penalty=penalty,
+                          preview=preview, weights=_reward_weights(reward_weights, veh), force_max=fmax,
+                          divergence_penalty=penalty,
                           end_stops=stops, unilateral_tyres=bool(unilateral_tyres), action_rate_limit=rate,
                           computation_delay=bool(computation_delay), events=events_t,
                           random_road=bool(random_road), randomize=_randomize(randomize, veh, model),
                           preview_error=preview_error_option(preview_error, bool(preview)))
     return dataclasses.replace(config, sensor_noise=_sensor_noise(sensor_noise, config))
+
+
+def _reward_weights(value, veh: vehicles.Vehicle) -> tuple[float, ...]:
+    """The reward's weights per metric: "paper" (:func:`metric_weights`) or a mapping of every one of
+    the vehicle's metric names to a weight >= 0."""
+    names = metric_names(veh)
+    if isinstance(value, str):
+        if value == "paper":
+            return metric_weights(veh)
+        raise EnvArgumentError(f"reward_weights must be 'paper' or a mapping of {names} to weights >= 0, "
+                               f"got {value!r}")
+    if not hasattr(value, "items"):
+        raise EnvArgumentError(f"reward_weights must be 'paper' or a mapping, got {type(value).__name__}")
+    unknown, missing = set(value) - set(names), set(names) - set(value)
+    if unknown or missing:
+        raise EnvArgumentError(f"reward_weights must have exactly the keys {names}; missing {sorted(missing)}, "
+                               f"unknown {sorted(unknown)}")
+    return tuple(_real(f"reward_weights[{k!r}]", value[k], 0.0, math.inf, "") for k in names)
 
 
 def _randomize(value, veh: vehicles.Vehicle, model: str) -> Randomization | None:
@@ -684,7 +703,12 @@ class VehicleVectorEnv(VectorEnv):
         self._core.reset(self._rngs, mask)
         self._steps[rows] = 0
         self._autoreset[rows] = False
-        return self._core.obs.copy(), {self.config.applied_key: self._core.batch.applied.copy()}
+        info = {self.config.applied_key: self._core.batch.applied.copy()}
+        if self.config.randomize is not None:
+            drawn = [dict(d) if r else None for d, r in zip(self._core.drawn, rows)]
+            info["randomized"] = np.array(drawn, dtype=object)
+            info["_randomized"] = rows.copy()
+        return self._core.obs.copy(), info
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64)
@@ -774,7 +798,8 @@ def _docstring(kind: str, model: str, name: str) -> str:
     See :mod:`halfcar_gym.envs.family`: ``speed`` / ``speed_range``, ``road`` / ``road_class``,
     ``preview_distance``, ``preview_points``, ``vehicle``, {'``damper``' if semi else '``force_max``'},
     ``divergence_penalty``, ``end_stops``, ``unilateral_tyres``, ``sensor_noise``, ``action_rate_limit``,
-    ``computation_delay``, ``events``, ``random_road``, ``randomize``, ``preview_error``{extra}.
+    ``computation_delay``, ``events``, ``random_road``, ``randomize``, ``preview_error``,
+    ``reward_weights``{extra}.
     """
 
 
