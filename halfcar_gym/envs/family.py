@@ -747,7 +747,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     veh = cfg.vehicle
     semi = model == "semi-active"
     nc = len(veh.corners)
-    corners = ", ".join(c or "the corner" for c in corner_names(veh))
+    corners = ("one corner" if nc == 1 else "corners " + ", ".join(corner_names(veh)))
     actuator = "MR damper current" if semi else "actuator force"
     rows = []
     low, high = _bounds(cfg)
@@ -765,7 +765,7 @@ def _docstring(kind: str, model: str, name: str) -> str:
     return f"""``halfcar_gym/{name}-v0``: the {veh.name} with {'MR dampers' if semi else 'active suspensions'}.
 
     ## Description
-    The {veh.name} of :mod:`halfcar_gym.physics.vehicles` ({body}; corners {corners}), each corner
+    The {veh.name} of :mod:`halfcar_gym.physics.vehicles` ({body}; {corners}), each corner
     the paper's half car's: its spring, tyre and {'modified Bouc-Wen MR damper (Eqs. 8-13)' if semi else
     'passive damper with an actuator in parallel (Eqs. 21-24)'}, integrated by the compiled kernel of
     :mod:`halfcar_gym.physics.vehicle_kernel` at 10 RK4 sub-steps per 5 ms control period.  {tracks}
