@@ -73,8 +73,9 @@ def test_each_car_of_the_vector_env_is_the_single_env_seeded_alike(env_id):
 
 
 def test_the_full_car_on_identical_tracks_scores_as_the_half_car():
-    """Same seed, same road, the same current at both wheels of an axle: every reward and stroke
-    of FullCarMR-v0 with tracks="identical" is HalfCarMR-v0's (to rounding), the roll rate stays 0."""
+    """Same seed, same road, the same current at both wheels of an axle: every reward, stroke and
+    ISO 2631-1 channel of FullCarMR-v0 with tracks="identical" is HalfCarMR-v0's (to rounding), the
+    roll rate and its weighted channel stay 0."""
     half = gym.make(MR_ENV, speed=15.0)
     full = gym.make(FULL_MR_ENV, speed=15.0, tracks="identical")
     oh, _ = half.reset(seed=11)
@@ -87,9 +88,12 @@ def test_the_full_car_on_identical_tracks_scores_as_the_half_car():
     rewards = []
     for _ in range(300):
         a = rng.uniform(-1, 1, 2)
-        oh, rh, *_ = half.step(a.astype(np.float32))
-        of, rf, *_ = full.step(np.repeat(a, 2).astype(np.float32))
+        oh, rh, _, _, ih = half.step(a.astype(np.float32))
+        of, rf, _, _, i_f = full.step(np.repeat(a, 2).astype(np.float32))
         rewards.append((rh, rf))
+        for k in ("heave_acc_wk", "pitch_acc_we"):         # the ISO 2631-1 channels too
+            assert i_f[k] == pytest.approx(ih[k], rel=1e-8, abs=1e-14)
+        assert i_f["roll_acc_we"] < 1e-12
         for side in ("front", "rear"):
             assert of[col[f"stroke_{side}_left"]] == pytest.approx(float(oh[hcol[side]]), rel=1e-5,
                                                                    abs=1e-9)

@@ -54,6 +54,7 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from halfcar_gym import MAX_EPISODE_STEPS
+from halfcar_gym.analysis.comfort import discretize, filter_sample
 from halfcar_gym.physics import vehicles
 from halfcar_gym.physics.params import (
     CONTROL_PERIOD,
@@ -75,7 +76,7 @@ from halfcar_gym.physics.vehicle_kernel import CORNER_SIZE, HEAD
 from halfcar_gym.physics.vehicle_simulator import VehicleBatch, corner_names, metric_names, metric_weights
 
 from .config import EnvArgumentError, _events, _real, _road, _speed_bounds, parameter_object, preview_error_option
-from .core import _actuate
+from .core import COMFORT_FILTER_METHOD, _actuate
 from .observation import ELEVATION_BOUND
 from .world import DAMPER_FORCE_FIELDS, RANDOMIZE_DEFAULT, PreviewError, Randomization
 
@@ -430,6 +431,27 @@ def _observe(rows, state, applied, speeds, params, road, i0, dt, preview, latenc
 
 
 @njit(cache=True)
+def _comfort(last, nb, wk, we, state, diverged, out):  # pragma: no cover - compiled
+    """Each car's ISO 2631-1 channels of the step: its body accelerations at the step's end
+    (``last[:, :nb]``: heave, pitch, roll) through the Wk (heave) and We (pitch, roll) filters,
+    states carried in ``state`` (N, n_k + (nb - 1) n_e); ``out`` (N, nb) the squared weighted samples."""
+    n_k = wk.shape[0] - 1
+    n_e = we.shape[0] - 1
+    tmp = np.empty(max(n_k, n_e))
+    for n in range(last.shape[0]):
+        if diverged[n]:
+            for q in range(nb):
+                out[n, q] = 0.0
+            continue
+        y = filter_sample(wk, state[n, :n_k], last[n, 0], tmp)
+        out[n, 0] = y * y
+        for q in range(1, nb):
+            o = n_k + (q - 1) * n_e
+            y = filter_sample(we, state[n, o:o + n_e], last[n, q], tmp)
+            out[n, q] = y * y
+
+
+@njit(cache=True)
 def _score(mean_sq, weights, diverged, penalty, terms, reward, terminated):  # pragma: no cover - compiled
     """Each car's reward terms ``weights * mean_sq`` and reward ``-sum`` (``-penalty`` if diverged);
     returns whether a car diverged."""
@@ -490,6 +512,13 @@ class _FamilyCore:
         self._pending, self._command = np.zeros((n, nc)), np.zeros((n, nc))
         #: each car's drawn mismatch of its episode (``randomize``; empty otherwise)
         self.drawn: list[dict] = [{} for _ in range(n)]
+        # ISO 2631-1 channels: Wk on heave, We on pitch and roll, discretised at the control period
+        nb = veh.body_dofs
+        self.comfort_names = ("heave_acc_wk", "pitch_acc_we", "roll_acc_we")[:nb]
+        wk, we = (discretize(w, config.control_period, COMFORT_FILTER_METHOD) for w in ("Wk", "We"))
+        self._wk, self._we = wk.packed(), we.packed()
+        self._comfort_state = np.zeros((n, wk.A.shape[0] + (nb - 1) * we.A.shape[0]))
+        self.comfort = np.zeros((n, nb))
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -535,6 +564,8 @@ class _FamilyCore:
             self._rngs[i] = rngs[i]
         self._pending[rows] = 0.0
         self._command[rows] = 0.0
+        self._comfort_state[rows] = 0.0
+        self.comfort[rows] = 0.0
         self.batch.reset(speeds, roads, mask, cars=cars, roads=params)
         self.terminated[rows] = False
         self._observe(rows)
@@ -551,6 +582,8 @@ class _FamilyCore:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
         lost = _score(b.step(self._physical), self.weights, b.diverged, self.config.divergence_penalty, self.terms,
                       self.reward, self.terminated)
+        _comfort(b.last, self.config.vehicle.body_dofs, self._wk, self._we, self._comfort_state, b.diverged,
+                 self.comfort)
         # a diverged car keeps its last observation
         self._observe(np.flatnonzero(~b.diverged) if lost else self._all)
 
@@ -583,9 +616,11 @@ class _FamilyCore:
                                               float(b.lift_off[i, j]) for j, c in enumerate(self._corner_names)}
         if i is None:
             return {self.config.applied_key: b.applied.copy(), "action_clipped": self.clipped.copy(),
-                    "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy())), **lift}
+                    "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy())),
+                    **dict(zip(self.comfort_names, self.comfort.T.copy())), **lift}
         return {self.config.applied_key: b.applied[i].copy(), "action_clipped": bool(self.clipped[i]),
-                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist())), **lift}
+                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist())),
+                **dict(zip(self.comfort_names, self.comfort[i].tolist())), **lift}
 
 
 class VehicleEnv(gym.Env):
@@ -607,6 +642,8 @@ class VehicleEnv(gym.Env):
         self.observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
         #: the metrics of the step info and the reward (:func:`~halfcar_gym.physics.vehicle_simulator.metric_names`)
         self.metric_names = self._core.names
+        #: the ISO 2631-1 channels of the step info
+        self.comfort_names = self._core.comfort_names
         self.reward_weights = dict(zip(self._core.names, self.config.weights))
         self._done = True
 
@@ -668,6 +705,8 @@ class VehicleVectorEnv(VectorEnv):
         self.single_observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.metric_names = self._core.names
+        #: the ISO 2631-1 channels of the step info
+        self.comfort_names = self._core.comfort_names
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
@@ -784,7 +823,9 @@ def _docstring(kind: str, model: str, name: str) -> str:
     ## Rewards
     ``-J`` of the step: Eq. (26) over the step's mean squares of the vehicle's metrics
     (:func:`~halfcar_gym.physics.vehicle_simulator.metric_weights`: the paper's weights, an axle's
-    shared by its wheels); ``info`` holds each weighted term by metric name.
+    shared by its wheels); ``info`` holds each weighted term by metric name, and the ISO 2631-1
+channels (``heave_acc_wk``, ``pitch_acc_we``, ``roll_acc_we`` where the body has them: the squared
+Wk / We-weighted body accelerations at the step's end, filtered from the reset, as HalfCarMR-v0's).
 
     ## Starting State
     At rest on the road under the wheels (the static equilibrium), currents (forces) zero; the

@@ -63,7 +63,8 @@ class HalfCarSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         super().__init__(base.num_envs, base.single_observation_space, base.single_action_space)
         self._key = base.config.applied_key
-        metrics = (*METRIC_NAMES, *COMFORT_METRIC_NAMES) if isinstance(base, HalfCarVectorEnv) else base.metric_names
+        metrics = (*METRIC_NAMES, *COMFORT_METRIC_NAMES) if isinstance(base, HalfCarVectorEnv) else \
+            (*base.metric_names, *base.comfort_names)
         all_keys = (self._key, "action_clipped", "diverged", *metrics)
         keys = all_keys if info_keys is None else tuple(info_keys)
         unknown = set(keys) - set(all_keys)
