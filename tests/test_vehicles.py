@@ -148,7 +148,8 @@ def test_static_loads_follow_the_lever_rule_and_carry_the_weight():
 
 
 def test_the_anti_roll_bar_stiffens_roll_only():
-    """The bar adds K_arb t^2 / 2 per axle to the roll stiffness and nothing to heave or pitch."""
+    """A bar K (a spring on the axle's stroke difference) adds K w^2 per axle to the roll stiffness
+    (w the track width) and nothing to heave or pitch."""
     v = VehicleParams()
     soft = vehicles.stiffness_matrix(vehicles.full_car(v))
     stiff = vehicles.stiffness_matrix(vehicles.full_car(v, anti_roll_front=2e4, anti_roll_rear=1e4))
@@ -158,7 +159,30 @@ def test_the_anti_roll_bar_stiffens_roll_only():
     assert np.allclose(diff[:2, :2], 0.0)
 
 
+def test_the_rear_quarter_car_is_scored_with_the_rear_weights():
+    from halfcar_gym.physics.metrics import PAPER_WEIGHTS
+    from halfcar_gym.physics.vehicle_simulator import metric_weights
+
+    for side in ("front", "rear"):
+        w = dict(zip(("heave_acc", "stroke", "tire", "force"), metric_weights(vehicles.quarter_car(side=side))))
+        assert [w[k] for k in ("stroke", "tire", "force")] == [PAPER_WEIGHTS[f"{k}_{side}"] for k in
+                                                              ("stroke", "tire", "force")]
+
+
+def _corner(**kw):
+    return vehicles.Corner(**{"x": 0.0, "y": 0.0, "unsprung_mass": 40.0, "spring": 1e4, "damping": 0.0, "tire": 1e5,
+                              **kw})
+
+
 @pytest.mark.parametrize("build, match", [
+    (lambda: vehicles.Vehicle("x", 3, 100.0, (_corner(x=1.0, y=0.5, anti_roll=1e4, partner=1),
+                                              _corner(x=1.0, y=-0.5, track=1, anti_roll=2e4, partner=0)),
+                              pitch_inertia=50.0, roll_inertia=20.0), "same stiffness"),
+    (lambda: _corner(anti_roll=1e4), "partner"),
+    (lambda: vehicles.Vehicle("x", 2, 100.0, (_corner(x=1.0), _corner(x=0.0), _corner(x=-1.0)),
+                              pitch_inertia=50.0), "two axle positions"),
+    (lambda: vehicles.Vehicle("x", 3, 100.0, (_corner(y=0.5, track=1),), pitch_inertia=5.0, roll_inertia=5.0),
+     "tracks"),
     (lambda: vehicles.Vehicle("x", 4, 1.0, ()), "body_dofs"),
     (lambda: vehicles.full_car(track_width=0.0), "track_width"),
     (lambda: vehicles.full_car(anti_roll_rear=-1.0), "anti_roll_rear"),

@@ -452,9 +452,11 @@ def _comfort(last, nb, wk, we, state, diverged, out):  # pragma: no cover - comp
 
 
 @njit(cache=True)
-def _score(mean_sq, weights, diverged, penalty, terms, reward, terminated):  # pragma: no cover - compiled
-    """Each car's reward terms ``weights * mean_sq`` and reward ``-sum`` (``-penalty`` if diverged);
-    returns whether a car diverged."""
+def _score(mean_sq, weights, diverged, penalty, terms, reward, terminated, last, nb, wk, we, cstate,
+           comfort):  # pragma: no cover - compiled
+    """Each car's reward terms ``weights * mean_sq`` and reward ``-sum`` (``-penalty`` if diverged),
+    and its ISO 2631-1 channels (:func:`_comfort`); returns whether a car diverged."""
+    _comfort(last, nb, wk, we, cstate, diverged, comfort)
     lost = False
     for n in range(mean_sq.shape[0]):
         terminated[n] = diverged[n]
@@ -513,7 +515,7 @@ class _FamilyCore:
         #: each car's drawn mismatch of its episode (``randomize``; empty otherwise)
         self.drawn: list[dict] = [{} for _ in range(n)]
         # ISO 2631-1 channels: Wk on heave, We on pitch and roll, discretised at the control period
-        nb = veh.body_dofs
+        nb = self._nb = veh.body_dofs
         self.comfort_names = ("heave_acc_wk", "pitch_acc_we", "roll_acc_we")[:nb]
         wk, we = (discretize(w, config.control_period, COMFORT_FILTER_METHOD) for w in ("Wk", "We"))
         self._wk, self._we = wk.packed(), we.packed()
@@ -534,6 +536,7 @@ class _FamilyCore:
         self._preview_cols = np.arange(len(observation_keys(config)) - n_prev * veh.tracks,
                                        len(observation_keys(config)))
         self._out_of_range = np.tile(self._preview > (math.inf if perr is None else perr.range), veh.tracks)
+        self._world_obs = bool(config.sensor_noise) or perr is not None
         self._physical = np.zeros((n, len(veh.corners)))
         self._no_skip = np.zeros(n, dtype=bool)
         self._all = np.arange(n)
@@ -581,9 +584,8 @@ class _FamilyCore:
         if self._actuated:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
         lost = _score(b.step(self._physical), self.weights, b.diverged, self.config.divergence_penalty, self.terms,
-                      self.reward, self.terminated)
-        _comfort(b.last, self.config.vehicle.body_dofs, self._wk, self._we, self._comfort_state, b.diverged,
-                 self.comfort)
+                      self.reward, self.terminated, b.last, self._nb, self._wk, self._we, self._comfort_state,
+                      self.comfort)
         # a diverged car keeps its last observation
         self._observe(np.flatnonzero(~b.diverged) if lost else self._all)
 
@@ -592,6 +594,8 @@ class _FamilyCore:
         road, i0 = b.road_buffer()
         _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self._latency,
                  self.obs)
+        if not self._world_obs:
+            return
         if self._noise_cols.size:            # each car's noise from its own generator, in column order
             for i in rows:
                 self.obs[i, self._noise_cols] += (self._noise_std * self._rngs[i].standard_normal(

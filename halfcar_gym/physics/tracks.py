@@ -33,15 +33,15 @@ import numpy as np
 from scipy.special import k1e
 
 from halfcar_gym.physics.params import RoadParams, check_real
-from halfcar_gym.physics.road import ROAD_SOURCES, CosineRoad
+from halfcar_gym.physics.road import DEFAULT_WAVENUMBER_UPPER, ROAD_SOURCES, CosineRoad
 
 __all__ = ["TRACKS", "ISOTROPIC_TERMS", "isotropic_coherence", "isotropic_cross_covariance", "TwoTrackRoad"]
 
 #: the two-track models: right track identical to the left, independent of it, or isotropic
 TRACKS = ("identical", "independent", "isotropic")
-#: cosine terms of the isotropic tracks, log-spaced over 1e-3 to 62.8 rad/m: about 60 per decade,
-#: a wavenumber step of 4 %, so a vehicle resonance (relative width 2 zeta, 0.2 or more) meets at
-#: least five of them at any speed
+#: cosine terms of the isotropic tracks, log-spaced from 1e-3 rad/m to the grid's Nyquist wavenumber
+#: pi / dx (628 rad/m at 10 m/s): about 50 per decade, a wavenumber step of 5 %, so a vehicle
+#: resonance (relative width 2 zeta, 0.2 or more) meets several of them at any speed
 ISOTROPIC_TERMS = 300
 
 
@@ -83,7 +83,10 @@ class TwoTrackRoad:
         self.tracks = tracks
         self.track_width = check_real("track_width", track_width, 0.0, 10.0, unit="m")
         if tracks == "isotropic":
-            self._left = CosineRoad(road, dx, **{"spacing": "log", "n_terms": ISOTROPIC_TERMS, **cosine})
+            # up to the grid's Nyquist wavenumber, as the OU tracks' samples reach (at least the default)
+            upper = max(DEFAULT_WAVENUMBER_UPPER, math.pi / self.dx)
+            self._left = CosineRoad(road, dx, **{"spacing": "log", "n_terms": ISOTROPIC_TERMS,
+                                                 "wavenumber_upper": upper, **cosine})
             g = isotropic_coherence(self._left.wavenumbers, self.track_width, road)
             self._gain = g
             self._own = self._left.amplitudes * np.sqrt(np.maximum(1.0 - g * g, 0.0))

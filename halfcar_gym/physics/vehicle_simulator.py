@@ -52,7 +52,7 @@ def metric_weights(veh: vehicles.Vehicle) -> tuple[float, ...]:
     paper's rho_1 for heave, rho_2 for pitch and roll, and each corner the weights of its axle,
     shared by the axle's wheels (so that the full car on identical tracks scores as the half car)."""
     out = [PAPER_WEIGHTS["heave_acc"], PAPER_WEIGHTS["pitch_acc"], PAPER_WEIGHTS["pitch_acc"]][: veh.body_dofs]
-    axles = ["front" if c.x > 0 or (c.x == 0 and len(veh.corners) == 1) else "rear" for c in veh.corners]
+    axles = [c.axle or ("front" if c.x >= 0 else "rear") for c in veh.corners]
     for q in ("stroke", "tire", "force"):
         for axle in axles:
             out.append(PAPER_WEIGHTS[f"{q}_{axle}"] / axles.count(axle))

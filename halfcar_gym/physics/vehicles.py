@@ -68,6 +68,7 @@ class Corner:
     track: int = 0
     anti_roll: float = 0.0
     partner: int = -1
+    axle: str = ""              # "front" or "rear": whose weights of Eq. (26) score the corner
 
     def __post_init__(self) -> None:
         for name, low, strict in (("unsprung_mass", 0.0, True), ("spring", 0.0, False), ("damping", 0.0, False),
@@ -77,6 +78,10 @@ class Corner:
         check_real("Corner.y", self.y, -5.0, 5.0, unit="m")
         if self.track not in (0, 1):
             raise ParameterError(f"Corner.track must be 0 (left or only track) or 1 (right), got {self.track!r}")
+        if self.axle not in ("", "front", "rear"):
+            raise ParameterError(f"Corner.axle must be 'front', 'rear' or '' (by its x), got {self.axle!r}")
+        if (self.anti_roll > 0) != (self.partner >= 0):
+            raise ParameterError("Corner.anti_roll > 0 needs a partner corner, and a partner needs anti_roll > 0")
 
 
 @dataclass(frozen=True)
@@ -108,10 +113,21 @@ class Vehicle:
             if c.partner >= len(self.corners) or c.partner == j:
                 raise ParameterError(f"Vehicle.corners[{j}].partner must be -1 or another corner's index, "
                                      f"got {c.partner}")
+            if c.partner >= 0:
+                q = self.corners[c.partner]
+                if q.partner != j or q.anti_roll != c.anti_roll:
+                    raise ParameterError(f"Vehicle.corners[{j}] and [{c.partner}]: an anti-roll bar pairs two "
+                                         "corners that name each other, with the same stiffness")
             if self.body_dofs < 3 and c.y != 0.0:
                 raise ParameterError(f"Vehicle.corners[{j}].y must be 0 on a body without roll, got {c.y}")
             if self.body_dofs < 2 and c.x != 0.0:
                 raise ParameterError(f"Vehicle.corners[{j}].x must be 0 on a body without pitch, got {c.x}")
+        used = {c.track for c in self.corners}
+        if used != set(range(len(used))):
+            raise ParameterError(f"Vehicle.corners: the tracks used must be 0 (and 1), got {sorted(used)}")
+        if len({float(d) for d in self.delays}) > 2:
+            raise ParameterError("Vehicle.corners: at most two axle positions (the analysis's delayed "
+                                 "Lyapunov equation has one delay)")
 
     @property
     def n_states(self) -> int:
@@ -135,7 +151,7 @@ def _corner(vehicle: VehicleParams, side: str, d: MRDamperParams, **kw) -> Corne
     x = vehicle.a if side == "front" else -vehicle.b
     return Corner(x=x, y=0.0, unsprung_mass=getattr(vehicle, f"unsprung_mass_{side}"),
                   spring=getattr(vehicle, f"spring_{side}"), damping=getattr(vehicle, f"damping_{side}"),
-                  tire=getattr(vehicle, f"tire_{side}"), damper=d, **kw)
+                  tire=getattr(vehicle, f"tire_{side}"), damper=d, axle=side, **kw)
 
 
 def quarter_car(vehicle: VehicleParams | None = None, side: str = "front", damper_params: MRDamperParams | None = None,
@@ -175,7 +191,8 @@ def full_car(vehicle: VehicleParams | None = None, damper_front: MRDamperParams 
     :data:`ROLL_INERTIA`) are outside the paper.  Corners: front left, front right, rear left,
     rear right; the left wheels roll on track 0, the right ones on track 1.
     ``anti_roll_front`` / ``_rear`` [N/m]: anti-roll bars, as springs on the difference of the
-    axle's left and right strokes (0: none).
+    axle's left and right strokes (0: none); a bar K adds K w^2 (w the track width) to the roll
+    stiffness.
     """
     v = vehicle or VehicleParams()
     w = check_real("track_width", track_width, 0.0, 5.0, strict_low=True, unit="m")
@@ -233,7 +250,8 @@ def static_state(veh: Vehicle, heights, semi_active: bool = True) -> np.ndarray:
 
 def static_loads(veh: Vehicle) -> np.ndarray:
     """Static tyre loads [N] of the vehicle at rest on a level road under gravity: the tyres'
-    compression under the weights (lever rule where the corners determine it)."""
+    compression under the weights (lever rule where the corners determine it; for a statically
+    indeterminate car, the split of the springs without the dampers' K2)."""
     nb, nc = veh.body_dofs, len(veh.corners)
     g = np.zeros(nb + nc)
     g[0] = -veh.sprung_mass * GRAVITY
