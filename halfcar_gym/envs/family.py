@@ -470,6 +470,17 @@ def _score(mean_sq, weights, diverged, penalty, terms, reward, terminated, last,
 
 
 @njit(cache=True)
+def _step_outputs(mean_sq, weights, diverged, penalty, terms, reward, terminated, last, nb, wk, we, cstate, comfort,
+                  state, applied, speeds, params, road, i0, dt, preview, latency, obs):  # pragma: no cover
+    """A step's rewards, comfort channels (:func:`_score`) and observations (:func:`_observe`) in one
+    call; a diverged car keeps its last observation.  Returns whether a car diverged."""
+    lost = _score(mean_sq, weights, diverged, penalty, terms, reward, terminated, last, nb, wk, we, cstate, comfort)
+    rows = np.nonzero(~diverged)[0] if lost else np.arange(diverged.shape[0])
+    _observe(rows, state, applied, speeds, params, road, i0, dt, preview, latency, obs)
+    return lost
+
+
+@njit(cache=True)
 def _map_actions(a, offset, scale, skip, applied, out, clipped):  # pragma: no cover - compiled
     """Normalised actions (N, C) -> ``offset + scale * clip(a, -1, 1)`` (cars ``skip``: kept as applied);
     False, writing nothing, if an entry is not finite."""
@@ -514,13 +525,16 @@ class _FamilyCore:
         self._pending, self._command = np.zeros((n, nc)), np.zeros((n, nc))
         #: each car's drawn mismatch of its episode (``randomize``; empty otherwise)
         self.drawn: list[dict] = [{} for _ in range(n)]
+        # a step's info values, one row per car: the reward's terms, then the comfort channels (views)
+        self.info_values = np.zeros((n, len(metric_names(veh)) + veh.body_dofs))
         # ISO 2631-1 channels: Wk on heave, We on pitch and roll, discretised at the control period
         nb = self._nb = veh.body_dofs
         self.comfort_names = ("heave_acc_wk", "pitch_acc_we", "roll_acc_we")[:nb]
         wk, we = (discretize(w, config.control_period, COMFORT_FILTER_METHOD) for w in ("Wk", "We"))
         self._wk, self._we = wk.packed(), we.packed()
         self._comfort_state = np.zeros((n, wk.A.shape[0] + (nb - 1) * we.A.shape[0]))
-        self.comfort = np.zeros((n, nb))
+        self.comfort = self.info_values[:, len(metric_names(veh)):]
+        self.info_names = (*metric_names(veh), *self.comfort_names)
         self.names = metric_names(veh)
         self.weights = np.array(config.weights)
         if config.model == "semi-active":
@@ -543,7 +557,7 @@ class _FamilyCore:
         self.low, self.high = _bounds(config)
         self.obs = np.zeros((n, len(self.low)), dtype=np.float32)
         self.reward = np.zeros(n)
-        self.terms = np.zeros((n, len(self.names)))
+        self.terms = self.info_values[:, :len(self.names)]
         self.terminated = np.zeros(n, dtype=bool)
         self.clipped = np.zeros(n, dtype=bool)
 
@@ -583,19 +597,25 @@ class _FamilyCore:
             raise ValueError("actions must be finite; got NaN or infinite values")
         if self._actuated:
             _actuate(self._physical, self._pending, self._command, self._delay, self._max_change)
-        lost = _score(b.step(self._physical), self.weights, b.diverged, self.config.divergence_penalty, self.terms,
-                      self.reward, self.terminated, b.last, self._nb, self._wk, self._we, self._comfort_state,
-                      self.comfort)
-        # a diverged car keeps its last observation
-        self._observe(np.flatnonzero(~b.diverged) if lost else self._all)
+        ms = b.step(self._physical)
+        road, i0 = b.road_buffer()
+        lost = _step_outputs(ms, self.weights, b.diverged, self.config.divergence_penalty, self.terms, self.reward,
+                             self.terminated, b.last, self._nb, self._wk, self._we, self._comfort_state, self.comfort,
+                             b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self._latency,
+                             self.obs)
+        if self._world_obs:                  # a diverged car keeps its last observation
+            self._world(np.flatnonzero(~b.diverged) if lost else self._all)
 
     def _observe(self, rows: np.ndarray) -> None:
         b = self.batch
         road, i0 = b.road_buffer()
         _observe(rows, b.state, b.applied, b.speeds, b.car_params, road, i0, b.dt, self._preview, self._latency,
                  self.obs)
-        if not self._world_obs:
-            return
+        if self._world_obs:
+            self._world(rows)
+
+    def _world(self, rows: np.ndarray) -> None:
+        """The sensors as they are on the observations of ``rows``: the noise, the preview's errors."""
         if self._noise_cols.size:            # each car's noise from its own generator, in column order
             for i in rows:
                 self.obs[i, self._noise_cols] += (self._noise_std * self._rngs[i].standard_normal(
@@ -622,9 +642,13 @@ class _FamilyCore:
             return {self.config.applied_key: b.applied.copy(), "action_clipped": self.clipped.copy(),
                     "diverged": b.diverged.copy(), **dict(zip(self.names, self.terms.T.copy())),
                     **dict(zip(self.comfort_names, self.comfort.T.copy())), **lift}
-        return {self.config.applied_key: b.applied[i].copy(), "action_clipped": bool(self.clipped[i]),
-                "diverged": bool(b.diverged[i]), **dict(zip(self.names, self.terms[i].tolist())),
-                **dict(zip(self.comfort_names, self.comfort[i].tolist())), **lift}
+        info = dict(zip(self.info_names, self.info_values[i].tolist()))
+        info[self.config.applied_key] = b.applied[i].copy()
+        info["action_clipped"] = bool(self.clipped[i])
+        info["diverged"] = bool(b.diverged[i])
+        if lift:
+            info.update(lift)
+        return info
 
 
 class VehicleEnv(gym.Env):
@@ -644,6 +668,7 @@ class VehicleEnv(gym.Env):
         nc = len(self.config.vehicle.corners)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(nc,), dtype=np.float32)
         self.observation_space = spaces.Box(self._core.low, self._core.high, dtype=np.float32)
+        self._action = np.zeros((1, nc))
         #: the metrics of the step info and the reward (:func:`~halfcar_gym.physics.vehicle_simulator.metric_names`)
         self.metric_names = self._core.names
         #: the ISO 2631-1 channels of the step info
@@ -665,11 +690,15 @@ class VehicleEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise gym.error.ResetNeeded("call reset() before step() (the episode is over or not started)")
-        a = np.asarray(action, dtype=np.float64).reshape(1, -1)
-        if a.shape[1] != self.action_space.shape[0]:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
+        if type(action) is np.ndarray and action.shape == self.action_space.shape and action.dtype.kind == "f":
+            self._action[0] = action                # the common case, without a temporary array
+        else:
+            a = np.asarray(action, dtype=np.float64).reshape(1, -1)
+            if a.shape[1] != self.action_space.shape[0]:
+                raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
+            self._action[0] = a[0]
         core = self._core
-        core.step(a)
+        core.step(self._action)
         terminated = bool(core.terminated[0])
         self._done = terminated
         return core.obs[0].copy(), float(core.reward[0]), terminated, False, core.info(0)
