@@ -31,7 +31,7 @@ hinf-active-preview        HalfCarActive-v0       the same with P_D = 5 m (needs
 
 from __future__ import annotations
 
-from halfcar_gym import ACTIVE_ENV, FULL_MR_ENV, MR_ENV, QUARTER_MR_ENV
+from halfcar_gym import ACTIVE_ENV, FULL_ACTIVE_ENV, FULL_MR_ENV, MR_ENV, QUARTER_ACTIVE_ENV, QUARTER_MR_ENV
 from halfcar_gym.envs.family import family_env_config
 
 from .active import HinfActive, HinfActivePreview
@@ -79,8 +79,9 @@ def support_matrix() -> dict[str, dict[str, str]]:
         if cls.needs_preview:
             req.append("preview_distance > 0")
         out[name] = {env: ", ".join(req) or "any"}
-        for kind, family_env in (("quarter", QUARTER_MR_ENV), ("full", FULL_MR_ENV)):
-            if kind in cls.vehicles and "semi-active" in cls.models:
+        for kind, model, family_env in (("quarter", "semi-active", QUARTER_MR_ENV), ("full", "semi-active", FULL_MR_ENV),
+                                        ("quarter", "active", QUARTER_ACTIVE_ENV), ("full", "active", FULL_ACTIVE_ENV)):
+            if kind in cls.vehicles and model in cls.models:
                 out[name][family_env] = "preview_distance > 0" if cls.needs_preview else "any"
     return out
 

@@ -30,7 +30,8 @@ import functools
 import numpy as np
 
 from halfcar_gym.control import mpc
-from halfcar_gym.physics.params import check_real
+from halfcar_gym.physics.params import VehicleParams, check_real
+from halfcar_gym.physics.vehicle_simulator import corner_names
 
 from .base import PerSpeedControllers, Policy
 
@@ -44,12 +45,20 @@ TAIL_DAMPING = 1000.0
 @functools.lru_cache(maxsize=128)
 def cached_controller_parts(speed: float, dt: float, vehicle, road, damper_input: bool, horizon: int, mode: str,
                             preview_points: tuple[float, ...], preview_distance: float, feedback: str,
-                            tail_damping: float | None = None):
-    """(MPCDesign, KalmanFilter) at one speed [m/s], cached."""
-    model = mpc.prediction_model(speed, dt, vehicle=vehicle, road=road, damper_input=damper_input)
+                            tail_damping: float | None = None, tracks: str | None = None,
+                            weights: tuple[float, ...] | None = None):
+    """(MPCDesign, KalmanFilter) at one speed [m/s], cached.  ``vehicle``: the half car's
+    VehicleParams, or a family :class:`~halfcar_gym.physics.vehicles.Vehicle` on ``tracks`` scored
+    with ``weights`` (its observation has no accelerations: the filter measures no tyre deflection)."""
+    half = isinstance(vehicle, VehicleParams)
+    if half:
+        model = mpc.prediction_model(speed, dt, vehicle=vehicle, road=road, damper_input=damper_input)
+    else:
+        model = mpc.family_prediction_model(vehicle, speed, dt, road=road, tracks=tracks, weights=weights,
+                                            damper_input=damper_input)
     design = mpc.mpc_design(model, horizon, mode=mode, preview_points=preview_points,
                             preview_distance=preview_distance, tail_damping=tail_damping)
-    kf = mpc.kalman_filter(model, feedback=feedback, road_measured=mode == "preview", vehicle=vehicle, road=road)
+    kf = mpc.kalman_filter(model, feedback=feedback, road_measured=mode == "preview", tire_measured=half)
     return design, kf
 
 
@@ -57,6 +66,7 @@ class MPCPreview(Policy):
     """Receding-horizon control of Eq. (26) with road preview (module docstring)."""
 
     models = ("semi-active", "active")
+    vehicles = ("half", "quarter", "full")
     needs_preview = True
     mode = "preview"
 
@@ -71,13 +81,14 @@ class MPCPreview(Policy):
             tail_damping = check_real("tail_damping", tail_damping, 0.0)
         self.tail_damping = tail_damping
         cfg = self.config
+        observation = "measured" if self.vehicle is not None else cfg.observation
         if feedback is None:
-            feedback = "state" if cfg.observation == "full" else "filter"
+            feedback = "state" if observation == "full" else "filter"
         if feedback not in mpc.FEEDBACKS:
             raise ValueError(f"feedback must be one of {mpc.FEEDBACKS}, got {feedback!r}")
-        if feedback == "filter" and cfg.observation != "measured":
+        if feedback == "filter" and observation != "measured":
             raise ValueError("feedback='filter' needs observation='measured' (accelerations)")
-        if feedback == "state" and cfg.observation != "full":
+        if feedback == "state" and observation != "full":
             raise ValueError("feedback='state' needs observation='full' (the mechanical states)")
         self.feedback = feedback
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= 1000:
@@ -92,11 +103,24 @@ class MPCPreview(Policy):
         self.preview_distance = pd
         self.osqp_settings = dict(osqp_settings or {})
         self.semi_active = cfg.model == "semi-active"
-        v = cfg.vehicle
-        self._mw = np.array([v.unsprung_mass_front, v.unsprung_mass_rear])
-        self._kt = np.array([v.tire_front, v.tire_rear])
-        self._k = np.array([v.spring_front, v.spring_rear])
+        if self.vehicle is not None:
+            self._init_family_columns()
+        else:
+            v = cfg.vehicle
+            self._mw = np.array([v.unsprung_mass_front, v.unsprung_mass_rear])
+            self._kt = np.array([v.tire_front, v.tire_rear])
+            self._k = np.array([v.spring_front, v.spring_rear])
         self.controllers = PerSpeedControllers(self._controller)
+
+    def _init_family_columns(self) -> None:
+        """The observation's columns a family vehicle's controller reads (strokes, rates, body
+        rates, applied actions, preview of each track)."""
+        lay, veh = self.layout, self.vehicle
+        names = [c or "corner" for c in corner_names(veh)]
+        self._stroke_cols = [lay.column(f"stroke_{c}") for c in names] + [lay.column(f"stroke_rate_{c}") for c in names]
+        self._body_cols = [lay.column(k) for k in ("heave_rate", "pitch_rate", "roll_rate")[: veh.body_dofs]]
+        self._applied_cols = [lay.column(f"applied_{c}") for c in names]
+        self._preview_cols = [i for k, i in lay.index.items() if k.startswith("preview_")]
 
     def _start(self, n: int) -> None:
         self.controllers.start(n)
@@ -106,16 +130,25 @@ class MPCPreview(Policy):
 
     def _controller(self, speed: float, n: int) -> mpc.MPCController:
         cfg = self.config
+        family = self.vehicle is not None
         design, kf = cached_controller_parts(speed, cfg.control_period, cfg.vehicle, cfg.road, self.semi_active,
                                              self.horizon, self.mode, tuple(cfg.preview),
-                                             self.preview_distance, self.feedback, self.tail_damping)
-        dampers = (cfg.damper_front, cfg.damper_rear) if self.semi_active else None
+                                             self.preview_distance, self.feedback, self.tail_damping,
+                                             cfg.tracks if family else None, tuple(cfg.weights) if family else None)
+        if not self.semi_active:
+            dampers = None
+        elif family:
+            dampers = tuple(c.damper for c in cfg.vehicle.corners)
+        else:
+            dampers = (cfg.damper_front, cfg.damper_rear)
         return mpc.MPCController(design, kf, n, dampers=dampers, force_max=cfg.force_max,
                                  preview_points=len(cfg.preview), osqp_settings=self.osqp_settings)
 
     def _measurements(self, obs: np.ndarray):
         """Filter measurements (N, m) and measured damper forces (N, 2) [N] (None without accelerations)."""
         lay = self.layout
+        if self.vehicle is not None:
+            return np.column_stack([obs[:, self._stroke_cols], obs[:, self._body_cols]]).astype(np.float64), None
         if self.feedback == "state":
             return lay.states(obs), None
         v = self.config.vehicle
@@ -133,11 +166,18 @@ class MPCPreview(Policy):
         n = obs.shape[0]
         speed = lay.get(obs, "speed")
         y, force = self._measurements(obs)
-        strokes = lay.strokes(obs)
-        applied = lay.columns(obs, "applied_front", "applied_rear")
-        road = obs[:, lay.preview].astype(np.float64) if self.mode == "preview" else None
-        out = np.empty((n, 2))
-        self.force_demand = np.empty((n, 2))
+        if self.vehicle is not None:
+            strokes = obs[:, self._stroke_cols].astype(np.float64)
+            applied = obs[:, self._applied_cols].astype(np.float64)
+            preview = self._preview_cols
+        else:
+            strokes = lay.strokes(obs)
+            applied = lay.columns(obs, "applied_front", "applied_rear")
+            preview = lay.preview
+        road = obs[:, preview].astype(np.float64) if self.mode == "preview" else None
+        nc = applied.shape[1]
+        out = np.empty((n, nc))
+        self.force_demand = np.empty((n, nc))
         for rows, ctl in self.controllers.groups(speed):
             out[rows] = ctl(rows, y[rows], strokes[rows], None if force is None or not self.semi_active
                             else force[rows], None if road is None else road[rows], applied[rows])

@@ -62,6 +62,7 @@ observations, not on the batch it is in.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -70,7 +71,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from numba import njit
 
-from halfcar_gym.analysis.linear import LinearModel, active_model
+from halfcar_gym.analysis.linear import active_model
 from halfcar_gym.control.hinf.synthesis import index_matrices
 from halfcar_gym.control.sampling import advance_history, interpolation_row, preview_tracks, zero_order_hold
 from halfcar_gym.physics import damper
@@ -84,6 +85,7 @@ __all__ = [
     "KalmanFilter",
     "MPCController",
     "prediction_model",
+    "family_prediction_model",
     "mpc_design",
     "kalman_filter",
     "damper_vector",
@@ -111,12 +113,17 @@ _FORCE_SD = 20.0
 # ---------------------------------------------------------------------------- prediction model
 @dataclass(frozen=True, eq=False)
 class PredictionModel:
-    """``x+ = A x + B u + E [r_k; r_k+1]`` and the period's mean cost ``zeta' W zeta``.
+    """``x+ = A x + B u + E [r_k; r_k+1]`` and the period's mean cost ``zeta' W zeta`` of a vehicle.
 
-    x: the 8 mechanical states [m, m/s, rad, rad/s]; u: forces [N]; r = (h_f, h_r) road under
-    the wheels [m]; ``zeta = [x; u; r_k; r_k+1]`` (14).  W is the mean over the period of
-    ``sum_i rho_i m_i^2`` (Eq. 26).  ``strokes`` (4, 8): rows of the front and rear strokes [m]
-    and stroke rates [m/s].  ``continuous``: the active model it comes from (10 states).
+    x: the n_x mechanical states (positions and rates of the body and the wheels) [m, m/s, rad,
+    rad/s]; u: one force per corner [N]; r: the road under each wheel [m]; ``zeta = [x; u; r_k;
+    r_k+1]``.  W is the mean over the period of ``sum_i rho_i m_i^2`` (Eq. 26).  ``strokes``
+    (2C, n_x): the rows of the corners' strokes [m], then of their rates [m/s].  The continuous
+    model it comes from: ``F``, ``G`` over the states and the wheels' road states (last, Eqs. 2-3,
+    each driven by white noise of intensity ``noise_intensity`` through ``noise_input``), the
+    sensor rows ``sensors`` ("stroke", "tire", "body_rate") over those states, and ``prior``, the
+    passive car's F (the filter's prior).  Wheel j rolls on track ``tracks[j]``, ``lags[j]`` [m]
+    behind the front axle; ``corners`` and ``road_names`` label the corners and road states.
     """
 
     A: np.ndarray
@@ -124,42 +131,46 @@ class PredictionModel:
     E: np.ndarray
     W: np.ndarray
     strokes: np.ndarray
-    continuous: LinearModel
     dt: float
     damper_input: bool
+    speed: float
+    pole: float
+    lags: np.ndarray
+    tracks: np.ndarray
+    F: np.ndarray
+    G: np.ndarray
+    noise_input: np.ndarray
+    noise_intensity: float
+    sensors: dict
+    prior: np.ndarray
+    corners: tuple[str, ...]
+    road_names: tuple[str, ...]
+    state_names: tuple[str, ...]
 
     @property
-    def speed(self) -> float:
-        """V [m s^-1]."""
-        return self.continuous.speed
+    def n_tracks(self) -> int:
+        """Number of road tracks the wheels roll on (1 or 2)."""
+        return int(self.tracks.max()) + 1
 
     @property
     def decay(self) -> float:
         """exp(-alpha_r V dt): the road's conditional mean over one period."""
-        return math.exp(self.continuous.F[8, 8] * self.dt)
+        return math.exp(-self.pole * self.dt)
 
 
-def prediction_model(speed: float, dt: float, *, vehicle: VehicleParams | None = None,
-                     road: RoadParams | None = None, weights=None, damper_input: bool = True) -> PredictionModel:
-    """The discrete prediction model at speed V [m/s] and period dt [s] (exact, Van Loan).
-
-    damper_input: u is the MR damper force (the vehicle's passive dampers C_f, C_r removed);
-    False: u is an actuator force in parallel with C_f, C_r (HalfCarActive-v0).
-    """
-    dt = check_real("dt", dt, 0.0, 1.0, strict_low=True)
-    v = vehicle or VehicleParams()
-    if damper_input:
-        v = v.replace(damping_front=0.0, damping_rear=0.0)
-    cm = active_model(speed, vehicle=v, road=road)
-    ix = index_matrices(cm, weights)
-    f, g, fh = cm.F[:N_X, :N_X], cm.G[:N_X], cm.F[:N_X, N_X:]
-    # xi = [x, u, h, dh/dt] with u and dh/dt constant over the period
-    n = N_X + 6
+def _discretise(f, g, fh, cz, dz, czr, dt):
+    """(A, B, E, W) of ``x' = f x + g u + fh r`` with u held and r linear over ``dt`` [s] and the
+    cost rows ``z = cz x + dz u + czr r`` (one Van Loan exponential, the module docstring)."""
+    nx, nu = g.shape
+    nw = fh.shape[1]
+    iu, ir, ird = nx, nx + nu, nx + nu + nw
+    # xi = [x, u, r, dr/dt] with u and dr/dt constant over the period
+    n = ird + nw
     ac = np.zeros((n, n))
-    ac[:N_X, :N_X], ac[:N_X, 8:10], ac[:N_X, 10:12] = f, g, fh
-    ac[10:12, 12:14] = np.eye(2)
-    hz = np.zeros((8, n))
-    hz[:, :N_X], hz[:, 8:10], hz[:, 10:12] = ix.Cz[:, :N_X], ix.Dz, ix.Cz[:, N_X:]
+    ac[:nx, :nx], ac[:nx, iu:ir], ac[:nx, ir:ird] = f, g, fh
+    ac[ir:ird, ird:] = np.eye(nw)
+    hz = np.zeros((cz.shape[0], n))
+    hz[:, :nx], hz[:, iu:ir], hz[:, ir:ird] = cz, dz, czr
     vl = np.zeros((2 * n, 2 * n))
     vl[:n, :n] = -ac.T
     vl[:n, n:] = hz.T @ hz
@@ -169,16 +180,81 @@ def prediction_model(speed: float, dt: float, *, vehicle: VehicleParams | None =
     wxi = phi.T @ ev[:n, n:]
     # zeta = [x, u, r0, r1] -> xi(0) = [x, u, r0, (r1 - r0) / dt]
     t = np.zeros((n, n))
-    t[:10, :10] = np.eye(10)
-    t[10:12, 10:12] = np.eye(2)
-    t[12:14, 10:12] = -np.eye(2) / dt
-    t[12:14, 12:14] = np.eye(2) / dt
+    t[:ir, :ir] = np.eye(ir)
+    t[ir:ird, ir:ird] = np.eye(nw)
+    t[ird:, ir:ird] = -np.eye(nw) / dt
+    t[ird:, ird:] = np.eye(nw) / dt
     w = t.T @ wxi @ t / dt
-    trans = phi[:N_X] @ t
-    cs = cm.C[[cm.output_index("stroke_front"), cm.output_index("stroke_rear")], :N_X]
-    return PredictionModel(A=trans[:, :N_X], B=trans[:, 8:10], E=trans[:, 10:14], W=0.5 * (w + w.T),
-                           strokes=np.vstack([cs, cs @ f]), continuous=cm, dt=dt,
-                           damper_input=bool(damper_input))
+    trans = phi[:nx] @ t
+    return trans[:, :nx], trans[:, iu:ir], trans[:, ir:], 0.5 * (w + w.T)
+
+
+def prediction_model(speed: float, dt: float, *, vehicle: VehicleParams | None = None,
+                     road: RoadParams | None = None, weights=None, damper_input: bool = True) -> PredictionModel:
+    """The half car's discrete prediction model at speed V [m/s] and period dt [s] (exact, Van Loan).
+
+    damper_input: u is the MR damper force (the vehicle's passive dampers C_f, C_r removed);
+    False: u is an actuator force in parallel with C_f, C_r (HalfCarActive-v0).
+    """
+    dt = check_real("dt", dt, 0.0, 1.0, strict_low=True)
+    v0 = vehicle or VehicleParams()
+    v = v0.replace(damping_front=0.0, damping_rear=0.0) if damper_input else v0
+    cm = active_model(speed, vehicle=v, road=road)
+    ix = index_matrices(cm, weights)
+    f = cm.F[:N_X, :N_X]
+    a, b, e, w = _discretise(f, cm.G[:N_X], cm.F[:N_X, N_X:], ix.Cz[:, :N_X], ix.Dz, ix.Cz[:, N_X:], dt)
+    cs = cm.C[[cm.output_index("stroke_front"), cm.output_index("stroke_rear")]]
+    sensors = {"stroke": cs, "tire": cm.C[[cm.output_index("tire_front"), cm.output_index("tire_rear")]],
+               "body_rate": np.eye(N_X + 2)[[1, 3]]}
+    return PredictionModel(A=a, B=b, E=e, W=w, strokes=np.vstack([cs[:, :N_X], cs[:, :N_X] @ f]), dt=dt,
+                           damper_input=bool(damper_input), speed=cm.speed, pole=-cm.F[8, 8],
+                           lags=np.array([0.0, cm.delay * cm.speed]), tracks=np.zeros(2, dtype=np.intp),
+                           F=cm.F, G=cm.G, noise_input=np.column_stack([cm.D1, cm.D2]),
+                           noise_intensity=cm.noise_intensity, sensors=sensors,
+                           prior=active_model(speed, vehicle=v0, road=road).F, corners=("front", "rear"),
+                           road_names=("h_f", "h_r"), state_names=tuple(cm.state_names[:N_X]))
+
+
+def family_prediction_model(vehicle, speed: float, dt: float, *, road: RoadParams | None = None,
+                            tracks: str = "isotropic", weights=None, damper_input: bool = True) -> PredictionModel:
+    """The prediction model of a family vehicle (:class:`~halfcar_gym.physics.vehicles.Vehicle`),
+    assembled from its corners by :func:`halfcar_gym.analysis.family.family_model` (active model).
+
+    damper_input: u is each corner's MR damper force (the corners' passive dampers removed);
+    False: an actuator force in parallel with them.  weights: one per metric of the vehicle
+    (default :func:`~halfcar_gym.physics.vehicle_simulator.metric_weights`).  The wheels' roads
+    enter the filter as independent (as the half car's front and rear do).
+    """
+    from halfcar_gym.analysis.family import family_model
+    from halfcar_gym.physics.vehicle_simulator import corner_names, metric_weights
+
+    dt = check_real("dt", dt, 0.0, 1.0, strict_low=True)
+    veh = vehicle
+    if damper_input:
+        veh = dataclasses.replace(vehicle, corners=tuple(dataclasses.replace(c, damping=0.0) for c in vehicle.corners))
+    fm = family_model(veh, speed, road=road, tracks=tracks, model="active")
+    nc = len(veh.corners)
+    nx = fm.F0.shape[0] - nc
+    w = np.asarray(metric_weights(vehicle) if weights is None else weights, dtype=float)
+    if w.shape != (fm.C.shape[0],) or np.any(w < 0) or not np.all(np.isfinite(w)):
+        raise ValueError(f"weights must hold {fm.C.shape[0]} non-negative weights, one per metric "
+                         f"{fm.output_names}, got {weights!r}")
+    sq = np.sqrt(w)[:, None]
+    cz, dz = sq * fm.C, sq * fm.D
+    f = fm.F0[:nx, :nx]
+    a, b, e, wm = _discretise(f, fm.G[:nx], fm.F0[:nx, nx:], cz[:, :nx], dz, cz[:, nx:], dt)
+    nb = veh.body_dofs
+    cs = fm.C[nb: nb + nc]
+    names = tuple(c or "corner" for c in corner_names(veh))
+    dofs = ("heave", "pitch", "roll")[:nb] + tuple(f"wheel_{c}" for c in names)
+    sensors = {"stroke": cs, "tire": fm.C[nb + nc: nb + 2 * nc], "body_rate": np.eye(nx + nc)[1: 2 * nb: 2]}
+    prior = family_model(vehicle, speed, road=road, tracks=tracks, model="active").F0
+    return PredictionModel(A=a, B=b, E=e, W=wm, strokes=np.vstack([cs[:, :nx], cs[:, :nx] @ f]), dt=dt,
+                           damper_input=bool(damper_input), speed=fm.speed, pole=-fm.F0[nx, nx],
+                           lags=np.asarray(veh.delays, dtype=float), tracks=np.array([c.track for c in veh.corners]),
+                           F=fm.F0, G=fm.G, noise_input=np.eye(nx + nc)[:, nx:], noise_intensity=fm.noise_intensity,
+                           sensors=sensors, prior=prior, corners=names, road_names=tuple(f"road_{c}" for c in names),
+                           state_names=tuple(s for d in dofs for s in (d, f"{d}_rate")))
 
 
 # ---------------------------------------------------------------------------- the QP
@@ -186,13 +262,13 @@ def prediction_model(speed: float, dt: float, *, vehicle: VehicleParams | None =
 class MPCDesign:
     """The condensed QP at one speed: ``min 1/2 U' H U + q' U``, ``l <= U <= u`` (U in kN).
 
-    ``q = q_map @ p`` and the predicted strokes and stroke rates at steps 0..N-1 (4N, front
-    stroke, rear stroke, front rate, rear rate per step) are ``band_u @ U + band_p @ p`` for the
-    parameter vector ``p = [x (8); b]``, b the road basis (the road samples of the history
-    entries ``road_steps``, ``road_points`` with mode "preview"; the estimated (h_f, h_r) with
-    mode "mean").  P, K: the tail's cost-to-go matrix and gain (``u = -K x``; the LQ regulator's
-    with ``tail_damping=None``); ``lq_map`` the unconstrained optimum's first force,
-    ``u_0 = lq_map @ p`` [N].
+    ``q = q_map @ p`` and the predicted strokes and stroke rates at steps 0..N-1 (2C per step:
+    the C strokes, then the C rates) are ``band_u @ U + band_p @ p`` for the parameter vector
+    ``p = [x (n_x); b]``, b the road basis (mode "preview": the road samples of the history
+    entries ``road_steps``, ``road_points`` of each track in turn; mode "mean": the estimated
+    road under each wheel).  P, K: the tail's cost-to-go matrix and gain (``u = -K x``; the LQ
+    regulator's with ``tail_damping=None``); ``lq_map`` the unconstrained optimum's first
+    forces, ``u_0 = lq_map @ p`` [N].
     """
 
     model: PredictionModel
@@ -210,7 +286,7 @@ class MPCDesign:
     road_steps: np.ndarray
     road_points: np.ndarray
     road_distances: np.ndarray
-    wheel_road: np.ndarray          # (2, nb): road under the front and rear wheels from b
+    wheel_road: np.ndarray          # (C, nb): the road under each wheel from b
     tail_steps: int
 
     @property
@@ -218,15 +294,21 @@ class MPCDesign:
         """Length of the road basis b."""
         return self.wheel_road.shape[1]
 
+    @property
+    def n_inputs(self) -> int:
+        """Number of forces C per step."""
+        return self.model.B.shape[1]
+
 
 def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "preview", preview_points=(),
                preview_distance: float = 0.0, tail_damping: float | None = None) -> MPCDesign:
     """Assemble the QP of ``horizon`` constrained steps for ``model`` (see the module docstring).
 
-    mode "preview": the road known on [-(a+b), P_D] from the history of the samples at
-    ``preview_points`` [m]; "mean": the road's conditional mean from (h_f, h_r) estimates.
-    tail_damping: None, the cost-to-go after the horizon is the optimal (LQ) one; a damping
-    c [N s/m]: that of the passive law ``u = -c (stroke rate)`` (a realisable tail).
+    mode "preview": the road known from behind the rear wheels up to P_D ahead of the front
+    axle from the history of the samples at ``preview_points`` [m] on each track; "mean": the
+    road's conditional mean from the estimates of the road under each wheel.  tail_damping:
+    None, the cost-to-go after the horizon is the optimal (LQ) one; a damping c [N s/m]: that
+    of the passive law ``u = -c (stroke rate)`` (a realisable tail).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -234,12 +316,16 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
         raise ValueError(f"horizon must be an integer in [1, 1000] (control periods), got {horizon!r}")
     n_h = int(horizon)
     a, b, e, w = model.A, model.B, model.E, model.W
+    nx, nu = b.shape
+    nw = model.lags.size
+    iu, ir = nx, nx + nu
     speed, dt = model.speed, model.dt
-    wb = model.continuous.delay * speed
-    alpha = -model.continuous.F[8, 8] / speed
+    lags = model.lags
+    wb = float(lags.max())
+    alpha = model.pole / speed
     rho = model.decay
-    wxx, wxu, wuu = w[:8, :8], w[:8, 8:10], w[8:10, 8:10]
-    wxr, wur = w[:8, 10:14], w[8:10, 10:14]
+    wxx, wxu, wuu = w[:nx, :nx], w[:nx, iu:ir], w[iu:ir, iu:ir]
+    wxr, wur = w[:nx, ir:], w[iu:ir, ir:]
     if tail_damping is None:
         p_ric = sla.solve_discrete_are(a, b, wxx, wuu, s=wxu)
         p_ric = 0.5 * (p_ric + p_ric.T)
@@ -248,19 +334,20 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
         acl = a - b @ k_lq
     else:
         c = check_real("tail_damping", tail_damping, 0.0)
-        k_lq = c * model.strokes[2:]
+        k_lq = c * model.strokes[nu:]
         acl = a - b @ k_lq
-        ik = np.vstack([np.eye(8), -k_lq])
-        p_ric = sla.solve_discrete_lyapunov(acl.T, ik.T @ w[:10, :10] @ ik)
+        ik = np.vstack([np.eye(nx), -k_lq])
+        p_ric = sla.solve_discrete_lyapunov(acl.T, ik.T @ w[:ir, :ir] @ ik)
         p_ric = 0.5 * (p_ric + p_ric.T)
     # tail's linear term: s_k = Acl' s_k+1 + M [r_k; r_k+1] under u = -K x
     m_rho = wxr - k_lq.T @ wur + acl.T @ p_ric @ e
-    t_inf = np.linalg.solve(np.eye(8) - rho * acl.T, m_rho @ np.vstack([np.eye(2), rho * np.eye(2)]))
+    t_inf = np.linalg.solve(np.eye(nx) - rho * acl.T, m_rho @ np.vstack([np.eye(nw), rho * np.eye(nw)]))
 
     if mode == "preview":
         pd = check_real("preview_distance", preview_distance, 0.0, strict_low=True)
         dist, steps, points = preview_tracks(preview_points, speed * dt, wb, pd)
-        nb = dist.size
+        n1 = dist.size
+        nb = n1 * model.n_tracks
         far = interpolation_row(dist, pd)
 
         def road_at(d: float) -> np.ndarray:
@@ -268,45 +355,50 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
 
         def rows(k: int) -> np.ndarray:
             s = speed * dt * k
-            return np.vstack([road_at(s), road_at(s - wb)])
+            out = np.zeros((nw, nb))
+            for j in range(nw):
+                t = int(model.tracks[j])
+                out[j, t * n1: (t + 1) * n1] = road_at(s - lags[j])
+            return out
         k_end = max(n_h, int(math.ceil((pd + wb) / (speed * dt) - 1e-9)))
     else:
         pd = 0.0
         dist = np.zeros(0)
         steps = points = np.zeros(0, dtype=np.intp)
-        nb = 2
+        nb = nw
 
         def rows(k: int) -> np.ndarray:
-            return rho ** k * np.eye(2)
+            return rho ** k * np.eye(nw)
         k_end = n_h
     ls = t_inf @ rows(k_end)
     for k in range(k_end - 1, n_h - 1, -1):
         ls = acl.T @ ls + m_rho @ np.vstack([rows(k), rows(k + 1)])
 
-    # v = [x0 (8), U (2N), R (2(N+1)), s (8)]
-    iu, ir, isv = 8, 8 + 2 * n_h, 8 + 2 * n_h + 2 * (n_h + 1)
-    nv = isv + 8
-    lx = np.zeros((8, nv))
-    lx[:, :8] = np.eye(8)
+    # v = [x0 (n_x), U (C N), R (C (N+1)), s (n_x)]
+    iu, ir = nx, nx + nu * n_h
+    isv = ir + nw * (n_h + 1)
+    nv = isv + nx
+    lx = np.zeros((nx, nv))
+    lx[:, :nx] = np.eye(nx)
     hess = np.zeros((nv, nv))
-    band = np.zeros((4 * n_h, nv))
+    band = np.zeros((2 * nu * n_h, nv))
     for k in range(n_h):
-        zk = np.zeros((14, nv))
-        zk[:8] = lx
-        zk[8:10, iu + 2 * k: iu + 2 * k + 2] = np.eye(2)
-        zk[10:14, ir + 2 * k: ir + 2 * k + 4] = np.eye(4)
+        zk = np.zeros((nx + nu + 2 * nw, nv))
+        zk[:nx] = lx
+        zk[nx: nx + nu, iu + nu * k: iu + nu * (k + 1)] = np.eye(nu)
+        zk[nx + nu:, ir + nw * k: ir + nw * (k + 2)] = np.eye(2 * nw)
         hess += zk.T @ w @ zk
-        band[4 * k: 4 * k + 4] = model.strokes @ lx
-        lx = a @ lx + b @ zk[8:10] + e @ zk[10:14]
-    es = np.zeros((8, nv))
-    es[:, isv:] = np.eye(8)
+        band[2 * nu * k: 2 * nu * (k + 1)] = model.strokes @ lx
+        lx = a @ lx + b @ zk[nx: nx + nu] + e @ zk[nx + nu:]
+    es = np.zeros((nx, nv))
+    es[:, isv:] = np.eye(nx)
     hess += lx.T @ p_ric @ lx + lx.T @ es + es.T @ lx
     hess = 0.5 * (hess + hess.T)
     # parameters p = [x0, b] -> [x0, R, s]
-    tp = np.zeros((nv - 2 * n_h, 8 + nb))
-    tp[:8, :8] = np.eye(8)
-    tp[8: 8 + 2 * (n_h + 1), 8:] = np.vstack([rows(k) for k in range(n_h + 1)])
-    tp[8 + 2 * (n_h + 1):, 8:] = ls
+    tp = np.zeros((nv - nu * n_h, nx + nb))
+    tp[:nx, :nx] = np.eye(nx)
+    tp[nx: nx + nw * (n_h + 1), nx:] = np.vstack([rows(k) for k in range(n_h + 1)])
+    tp[nx + nw * (n_h + 1):, nx:] = ls
     rest = np.r_[0:iu, ir:nv]
     uu = np.r_[iu:ir]
     h_uu = hess[np.ix_(uu, uu)]
@@ -314,7 +406,7 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
     h_qp = 2.0 * h_uu * scale ** 2
     q_map = 2.0 * hess[np.ix_(uu, rest)] @ tp * scale
     norm = 1.0 / np.mean(np.diag(h_qp))
-    u_opt = -np.linalg.solve(h_qp, q_map)[:2] * scale
+    u_opt = -np.linalg.solve(h_qp, q_map)[:nu] * scale
     return MPCDesign(model=model, horizon=n_h, mode=mode, preview_distance=pd, tail_damping=tail_damping,
                      P=p_ric, K=k_lq,
                      H=h_qp * norm, q_map=q_map * norm, band_u=band[:, uu] * scale, band_p=band[:, rest] @ tp,
@@ -326,10 +418,10 @@ def mpc_design(model: PredictionModel, horizon: int = 10, *, mode: str = "previe
 # ---------------------------------------------------------------------------- Kalman filter
 @dataclass(frozen=True, eq=False)
 class KalmanFilter:
-    """Steady-state Kalman filter ``x^ = x- + L (y - C x-)``, ``x-+ = A x^ + B u`` (10 states).
+    """Steady-state Kalman filter ``x^ = x- + L (y - C x-)``, ``x-+ = A x^ + B u``.
 
-    States: the 8 mechanical ones and h_f, h_r [m]; ``init`` maps a first measurement to the
-    stationary-prior estimate (Bayes with the passive car's covariance).
+    States: the n_x mechanical ones and the road under each wheel [m]; ``init`` maps a first
+    measurement to the stationary-prior estimate (Bayes with the passive car's covariance).
     """
 
     A: np.ndarray
@@ -352,44 +444,46 @@ def _van_loan_noise(f: np.ndarray, qc: np.ndarray, dt: float) -> np.ndarray:
 
 
 def kalman_filter(model: PredictionModel, *, feedback: str = "filter", road_measured: bool = False,
-                  vehicle: VehicleParams | None = None, road: RoadParams | None = None) -> KalmanFilter:
+                  tire_measured: bool = True) -> KalmanFilter:
     """The steady-state filter of the prediction model's car at its speed and period.
 
-    feedback "filter": strokes, stroke rates, body heave and pitch rates and tyre deflections are
-    measured; "state": the 8 mechanical states.  road_measured: the road under both wheels too.
-    ``vehicle`` (with its passive dampers) and ``road`` give the prior covariance.
+    feedback "filter": the strokes, stroke rates, body rates and (``tire_measured``, from the
+    accelerations) tyre deflections are measured; "state": the mechanical states.
+    road_measured: the road under every wheel too.  The prior covariance is the passive car's.
     """
     if feedback not in FEEDBACKS:
         raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
-    cm, dt = model.continuous, model.dt
-    f, g = cm.F, cm.G
-    nd = np.column_stack([cm.D1, cm.D2])
-    q_road = cm.noise_intensity
+    f, g, dt = model.F, model.G, model.dt
+    nx, nc = model.A.shape[0], len(model.corners)
+    eye = np.eye(f.shape[0])
+    nd = model.noise_input
+    q_road = model.noise_intensity
     ad, bd = zero_order_hold(f, g, dt)
     qd = _van_loan_noise(f, q_road * nd @ nd.T, dt) + _FORCE_SD ** 2 * bd @ bd.T
     rows, sd, names = [], [], []
     if feedback == "filter":
-        st = cm.C[[cm.output_index("stroke_front"), cm.output_index("stroke_rear")]]
-        tire = cm.C[[cm.output_index("tire_front"), cm.output_index("tire_rear")]]
-        rows += [st, st @ f, np.eye(10)[[1, 3]], tire]
-        sd += [_SENSOR_SD["stroke"]] * 2 + [_SENSOR_SD["stroke_rate"]] * 2 + [_SENSOR_SD["body_rate"]] * 2 \
-            + [_SENSOR_SD["tire"]] * 2
-        names += ["stroke_front", "stroke_rear", "stroke_rate_front", "stroke_rate_rear", "heave_rate",
-                  "pitch_rate", "tire_front", "tire_rear"]
+        st, body = model.sensors["stroke"], model.sensors["body_rate"]
+        rows += [st, st @ f, body]
+        sd += [_SENSOR_SD["stroke"]] * nc + [_SENSOR_SD["stroke_rate"]] * nc + [_SENSOR_SD["body_rate"]] * len(body)
+        names += [f"stroke_{c}" for c in model.corners] + [f"stroke_rate_{c}" for c in model.corners] + \
+            list(("heave_rate", "pitch_rate", "roll_rate")[: len(body)])
+        if tire_measured:
+            rows.append(model.sensors["tire"])
+            sd += [_SENSOR_SD["tire"]] * nc
+            names += [f"tire_{c}" for c in model.corners]
     else:
-        rows.append(np.eye(10)[:8])
-        sd += [_SENSOR_SD["position"], _SENSOR_SD["velocity"]] * 4
-        names += list(cm.state_names[:8])
+        rows.append(eye[:nx])
+        sd += [_SENSOR_SD["position"], _SENSOR_SD["velocity"]] * (nx // 2)
+        names += list(model.state_names)
     if road_measured:
-        rows.append(np.eye(10)[8:])
-        sd += [_SENSOR_SD["road"]] * 2
-        names += ["h_f", "h_r"]
+        rows.append(eye[nx:])
+        sd += [_SENSOR_SD["road"]] * nc
+        names += list(model.road_names)
     c = np.vstack(rows)
     r = np.diag(np.square(sd))
     pp = sla.solve_discrete_are(ad.T, c.T, qd, r)
     gain = pp @ c.T @ np.linalg.inv(c @ pp @ c.T + r)
-    prior = active_model(cm.speed, vehicle=vehicle, road=road)
-    sig = sla.solve_continuous_lyapunov(prior.F, -q_road * nd @ nd.T)
+    sig = sla.solve_continuous_lyapunov(model.prior, -q_road * nd @ nd.T)
     init = sig @ c.T @ np.linalg.inv(c @ sig @ c.T + r)
     return KalmanFilter(A=ad, B=bd, C=c, L=gain, init=init, measurements=tuple(names))
 
@@ -484,22 +578,24 @@ def current_for_force(force, e, de, y1, z, d):
 
 @njit(cache=True)
 def force_bands(strokes, state, dparams, out):
-    """Force bands of N cars into ``out`` (N, 4) [N]: front lowest, front highest, rear lowest,
-    rear highest, at strokes and rates (N, 4) (front, rear strokes then rates) and damper states
-    (N, 2, 2) (:func:`damper_advance`)."""
+    """Force bands of N cars' C dampers into ``out`` (N, 2C) [N]: each corner's lowest and highest
+    force, at strokes and rates (N, 2C) (the C strokes, then the C rates) and damper states
+    (N, C, 2) (:func:`damper_advance`)."""
+    nc = dparams.shape[0]
     for n in range(strokes.shape[0]):
-        for c in range(2):
-            out[n, 2 * c], out[n, 2 * c + 1] = _band(strokes[n, c], strokes[n, 2 + c], state[n, c, 0],
+        for c in range(nc):
+            out[n, 2 * c], out[n, 2 * c + 1] = _band(strokes[n, c], strokes[n, nc + c], state[n, c, 0],
                                                      state[n, c, 1], dparams[c])
 
 
 @njit(cache=True)
 def currents_for_forces(force, strokes, state, dparams, out):
-    """:func:`current_for_force` of N cars' two dampers into ``out`` (N, 2) [A], for forces (N, 2)
-    [N] at strokes and rates (N, 4) and damper states (N, 2, 2)."""
+    """:func:`current_for_force` of N cars' C dampers into ``out`` (N, C) [A], for forces (N, C)
+    [N] at strokes and rates (N, 2C) and damper states (N, C, 2)."""
+    nc = dparams.shape[0]
     for n in range(force.shape[0]):
-        for c in range(2):
-            out[n, c] = _current(force[n, c], strokes[n, c], strokes[n, 2 + c], state[n, c, 0], state[n, c, 1],
+        for c in range(nc):
+            out[n, c] = _current(force[n, c], strokes[n, c], strokes[n, nc + c], state[n, c, 0], state[n, c, 1],
                                  dparams[c])
 
 
@@ -540,28 +636,29 @@ def _advance_one(y1, z, e0, de0, e1, de1, cur, d, dt, n_sub):
 
 @njit(cache=True)
 def damper_advance(state, e0, de0, e1, de1, cur, dparams, dt, n_sub):
-    """Advance the internal states (N, 2, 2) = (y_1 - y_w, z) of both dampers of N cars by dt [s].
+    """Advance the internal states (N, C, 2) = (y_1 - y_w, z) of the C dampers of N cars by dt [s].
 
-    The stroke runs along the cubic Hermite curve through (e0, de0) and (e1, de1) (N, 2) [m, m/s];
-    ``cur`` (N, 2) the currents [A] over the period; RK4 with ``n_sub`` sub-steps.
+    The stroke runs along the cubic Hermite curve through (e0, de0) and (e1, de1) (N, C) [m, m/s];
+    ``cur`` (N, C) the currents [A] over the period; RK4 with ``n_sub`` sub-steps.
     """
     for n in range(state.shape[0]):
-        for c in range(2):
+        for c in range(state.shape[1]):
             state[n, c, 0], state[n, c, 1] = _advance_one(state[n, c, 0], state[n, c, 1], e0[n, c], de0[n, c],
                                                           e1[n, c], de1[n, c], cur[n, c], dparams[c], dt, n_sub)
 
 
 @njit(cache=True)
 def _horizon_bands(state, pred, cur, dparams, dt, n_sub, lo, hi):
-    """Force bands (N_h, 2) of one car along predicted strokes/rates ``pred`` (N_h, 4)."""
-    n_h = pred.shape[0]
-    for c in range(2):
+    """Force bands (N_h, C) of one car along predicted strokes/rates ``pred`` (N_h, 2C)."""
+    n_h, nc = lo.shape
+    for c in range(nc):
         y1, z = state[c, 0], state[c, 1]
         for k in range(n_h):
-            e, de = pred[k, c], pred[k, 2 + c]
+            e, de = pred[k, c], pred[k, nc + c]
             lo[k, c], hi[k, c] = _band(e, de, y1, z, dparams[c])
             if k + 1 < n_h:
-                y1, z = _advance_one(y1, z, e, de, pred[k + 1, c], pred[k + 1, 2 + c], cur[c], dparams[c], dt, n_sub)
+                y1, z = _advance_one(y1, z, e, de, pred[k + 1, c], pred[k + 1, nc + c], cur[c], dparams[c], dt,
+                                     n_sub)
 
 
 @njit(cache=True)
@@ -608,20 +705,21 @@ def _qp_data(par, guess, q_map, band_u, band_p, strokes, dstate, cur, dparams, d
         q[j] = acc
     if not semi:
         return
-    n_h = lo.shape[0]
-    pred = np.empty((n_h, 4))
-    for j in range(4 * n_h):
+    n_h, nc = lo.shape
+    m = 2 * nc
+    pred = np.empty((n_h, m))
+    for j in range(m * n_h):
         acc = 0.0
         for k in range(guess.shape[0]):
             acc += band_u[j, k] * guess[k]
         for k in range(par.shape[0]):
             acc += band_p[j, k] * par[k]
-        pred[j // 4, j % 4] = acc
-    for k in range(4):
+        pred[j // m, j % m] = acc
+    for k in range(m):
         pred[0, k] = strokes[k]
     _horizon_bands(dstate, pred, cur, dparams, dt, n_sub, lo, hi)
     for j in range(n_h):
-        for c in range(2):
+        for c in range(nc):
             lo[j, c] /= FORCE_SCALE
             hi[j, c] /= FORCE_SCALE
 
@@ -630,41 +728,46 @@ def _qp_data(par, guess, q_map, band_u, band_p, strokes, dstate, cur, dparams, d
 class MPCController:
     """The MPC of N cars at one speed: filter, damper observer, one warm-started OSQP per car.
 
-    ``dampers`` (front, rear) make the constraint the MR damper's band and the output currents
+    ``dampers`` (one per corner) make the constraint the MR damper's band and the output currents
     [A]; without them the output is the force [N], boxed to +-``force_max``.
     """
 
     def __init__(self, design: MPCDesign, kf: KalmanFilter, n: int, *,
-                 dampers: tuple[MRDamperParams, MRDamperParams] | None = None, force_max: float = math.inf,
+                 dampers: tuple[MRDamperParams, ...] | None = None, force_max: float = math.inf,
                  preview_points: int = 0, damper_substeps: int = 10, osqp_settings: dict | None = None):
         import osqp
 
         self.design, self.kf, self.n = design, kf, int(n)
+        nc = self.n_inputs = design.n_inputs
         self.semi_active = dampers is not None
-        self.dparams = np.stack([damper_vector(d) for d in dampers]) if dampers else np.zeros((2, damper.SIZE + 1))
+        if dampers is not None and len(dampers) != nc:
+            raise ValueError(f"dampers must hold one MRDamperParams per corner ({nc}), got {len(dampers)}")
+        self.dparams = np.stack([damper_vector(d) for d in dampers]) if dampers else np.zeros((nc, damper.SIZE + 1))
         self.force_max = float(force_max)
         self.damper_substeps = int(damper_substeps)
         self.n_points = int(preview_points)
         nh = design.horizon
         self.history = int(design.road_steps.max()) + 1 if design.mode == "preview" else 1
-        self._flat = design.road_steps * max(self.n_points, 1) + design.road_points
+        n_tracks = design.model.n_tracks
+        width = n_tracks * max(self.n_points, 1)      # one history row: the samples of each track in turn
+        self._flat = np.concatenate([design.road_steps * width + t * max(self.n_points, 1) + design.road_points
+                                     for t in range(n_tracks)])
         self._settings = dict(verbose=False, warm_starting=True, polishing=False, eps_abs=1e-4, eps_rel=1e-4,
                               max_iter=400, adaptive_rho=1, adaptive_rho_interval=25, check_termination=10)
         self._settings.update(osqp_settings or {})
         self._p = sp.csc_matrix(np.triu(design.H))
-        self._a = sp.identity(2 * nh, format="csc")
+        self._a = sp.identity(nc * nh, format="csc")
         self._osqp = osqp
         self._solvers: list = [None] * self.n
-        self._xhat = np.zeros((self.n, 10))
-        self._u_last = np.zeros((self.n, 2))
-        self._f_prev = np.zeros((self.n, 2))
-        self._plan = np.zeros((self.n, 2 * nh))
-        self._dstate = np.zeros((self.n, 2, 2))
-        self._strokes = np.zeros((self.n, 4))
-        self._hist = np.zeros((self.n, self.history, max(self.n_points, 1)))
+        self._xhat = np.zeros((self.n, kf.A.shape[0]))
+        self._f_prev = np.zeros((self.n, nc))
+        self._plan = np.zeros((self.n, nc * nh))
+        self._dstate = np.zeros((self.n, nc, 2))
+        self._strokes = np.zeros((self.n, 2 * nc))
+        self._hist = np.zeros((self.n, self.history, width))
         self._fresh = np.ones(self.n, dtype=bool)
         self.status = np.zeros(self.n, dtype=np.int64)   # OSQP status value of each car's last solve
-        self.force = np.zeros((self.n, 2))                 # each car's last force demand [N], in its band
+        self.force = np.zeros((self.n, nc))                # each car's last force demand [N], in its band
 
     def reset(self, mask=None) -> None:
         """Forget the estimates, damper states, road history and plans of all cars (or ``mask``)."""
@@ -678,39 +781,41 @@ class MPCController:
         return s
 
     def __call__(self, rows, y, strokes, f_now=None, preview=None, applied=None) -> np.ndarray:
-        """Currents [A] (semi-active) or forces [N] (R, 2) of the cars ``rows``.
+        """Currents [A] (semi-active) or forces [N] (R, C) of the cars ``rows``.
 
         y (R, m): the filter's measurements (:attr:`KalmanFilter.measurements` without the road
-        ones, which come from the preview history); strokes (R, 4): front and rear strokes [m]
-        and stroke rates [m/s] now; f_now (R, 2): the damper forces measured now [N] (None: the
-        damper model's forces at the observed internal states); preview (R, P): the preview
-        samples [m]; applied (R, 2): the currents [A] or forces [N] of the last period.
+        ones, which come from the preview history); strokes (R, 2C): the corners' strokes [m],
+        then their stroke rates [m/s], now; f_now (R, C): the damper forces measured now [N]
+        (None: the damper model's forces at the observed internal states); preview (R, T P): the
+        preview samples [m] of each track in turn; applied (R, C): the currents [A] or forces [N]
+        of the last period.
         """
         d, kf = self.design, self.kf
+        nc = self.n_inputs
         idx = np.asarray(rows)
         r = idx.size
         fresh = self._fresh[idx]
-        strokes = np.asarray(strokes, dtype=float).reshape(r, 4)
-        applied = np.asarray(applied, dtype=float).reshape(r, 2)
+        strokes = np.asarray(strokes, dtype=float).reshape(r, 2 * nc)
+        applied = np.asarray(applied, dtype=float).reshape(r, nc)
         # damper observer along the measured strokes
         if self.semi_active:
             ds = self._dstate[idx]
             old = self._strokes[idx]
-            damper_advance(ds, old[:, :2], old[:, 2:], strokes[:, :2], strokes[:, 2:], applied, self.dparams,
+            damper_advance(ds, old[:, :nc], old[:, nc:], strokes[:, :nc], strokes[:, nc:], applied, self.dparams,
                            d.model.dt, self.damper_substeps)
             ds[fresh] = 0.0
             self._dstate[idx] = ds
             if f_now is None:
-                f_now = np.array([[damper_force(strokes[t, c], strokes[t, 2 + c], ds[t, c, 0], ds[t, c, 1],
-                                                applied[t, c], self.dparams[c]) for c in range(2)]
-                                  for t in range(r)]).reshape(r, 2)
+                f_now = np.array([[damper_force(strokes[t, c], strokes[t, nc + c], ds[t, c, 0], ds[t, c, 1],
+                                                applied[t, c], self.dparams[c]) for c in range(nc)]
+                                  for t in range(r)]).reshape(r, nc)
             u_prev = 0.5 * (self._f_prev[idx] + f_now)
             self._f_prev[idx] = f_now
         else:
             u_prev = applied
         self._strokes[idx] = strokes
         if d.mode == "preview":
-            h = np.asarray(preview, dtype=float).reshape(r, self.n_points)
+            h = np.asarray(preview, dtype=float).reshape(r, self._hist.shape[2])
             basis = advance_history(self._hist, idx, h, fresh)[:, self._flat]
             y = np.hstack([y, matmul_rows(basis, d.wheel_road)])
         # filter: predict with the mean force over the last period, then correct
@@ -718,18 +823,19 @@ class MPCController:
         _filter_step(xh, np.ascontiguousarray(u_prev), np.ascontiguousarray(y), fresh, kf.A, kf.B, kf.C, kf.L,
                      kf.init)
         self._xhat[idx] = xh
+        nx = d.model.A.shape[0]
         if d.mode == "mean":
-            basis = xh[:, 8:10]
-        par = np.ascontiguousarray(np.hstack([xh[:, :8], basis]))
+            basis = xh[:, nx:]
+        par = np.ascontiguousarray(np.hstack([xh[:, :nx], basis]))
         nh = d.horizon
-        out = np.empty((r, 2))
-        q = np.empty(2 * nh)
-        lo = np.empty((nh, 2))
-        hi = np.empty((nh, 2))
-        box = np.full(2 * nh, self.force_max / FORCE_SCALE)
+        out = np.empty((r, nc))
+        q = np.empty(nc * nh)
+        lo = np.empty((nh, nc))
+        hi = np.empty((nh, nc))
+        box = np.full(nc * nh, self.force_max / FORCE_SCALE)
         for t, i in enumerate(idx):
             plan = self._plan[i]
-            guess = np.zeros(2 * nh) if fresh[t] else np.r_[plan[2:], plan[-2:]]
+            guess = np.zeros(nc * nh) if fresh[t] else np.r_[plan[nc:], plan[-nc:]]
             _qp_data(par[t], guess, d.q_map, d.band_u, d.band_p, strokes[t], self._dstate[i], applied[t],
                      self.dparams, d.model.dt, self.damper_substeps, self.semi_active, q, lo, hi)
             lo_s, hi_s = (lo.ravel(), hi.ravel()) if self.semi_active else (-box, box)
@@ -744,11 +850,11 @@ class MPCController:
             sol = res.x if np.all(np.isfinite(res.x)) else guess
             sol = np.clip(sol, lo_s, hi_s)
             self._plan[i] = sol
-            u0 = sol[:2] * FORCE_SCALE
+            u0 = sol[:nc] * FORCE_SCALE
             self.force[i] = u0
             if self.semi_active:
-                for c in range(2):
-                    out[t, c] = current_for_force(u0[c], strokes[t, c], strokes[t, 2 + c], self._dstate[i, c, 0],
+                for c in range(nc):
+                    out[t, c] = current_for_force(u0[c], strokes[t, c], strokes[t, nc + c], self._dstate[i, c, 0],
                                                   self._dstate[i, c, 1], self.dparams[c])
             else:
                 out[t] = u0
