@@ -65,6 +65,11 @@ _CLASSES: dict[str, type[Policy]] = {
 }
 
 
+#: the family's environments by vehicle and model
+_FAMILY_ENVS = (("quarter", "semi-active", QUARTER_MR_ENV), ("full", "semi-active", FULL_MR_ENV),
+                ("quarter", "active", QUARTER_ACTIVE_ENV), ("full", "active", FULL_ACTIVE_ENV))
+
+
 def support_matrix() -> dict[str, dict[str, str]]:
     """name -> {env id: requirement} for the environments each policy runs on.
 
@@ -79,8 +84,7 @@ def support_matrix() -> dict[str, dict[str, str]]:
         if cls.needs_preview:
             req.append("preview_distance > 0")
         out[name] = {env: ", ".join(req) or "any"}
-        for kind, model, family_env in (("quarter", "semi-active", QUARTER_MR_ENV), ("full", "semi-active", FULL_MR_ENV),
-                                        ("quarter", "active", QUARTER_ACTIVE_ENV), ("full", "active", FULL_ACTIVE_ENV)):
+        for kind, model, family_env in _FAMILY_ENVS:
             if kind in cls.vehicles and model in cls.models:
                 out[name][family_env] = "preview_distance > 0" if cls.needs_preview else "any"
     return out
