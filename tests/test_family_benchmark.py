@@ -48,6 +48,25 @@ def test_the_grid_resumes_from_its_cells_and_the_table_orders_by_j(tmp_path, mon
     assert cell["cell"]["env_id"] == QUARTER_MR_ENV and len(cell["J_per_road"]) == 3
 
 
+def test_a_scenario_meets_the_nominal_roads_with_its_condition(tmp_path):
+    """The pothole scenario on the full car: its own cell file and table, the same roads as the
+    nominal cell, and a larger J on every road (the same controller meets the pothole on top)."""
+    from halfcar_gym import FULL_MR_ENV
+
+    kw = dict(realizations=3, duration=3.0, transient=0.5)
+    recs = fb.family_grid(["skyhook-continuous"], [10.0], FULL_MR_ENV, tmp_path, scenarios=("nominal", "pothole"),
+                          **kw)
+    nominal, pothole = recs
+    assert pothole["cell"]["scenario"] == "pothole" and "scenario" not in nominal["cell"]
+    assert (tmp_path / "cells" / "skyhook-continuous@10@pothole.json").is_file()
+    assert all(p > n for p, n in zip(pothole["J_per_road"], nominal["J_per_road"]))
+    table = fb.family_table(recs)
+    assert table.startswith("Scenario `nominal`") and "Scenario `pothole`" in table
+    with pytest.raises(ValueError, match="pothole"):     # the rear wheels leave it after the record
+        fb.family_grid(["soft"], [20.0], FULL_MR_ENV, tmp_path, scenarios=("pothole",), realizations=2,
+                       duration=0.2, transient=0.5)
+
+
 @pytest.mark.rl
 def test_the_package_trainer_trains_on_the_quarter_car_and_the_benchmark_runs_its_folder(tmp_path):
     """A SAC run on QuarterCarMR-v0 (held-out J on the family's evaluation), loaded by the registry

@@ -52,7 +52,8 @@ def register(sub) -> None:
     p.add_argument("--env", default="HalfCarMR-v0", type=lambda t: t.removeprefix("halfcar_gym/"),
                    choices=_args.VEHICLE_ENVS,
                    help="the vehicle (default HalfCarMR-v0): QuarterCarMR-v0 or FullCarMR-v0 benchmark the policies "
-                        "that drive them (cells and benchmark.md in --out; no scenarios, pairs, figures or workers)")
+                        "that drive them (cells and benchmark.md in --out, a table per --scenario; no pairs, figures "
+                        "or workers)")
     _args.add_figure_options(p)
     p.add_argument("--json", action="store_true",
                    help="print the cells as JSON records, one flat object per cell (J and every metric with "
@@ -105,7 +106,7 @@ def _family(args) -> int:
     from halfcar_gym.evaluation.family import family_grid, family_table
     from halfcar_gym.support.files import write_atomic
 
-    for flag, given in (("--scenario", args.scenarios), ("--paired", args.paired), ("--scheduler", args.scheduler)):
+    for flag, given in (("--paired", args.paired), ("--scheduler", args.scheduler)):
         if given:
             raise ValueError(f"{flag} applies to --env HalfCarMR-v0 only")
     env_id = f"halfcar_gym/{args.env}"
@@ -120,7 +121,8 @@ def _family(args) -> int:
                              "and training folders of its environment")
     out = _args.output_folder("--out", args.out)
     recs = family_grid(policies, args.speeds, env_id, out, realizations=args.realizations, duration=args.duration,
-                       transient=args.transient, seed=args.seed, progress=not args.json)
+                       transient=args.transient, seed=args.seed, progress=not args.json,
+                       scenarios=["nominal"] + [s for s in dict.fromkeys(args.scenarios or ()) if s != "nominal"])
     table = family_table(recs)
     write_atomic(out / "benchmark.md", table)
     if args.json:

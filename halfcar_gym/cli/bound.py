@@ -36,6 +36,10 @@ def register(sub) -> None:
                         "then the best one continues)")
     p.add_argument("--ftol", type=float, default=None,
                    help="stop when J falls by less than this share of itself in an iteration (default 1e-7)")
+    p.add_argument("--env", default="HalfCarMR-v0", type=lambda t: t.removeprefix("halfcar_gym/"),
+                   choices=_args.VEHICLE_ENVS,
+                   help="the vehicle (default HalfCarMR-v0): QuarterCarMR-v0 or FullCarMR-v0 optimise their corners' "
+                        "currents on the roads of `benchmark --env` (cells in the family's format, no active limit)")
     p.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     p.add_argument("--workers", type=_args.whole, default=2, help="local processes, >= 1 (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
@@ -53,7 +57,17 @@ def run(args) -> int:
     from halfcar_gym import MR_ENV
     from halfcar_gym.evaluation.benchmark import check_policies
 
-    check_policies(args.start_from, "--start-from", env_id=MR_ENV)
+    env_id = f"halfcar_gym/{args.env}"
+    if env_id == MR_ENV:
+        check_policies(args.start_from, "--start-from", env_id=MR_ENV)
+    else:
+        from halfcar_gym.baselines import support_matrix
+
+        drives = [n for n, envs in support_matrix().items() if env_id in envs]
+        for name in args.start_from:
+            if name not in drives:
+                raise ValueError(f"--start-from: {name!r} does not drive {args.env}; those that do: "
+                                 f"{', '.join(drives)}")
     out = _args.output_folder("--out", args.out)
     client = connect(args.scheduler) if args.scheduler else None
     try:
@@ -62,19 +76,22 @@ def run(args) -> int:
         recs = run_bound(args.speeds, out, realizations=args.realizations, duration=args.duration,
                          transient=args.transient, seed=args.seed, start_from=args.start_from,
                          workers=args.workers, scheduler=client, progress=not args.json, max_iter=args.max_iter,
-                         ftol=FTOL if args.ftol is None else args.ftol)
+                         ftol=FTOL if args.ftol is None else args.ftol, env_id=env_id)
     finally:
         if client is not None:
             client.close()
     if args.json:
         from halfcar_gym.evaluation.cells import flat_record
 
-        print(_args.dumps([flat_record(r) for r in recs]))
+        print(_args.dumps([flat_record(r) if env_id == MR_ENV else r for r in recs]))
         return 0
     for r in recs:
         c = r["cell"]
         extra = (f", preview {r['preview_distance']:g} m (stationary analysis)" if "preview_distance" in r
                  else f" ± {r['J_ci95']:.2g}, per road " + ", ".join(f"{j:.4g}" for j in r["J_per_road"]))
         print(f"{c['policy']} @ {c['speed']:g} m/s: J = {r['J']:.4g}{extra}")
-    print(f"wrote {out}/cells, {out}/bound, {out}/limits, {out}/cells.csv and {out}/bound.csv")
+    if env_id == MR_ENV:
+        print(f"wrote {out}/cells, {out}/bound, {out}/limits, {out}/cells.csv and {out}/bound.csv")
+    else:
+        print(f"wrote {out}/cells, {out}/bound and {out}/bound.csv")
     return 0

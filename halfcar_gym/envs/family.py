@@ -744,6 +744,11 @@ class VehicleVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
+    @property
+    def batch(self) -> VehicleBatch:
+        """The simulator behind the environment (all its cars)."""
+        return self._core.batch
+
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         """Reset every car (or those in ``options["reset_mask"]``); ``seed`` None, an int s (car i
         gets s + i) or one seed per car."""

@@ -35,11 +35,13 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from halfcar_gym import ACTIVE_ENV, MR_ENV
-from halfcar_gym.analysis.sensitivity import RoadProblem
+from halfcar_gym.analysis.sensitivity import RoadProblem, VehicleRoadProblem
 from halfcar_gym.envs.config import at_fixed_speed
+from halfcar_gym.envs.family import family_env_config
 from halfcar_gym.evaluation.benchmark import check_policies, resolve_policy, run_tasks
 from halfcar_gym.evaluation.cells import Cell, write_cells_csv
-from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, road_seeds
+from halfcar_gym.evaluation.evaluate import EvalResult, evaluate, evaluate_family, road_seeds
+from halfcar_gym.physics import vehicles
 from halfcar_gym.physics.metrics import METRIC_NAMES
 from halfcar_gym.physics.params import CONTROL_PERIOD, MRDamperParams
 from halfcar_gym.support.files import write_atomic, write_csv
@@ -68,16 +70,21 @@ def _steps(duration: float, transient: float, period: float = CONTROL_PERIOD) ->
     return int(round(transient / period)), int(round(duration / period))
 
 
-def road_problem(speed: float, road_seed: int, n_steps: int, n_transient: int) -> RoadProblem:
-    """The road met by the MR environment (default options) reset with ``road_seed``, as a RoadProblem.
+def road_problem(speed: float, road_seed: int, n_steps: int, n_transient: int,
+                 env_id: str = MR_ENV) -> RoadProblem | VehicleRoadProblem:
+    """The road met by the MR environment ``env_id`` (default options) reset with ``road_seed``, as a
+    RoadProblem (the half car) or a VehicleRoadProblem (the quarter and the full car).
 
-    The car is driven at constant currents while the profile grid under its front wheel is
-    recorded from the simulator's buffer, with the stretch behind it that the rear wheel reads.
+    The car is driven at constant currents while the profile grid under its front wheels is
+    recorded from the simulator's buffer, with the stretch behind it that the rear wheels read.
     """
-    env = gym.make_vec(MR_ENV, num_envs=1, vectorization_mode="vector_entry_point",
+    env = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point",
                        max_episode_steps=n_steps + 1, speed=float(speed))
     try:
         env.reset(seed=[int(road_seed)])
+        fam = family_env_config(env)
+        if fam is not None:
+            return _vehicle_road_problem(env, fam, n_steps, n_transient)
         batch = env.unwrapped.batch
         road, i0, lag = batch.road_buffer()
         nl = int(math.floor(lag[0]))
@@ -94,6 +101,26 @@ def road_problem(speed: float, road_seed: int, n_steps: int, n_transient: int) -
                            n_transient=n_transient, substeps=sub, dt=batch.dt)
     finally:
         env.close()
+
+
+def _vehicle_road_problem(env, cfg, n_steps: int, n_transient: int) -> VehicleRoadProblem:
+    """The road of a reset family vector env (one car) as a VehicleRoadProblem (see road_problem)."""
+    batch = env.unwrapped.batch
+    road, i0 = batch.road_buffer()
+    lag = vehicles.lags(cfg.vehicle, float(batch.speeds[0]), batch.dt)
+    nl = int(math.floor(float(lag.max())))
+    x0 = batch.state[0].copy()
+    pieces = [road[0, :, i0 - nl - 1: i0].copy()]
+    sub = batch.substeps
+    act = np.zeros((1, len(cfg.vehicle.corners)))
+    for _ in range(n_steps):
+        env.step(act)
+        road, i1 = batch.road_buffer()
+        pieces.append(road[0, :, i1 - sub: i1].copy())
+    pieces.append(road[0, :, i1: i1 + 1].copy())
+    return VehicleRoadProblem(vehicle=cfg.vehicle, road=np.concatenate(pieces, axis=1), i0=nl + 1, lag=lag, x0=x0,
+                              n_steps=n_steps, n_transient=n_transient, substeps=sub, dt=batch.dt,
+                              weights=tuple(cfg.weights))
 
 
 class _Recorder:
@@ -115,10 +142,10 @@ class _Recorder:
 
 
 class _Replay:
-    """A policy that plays given current histories (T, N, 2) [A] as normalised actions."""
+    """A policy that plays given current histories (T, N, C) [A] as normalised actions."""
 
-    def __init__(self, currents: np.ndarray):
-        half = 0.5 * _CURRENT_MAX
+    def __init__(self, currents: np.ndarray, current_max=_CURRENT_MAX):
+        half = 0.5 * np.asarray(current_max, dtype=np.float64)
         self.actions = np.asarray(currents, dtype=np.float64) / half - 1.0
         self.t = 0
 
@@ -131,29 +158,56 @@ class _Replay:
         return act, state
 
 
-def policy_currents(name: str, speed: float, *, speed_index: int, realizations: int, duration: float,
-                    transient: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Current histories (R, T, 2) [A] of policy ``name`` on the benchmark's roads and its J per road.
+def _current_max(env_id: str) -> np.ndarray:
+    """Each corner's largest current [A] in the MR environment ``env_id`` (default options)."""
+    if env_id == MR_ENV:
+        return np.full(2, _CURRENT_MAX)
+    env = gym.make(env_id)
+    try:
+        return np.array([c.damper.current_max for c in family_env_config(env).vehicle.corners])
+    finally:
+        env.close()
 
-    The policy runs through :func:`~halfcar_gym.evaluation.evaluate` on its own environment, as in
-    its benchmark cell; the currents are its actions mapped as the MR environment maps them.
+
+def policy_currents(name: str, speed: float, *, speed_index: int, realizations: int, duration: float,
+                    transient: float, seed: int, env_id: str = MR_ENV) -> tuple[np.ndarray, np.ndarray]:
+    """Current histories (R, T, C) [A] of policy ``name`` on the benchmark's roads and its J per road.
+
+    The policy runs through :func:`~halfcar_gym.evaluation.evaluate` (the family's
+    :func:`~halfcar_gym.evaluation.evaluate.evaluate_family`) on its own environment, as in its
+    benchmark cell; the currents are its actions mapped as the MR environment maps them.
     """
-    check_policies([name], "start_from", env_id=MR_ENV)
-    pol, env_id, kw = resolve_policy(name)
-    rec = _Recorder(pol)
-    res = evaluate(rec, speed, env_id=env_id, env_kwargs=at_fixed_speed(kw), realizations=realizations,
-                   duration=duration, transient=transient, seed=seed, speed_index=speed_index)
-    half = 0.5 * _CURRENT_MAX
+    if env_id == MR_ENV:
+        check_policies([name], "start_from", env_id=MR_ENV)
+        pol, pol_env, kw = resolve_policy(name)
+        rec = _Recorder(pol)
+        j_road = evaluate(rec, speed, env_id=pol_env, env_kwargs=at_fixed_speed(kw), realizations=realizations,
+                          duration=duration, transient=transient, seed=seed, speed_index=speed_index).J_per_road
+    else:
+        from halfcar_gym import registry
+
+        probe = gym.make(env_id, speed=float(speed))
+        rec = _Recorder(registry.make(name, probe))
+        probe.close()
+        j_road = np.array(evaluate_family(rec, speed, env_id, realizations=realizations, duration=duration,
+                                          transient=transient, seed=seed, speed_index=speed_index)["J_per_road"])
+    half = 0.5 * _current_max(env_id)
     act = np.clip(np.stack(rec.actions), -1.0, 1.0)
-    return np.transpose(half + half * act, (1, 0, 2)), res.J_per_road
+    return np.transpose(half + half * act, (1, 0, 2)), j_road
 
 
 def resimulate(currents: np.ndarray, speed: float, *, speed_index: int, duration: float, transient: float,
-               seed: int) -> EvalResult:
-    """Play current histories (R, T, 2) [A] on the first R benchmark roads of the speed in the MR
-    environment and measure them exactly as the benchmark measures a policy."""
+               seed: int, env_id: str = MR_ENV) -> EvalResult | dict[str, Any]:
+    """Play current histories (R, T, C) [A] on the first R benchmark roads of the speed in the MR
+    environment ``env_id`` and measure them exactly as the benchmark measures a policy (an
+    EvalResult for the half car, :func:`~halfcar_gym.evaluation.evaluate.evaluate_family`'s record
+    for the family)."""
     currents = np.asarray(currents, dtype=np.float64)
-    return evaluate(_Replay(np.transpose(currents, (1, 0, 2))), speed, env_id=MR_ENV, realizations=currents.shape[0],
+    replay = _Replay(np.transpose(currents, (1, 0, 2)), _current_max(env_id))
+    if env_id != MR_ENV:
+        return evaluate_family(replay, speed, env_id, realizations=currents.shape[0], duration=duration,
+                               transient=transient, seed=seed, speed_index=speed_index)
+    return evaluate(replay, speed, env_id=MR_ENV, realizations=currents.shape[0],
                     duration=duration, transient=transient, seed=seed, speed_index=speed_index)
 
 
@@ -166,7 +220,9 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
     iteration.  Returns the best currents, their smoothed and exact J, the J of every
     start (exact model) and of every probe, the iterations and function evaluations.
     """
-    bounds = [(0.0, float(problem.current_max[k % 2])) for k in range(2 * problem.n_steps)]
+    cmax = np.asarray(problem.current_max, dtype=np.float64)
+    nc = cmax.size
+    bounds = [(0.0, float(cmax[k % nc])) for k in range(nc * problem.n_steps)]
 
     def fun(u):
         j, g = problem.J_and_gradient(u)
@@ -185,7 +241,7 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
     probes = {}
     n_fev = 0
     for name, u in starts.items():
-        r = run(np.clip(np.asarray(u, dtype=np.float64).ravel(), 0.0, _CURRENT_MAX), probe_iter)
+        r = run(np.clip(np.asarray(u, dtype=np.float64), 0.0, cmax).ravel(), probe_iter)
         probes[name] = r
         n_fev += r.nfev
     best = min(probes, key=lambda k: probes[k].fun)
@@ -197,12 +253,12 @@ def optimise_currents(problem: RoadProblem, starts: dict[str, np.ndarray], *, ma
         n_it += r2.nit
         if r2.fun <= r.fun:
             r = r2
-    u = r.x.reshape(problem.n_steps, 2)
+    u = r.x.reshape(problem.n_steps, nc)
     # never worse than the best start on the exact model
     j_exact = problem.J(u, smooth=False)
     first = min(start_J, key=start_J.get)
     if not j_exact <= start_J[first]:
-        u, j_exact = np.clip(np.asarray(starts[first], dtype=np.float64), 0.0, _CURRENT_MAX), start_J[first]
+        u, j_exact = np.clip(np.asarray(starts[first], dtype=np.float64), 0.0, cmax), start_J[first]
     return {"currents": u, "J_smoothed": float(problem.J(u)), "J_exact": float(j_exact), "best_start": best,
             "start_J": start_J, "probe_J": {k: float(v.fun) for k, v in probes.items()}, "iterations": int(n_it),
             "evaluations": int(n_fev), "message": str(r.message)}
@@ -213,18 +269,19 @@ def _road_task(task: dict[str, Any]) -> dict[str, Any]:
     """Optimise one road (a task of :func:`run_bound`); returns its JSON-ready record."""
     t0, c0 = time.perf_counter(), time.process_time()
     cell = Cell(**task["cell"])
+    env_id = task.get("env_id", MR_ENV)
     n_trans, n_rec = _steps(cell.duration, cell.transient)
     k = task["road"]
-    problem = road_problem(cell.speed, task["road_seed"], n_trans + n_rec, n_trans)
+    problem = road_problem(cell.speed, task["road_seed"], n_trans + n_rec, n_trans, env_id)
     starts = {name: np.asarray(u, dtype=np.float64) for name, u in task["starts"].items()}
     res = optimise_currents(problem, starts, max_iter=task["max_iter"], probe_iter=task["probe_iter"],
                             tol=task["ftol"])
     t_opt, c_opt = time.perf_counter() - t0, time.process_time() - c0
     # the benchmark's measurement: the environment on roads 0..k, the others at constant currents
-    cur = np.full((k + 1, problem.n_steps, 2), 0.75)
+    cur = np.broadcast_to(0.5 * problem.current_max, (k + 1, problem.n_steps, problem.current_max.size)).copy()
     cur[k] = res["currents"]
-    j_env = float(resimulate(cur, cell.speed, speed_index=cell.speed_index, duration=cell.duration,
-                             transient=cell.transient, seed=cell.seed).J_per_road[k])
+    j_env = float(_J_per_road(resimulate(cur, cell.speed, speed_index=cell.speed_index, duration=cell.duration,
+                                         transient=cell.transient, seed=cell.seed, env_id=env_id))[k])
     return {"cell": asdict(cell), "road": k, "road_seed": task["road_seed"], "starts": sorted(starts),
             "iteration_limits": [task["max_iter"], task["probe_iter"]], "ftol": task["ftol"],
             "J": j_env, "J_optimiser": res["J_smoothed"], "J_optimiser_exact_model": res["J_exact"],
@@ -235,6 +292,11 @@ def _road_task(task: dict[str, Any]) -> dict[str, Any]:
             "cpu_seconds": time.process_time() - c0, "currents": res["currents"].tolist()}
 
 
+def _J_per_road(res) -> np.ndarray:
+    """J per road of :func:`resimulate`'s result (an EvalResult or the family's record)."""
+    return np.asarray(res["J_per_road"] if isinstance(res, dict) else res.J_per_road, dtype=np.float64)
+
+
 # ---------------------------------------------------------------------------- the grid
 def _road_path(out: Path, cell: Cell, k: int) -> Path:
     return out / "bound" / cell.filename.removesuffix(".json") / f"road_{k:04d}.json"
@@ -243,8 +305,11 @@ def _road_path(out: Path, cell: Cell, k: int) -> Path:
 def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: int = 10, duration: float = 20.0,
               transient: float = 2.0, seed: int = 0, start_from: Sequence[str] = DEFAULT_STARTS, workers: int = 2,
               scheduler=None, progress: bool = True, max_iter: int = 1500,
-              probe_iter: int = PROBE_ITER, ftol: float = FTOL) -> list[dict[str, Any]]:
+              probe_iter: int = PROBE_ITER, ftol: float = FTOL, env_id: str = MR_ENV) -> list[dict[str, Any]]:
     """The clairvoyant bound on every benchmark road of the grid, and the active car's limit per speed.
+
+    ``env_id``: the half car (default) or a family MR vehicle (QuarterCarMR-v0, FullCarMR-v0: its
+    cells in the family's format, :mod:`halfcar_gym.evaluation.family`, and no active-car limit).
 
     Each road's optimum is written to ``out/bound/clairvoyant@<speed>/road_<k>.json`` as soon as
     it is found (atomic rename); a run resumes from the roads on disk computed for the same
@@ -257,7 +322,9 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
     ``out/bound.csv``, one row per road (:func:`road_row`).  Returns the clairvoyant records,
     then the limit records.
     """
-    check_policies(start_from, "start_from", env_id=MR_ENV)
+    family = env_id != MR_ENV
+    if not family:
+        check_policies(start_from, "start_from", env_id=MR_ENV)
     out = Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     (out / "limits").mkdir(parents=True, exist_ok=True)
@@ -281,10 +348,10 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         if not todo:
             continue
         hist = {name: policy_currents(name, cell.speed, speed_index=cell.speed_index, realizations=cell.realizations,
-                                      duration=cell.duration, transient=cell.transient, seed=cell.seed)
+                                      duration=cell.duration, transient=cell.transient, seed=cell.seed, env_id=env_id)
                 for name in starts_req}
-        tasks += [{"cell": asdict(cell), "road": k, "road_seed": seeds[k], "max_iter": max_iter, "ftol": ftol,
-                   "probe_iter": probe_iter, "starts": {n: h[0][k] for n, h in hist.items()},
+        tasks += [{"cell": asdict(cell), "env_id": env_id, "road": k, "road_seed": seeds[k], "max_iter": max_iter,
+                   "ftol": ftol, "probe_iter": probe_iter, "starts": {n: h[0][k] for n, h in hist.items()},
                    "start_J_env": {n: float(h[1][k]) for n, h in hist.items()}} for k in todo]
     bar = None
     if progress and tasks:
@@ -306,7 +373,11 @@ def run_bound(speeds: Sequence[float], out: str | os.PathLike, *, realizations: 
         run_tasks(_road_task, tasks, finish, workers=workers, scheduler=scheduler)
     if bar is not None:
         bar.close()
-    records = [_cell_record(out, cell) for cell in cells]
+    records = [_cell_record(out, cell, env_id) for cell in cells]
+    if family:
+        write_csv(out / "bound.csv", [road_row(json.loads(_road_path(out, c, k).read_text()))
+                                      for c in cells for k in range(c.realizations)])
+        return records
     limits = []
     for cell in cells:
         lim = lq_preview_limit(cell.speed)
@@ -334,21 +405,24 @@ def road_row(rec: dict[str, Any]) -> dict[str, Any]:
             **{f"start_J_{name}": j for name, j in sorted(rec["start_J"].items())}}
 
 
-def _cell_record(out: Path, cell: Cell) -> dict[str, Any]:
+def _cell_record(out: Path, cell: Cell, env_id: str = MR_ENV) -> dict[str, Any]:
     """The benchmark cell of the clairvoyant histories of a speed, measured by the environment."""
     roads = [json.loads(_road_path(out, cell, k).read_text()) for k in range(cell.realizations)]
     cur = np.array([r["currents"] for r in roads])
     res = resimulate(cur, cell.speed, speed_index=cell.speed_index, duration=cell.duration,
-                     transient=cell.transient, seed=cell.seed)
-    rec = {"cell": asdict(cell), "policy_digest": None, "env_id": MR_ENV, "rms": res.rms, "ci95": res.ci95,
-           "J": res.J, "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
-           "J_per_road": [None if np.isnan(j) else float(j) for j in res.J_per_road],
-           "J_optimiser_per_road": [r["J_optimiser"] for r in roads],
-           "start_J_per_road": {n: [r["start_J"][n] for r in roads] for n in roads[0]["start_J"]},
-           "best_start_per_road": [r["best_start"] for r in roads],
-           "seconds_per_road": [r["seconds"] for r in roads],
-           "cpu_seconds_per_road": [r["cpu_seconds"] for r in roads],
-           "note": "local optimum of a non-convex problem: an upper estimate of the clairvoyant optimum"}
+                     transient=cell.transient, seed=cell.seed, env_id=env_id)
+    if env_id == MR_ENV:
+        rec = {"cell": asdict(cell), "policy_digest": None, "env_id": MR_ENV, "rms": res.rms, "ci95": res.ci95,
+               "J": res.J, "J_ci95": res.J_ci95, "realizations": res.realizations, "diverged": res.diverged,
+               "J_per_road": [None if np.isnan(j) else float(j) for j in res.J_per_road]}
+    else:                                        # the family's cell (halfcar_gym.evaluation.family)
+        rec = {"cell": {"env_id": env_id, **asdict(cell)}, **res}
+    rec |= {"J_optimiser_per_road": [r["J_optimiser"] for r in roads],
+            "start_J_per_road": {n: [r["start_J"][n] for r in roads] for n in roads[0]["start_J"]},
+            "best_start_per_road": [r["best_start"] for r in roads],
+            "seconds_per_road": [r["seconds"] for r in roads],
+            "cpu_seconds_per_road": [r["cpu_seconds"] for r in roads],
+            "note": "local optimum of a non-convex problem: an upper estimate of the clairvoyant optimum"}
     write_atomic(out / "cells" / cell.filename, json.dumps(rec, indent=1))
     return rec
 

@@ -98,7 +98,8 @@ def check_scenario(name: str, env_id: str, env_kwargs: dict[str, Any], *, speeds
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             options = {**s.env_kwargs, **({"events": list(s.events)} if s.events else {})}
             raise ValueError(f"scenario {name!r}: {env_id} refuses its options {options} ({reason})") from None
-        wheelbase = env.unwrapped.config.vehicle.wheelbase
+        veh = env.unwrapped.config.vehicle
+        wheelbase = veh.wheelbase if hasattr(veh, "wheelbase") else float(veh.delays.max())   # the family's
         env.close()
         try:
             check_events_recorded(kw.get("events", ()), v, transient, duration, wheelbase)
