@@ -26,7 +26,7 @@ def batch_problem(n_steps, n_transient, seed=11, n_cars=1):
     cars = HalfCarBatch(n_cars, min_speed=SPEED)
     cars.reset(SPEED, [np.random.default_rng(seed) for _ in range(n_cars)])
     road, i0, lag = cars.road_buffer()
-    prob = RoadProblem(road=road[0].copy(), i0=i0, lag=float(lag[0]), x0=cars.state[0].copy(), n_steps=n_steps,
+    prob = RoadProblem.half_car(road=road[0].copy(), i0=i0, lag=float(lag[0]), x0=cars.state[0].copy(), n_steps=n_steps,
                        n_transient=n_transient)
     return prob, cars
 

@@ -63,7 +63,7 @@ def test_the_adjoints_forward_pass_is_the_kernel_for_a_changed_damper():
     cars.reset(SPEED, [np.random.default_rng(11) for _ in range(2)])
     road, i0, lag = cars.road_buffer()
     kw = dict(road=road[0].copy(), i0=i0, lag=float(lag[0]), x0=cars.state[0].copy(), n_steps=30, n_transient=5)
-    prob = RoadProblem(**kw, damper_front=CHANGED, damper_rear=CHANGED)
+    prob = RoadProblem.half_car(**kw, damper_front=CHANGED, damper_rear=CHANGED)
     u = np.random.default_rng(1).uniform(0.0, 1.5, (2, 30, 2))
     acc = np.zeros((2, 8))
     for t in range(30):
@@ -73,7 +73,7 @@ def test_the_adjoints_forward_pass_is_the_kernel_for_a_changed_damper():
     direct = weighted_sum(acc / 25, weight_vector())
     for k in range(2):
         assert prob.J(u[k], smooth=False) == pytest.approx(direct[k], rel=1e-12)
-    assert abs(RoadProblem(**kw).J(u[0], smooth=False) / direct[0] - 1) > 1e-3
+    assert abs(RoadProblem.half_car(**kw).J(u[0], smooth=False) / direct[0] - 1) > 1e-3
 
 
 def test_the_damper_equations_are_written_once():

@@ -1,5 +1,6 @@
-"""The clairvoyant bound of the vehicle family: the corners' adjoint against the half car's and
-against central differences, the recorded roads against the policies', the bound below its starts."""
+"""The clairvoyant bound of the vehicle family: the corners' adjoint against central differences
+(with anti-roll bars), the recorded roads against the policies', the bound below its starts.  The
+half car's problem, the same code, is checked against its own kernel in test_bound.py."""
 
 import json
 
@@ -7,30 +8,14 @@ import numpy as np
 import pytest
 
 from halfcar_gym import FULL_MR_ENV, QUARTER_MR_ENV
-from halfcar_gym.analysis.sensitivity import RoadProblem, VehicleRoadProblem
+from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.evaluation import bound
 from halfcar_gym.evaluation.evaluate import road_seeds
 from halfcar_gym.evaluation.family import family_grid, family_table
 from halfcar_gym.physics import vehicles
-from halfcar_gym.physics.simulator import HalfCarBatch
 
 SPEED = 12.0
 SMALL = dict(realizations=2, duration=0.5, transient=0.1, seed=5)
-
-
-def test_the_corners_adjoint_of_the_half_car_is_the_half_cars_own():
-    cars = HalfCarBatch(1, min_speed=SPEED)
-    cars.reset(SPEED, [np.random.default_rng(11)])
-    road, i0, lag = cars.road_buffer()
-    kw = dict(i0=i0, x0=cars.state[0].copy(), n_steps=60, n_transient=10)
-    half = RoadProblem(road=road[0].copy(), lag=float(lag[0]), **kw)
-    fam = VehicleRoadProblem(vehicle=vehicles.half_car(), road=road[0][None, :].copy(), lag=np.array([0.0, lag[0]]),
-                             **kw)
-    u = np.random.default_rng(0).uniform(0.0, 1.5, (60, 2))
-    assert fam.J(u, smooth=False) == pytest.approx(half.J(u, smooth=False), rel=1e-12)
-    (j_f, g_f), (j_h, g_h) = fam.J_and_gradient(u), half.J_and_gradient(u)
-    assert j_f == pytest.approx(j_h, rel=1e-12)
-    np.testing.assert_allclose(g_f, g_h, rtol=1e-9, atol=1e-9 * np.abs(g_h).max())
 
 
 @pytest.mark.parametrize("env_id", [QUARTER_MR_ENV, FULL_MR_ENV])
@@ -38,7 +23,7 @@ def test_the_adjoint_gradient_is_the_central_difference(env_id):
     prob = bound.road_problem(SPEED, 7, 60, 10, env_id)
     if env_id == FULL_MR_ENV:               # with anti-roll bars, which couple the corners
         veh = vehicles.full_car(anti_roll_front=2e4, anti_roll_rear=1e4)
-        prob = VehicleRoadProblem(vehicle=veh, road=prob.road, i0=prob.i0, lag=prob.lag, x0=prob.x0, n_steps=60,
+        prob = RoadProblem(vehicle=veh, road=prob.road, i0=prob.i0, lag=prob.lag, x0=prob.x0, n_steps=60,
                                   n_transient=10)
     rng = np.random.default_rng(0)
     u = rng.uniform(0.1, 1.4, (60, prob.n_corners))

@@ -1,20 +1,22 @@
 """Gradient of the benchmark's J with respect to the whole current history: a discrete adjoint.
 
-The forward pass repeats the integrator of :func:`halfcar_gym.physics.kernels.advance` for one car on
-a known road: RK4 sub-steps of ``dt`` (0.5 ms by default), the currents held over each control
-period of ``substeps`` sub-steps (no current lag), the right-hand side of Eqs. (4)-(13) with the
-modified Bouc-Wen dampers (n = 1).  J is Eq. (26) with the paper's weights over the recorded
-window, each metric sampled at the start of every sub-step as the kernel samples it:
-``J = sum_q rho_q mean_j m_q(x_j)^2`` over the sub-steps j of the last ``n_record`` control
-periods.
+The forward pass repeats the integrator of :mod:`halfcar_gym.physics.vehicle_kernel` for one
+vehicle of the family (the half car, the quarter car, the full car: :mod:`halfcar_gym.physics.vehicles`)
+on known road tracks: RK4 sub-steps of ``dt`` (0.5 ms by default), the currents held over each
+control period of ``substeps`` sub-steps (no current lag), the right-hand side of Eqs. (4)-(13)
+per corner with the modified Bouc-Wen dampers (n = 1), linear tyres, no end stops.  J is Eq. (26)
+over the vehicle's metrics over the recorded window, each metric sampled at the start of every
+sub-step as the kernel samples it: ``J = sum_q rho_q mean_j m_q(x_j)^2`` over the sub-steps j of
+the last ``n_record`` control periods.
 
-The right-hand side is the kernel's (:func:`halfcar_gym.physics.kernels._rhs`, with the dampers
-of :func:`halfcar_gym.physics.damper.mr_damper`); the backward pass is the exact adjoint of those
-arithmetic steps (reverse-mode, hand-derived vector-Jacobian products of the right-hand side), so
-the gradient is that of the discrete J, not of a continuous-time approximation.  The Bouc-Wen law
+The right-hand side is the kernel's (:func:`halfcar_gym.physics.vehicle_kernel._rhs`, with the
+dampers of :func:`halfcar_gym.physics.damper.mr_damper`); the backward pass is the exact adjoint of
+those arithmetic steps (reverse-mode, hand-derived vector-Jacobian products of the right-hand side),
+so the gradient is that of the discrete J, not of a continuous-time approximation.  The Bouc-Wen law
 has |v| and |z|, which have no derivative at 0; here (and only here, for the optimiser) they are
 smoothed as ``sqrt(v^2 + eps_v^2)`` and ``sqrt(z^2 + eps_z^2)``; with ``eps_v = eps_z = 0`` the
-forward pass is the model itself.
+forward pass is the model itself.  The half car's kernel (:mod:`halfcar_gym.physics.kernels`) has
+the same arithmetic, so :meth:`RoadProblem.half_car` is the half car's problem.
 """
 
 from __future__ import annotations
@@ -25,12 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from halfcar_gym.physics import kernels, vehicle_kernel, vehicles
+from halfcar_gym.physics import vehicle_kernel, vehicles
 from halfcar_gym.physics.kernels import SEMI_ACTIVE
-from halfcar_gym.physics.metrics import weight_vector
 from halfcar_gym.physics.params import MRDamperParams, ParameterError, VehicleParams
 
-__all__ = ["RoadProblem", "VehicleRoadProblem", "DEFAULT_EPS_V", "DEFAULT_EPS_Z"]
+__all__ = ["RoadProblem", "DEFAULT_EPS_V", "DEFAULT_EPS_Z"]
 
 #: Smoothing of |v| in the optimiser [m s^-1]: far below the damper's typical internal rates (0.1 m/s).
 DEFAULT_EPS_V = 1e-3
@@ -38,7 +39,6 @@ DEFAULT_EPS_V = 1e-3
 DEFAULT_EPS_Z = 1e-5
 
 _FAST = {"contract", "arcp", "nsz"}
-_DF, _DR, _INV = kernels._DF, kernels._DR, kernels._INV
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
@@ -81,284 +81,11 @@ def _damper_vjp(yb, vb, yw, vw, y1, z, k1, k2, alpha, c1, c2, ic, beta, gamma, a
     return g_yb, g_vb, g_yw, g_vw, g_y1, g_z
 
 
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _rhs(x, hf, hr, p, cof, eps_v, eps_z, dx):
-    """dx/dt of the semi-active half car with smoothed dampers: the kernel's right-hand side."""
-    return kernels._rhs(x, hf, hr, p, kernels.SEMI_ACTIVE, cof, dx, eps_v, eps_z)
-
-
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _rhs_vjp(x, p, cof, eps_v, eps_z, gdx, g_uf, g_ur, gx, gcof):
-    """Add ``(d dx/dx)' gdx`` (plus the force outputs' gradients g_uf, g_ur) to gx, and the
-    gradients of the coefficients (alpha, C1, C2 front, then rear) to gcof[0:6]."""
-    im, iinertia, imf, imr = p[_INV], p[_INV + 1], p[_INV + 2], p[_INV + 3]
-    kf, kr, ktf, ktr, a, b = p[4], p[5], p[8], p[9], p[10], p[11]
-    yc, vc, th, om, yf, vf, yr, vr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
-    ybf = yc + a * th
-    vbf = vc + a * om
-    ybr = yc - b * th
-    vbr = vc - b * om
-    g_sf = im * gdx[1] + a * iinertia * gdx[3] - imf * gdx[5]
-    g_sr = im * gdx[1] - b * iinertia * gdx[3] - imr * gdx[7]
-    gx[1] += gdx[0]
-    gx[3] += gdx[2]
-    gx[4] += -ktf * imf * gdx[5] + kf * g_sf
-    gx[5] += gdx[4]
-    gx[6] += -ktr * imr * gdx[7] + kr * g_sr
-    gx[7] += gdx[6]
-    g_ybf = -kf * g_sf
-    g_ybr = -kr * g_sr
-    gb, gvb, gw, gvw, gy1, gz = _damper_vjp(ybf, vbf, yf, vf, x[8], x[9], p[_DF], p[_DF + 1], cof[0], cof[1],
-                                            cof[2], cof[6], p[_DF + 8], p[_DF + 9], p[_DF + 10], eps_v, eps_z,
-                                            g_sf + g_uf, gdx[8], gdx[9], gcof[0:3])
-    g_ybf += gb
-    g_vbf = gvb
-    gx[4] += gw
-    gx[5] += gvw
-    gx[8] += gy1
-    gx[9] += gz
-    gb, gvb, gw, gvw, gy1, gz = _damper_vjp(ybr, vbr, yr, vr, x[10], x[11], p[_DR], p[_DR + 1], cof[3], cof[4],
-                                            cof[5], cof[7], p[_DR + 8], p[_DR + 9], p[_DR + 10], eps_v, eps_z,
-                                            g_sr + g_ur, gdx[10], gdx[11], gcof[3:6])
-    g_ybr += gb
-    g_vbr = gvb
-    gx[6] += gw
-    gx[7] += gvw
-    gx[10] += gy1
-    gx[11] += gz
-    gx[0] += g_ybf + g_ybr
-    gx[2] += a * g_ybf - b * g_ybr
-    gx[1] += g_vbf + g_vbr
-    gx[3] += a * g_vbf - b * g_vbr
-
-
-@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _heights(row, i, nl, fr):
-    """Front and rear road heights at sub-step start, middle and end, as kernels.advance reads them."""
-    hf0 = row[i]
-    hf1 = row[i + 1]
-    hr0 = kernels._road_at(row, i - nl - 1, 1.0 - fr)
-    hr1 = kernels._road_at(row, i - nl, 1.0 - fr)
-    return hf0, hf1, 0.5 * (hf0 + hf1), hr0, hr1, 0.5 * (hr0 + hr1)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient, w, eps_v, eps_z, states, grad,
-               want_grad):
-    """J over the recorded window and, if ``want_grad``, its gradient (T, 2) in ``grad``.
-
-    currents (T, 2) [A], one row per control period; states (T * substeps, 12) receives the
-    state at every sub-step start.  Returns J, or NaN if the state left |x| < 100.
-    """
-    n_steps = currents.shape[0]
-    n_tot = n_steps * substeps
-    j_rec = n_transient * substeps
-    scale = 1.0 / ((n_tot - j_rec) * 1.0)
-    nl = int(math.floor(lag))
-    fr = lag - nl
-    half = 0.5 * dt
-    sixth = dt / 6.0
-    a, b = p[10], p[11]
-    x = x0.copy()
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    xs = np.empty(12)
-    cof = np.zeros(8)
-    total = 0.0
-    for t in range(n_steps):
-        kernels._coefficients(p, kernels.SEMI_ACTIVE, currents[t, 0], currents[t, 1], cof)
-        for s in range(substeps):
-            j = t * substeps + s
-            for q in range(12):
-                states[j, q] = x[q]
-            hf0, hf1, hfm, hr0, hr1, hrm = _heights(road, i0 + j, nl, fr)
-            uf, ur = _rhs(x, hf0, hr0, p, cof, eps_v, eps_z, k1)
-            if j >= j_rec:
-                m2 = x[0] + a * x[2] - x[4]
-                m3 = x[0] - b * x[2] - x[6]
-                m4 = x[4] - hf0
-                m5 = x[6] - hr0
-                total += (w[0] * k1[1] * k1[1] + w[1] * k1[3] * k1[3] + w[2] * m2 * m2 + w[3] * m3 * m3
-                          + w[4] * m4 * m4 + w[5] * m5 * m5 + w[6] * uf * uf + w[7] * ur * ur)
-            for q in range(12):
-                xs[q] = x[q] + half * k1[q]
-            _rhs(xs, hfm, hrm, p, cof, eps_v, eps_z, k2)
-            for q in range(12):
-                xs[q] = x[q] + half * k2[q]
-            _rhs(xs, hfm, hrm, p, cof, eps_v, eps_z, k3)
-            for q in range(12):
-                xs[q] = x[q] + dt * k3[q]
-            _rhs(xs, hf1, hr1, p, cof, eps_v, eps_z, k4)
-            for q in range(12):
-                x[q] += sixth * (k1[q] + 2.0 * (k2[q] + k3[q]) + k4[q])
-        for q in range(12):
-            if not abs(x[q]) < 100.0:
-                return np.nan
-    J = total * scale
-    if not want_grad:
-        return J
-    lam = np.zeros(12)
-    gx = np.empty(12)
-    g1 = np.empty(12)
-    g2 = np.empty(12)
-    g3 = np.empty(12)
-    g4 = np.empty(12)
-    gx2 = np.empty(12)
-    x2 = np.empty(12)
-    x3 = np.empty(12)
-    x4 = np.empty(12)
-    gcof = np.zeros(6)
-    for t in range(n_steps - 1, -1, -1):
-        kernels._coefficients(p, kernels.SEMI_ACTIVE, currents[t, 0], currents[t, 1], cof)
-        gcof[:] = 0.0
-        for s in range(substeps - 1, -1, -1):
-            j = t * substeps + s
-            xj = states[j]
-            hf0, hf1, hfm, hr0, hr1, hrm = _heights(road, i0 + j, nl, fr)
-            uf, ur = _rhs(xj, hf0, hr0, p, cof, eps_v, eps_z, k1)
-            for q in range(12):
-                x2[q] = xj[q] + half * k1[q]
-            _rhs(x2, hfm, hrm, p, cof, eps_v, eps_z, k2)
-            for q in range(12):
-                x3[q] = xj[q] + half * k2[q]
-            _rhs(x3, hfm, hrm, p, cof, eps_v, eps_z, k3)
-            for q in range(12):
-                x4[q] = xj[q] + dt * k3[q]
-            # x' = x + dt/6 (k1 + 2 k2 + 2 k3 + k4): gradients of the stage rates
-            for q in range(12):
-                gx[q] = lam[q]
-                g4[q] = sixth * lam[q]
-                g3[q] = 2.0 * sixth * lam[q]
-                g2[q] = 2.0 * sixth * lam[q]
-                g1[q] = sixth * lam[q]
-            gx2[:] = 0.0
-            _rhs_vjp(x4, p, cof, eps_v, eps_z, g4, 0.0, 0.0, gx2, gcof)       # k4 = f(x + dt k3)
-            for q in range(12):
-                gx[q] += gx2[q]
-                g3[q] += dt * gx2[q]
-            gx2[:] = 0.0
-            _rhs_vjp(x3, p, cof, eps_v, eps_z, g3, 0.0, 0.0, gx2, gcof)       # k3 = f(x + dt/2 k2)
-            for q in range(12):
-                gx[q] += gx2[q]
-                g2[q] += half * gx2[q]
-            gx2[:] = 0.0
-            _rhs_vjp(x2, p, cof, eps_v, eps_z, g2, 0.0, 0.0, gx2, gcof)       # k2 = f(x + dt/2 k1)
-            for q in range(12):
-                gx[q] += gx2[q]
-                g1[q] += half * gx2[q]
-            guf = 0.0
-            gur = 0.0
-            if j >= j_rec:                                                    # the running cost at x_j
-                c = 2.0 * scale
-                g1[1] += c * w[0] * k1[1]
-                g1[3] += c * w[1] * k1[3]
-                g_m2 = c * w[2] * (xj[0] + a * xj[2] - xj[4])
-                g_m3 = c * w[3] * (xj[0] - b * xj[2] - xj[6])
-                g_m4 = c * w[4] * (xj[4] - hf0)
-                g_m5 = c * w[5] * (xj[6] - hr0)
-                gx[0] += g_m2 + g_m3
-                gx[2] += a * g_m2 - b * g_m3
-                gx[4] += -g_m2 + g_m4
-                gx[6] += -g_m3 + g_m5
-                guf = c * w[6] * uf
-                gur = c * w[7] * ur
-            _rhs_vjp(xj, p, cof, eps_v, eps_z, g1, guf, gur, gx, gcof)          # k1 = f(x)
-            for q in range(12):
-                lam[q] = gx[q]
-        # alpha, C1, C2 are linear in the current (section 4.3)
-        grad[t, 0] = p[_DF + 3] * gcof[0] + p[_DF + 5] * gcof[1] + p[_DF + 7] * gcof[2]
-        grad[t, 1] = p[_DR + 3] * gcof[3] + p[_DR + 5] * gcof[4] + p[_DR + 7] * gcof[5]
-    return J
-
-
-class _CurrentHistory:
-    """J and its gradient as functions of a current history: what both road problems share (their
-    compiled objective ``_objective``, ``n_inputs`` currents per control period)."""
-
-    def _check(self, currents) -> np.ndarray:
-        c = np.ascontiguousarray(np.reshape(np.asarray(currents, dtype=np.float64), (self.n_steps, self.n_inputs)))
-        if not np.all(np.isfinite(c)):
-            raise ValueError("currents must be finite")
-        return c
-
-    def _run(self, c, eps_v, eps_z, grad, want_grad) -> float:
-        return self._objective(c, self.x0, self.params, self.road, self.i0, self.lag, self.substeps, self.dt,
-                               self.n_transient, self._w, eps_v, eps_z, self._states, grad, want_grad)
-
-    def J(self, currents, *, smooth: bool = True) -> float:
-        """J of Eq. (26) over the recorded window for currents (n_steps, n_inputs) [A] (NaN if it blew
-        up); ``smooth=False``: with the exact |v|, |z| of the model."""
-        c = self._check(currents)
-        ev, ez = (self.eps_v, self.eps_z) if smooth else (0.0, 0.0)
-        return float(self._run(c, ev, ez, np.empty((0, self.n_inputs)), False))
-
-    def J_and_gradient(self, currents) -> tuple[float, np.ndarray]:
-        """Smoothed J and dJ/d currents (n_steps, n_inputs) [1/A]."""
-        c = self._check(currents)
-        grad = np.zeros((self.n_steps, self.n_inputs))
-        return float(self._run(c, self.eps_v, self.eps_z, grad, True)), grad
-
-
-@dataclass
-class RoadProblem(_CurrentHistory):
-    """J of one car on one known road as a function of its current history, with the gradient.
-
-    ``road`` is the profile grid (spacing V dt [m]) with the front wheel at grid point
-    ``i0 + j`` at sub-step j and the rear ``lag`` grid points behind (as
-    :func:`halfcar_gym.physics.kernels.advance` reads it); ``x0`` the state at the start (12 entries,
-    kernels' order); ``n_steps`` control periods of ``substeps`` sub-steps of ``dt`` [s], the
-    first ``n_transient`` of them not counted in J.
-    """
-
-    road: np.ndarray
-    i0: int
-    lag: float
-    x0: np.ndarray
-    n_steps: int
-    n_transient: int
-    substeps: int = 10
-    dt: float = 5e-4
-    vehicle: VehicleParams | None = None
-    damper_front: MRDamperParams | None = None
-    damper_rear: MRDamperParams | None = None
-    eps_v: float = DEFAULT_EPS_V
-    eps_z: float = DEFAULT_EPS_Z
-
-    def __post_init__(self):
-        front = self.damper_front or MRDamperParams()
-        rear = self.damper_rear or MRDamperParams()
-        for name, d in (("damper_front", front), ("damper_rear", rear)):
-            if d.n != 1.0:
-                raise ParameterError(f"{name}.n must be 1 for the adjoint (Eqs. 12-13 with n = 1), got {d.n}")
-            if d.current_time_constant != 0.0:
-                raise ParameterError(f"{name}.current_time_constant must be 0 (no current lag) for the "
-                                     f"adjoint, got {d.current_time_constant}")
-        if not 0 <= self.n_transient < self.n_steps:
-            raise ParameterError(f"n_transient must lie in [0, n_steps) = [0, {self.n_steps}), "
-                                 f"got {self.n_transient}")
-        self.current_max = np.array([front.current_max, rear.current_max])
-        self.params = kernels.pack_params(self.vehicle or VehicleParams(), front, rear)
-        self.road = np.ascontiguousarray(self.road, dtype=np.float64)
-        need = self.i0 + self.n_steps * self.substeps + 1
-        if self.road.shape[0] < need or self.i0 - math.floor(self.lag) - 1 < 0:
-            raise ParameterError(f"road must cover grid points {self.i0 - math.floor(self.lag) - 1} to {need - 1}, "
-                                 f"got {self.road.shape[0]} points")
-        self.x0 = np.ascontiguousarray(self.x0, dtype=np.float64)
-        self._states = np.empty((self.n_steps * self.substeps, kernels.N_STATES))
-        self._w = weight_vector()
-
-    n_inputs = 2                     # the front and rear currents
-    _objective = staticmethod(_objective)
-
-
-# ---------------------------------------------------------------------------- the vehicle family
 _VH, _VCS, _VDA = vehicle_kernel.HEAD, vehicle_kernel.CORNER_SIZE, vehicle_kernel.DAMPER_AT
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _vehicle_rhs_vjp(x, p, cof, eps_v, eps_z, gdx, g_u, gx, gcof):
+def _rhs_vjp(x, p, cof, eps_v, eps_z, gdx, g_u, gx, gcof):
     """Add ``(d dx/dx)' gdx`` (plus the corners' force outputs' gradients g_u) to gx for the
     semi-active vehicle of :func:`halfcar_gym.physics.vehicle_kernel._rhs` (linear tyres, no end
     stops), and the gradients of each corner's (alpha, C1, C2) to gcof[3 j: 3 j + 3]."""
@@ -424,10 +151,9 @@ def _vehicle_rhs_vjp(x, p, cof, eps_v, eps_z, gdx, g_u, gx, gcof):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _vehicle_objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient, w, eps_v, eps_z, states, grad,
-                       want_grad):
-    """J of a family vehicle over the recorded window and, if ``want_grad``, its gradient (T, C) in
-    ``grad``: :func:`_objective` with the vehicle kernel's right-hand side, roads and metrics.
+def _objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient, w, eps_v, eps_z, states, grad,
+               want_grad):
+    """J of a vehicle over the recorded window and, if ``want_grad``, its gradient (T, C) in ``grad``.
 
     currents (T, C) [A]; road (tracks, M); lag (C,) grid units; states (T * substeps, S).
     """
@@ -520,17 +246,17 @@ def _vehicle_objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient
                 g2[q] = 2.0 * sixth * lam[q]
                 g1[q] = sixth * lam[q]
             gx2[:] = 0.0
-            _vehicle_rhs_vjp(x4, p, cof, eps_v, eps_z, g4, zero, gx2, gcof)      # k4 = f(x + dt k3)
+            _rhs_vjp(x4, p, cof, eps_v, eps_z, g4, zero, gx2, gcof)      # k4 = f(x + dt k3)
             for q in range(ns):
                 gx[q] += gx2[q]
                 g3[q] += dt * gx2[q]
             gx2[:] = 0.0
-            _vehicle_rhs_vjp(x3, p, cof, eps_v, eps_z, g3, zero, gx2, gcof)      # k3 = f(x + dt/2 k2)
+            _rhs_vjp(x3, p, cof, eps_v, eps_z, g3, zero, gx2, gcof)      # k3 = f(x + dt/2 k2)
             for q in range(ns):
                 gx[q] += gx2[q]
                 g2[q] += half * gx2[q]
             gx2[:] = 0.0
-            _vehicle_rhs_vjp(x2, p, cof, eps_v, eps_z, g2, zero, gx2, gcof)      # k2 = f(x + dt/2 k1)
+            _rhs_vjp(x2, p, cof, eps_v, eps_z, g2, zero, gx2, gcof)      # k2 = f(x + dt/2 k1)
             for q in range(ns):
                 gx[q] += gx2[q]
                 g1[q] += half * gx2[q]
@@ -553,7 +279,7 @@ def _vehicle_objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient
                         gx[4] += p[o + 1] * g_e
                     gx[ow + 2 * c] += g_t - g_e
                     gu[c] = c2 * w[nb + 2 * nc + c] * u[c]
-            _vehicle_rhs_vjp(xj, p, cof, eps_v, eps_z, g1, gu, gx, gcof)         # k1 = f(x)
+            _rhs_vjp(xj, p, cof, eps_v, eps_z, g1, gu, gx, gcof)         # k1 = f(x)
             for q in range(ns):
                 lam[q] = gx[q]
         for c in range(nc):                          # alpha, C1, C2 are linear in the current (section 4.3)
@@ -563,13 +289,15 @@ def _vehicle_objective(currents, x0, p, road, i0, lag, substeps, dt, n_transient
 
 
 @dataclass
-class VehicleRoadProblem(_CurrentHistory):
-    """J of one family vehicle (:class:`~halfcar_gym.physics.vehicles.Vehicle`, MR dampers) on its
-    known tracks as a function of its corners' current histories, with the gradient.
+class RoadProblem:
+    """J of one vehicle (:class:`~halfcar_gym.physics.vehicles.Vehicle`, MR dampers) on known road
+    tracks as a function of its corners' current histories, with the gradient.
 
-    As :class:`RoadProblem`: ``road`` (tracks, M) the grid (spacing V dt [m]) with the foremost
-    wheels at point ``i0 + j`` at sub-step j and wheel k ``lag[k]`` grid points behind; ``x0`` the
-    state at the start (the vehicle kernel's order); ``weights`` one per metric
+    ``road`` (tracks, M) is the profile grid (spacing V dt [m]) with the foremost wheels at grid
+    point ``i0 + j`` at sub-step j and wheel k ``lag[k]`` grid points behind (as
+    :func:`halfcar_gym.physics.vehicle_kernel.advance` reads it); ``x0`` the state at the start
+    (the vehicle kernel's order); ``n_steps`` control periods of ``substeps`` sub-steps of ``dt``
+    [s], the first ``n_transient`` of them not counted in J; ``weights`` one per metric
     (:func:`~halfcar_gym.physics.vehicle_simulator.metric_weights` by default).
     """
 
@@ -619,9 +347,42 @@ class VehicleRoadProblem(_CurrentHistory):
         self._w = np.asarray(w, dtype=np.float64)
         self._states = np.empty((self.n_steps * self.substeps, self.vehicle.n_states))
 
+    @classmethod
+    def half_car(cls, road, i0: int, lag: float, x0, n_steps: int, n_transient: int, *,
+                 vehicle: VehicleParams | None = None, damper_front: MRDamperParams | None = None,
+                 damper_rear: MRDamperParams | None = None, **kwargs) -> RoadProblem:
+        """The paper's half car (:func:`halfcar_gym.physics.vehicles.half_car`) on one road grid
+        ``road`` (M,), the rear wheel ``lag`` grid points behind the front, as the half-car kernel
+        (:func:`halfcar_gym.physics.kernels.advance`) reads it; ``x0`` in that kernel's order
+        (the same as the vehicle kernel's)."""
+        veh = vehicles.half_car(vehicle, damper_front, damper_rear)
+        return cls(vehicle=veh, road=np.asarray(road, dtype=np.float64)[None, :], i0=i0,
+                   lag=np.array([0.0, float(lag)]), x0=x0, n_steps=n_steps, n_transient=n_transient, **kwargs)
+
     @property
     def n_inputs(self) -> int:
         """Currents per control period: one per corner."""
         return self.n_corners
 
-    _objective = staticmethod(_vehicle_objective)
+    def _check(self, currents) -> np.ndarray:
+        c = np.ascontiguousarray(np.reshape(np.asarray(currents, dtype=np.float64), (self.n_steps, self.n_inputs)))
+        if not np.all(np.isfinite(c)):
+            raise ValueError("currents must be finite")
+        return c
+
+    def _run(self, c, eps_v, eps_z, grad, want_grad) -> float:
+        return _objective(c, self.x0, self.params, self.road, self.i0, self.lag, self.substeps, self.dt,
+                          self.n_transient, self._w, eps_v, eps_z, self._states, grad, want_grad)
+
+    def J(self, currents, *, smooth: bool = True) -> float:
+        """J (Eq. 26 over the vehicle's metrics) over the recorded window for currents (n_steps, C)
+        [A] (NaN if it blew up); ``smooth=False``: with the exact |v|, |z| of the model."""
+        c = self._check(currents)
+        ev, ez = (self.eps_v, self.eps_z) if smooth else (0.0, 0.0)
+        return float(self._run(c, ev, ez, np.empty((0, self.n_inputs)), False))
+
+    def J_and_gradient(self, currents) -> tuple[float, np.ndarray]:
+        """Smoothed J and dJ/d currents (n_steps, C) [1/A]."""
+        c = self._check(currents)
+        grad = np.zeros((self.n_steps, self.n_inputs))
+        return float(self._run(c, self.eps_v, self.eps_z, grad, True)), grad

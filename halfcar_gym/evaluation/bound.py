@@ -35,7 +35,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from halfcar_gym import ACTIVE_ENV, MR_ENV
-from halfcar_gym.analysis.sensitivity import RoadProblem, VehicleRoadProblem
+from halfcar_gym.analysis.sensitivity import RoadProblem
 from halfcar_gym.envs.config import at_fixed_speed
 from halfcar_gym.envs.family import family_env_config
 from halfcar_gym.evaluation.benchmark import check_policies, resolve_policy, run_tasks
@@ -71,9 +71,9 @@ def _steps(duration: float, transient: float, period: float = CONTROL_PERIOD) ->
 
 
 def road_problem(speed: float, road_seed: int, n_steps: int, n_transient: int,
-                 env_id: str = MR_ENV) -> RoadProblem | VehicleRoadProblem:
+                 env_id: str = MR_ENV) -> RoadProblem:
     """The road met by the MR environment ``env_id`` (default options) reset with ``road_seed``, as a
-    RoadProblem (the half car) or a VehicleRoadProblem (the quarter and the full car).
+    RoadProblem of its vehicle.
 
     The car is driven at constant currents while the profile grid under its front wheels is
     recorded from the simulator's buffer, with the stretch behind it that the rear wheels read.
@@ -97,14 +97,14 @@ def road_problem(speed: float, road_seed: int, n_steps: int, n_transient: int,
             road, i1, _ = batch.road_buffer()
             pieces.append(road[0, i1 - sub: i1].copy())
         pieces.append(road[0, i1: i1 + 1].copy())
-        return RoadProblem(road=np.concatenate(pieces), i0=nl + 1, lag=float(lag[0]), x0=x0, n_steps=n_steps,
-                           n_transient=n_transient, substeps=sub, dt=batch.dt)
+        return RoadProblem.half_car(road=np.concatenate(pieces), i0=nl + 1, lag=float(lag[0]), x0=x0,
+                                    n_steps=n_steps, n_transient=n_transient, substeps=sub, dt=batch.dt)
     finally:
         env.close()
 
 
-def _vehicle_road_problem(env, cfg, n_steps: int, n_transient: int) -> VehicleRoadProblem:
-    """The road of a reset family vector env (one car) as a VehicleRoadProblem (see road_problem)."""
+def _vehicle_road_problem(env, cfg, n_steps: int, n_transient: int) -> RoadProblem:
+    """The road of a reset family vector env (one car) as a RoadProblem (see road_problem)."""
     batch = env.unwrapped.batch
     road, i0 = batch.road_buffer()
     lag = vehicles.lags(cfg.vehicle, float(batch.speeds[0]), batch.dt)
@@ -118,7 +118,7 @@ def _vehicle_road_problem(env, cfg, n_steps: int, n_transient: int) -> VehicleRo
         road, i1 = batch.road_buffer()
         pieces.append(road[0, :, i1 - sub: i1].copy())
     pieces.append(road[0, :, i1: i1 + 1].copy())
-    return VehicleRoadProblem(vehicle=cfg.vehicle, road=np.concatenate(pieces, axis=1), i0=nl + 1, lag=lag, x0=x0,
+    return RoadProblem(vehicle=cfg.vehicle, road=np.concatenate(pieces, axis=1), i0=nl + 1, lag=lag, x0=x0,
                               n_steps=n_steps, n_transient=n_transient, substeps=sub, dt=batch.dt,
                               weights=tuple(cfg.weights))
 
