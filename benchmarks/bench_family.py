@@ -5,7 +5,8 @@
 * the native vector envs at N cars: env-steps per second.
 
 Targets: the full car's step <= 1.5 x the half car's, the quarter car's <= the half car's.
-Gymnasium's Pendulum-v1 step is timed in the same turns.  Usage:
+Gymnasium's Pendulum-v1 step is timed in the same turns.  A ratio is the median over the turns of
+the two times taken in the same turn; a time is the best over the turns.  Usage:
 ``python benchmarks/bench_family.py [--json] [--repeats R] [--inner K] [--num-envs N]``.
 """
 
@@ -16,7 +17,7 @@ import json
 
 import gymnasium as gym
 import numpy as np
-from timing import interleaved, pendulum_stepper
+from timing import median_ratio, pendulum_stepper, turn_times
 
 from halfcar_gym import FULL_MR_ENV, MR_ENV, QUARTER_MR_ENV
 
@@ -48,8 +49,8 @@ def vector_stepper(env_id: str, n: int, **kwargs):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--inner", type=int, default=3000, help="steps per timed run of a single env")
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--inner", type=int, default=4000, help="steps per timed run of a single env")
     ap.add_argument("--num-envs", type=int, default=64)
     args = ap.parse_args()
     subjects = {"pendulum": (pendulum_stepper(), args.inner)}
@@ -57,14 +58,13 @@ def main() -> None:
     vec_inner = max(1, args.inner // args.num_envs)
     subjects |= {f"vector {name}": (vector_stepper(eid, args.num_envs, **kw), vec_inner)
                  for name, (eid, kw) in CASES.items()}
-    best = interleaved(subjects, args.repeats)
-    cpu = {name: c for name, (_, c) in best.items()}
-    half = cpu["half"]
+    times = turn_times(subjects, args.repeats)
+    cpu = {name: min(t) for name, t in times.items()}
     res = {"num_envs": args.num_envs, "pendulum_step_us_cpu": 1e6 * cpu["pendulum"]}
     for name in CASES:
         res[f"{name}_step_us_cpu"] = 1e6 * cpu[name]
-        res[f"{name}_over_half_cpu"] = cpu[name] / half
-        res[f"{name}_over_pendulum_cpu"] = cpu[name] / cpu["pendulum"]
+        res[f"{name}_over_half_cpu"] = median_ratio(times, name, "half")
+        res[f"{name}_over_pendulum_cpu"] = median_ratio(times, name, "pendulum")
         res[f"vector {name}_env_steps_per_s_cpu"] = args.num_envs / cpu[f"vector {name}"]
     if args.json:
         print(json.dumps(res))

@@ -68,15 +68,17 @@ def main() -> None:
     res = {
         "single MR": ratio(lambda **kw: single_stepper(MR, **kw), args.repeats, 5000),
         "single active": ratio(lambda **kw: single_stepper(ACTIVE, **kw), args.repeats, 5000),
-        f"vector MR N={args.num_envs}": ratio(lambda **kw: vector_stepper(MR, args.num_envs, **kw),
-                                              args.repeats, 20),
+        "vector MR": ratio(lambda **kw: vector_stepper(MR, args.num_envs, **kw), args.repeats, 20),
+        "num_envs": args.num_envs,
     }
     res["single MR"]["off_over_pendulum"] = res["single MR"]["off_us"] * 1e-6 / t_pend
     if args.json:
-        print(json.dumps(res, indent=1))
+        print(json.dumps(res))
         return
     print(f"Pendulum-v1 step: {t_pend * 1e6:.2f} us (CPU)")
     for name, r in res.items():
+        if name == "num_envs":
+            continue
         print(f"{name:22s} off {r['off_us']:9.2f} us  on {r['on_us']:9.2f} us  on/off {r['ratio']:.3f}"
               f"  (target <= 1.2)")
     print(f"single MR step (limits off) / Pendulum-v1: {res['single MR']['off_over_pendulum']:.2f}")

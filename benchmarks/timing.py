@@ -35,6 +35,23 @@ def interleaved(subjects: dict, repeats: int) -> dict[str, tuple[float, float]]:
     return best
 
 
+def turn_times(subjects: dict, repeats: int) -> dict[str, list[float]]:
+    """CPU time per call [s] of each ``name: (fn, inner)`` in ``subjects`` in every one of
+    ``repeats`` turns (one run of each per turn): the ratio of two subjects within a turn compares
+    times taken moments apart, and its median over the turns is robust to a busy spell of the
+    machine that a ratio of two best times is not."""
+    out: dict[str, list[float]] = {name: [] for name in subjects}
+    for _ in range(repeats):
+        for name, (fn, inner) in subjects.items():
+            out[name].append(best_of(fn, 1, inner)[1])
+    return out
+
+
+def median_ratio(times: dict[str, list[float]], name: str, reference: str) -> float:
+    """The median over the turns of ``times[name] / times[reference]`` (:func:`turn_times`)."""
+    return float(np.median(np.asarray(times[name]) / np.asarray(times[reference])))
+
+
 def pendulum_stepper():
     """One ``gym.make("Pendulum-v1")`` step per call: the reference of every ratio."""
     import gymnasium as gym

@@ -26,7 +26,7 @@ __all__ = ["FOLDER", "SCRIPTS", "OPTIONAL_SCRIPTS", "TARGET_PENDULUM_US", "perfo
 FOLDER = "performance"
 #: the scripts of ``benchmarks/`` whose ``--json`` outputs the page shows, in the order they run
 SCRIPTS = ("bench_kernels", "bench_env", "bench_world", "bench_analysis", "bench_bound", "bench_cold_start",
-           "bench_inference", "bench_family")
+           "bench_inference", "bench_family", "bench_limits")
 #: scripts whose outputs the page shows when stored: they need a package the project does not
 #: depend on (``bench_zoo``: rl_zoo3)
 OPTIONAL_SCRIPTS = {"bench_zoo": "rl_zoo3"}
@@ -54,7 +54,7 @@ def _per_pendulum(rate: float, pendulum_us: float) -> float:
 
 
 def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
-    k, e, w, a, b, c, d, f = (r[n]["result"] for n in SCRIPTS)
+    k, e, w, a, b, c, d, f, lim = (r[n]["result"] for n in SCRIPTS)
     z = r.get("bench_zoo", {}).get("result")
     by = {row["policy"]: row for row in d["policies"]}
     fast, mpc = by["learned-fast"], by["mpc-preview"]
@@ -93,6 +93,9 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
          f"{f['full isotropic_over_half_cpu']:.2f} / {f['full independent_over_half_cpu']:.2f} / "
          f"{f['full identical_over_half_cpu']:.2f} x", f"{f['full isotropic_over_pendulum_cpu']:.2f} x (isotropic)",
          "<= 1.5 x"),
+        (f"physical limits on (end stops, unilateral tyres) over off: single env MR / Active, vector env MR "
+         f"(N = {lim['num_envs']})", f"{lim['single MR']['ratio']:.2f} / {lim['single active']['ratio']:.2f} / "
+         f"{lim['vector MR']['ratio']:.2f} x", "", "<= 1.2 x"),
         ("single env step with every world option on, over nominal (MR / Active)",
          f"{w['HalfCarMR-v0 all on over nominal_cpu']:.2f} / {w['HalfCarActive-v0 all on over nominal_cpu']:.2f} x",
          "", "<= 1.2 x"),
