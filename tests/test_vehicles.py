@@ -193,3 +193,27 @@ def _corner(**kw):
 def test_bad_vehicles_are_refused_by_name(build, match):
     with pytest.raises(ParameterError, match=match):
         build()
+
+
+@pytest.mark.parametrize("build", [lambda: vehicles.quarter_car(),
+                                   lambda: vehicles.full_car(anti_roll_front=2e4, anti_roll_rear=1e4)])
+def test_the_kernels_equations_of_motion_are_the_analysis_models(build):
+    """Second method: the compiled right-hand side of the active vehicle against the linear model
+    the analysis assembles from the same corners (halfcar_gym.analysis.family.family_model), at
+    random states, road heights and actuator forces (the active model is linear, so they agree
+    to rounding)."""
+    from halfcar_gym.analysis.family import family_model
+
+    veh = build()
+    fm = family_model(veh, 10.0, model="active")
+    nc, nx = len(veh.corners), 2 * (veh.body_dofs + len(veh.corners))
+    p = vk.pack(veh)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        x = np.zeros(veh.n_states)
+        x[:nx] = rng.normal(0.0, 0.02, nx)
+        h, u = rng.normal(0.0, 0.01, nc), rng.normal(0.0, 300.0, nc)
+        dx = np.zeros(veh.n_states)
+        vk.rhs(x, h, p, kernels.ACTIVE, u, dx)
+        lin = fm.F0[:nx] @ np.r_[x[:nx], h] + fm.G[:nx] @ u
+        np.testing.assert_allclose(dx[:nx], lin, rtol=1e-10, atol=1e-10 * np.abs(lin).max())
