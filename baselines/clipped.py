@@ -1,5 +1,10 @@
 """Clipped-optimal control of the MR dampers (Dyke et al. 1996) tracking the H-infinity force.
 
+On the quarter and the full car (no H-infinity design there) the desired force of each corner
+is the optimal active force: the LQ regulator with preview of Eq. (26) for the forces on the body
+(:meth:`halfcar_gym.baselines.mpc.MPCPreview.optimal_forces`, the MPC's filter and damper
+observer with the LQ tail), and the damper's force f is the observer's; Dyke's switch as below.
+
 The desired force at each corner is the force on the body of the paper's H-infinity preview
 design for the active car (section 5): actuator plus passive damper,
 ``f_d = u - C (stroke rate)`` (the combined force of Eqs. 39-40 with its physical sign).  The
@@ -28,6 +33,7 @@ class ClippedOptimal(Policy):
 
     models = ("semi-active",)
     observations = ("measured",)
+    vehicles = ("half", "quarter", "full")
 
     def __init__(self, env, preview_distance: float = PREVIEW_DISTANCE, *, rear_preview="auto", margin: float = 1.1,
                  adjoint: str = "closed-loop"):
@@ -38,17 +44,29 @@ class ClippedOptimal(Policy):
                 pd = 0.0
             else:
                 pd = min(pd, self.config.preview[-1])
+        self._imax = self.current_max
+        if self.vehicle is not None:                 # the family: the LQ preview force as the target
+            from .mpc import MPC, MPCPreview
+
+            self.optimum = (MPCPreview(env, horizon=1, preview_distance=pd, tail_damping=None) if pd > 0 else
+                            MPC(env, horizon=1, tail_damping=None))
+            return
         self.tracker = HinfTracker(self, pd, rear_preview, "filter", margin, adjoint, False, None)
         v = self.config.vehicle
         self._k = np.array([v.spring_front, v.spring_rear])
         self._c = np.array([v.damping_front, v.damping_rear])
-        self._imax = np.array([self.config.damper_front.current_max, self.config.damper_rear.current_max])
 
     def _start(self, n: int) -> None:
-        self.tracker.start(n)
+        if self.vehicle is not None:
+            self.optimum._start(n)
+        else:
+            self.tracker.start(n)
 
     def _reset_rows(self, mask: np.ndarray) -> None:
-        self.tracker.reset_rows(mask)
+        if self.vehicle is not None:
+            self.optimum._reset_rows(mask)
+        else:
+            self.tracker.reset_rows(mask)
 
     def damper_forces(self, obs: np.ndarray) -> np.ndarray:
         """(N, 2) MR damper forces on the body [N] measured from accelerations and strokes."""
@@ -60,6 +78,9 @@ class ClippedOptimal(Policy):
         return np.column_stack([sf, sr]) + self._k * lay.strokes(obs)[:, :2]
 
     def _physical(self, obs: np.ndarray) -> np.ndarray:
+        if self.vehicle is not None:
+            desired, f = self.optimum.optimal_forces(obs)
+            return np.where((desired - f) * f > 0, self._imax, 0.0)
         f = self.damper_forces(obs)
         rate = self.layout.strokes(obs)[:, 2:]
         u = self.tracker.forces(obs, f + self._c * rate)

@@ -161,10 +161,10 @@ class MPCPreview(Policy):
         y = np.column_stack([st, lay.get(obs, "heave_rate"), lay.get(obs, "pitch_rate"), tire])
         return y, s + self._k * st[:, :2]
 
-    def _physical(self, obs: np.ndarray) -> np.ndarray:
+    def _inputs(self, obs: np.ndarray):
+        """(speed, filter measurements, measured damper forces or None, strokes, applied, road) of
+        the observations, as the controllers take them."""
         lay = self.layout
-        n = obs.shape[0]
-        speed = lay.get(obs, "speed")
         y, force = self._measurements(obs)
         if self.vehicle is not None:
             strokes = obs[:, self._stroke_cols].astype(np.float64)
@@ -175,14 +175,32 @@ class MPCPreview(Policy):
             applied = lay.columns(obs, "applied_front", "applied_rear")
             preview = lay.preview
         road = obs[:, preview].astype(np.float64) if self.mode == "preview" else None
-        nc = applied.shape[1]
+        return lay.get(obs, "speed"), y, None if not self.semi_active else force, strokes, applied, road
+
+    def _groups(self, obs: np.ndarray):
+        """Yield ``(rows, controller, arguments of its call)`` per speed of the observations."""
+        speed, y, force, strokes, applied, road = self._inputs(obs)
+        for rows, ctl in self.controllers.groups(speed):
+            yield rows, ctl, (rows, y[rows], strokes[rows], None if force is None else force[rows],
+                              None if road is None else road[rows], applied[rows])
+
+    def _physical(self, obs: np.ndarray) -> np.ndarray:
+        n, nc = obs.shape[0], self.current_max.size
         out = np.empty((n, nc))
         self.force_demand = np.empty((n, nc))
-        for rows, ctl in self.controllers.groups(speed):
-            out[rows] = ctl(rows, y[rows], strokes[rows], None if force is None or not self.semi_active
-                            else force[rows], None if road is None else road[rows], applied[rows])
+        for rows, ctl, args in self._groups(obs):
+            out[rows] = ctl(*args)
             self.force_demand[rows] = ctl.force[rows]
         return out
+
+    def optimal_forces(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The unconstrained optimum's first forces [N] (N, C) (with ``tail_damping=None``: the LQ
+        regulator with preview, the optimal active force) and the damper forces now [N] (N, C)."""
+        n, nc = obs.shape[0], self.current_max.size
+        opt, now = np.empty((n, nc)), np.empty((n, nc))
+        for rows, ctl, args in self._groups(obs):
+            opt[rows], now[rows] = ctl.unconstrained(*args)
+        return opt, now
 
 
 class MPC(MPCPreview):

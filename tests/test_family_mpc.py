@@ -136,3 +136,27 @@ def test_a_full_car_gets_the_same_actions_alone_and_in_a_batch(name):
         a = alone.act(o)
         assert a.tobytes() == batch[t, 2].tobytes()
         o, *_ = env.step(a)
+
+
+def test_with_the_lq_tail_the_unconstrained_optimum_does_not_depend_on_the_horizon():
+    """The LQ regulator with preview, the target force of the family's clipped-optimal law: with
+    the exact LQ cost-to-go after the horizon, the first force of the unconstrained optimum is the
+    same for 1 and 12 constrained steps (Bellman's principle)."""
+    pm = mpc.family_prediction_model(vehicles.full_car(anti_roll_front=2e4), 12.0, 0.005)
+    pts = tuple(0.5 * (k + 1) for k in range(10))
+    one, many = (mpc.mpc_design(pm, n, mode="preview", preview_points=pts, preview_distance=5.0) for n in (1, 12))
+    np.testing.assert_allclose(one.lq_map, many.lq_map, rtol=1e-7, atol=1e-7 * np.abs(many.lq_map).max())
+
+
+@pytest.mark.parametrize("env_id", [QUARTER_MR_ENV, FULL_MR_ENV])
+def test_the_family_clipped_optimal_law_switches_between_0_and_i_max(env_id):
+    env = gym.make(env_id, speed=10.0)
+    pol = registry.make("clipped-optimal", env)
+    obs, _ = env.reset(seed=2)
+    imax = env.unwrapped.config.vehicle.corners[0].damper.current_max
+    seen = set()
+    for _ in range(200):
+        obs, _, term, _, info = env.step(pol.act(obs))
+        seen |= set(np.round(info["currents"], 12).tolist())
+        assert not term
+    assert seen == {0.0, imax}

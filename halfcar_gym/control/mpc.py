@@ -790,6 +790,20 @@ class MPCController:
         preview samples [m] of each track in turn; applied (R, C): the currents [A] or forces [N]
         of the last period.
         """
+        idx, fresh, strokes, applied, par, _ = self._estimate(rows, y, strokes, f_now, preview, applied)
+        return self._solve(idx, fresh, strokes, applied, par)
+
+    def unconstrained(self, rows, y, strokes, f_now=None, preview=None, applied=None):
+        """The unconstrained optimum's first forces ``lq_map @ p`` [N] (R, C) of the cars ``rows``
+        (the LQ regulator with preview for a design with the LQ tail) and the damper forces now
+        [N] (R, C) (semi-active: measured or from the observer); arguments as for calling."""
+        idx, fresh, _, _, par, f_now = self._estimate(rows, y, strokes, f_now, preview, applied)
+        self._fresh[idx] = False
+        return matmul_rows(par, self.design.lq_map), f_now
+
+    def _estimate(self, rows, y, strokes, f_now, preview, applied):
+        """The observer and filter update of the cars ``rows``: (indices, fresh, strokes, applied,
+        the QP's parameters p, the damper forces now)."""
         d, kf = self.design, self.kf
         nc = self.n_inputs
         idx = np.asarray(rows)
@@ -827,6 +841,13 @@ class MPCController:
         if d.mode == "mean":
             basis = xh[:, nx:]
         par = np.ascontiguousarray(np.hstack([xh[:, :nx], basis]))
+        return idx, fresh, strokes, applied, par, f_now
+
+    def _solve(self, idx, fresh, strokes, applied, par) -> np.ndarray:
+        """The QPs of the cars ``idx`` at their parameters ``par``: the first currents or forces."""
+        d = self.design
+        nc = self.n_inputs
+        r = idx.size
         nh = d.horizon
         out = np.empty((r, nc))
         q = np.empty(nc * nh)
