@@ -17,7 +17,7 @@ import pytest
 from scipy import stats
 
 from halfcar_gym.cli import main
-from halfcar_gym.evaluation import learning, performance
+from halfcar_gym.evaluation import learning, performance, studies
 from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells
 from halfcar_gym.evaluation.pages import BLOCK, REPRODUCTION, STORED, VEHICLES, regenerate, unfilled_cells
 from halfcar_gym.evaluation.tables import SHARE_REFERENCE
@@ -30,7 +30,7 @@ HEADLINE = ("mpc-preview", BOUND_POLICY, "es-preview-memory", "skyhook-continuou
 
 
 #: every stored folder under docs/results that a generated block reads
-FOLDERS = (*STORED, performance.FOLDER, learning.FOLDER, REPRODUCTION, VEHICLES)
+FOLDERS = (*STORED, performance.FOLDER, learning.FOLDER, REPRODUCTION, VEHICLES, *studies.BLOCKS)
 
 
 def _copy_repository(dest: Path, folders=FOLDERS) -> Path:
@@ -97,6 +97,22 @@ def test_a_changed_benchmark_output_changes_the_performance_pages(tmp_path):
     assert stale == {"README.md", "docs/performance.md"}
     path.unlink()
     with pytest.raises(ValueError, match="benchmarks/store.py"):
+        regenerate(root, check=True)
+
+
+def test_a_changed_study_output_changes_its_page_only(tmp_path):
+    """The comfort page's table follows the stored Monte-Carlo output; a missing output is named."""
+    root = _copy_repository(tmp_path)
+    path = root / "docs" / "results" / "comfort" / "simulate_1.5A.json"
+    stored = json.loads(path.read_text())
+    stored["rms"]["heave_acc_wk"] *= 1.1
+    path.write_text(json.dumps(stored))
+    stale = {p.relative_to(root).as_posix() for p in regenerate(root, check=True)}
+    assert stale == {"docs/comfort.md"}
+    table = studies.hard_damping_table(root / "docs" / "results" / "comfort")
+    assert f"{stored['rms']['heave_acc_wk']:.3f} ± " in table
+    path.unlink()
+    with pytest.raises(ValueError, match="simulate_1.5A.json is missing"):
         regenerate(root, check=True)
 
 

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from halfcar_gym.evaluation import learning, performance
+from halfcar_gym.evaluation import learning, performance, studies
 from halfcar_gym.evaluation.cells import BOUND_POLICY, load_cells, make_cell, write_cells_csv
 from halfcar_gym.evaluation.family import family_table, load_family_cells
 from halfcar_gym.evaluation.plots import plot_grid, plot_robustness
@@ -205,6 +205,8 @@ def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:
         folder, _, what = name.partition("/")
         if folder == performance.FOLDER and what in performance.BLOCKS:
             return performance.BLOCKS[what](results / folder)
+        if what in studies.BLOCKS.get(folder, {}):
+            return studies.BLOCKS[folder][what](results / folder)
         if folder == VEHICLES:
             cells = results / folder / what
             if not (cells / "cells").is_dir():

@@ -1,0 +1,157 @@
+"""The numbers of the pages' one-off studies, written from their stored outputs.
+
+Each study has a folder under ``docs/results`` with the outputs of the commands or the script
+that ran it; :data:`BLOCKS` maps ``folder -> {name: render(folder path)}``, the page's generated
+blocks ``<folder>/<name>`` (:mod:`halfcar_gym.evaluation.pages`):
+
+* ``comfort`` (docs/comfort.md): ``halfcar-gym analyze --json`` and ``halfcar-gym simulate --json``
+  at 10 m/s with both dampers at 0 A and at 1.5 A (``analyze_<I>A.json``, ``simulate_<I>A.json``)
+  and ``spectra.json`` (the band split, the seat row and the weightings' discretisation error of
+  the equivalent-linear models, written by ``spectra.py`` there);
+* ``identification`` (docs/analysis.md): ``identification.json``, the damper identification
+  study of ``run.py`` there;
+* ``nsga`` (docs/analysis.md): ``paper-budget/weights.json``, ``halfcar-gym weights`` at the
+  paper's population and generations.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from halfcar_gym.analysis.verification import acceptance
+
+__all__ = ["BLOCKS", "hard_damping_table", "band_table", "seat_sentence", "accuracy_sentence",
+           "discretization_sentence", "identification_paragraph", "nsga_paragraph"]
+
+_ROWS = (("heave_acc", "m/s^2"), ("heave_acc_wk", "m/s^2"), ("pitch_acc", "rad/s^2"), ("pitch_acc_we", "rad/s^2"))
+
+
+def _read(folder: Path, name: str) -> Any:
+    path = folder / name
+    if not path.is_file():
+        raise ValueError(f"{path} is missing: the module docstring of halfcar_gym.evaluation.studies says "
+                         "which command or script writes it")
+    return json.loads(path.read_text())
+
+
+def _runs(folder: Path) -> tuple[list[dict], list[dict]]:
+    """The analysis and the Monte-Carlo outputs at 0 A and 1.5 A."""
+    ana = [_read(folder, f"analyze_{c}A.json")[0] for c in ("0", "1.5")]
+    sim = [_read(folder, f"simulate_{c}A.json") for c in ("0", "1.5")]
+    return ana, sim
+
+
+def _change(a: float, b: float) -> str:
+    return f"{100.0 * (b / a - 1.0):+.0f} %".replace("+-", "-")
+
+
+def hard_damping_table(folder: str | Path) -> str:
+    """Analysis and Monte-Carlo rms at 0 A and 1.5 A with their changes, and J."""
+    ana, sim = _runs(Path(folder))
+    lines = ["| quantity | analysis 0 A | analysis 1.5 A | change | Monte-Carlo 0 A | Monte-Carlo 1.5 A | change |",
+             "|---|---|---|---|---|---|---|"]
+    for k, unit in _ROWS:
+        a0, a1 = ana[0]["rms"][k], ana[1]["rms"][k]
+        s0, s1 = sim[0]["rms"][k], sim[1]["rms"][k]
+        lines.append(f"| {k} [{unit}] | {a0:.3f} | {a1:.3f} | {_change(a0, a1)} | {s0:.3f} ± {sim[0]['ci95'][k]:.3f} | "
+                     f"{s1:.3f} ± {sim[1]['ci95'][k]:.3f} | {_change(s0, s1)} |")
+    lines.append(f"| J (Eq. 26) | {ana[0]['J']:.3f} | {ana[1]['J']:.3f} | {_change(ana[0]['J'], ana[1]['J'])} | "
+                 f"{sim[0]['J']:.3f} | {sim[1]['J']:.3f} | {_change(sim[0]['J'], sim[1]['J'])} |")
+    lines += ["", f"(The ± values are the 95 % half-widths over {sim[0]['realizations']} roads of "
+                  f"{sim[0]['duration']:g} s after {sim[0]['transient']:g} s.)"]
+    return "\n".join(lines) + "\n"
+
+
+def band_table(folder: str | Path) -> str:
+    """The heave acceleration's mean square per band, unweighted and Wk-weighted, at 0 A and 1.5 A."""
+    s = _read(Path(folder), "spectra.json")
+    lines = ["| band | ms 0 A | ms 1.5 A | Wk-weighted ms 0 A | Wk-weighted ms 1.5 A |", "|---|---|---|---|---|"]
+    for i, band in enumerate(s["bands"]):
+        lines.append(f"| {band} | {s['band_ms']['0'][i]:.3f} | {s['band_ms']['1.5'][i]:.3f} | "
+                     f"{s['band_ms_wk']['0'][i]:.3f} | {s['band_ms_wk']['1.5'][i]:.3f} |")
+    lines += ["", f"(From `covariance.response_psd` of the equivalent-linear models at {s['speed']:g} m/s, integrated "
+                  "over each band in [(m/s^2)^2].)"]
+    return "\n".join(lines) + "\n"
+
+
+def seat_sentence(folder: str | Path) -> str:
+    """The Wk-weighted vertical acceleration at the seat points, at 0 A / 1.5 A."""
+    s = _read(Path(folder), "spectra.json")
+    parts = []
+    for i, x in enumerate(s["seats_m"]):
+        where = "at the c.g." if x == 0 else f"{abs(x):g} m {'ahead of' if x > 0 else 'behind'} the c.g."
+        parts.append(f"{where} {s['seat_rms_wk']['0'][i]:.3f} / {s['seat_rms_wk']['1.5'][i]:.3f} m/s^2")
+    return ("By the analysis, at 0 A / 1.5 A, the Wk-weighted vertical acceleration is " + "; ".join(parts) + ".\n")
+
+
+def accuracy_sentence(folder: str | Path) -> str:
+    """The analysis against Monte-Carlo at 0 A for the weighted channels, with the acceptance."""
+    ana, sim = _runs(Path(folder))
+    parts = []
+    for k in ("heave_acc_wk", "pitch_acc_we"):
+        gap = ana[0]["rms"][k] / sim[0]["rms"][k] - 1.0
+        half = sim[0]["ci95"][k] / sim[0]["rms"][k]
+        ok = abs(gap) <= acceptance(k) + half
+        parts.append(f"{100.0 * gap:+.1f} % for `{k}` (± {100.0 * half:.1f} %; {'within' if ok else 'outside'} "
+                     f"{100.0 * acceptance(k):.0f} % plus the half-width)")
+    return (f"Analysis against the stored Monte-Carlo run at {sim[0]['speed']:g} m/s, 0 A: " + "; ".join(parts)
+            + ".\n")
+
+
+def discretization_sentence(folder: str | Path) -> str:
+    """The largest error of the discretised weightings against the continuous ones."""
+    e = _read(Path(folder), "spectra.json")["discretization_error"]
+    worst = {f: max(v[f] for v in e.values()) for f in ("20", "80")}
+    return (f"the discrete one is off by at most {100.0 * worst['20']:.2g} % up to 20 Hz and "
+            f"{100.0 * worst['80']:.2g} % up to 80 Hz (`comfort.discretization_error`, Wk and We).\n")
+
+
+def identification_paragraph(folder: str | Path) -> str:
+    """The damper identification study: what the fits recover, and what bounds beta."""
+    r = _read(Path(folder), "identification.json")
+    d, e = r["cases"]["default"], r["cases"]["extended"]
+    nine = max(abs(v) for k, v in d["relative_error"].items() if k != "beta")
+    ten = max(abs(v) for v in e["relative_error"].values())
+    bias = [abs(r["model_error"][k]["relative_error"]["beta"]) for k in ("default", "extended")]
+    return (f"With the default tests ({d['seconds_per_current']:.1f} s per current) and white noise of "
+            f"{100 * d['noise']:g} % of the rms force, nine parameters come back within {100 * nine:.2g} % "
+            f"({d['cpu_seconds']:.0f} s); beta does not ({100 * abs(d['relative_error']['beta']):.0f} % off): it "
+            f"enters only as the loading / unloading asymmetry gamma +- beta with beta / gamma = "
+            f"{100 * r['beta_over_gamma']:.1f} %, and its Cramer-Rao standard error for these records is "
+            f"{100 * d['standard_error']['beta']:.0f} % (gamma + beta is recovered within "
+            f"{100 * abs(d['gamma_plus_beta_error']):.2g} %). With the extended tests "
+            f"({e['seconds_per_current']:.1f} s per current, strokes <= 25 mm) and load-cell-grade noise of "
+            f"{100 * e['noise']:g} %, the bound on beta is {100 * e['standard_error']['beta']:.2g} % and all ten "
+            f"parameters come back within {100 * ten:.2g} % ({e['cpu_seconds']:.0f} s). A model error as small as "
+            f"n = {r['model_error']['default']['n']:g} in the exponent biases beta by {100 * min(bias):.0f}-"
+            f"{100 * max(bias):.0f} % (default and extended tests, noise-free), so a beta from real records "
+            "means little.\n")
+
+
+def nsga_paragraph(folder: str | Path) -> str:
+    """The NSGA-II weight search at the paper's budget: the front, its compromise and the paper's rho."""
+    r = _read(Path(folder), "paper-budget/weights.json")
+    n = sum(bool(f) for f in r["feasible"])
+    cw = r["compromise_weights"]
+    rho = ", ".join(f"{cw[k]:.3g}" for k in r["weight_names"])
+    c, p = r["compromise"], r["paper"]
+    feasible = "satisfy" if n == len(r["feasible"]) else f"of {len(r['feasible'])} satisfy"
+    return (f"NSGA-II weights at the paper's budget (`halfcar-gym weights`: population {r['population']}, "
+            f"{r['generations']} generations, design speed{'s' if len(r['speeds']) > 1 else ''} "
+            f"{', '.join(f'{v:g}' for v in r['speeds'])} m/s, P_D = {r['preview_distance']:g} m; "
+            f"{r['evaluations']} closed-loop evaluations): {n} members of the final front {feasible} (39)-(40). "
+            f"The compromise (nearest to the ideal point after normalising the front) is rho3..rho8 = ({rho}): "
+            f"J1 {c[0]:.3g} (m/s^2)^2 against the paper's rho's {p[0]:.3g}, strokes J3 + J4 {c[1]:.3g} against "
+            f"{p[1]:.3g} m^2, tyres J5 + J6 {c[2]:.3g} against {p[2]:.3g} m^2. The paper's rho "
+            f"{'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this loop.\n")
+
+
+BLOCKS: dict[str, dict[str, Callable[[str | Path], str]]] = {
+    "comfort": {"hard-damping": hard_damping_table, "bands": band_table, "seats": seat_sentence,
+                "accuracy": accuracy_sentence, "discretization": discretization_sentence},
+    "identification": {"summary": identification_paragraph},
+    "nsga": {"paper-budget": nsga_paragraph},
+}
