@@ -75,7 +75,9 @@ VEHICLES = "vehicles"
 #: the pages that may hold generated blocks (globs relative to the repository root)
 PAGES = ("README.md", "docs/*.md")
 
-BLOCK = re.compile(r"(<!-- results:start (?P<name>[^ ]+) -->\n)(?P<body>.*?)(<!-- results:end -->)", re.S)
+#: a generated block; inside a list item its markers are indented, and so is its body
+BLOCK = re.compile(r"(?P<indent>[ \t]*)(<!-- results:start (?P<name>[^ ]+) -->\n)(?P<body>.*?)[ \t]*"
+                   r"(<!-- results:end -->)", re.S)
 
 
 def write_results(records: Sequence[dict[str, Any]], out: str | os.PathLike, *, paired: str | None = None,
@@ -193,7 +195,12 @@ def _read_limit(path: Path) -> dict[str, Any]:
 
 def fill_blocks(text: str, render: Callable[[str], str]) -> str:
     """``text`` with the body of every generated block replaced by ``render(name)``."""
-    return BLOCK.sub(lambda m: m.group(1) + render(m.group("name")) + m.group(4), text)
+    def fill(m: re.Match) -> str:
+        pad = m.group("indent")
+        body = "".join(pad + line if line.strip() else line for line in render(m.group("name")).splitlines(True))
+        return pad + m.group(2) + body + pad + m.group(5)
+
+    return BLOCK.sub(fill, text)
 
 
 def _block_renderer(results: Path, tables: Path) -> Callable[[str], str]:

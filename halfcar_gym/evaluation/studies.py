@@ -11,7 +11,9 @@ blocks ``<folder>/<name>`` (:mod:`halfcar_gym.evaluation.pages`):
 * ``identification`` (docs/analysis.md): ``identification.json``, the damper identification
   study of ``run.py`` there;
 * ``nsga`` (docs/analysis.md): ``paper-budget/weights.json``, ``halfcar-gym weights`` at the
-  paper's population and generations.
+  paper's population and generations;
+* ``notes`` (docs/model_notes.md): ``notes.json``, the damper's Fig. 3 test and the
+  linearization's cost, written by ``run.py`` there.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from typing import Any
 from halfcar_gym.analysis.verification import acceptance
 
 __all__ = ["BLOCKS", "hard_damping_table", "band_table", "seat_sentence", "accuracy_sentence",
-           "discretization_sentence", "identification_paragraph", "nsga_paragraph"]
+           "discretization_sentence", "identification_paragraph", "nsga_paragraph", "damper_sentence",
+           "linearization_sentence"]
 
 _ROWS = (("heave_acc", "m/s^2"), ("heave_acc_wk", "m/s^2"), ("pitch_acc", "rad/s^2"), ("pitch_acc_we", "rad/s^2"))
 
@@ -149,9 +152,27 @@ def nsga_paragraph(folder: str | Path) -> str:
             f"{'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this loop.\n")
 
 
+def damper_sentence(folder: str | Path) -> str:
+    """The damper's peak forces and dissipated energies in the test of Fig. 3."""
+    d = _read(Path(folder), "notes.json")["damper"]
+    f, e = d["peak_force"], d["energy_per_cycle"]
+    return (f"The damper model with the printed parameters gives peak forces of {f[0]:.0f} N ({d['currents'][0]:g} A) "
+            f"to {f[-1]:.0f} N ({d['currents'][-1]:g} A) in the test of Fig. 3, with {min(e):.0f}-{max(e):.0f} J "
+            "dissipated per cycle.\n")
+
+
+def linearization_sentence(folder: str | Path) -> str:
+    """The covariance evaluations the equivalent linearization needs over the speed-current grid."""
+    r = _read(Path(folder), "notes.json")["linearization"]
+    ok = "converges" if all(r["converged"]) else "does not always converge"
+    return (f"Anderson acceleration {ok} in at most {max(r['iterations'])} covariance evaluations over "
+            f"{min(r['speeds']):g}-{max(r['speeds']):g} m/s and [{min(r['currents']):g}, {max(r['currents']):g}]^2 A.\n")
+
+
 BLOCKS: dict[str, dict[str, Callable[[str | Path], str]]] = {
     "comfort": {"hard-damping": hard_damping_table, "bands": band_table, "seats": seat_sentence,
                 "accuracy": accuracy_sentence, "discretization": discretization_sentence},
     "identification": {"summary": identification_paragraph},
     "nsga": {"paper-budget": nsga_paragraph},
+    "notes": {"damper": damper_sentence, "linearization": linearization_sentence},
 }
