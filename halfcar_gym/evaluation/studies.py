@@ -166,7 +166,8 @@ def linearization_sentence(folder: str | Path) -> str:
     r = _read(Path(folder), "notes.json")["linearization"]
     ok = "converges" if all(r["converged"]) else "does not always converge"
     return (f"Anderson acceleration {ok} in at most {max(r['iterations'])} covariance evaluations over "
-            f"{min(r['speeds']):g}-{max(r['speeds']):g} m/s and [{min(r['currents']):g}, {max(r['currents']):g}]^2 A.\n")
+            f"{min(r['speeds']):g}-{max(r['speeds']):g} m/s and [{min(r['currents']):g}, "
+            f"{max(r['currents']):g}]^2 A.\n")
 
 
 BLOCKS: dict[str, dict[str, Callable[[str | Path], str]]] = {
