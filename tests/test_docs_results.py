@@ -171,8 +171,8 @@ def test_headline_table_is_the_cells_mean_over_roads():
 
 
 def test_nsga_page_is_its_stored_comparison():
-    """docs/nsga_coding.md and compare.json are what docs/results/nsga/compare.py writes from the
-    two stored fronts."""
+    """compare.json is what docs/results/nsga/compare.py computes from the two stored fronts (the
+    page's table is written from it by pages, which test_stored_pages_match_their_cells checks)."""
     path = ROOT / "docs" / "results" / "nsga" / "compare.py"
     spec = importlib.util.spec_from_file_location("nsga_compare", path)
     compare = importlib.util.module_from_spec(spec)
@@ -180,7 +180,6 @@ def test_nsga_page_is_its_stored_comparison():
     result = compare.compare()
     stored = json.loads((path.parent / "compare.json").read_text())
     assert _close(json.loads(json.dumps(result)), stored)
-    assert compare.page(result) == (ROOT / "docs" / "nsga_coding.md").read_text()
 
 
 def _close(a, b) -> bool:

@@ -10,8 +10,9 @@ blocks ``<folder>/<name>`` (:mod:`halfcar_gym.evaluation.pages`):
   the equivalent-linear models, written by ``spectra.py`` there);
 * ``identification`` (docs/analysis.md): ``identification.json``, the damper identification
   study of ``run.py`` there;
-* ``nsga`` (docs/analysis.md): ``paper-budget/weights.json``, ``halfcar-gym weights`` at the
-  paper's population and generations;
+* ``nsga`` (docs/analysis.md, docs/nsga_coding.md): ``paper-budget/weights.json``, ``halfcar-gym
+  weights`` at the paper's population and generations, and ``compare.json``, the real and the
+  binary coding compared by ``compare.py`` there;
 * ``notes`` (docs/model_notes.md): ``notes.json``, the damper's Fig. 3 test and the
   linearization's cost, written by ``run.py`` there.
 """
@@ -26,7 +27,8 @@ from typing import Any
 from halfcar_gym.analysis.verification import acceptance
 
 __all__ = ["BLOCKS", "hard_damping_table", "band_table", "seat_sentence", "accuracy_sentence",
-           "discretization_sentence", "identification_paragraph", "nsga_paragraph", "damper_sentence",
+           "discretization_sentence", "identification_paragraph", "nsga_paragraph", "nsga_coding_comparison",
+           "damper_sentence",
            "linearization_sentence"]
 
 _ROWS = (("heave_acc", "m/s^2"), ("heave_acc_wk", "m/s^2"), ("pitch_acc", "rad/s^2"), ("pitch_acc_we", "rad/s^2"))
@@ -152,6 +154,37 @@ def nsga_paragraph(folder: str | Path) -> str:
             f"{'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this loop.\n")
 
 
+def nsga_coding_comparison(folder: str | Path) -> str:
+    """The real- and the binary-coded NSGA-II fronts compared (``compare.json`` of ``compare.py``)."""
+    c = _read(Path(folder), "compare.json")
+    r, b = c["runs"]["real"], c["runs"]["binary"]
+
+    def row(name, run):
+        comp = ", ".join(f"{x:.3g}" for x in run["compromise_over_paper"])
+        best = ", ".join(f"{x:.3g}" for x in run["best_over_paper"]) if run["best_over_paper"] else "-"
+        return (f"| {name} | {run['evaluations']} | {run['feasible']} of {run['front_size']} | "
+                f"{run['hypervolume']:.4g} | {100 * run['dominated_by_other']:.0f} % | {comp}"
+                f"{'' if run['compromise_feasible'] else ' (violates 39-40)'} | {best} |")
+
+    def command(run, coding):
+        bits = f" --bits {run['bits']}" if run["bits"] else ""
+        return (f"    halfcar-gym weights --coding {coding}{bits} --population {run['population']} --generations "
+                f"{run['generations']} --seed {run['seed']} --out docs/results/nsga/{coding}")
+
+    speeds = ", ".join(f"{v:g}" for v in c["speeds"])
+    better = "real" if r["hypervolume"] > b["hypervolume"] else "binary"
+    return "\n".join([
+        f"Both runs: population {r['population']}, {r['generations']} generations, seed {r['seed']}, the defaults "
+        f"otherwise ({speeds} m/s, P_D = {c['preview_distance']:g} m, H-infinity filter with the paper's R); binary "
+        f"with {b['bits']} bits per weight. Hypervolume of the feasible members against the reference point "
+        f"{', '.join(f'{x:.3g}' for x in c['reference_point'])} (1.1 x the largest over both fronts).", "",
+        "| coding | evaluations | feasible on the front | hypervolume | dominated by the other | "
+        "compromise / paper's (J1, J3+J4, J5+J6) | best of each objective / paper's |",
+        "|---|---|---|---|---|---|---|", row("real (default)", r), row(f"binary, {b['bits']} bits", b), "",
+        f"At this budget the {better}-coded front has the larger hypervolume.", "", "The commands:", "",
+        command(r, "real"), command(b, "binary"), "    python docs/results/nsga/compare.py", ""])
+
+
 def damper_sentence(folder: str | Path) -> str:
     """The damper's peak forces and dissipated energies in the test of Fig. 3."""
     d = _read(Path(folder), "notes.json")["damper"]
@@ -174,6 +207,6 @@ BLOCKS: dict[str, dict[str, Callable[[str | Path], str]]] = {
     "comfort": {"hard-damping": hard_damping_table, "bands": band_table, "seats": seat_sentence,
                 "accuracy": accuracy_sentence, "discretization": discretization_sentence},
     "identification": {"summary": identification_paragraph},
-    "nsga": {"paper-budget": nsga_paragraph},
+    "nsga": {"paper-budget": nsga_paragraph, "coding": nsga_coding_comparison},
     "notes": {"damper": damper_sentence, "linearization": linearization_sentence},
 }
