@@ -136,22 +136,36 @@ def identification_paragraph(folder: str | Path) -> str:
             "means little.\n")
 
 
+def _num(x: float) -> str:
+    """A number with three significant digits, as a reader writes it (4330, 0.719, 8.79e-4)."""
+    a = abs(x)
+    if 100 <= a < 1e5:
+        return f"{x:.0f}" if a >= 1000 else f"{x:.3g}"
+    t = f"{x:.2e}" if 0 < a < 1e-2 or a >= 1e5 else f"{x:.3g}"
+    return t.replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
+
+
 def nsga_paragraph(folder: str | Path) -> str:
     """The NSGA-II weight search at the paper's budget: the front, its compromise and the paper's rho."""
     r = _read(Path(folder), "paper-budget/weights.json")
     n = sum(bool(f) for f in r["feasible"])
     cw = r["compromise_weights"]
-    rho = ", ".join(f"{cw[k]:.3g}" for k in r["weight_names"])
+    rho = ", ".join(_num(cw[k]) for k in r["weight_names"])
     c, p = r["compromise"], r["paper"]
-    feasible = "satisfy" if n == len(r["feasible"]) else f"of {len(r['feasible'])} satisfy"
-    return (f"NSGA-II weights at the paper's budget (`halfcar-gym weights`: population {r['population']}, "
-            f"{r['generations']} generations, design speed{'s' if len(r['speeds']) > 1 else ''} "
-            f"{', '.join(f'{v:g}' for v in r['speeds'])} m/s, P_D = {r['preview_distance']:g} m; "
-            f"{r['evaluations']} closed-loop evaluations): {n} members of the final front {feasible} (39)-(40). "
-            f"The compromise (nearest to the ideal point after normalising the front) is rho3..rho8 = ({rho}): "
-            f"J1 {c[0]:.3g} (m/s^2)^2 against the paper's rho's {p[0]:.3g}, strokes J3 + J4 {c[1]:.3g} against "
-            f"{p[1]:.3g} m^2, tyres J5 + J6 {c[2]:.3g} against {p[2]:.3g} m^2. The paper's rho "
-            f"{'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this loop.\n")
+    dominating = sum(all(x <= y for x, y in zip(o, p)) and any(x < y for x, y in zip(o, p))
+                     for o, ok in zip(r["objectives"], r["feasible"]) if ok)
+    feasible = f"all {n}" if n == len(r["feasible"]) else f"{n} of {len(r['feasible'])}"
+    plural = dominating > 1
+    who = ("no feasible member of the front dominates them" if dominating == 0 else
+           f"{dominating} feasible member{'s' if plural else ''} of the front dominate{'' if plural else 's'} them")
+    return (f"`halfcar-gym weights` with population {r['population']}, {r['generations']} generations, design "
+            f"speed{'s' if len(r['speeds']) > 1 else ''} {', '.join(f'{v:g}' for v in r['speeds'])} m/s, "
+            f"P_D = {r['preview_distance']:g} m, seed {r['seed']}: {r['evaluations']} closed-loop evaluations; "
+            f"{feasible} members of the final front satisfy (39)-(40). The compromise (nearest to the ideal point "
+            f"after normalising the front) is rho3..rho8 = ({rho}): J1 {_num(c[0])} (m/s^2)^2 against the paper's rho's "
+            f"{_num(p[0])}, strokes J3 + J4 {_num(c[1])} against {_num(p[1])} m^2, tyres J5 + J6 {_num(c[2])} against "
+            f"{_num(p[2])} m^2. The paper's rho {'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this "
+            f"loop; {who}.\n")
 
 
 def nsga_coding_comparison(folder: str | Path) -> str:
