@@ -163,8 +163,8 @@ def nsga_paragraph(folder: str | Path) -> str:
             f"P_D = {r['preview_distance']:g} m, seed {r['seed']}: {r['evaluations']} closed-loop evaluations; "
             f"{feasible} members of the final front satisfy (39)-(40). The compromise (nearest to the ideal point "
             f"after normalising the front) is rho3..rho8 = ({rho}): J1 {_num(c[0])} (m/s^2)^2 against the paper's "
-            f"rho's {_num(p[0])}, strokes J3 + J4 {_num(c[1])} against {_num(p[1])} m^2, tyres J5 + J6 {_num(c[2])} against "
-            f"{_num(p[2])} m^2. The paper's rho {'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this "
+            f"rho's {_num(p[0])}, strokes J3 + J4 {_num(c[1])} against {_num(p[1])} m^2, tyres J5 + J6 "
+            f"{_num(c[2])} against {_num(p[2])} m^2. The paper's rho {'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this "
             f"loop; {who}.\n")
 
 
