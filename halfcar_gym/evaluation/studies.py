@@ -158,14 +158,15 @@ def nsga_paragraph(folder: str | Path) -> str:
     plural = dominating > 1
     who = ("no feasible member of the front dominates them" if dominating == 0 else
            f"{dominating} feasible member{'s' if plural else ''} of the front dominate{'' if plural else 's'} them")
+    speeds = ", ".join(f"{v:g}" for v in r["speeds"])
+    verdict = "satisfy" if r["paper_feasible"] else "violate"
     return (f"`halfcar-gym weights` with population {r['population']}, {r['generations']} generations, design "
-            f"speed{'s' if len(r['speeds']) > 1 else ''} {', '.join(f'{v:g}' for v in r['speeds'])} m/s, "
-            f"P_D = {r['preview_distance']:g} m, seed {r['seed']}: {r['evaluations']} closed-loop evaluations; "
-            f"{feasible} members of the final front satisfy (39)-(40). The compromise (nearest to the ideal point "
-            f"after normalising the front) is rho3..rho8 = ({rho}): J1 {_num(c[0])} (m/s^2)^2 against the paper's "
-            f"rho's {_num(p[0])}, strokes J3 + J4 {_num(c[1])} against {_num(p[1])} m^2, tyres J5 + J6 "
-            f"{_num(c[2])} against {_num(p[2])} m^2. The paper's rho {'satisfy' if r['paper_feasible'] else 'violate'} (39)-(40) in this "
-            f"loop; {who}.\n")
+            f"speed {speeds} m/s, P_D = {r['preview_distance']:g} m, seed {r['seed']}: {r['evaluations']} "
+            f"closed-loop evaluations; {feasible} members of the final front satisfy (39)-(40). The compromise "
+            f"(nearest to the ideal point after normalising the front) is rho3..rho8 = ({rho}): "
+            f"J1 {_num(c[0])} (m/s^2)^2 against the paper's rho's {_num(p[0])}, strokes J3 + J4 {_num(c[1])} "
+            f"against {_num(p[1])} m^2, tyres J5 + J6 {_num(c[2])} against {_num(p[2])} m^2. The paper's rho "
+            f"{verdict} (39)-(40) in this loop; {who}.\n")
 
 
 def nsga_coding_comparison(folder: str | Path) -> str:
