@@ -107,7 +107,7 @@ def _rows(r: dict[str, dict[str, Any]]) -> list[tuple[str, str, str, str]]:
         ("48 speeds x 2 current pairs, warm-started", f"{a['sweep_48_speeds_2_current_pairs_s']:.2f} s",
          f"{a['sweep_over_pendulum']:.3g} x", f"< {5e5 / tp:.3g} x (0.5 s)"),
         ("clairvoyant bound, one 12 s road at 10 m/s (2 starts, 50 iterations each)", f"{b['road_s']:.2f} s",
-         f"{b['road_over_pendulum_step']:.3g} x", "<= 2 s"),
+         f"{b['road_over_pendulum_step']:.3g} x", f"<= {2e6 / tp:.3g} x (2 s)"),
         ("the same as before (4 starts, up to 1500 iterations), in the same run", f"{b['road_s_before']:.2f} s",
          f"{b['road_speedup_over_before']:.1f} x the new time; the new J {100 * (b['J_bound_over_before'] - 1):+.3f} %",
          ""),
