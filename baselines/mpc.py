@@ -5,8 +5,8 @@ rear wheel's road is known a + b further ahead); ``mpc`` ignores them and predic
 its conditional mean from the Kalman filter's estimate of the road under the wheels.  Both
 minimise the paper's index Eq. (26) over the receding horizon with the forces the actuator can
 deliver: on ``HalfCarMR-v0`` the MR damper's band between its 0 A and I_max forces (output:
-currents), on ``HalfCarActive-v0`` the box +-force_max (output: forces).  A design is made for
-each observed speed (cached).
+currents), on ``HalfCarActive-v0`` the box +-force_max (output: forces); the same on the quarter
+and the full car, one force per corner.  A design is made for each observed speed (cached).
 
 feedback: "filter" (default with measured observations; Kalman filter from strokes, stroke
 rates, body rates and accelerations) or "state" (default with full observations: the eight

@@ -1,7 +1,11 @@
-"""Model predictive control of the half car with road preview: prediction model, QP, Kalman filter.
+"""Model predictive control of a vehicle with road preview: prediction model, QP, Kalman filter.
 
-The controller chooses the two suspension forces u [N] (the MR damper forces on the body for
-``HalfCarMR-v0``, the actuator forces for ``HalfCarActive-v0``) every control period dt [s].
+The controller chooses the suspension forces u [N], one per corner (the MR damper forces on the
+body for ``HalfCarMR-v0``, the actuator forces for ``HalfCarActive-v0``; likewise for the quarter
+and the full car) every control period dt [s].  It is written for the half car below; the family's
+vehicles (:func:`family_prediction_model`) have the same parts with C corners on one or two
+tracks, each wheel reading its own track's preview at its own distance behind the front axle,
+and a filter without tyre-deflection measurements (their observation has no accelerations).
 
 * **Prediction model** (:func:`prediction_model`): the active model of
   :func:`halfcar_gym.analysis.linear.active_model` (Eqs. 21-24) at the car's speed, with its passive
