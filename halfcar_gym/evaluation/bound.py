@@ -1,9 +1,10 @@
 """The clairvoyant bound: how low the benchmark's J can go for the MR semi-active car on a road.
 
 For every benchmark road (the seeds, speed grid, transient and duration of
-:mod:`halfcar_gym.evaluation.benchmark`) the two current histories, one value per control period in
-[0, I_max], that minimise J of Eq. (26) over the recorded window with the whole road known in
-advance, on the nonlinear model (RK4 sub-steps, modified Bouc-Wen dampers of Eqs. 8-13).  The
+:mod:`halfcar_gym.evaluation.benchmark`) the two current histories (one per corner on the quarter
+and the full car, ``env_id``: the roads of :mod:`halfcar_gym.evaluation.family`), one value per
+control period in [0, I_max], that minimise J of Eq. (26) over the recorded window with the whole
+road known in advance, on the nonlinear model (RK4 sub-steps, modified Bouc-Wen dampers of Eqs. 8-13).  The
 gradient comes from the discrete adjoint of :mod:`halfcar_gym.analysis.sensitivity`; scipy's L-BFGS-B
 works on the box.  The problem is not convex: the result is a local optimum, an *upper estimate*
 of the true clairvoyant optimum (no policy on that road can beat the true optimum, but one may
